@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Quick start, command 2: set up .venv and run the whole check: ruff, mypy, the test suite.
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+bash "$root/scripts/bootstrap.sh"
+cd "$root"
+echo "[test] ruff"
+.venv/bin/ruff check .
+echo "[test] mypy"
+.venv/bin/mypy
+echo "[test] pytest"
+.venv/bin/pytest "$@"
