@@ -1,0 +1,74 @@
+"""Storage: SQLAlchemy 2 models, engine/session helpers, Alembic migrations, EMG chunks."""
+
+from myoreach.storage.assets import Calibration, ClassifierModel, RecordingRow
+from myoreach.storage.audit import AuditEntry, AuditLogImmutableError
+from myoreach.storage.base import NAMING_CONVENTION, Base, utcnow
+from myoreach.storage.db import (
+    MIGRATIONS_DIR,
+    SQLITE_BUSY_TIMEOUT_MS,
+    alembic_config,
+    current_revision,
+    downgrade_database,
+    make_engine,
+    make_session_factory,
+    upgrade_database,
+)
+from myoreach.storage.emg_chunks import (
+    EmgBlock,
+    EmgChunkError,
+    decode_chunk,
+    encode_chunk,
+    iter_emg_chunks,
+    make_emg_chunk,
+)
+from myoreach.storage.people import SEXES, SIDES, USER_ROLES, ClinicalScore, Patient, User
+from myoreach.storage.sessions import (
+    SESSION_MODES,
+    SESSION_STATUSES,
+    TRIAL_STATUSES,
+    TrainingSession,
+    Trial,
+    TrialMetrics,
+)
+from myoreach.storage.timeseries import EmgChunk, IntentRow, RobotSample, SessionEvent
+
+__all__ = [
+    "MIGRATIONS_DIR",
+    "NAMING_CONVENTION",
+    "SESSION_MODES",
+    "SESSION_STATUSES",
+    "SEXES",
+    "SIDES",
+    "SQLITE_BUSY_TIMEOUT_MS",
+    "TRIAL_STATUSES",
+    "USER_ROLES",
+    "AuditEntry",
+    "AuditLogImmutableError",
+    "Base",
+    "Calibration",
+    "ClassifierModel",
+    "ClinicalScore",
+    "EmgBlock",
+    "EmgChunk",
+    "EmgChunkError",
+    "IntentRow",
+    "Patient",
+    "RecordingRow",
+    "RobotSample",
+    "SessionEvent",
+    "TrainingSession",
+    "Trial",
+    "TrialMetrics",
+    "User",
+    "alembic_config",
+    "current_revision",
+    "decode_chunk",
+    "downgrade_database",
+    "encode_chunk",
+    "iter_emg_chunks",
+    "make_emg_chunk",
+    "make_engine",
+    "make_session_factory",
+    "upgrade_database",
+    "utcnow",
+]

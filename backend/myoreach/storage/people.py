@@ -1,0 +1,75 @@
+"""Tables of people: clinician accounts, patients and their clinical scores."""
+
+from __future__ import annotations
+
+from datetime import date
+
+from sqlalchemy import Boolean, CheckConstraint, Date, Float, ForeignKey, Integer, String, Text
+from sqlalchemy.orm import Mapped, mapped_column, relationship
+
+from myoreach.storage.base import Base, CreatedAtMixin, IdMixin
+
+USER_ROLES: tuple[str, ...] = ("clinician", "admin")
+SEXES: tuple[str, ...] = ("female", "male", "other", "unknown")
+SIDES: tuple[str, ...] = ("left", "right", "both", "none")
+
+
+def _in(column: str, values: tuple[str, ...]) -> str:
+    quoted = ", ".join(f"'{v}'" for v in values)
+    return f"{column} IN ({quoted})"
+
+
+class User(IdMixin, CreatedAtMixin, Base):
+    """A clinician or admin account. ``password_hash`` is an argon2 hash, never the password."""
+
+    __tablename__ = "users"
+    __table_args__ = (CheckConstraint(_in("role", USER_ROLES), name="role"),)
+
+    username: Mapped[str] = mapped_column(String(64), unique=True)
+    password_hash: Mapped[str] = mapped_column(String(255))
+    role: Mapped[str] = mapped_column(String(16), default="clinician")
+    active: Mapped[bool] = mapped_column(Boolean, default=True)
+
+
+class Patient(IdMixin, CreatedAtMixin, Base):
+    """A patient, known only by a pseudonymous code (no names in the database).
+
+    Demographics follow the paper's Table 2: age [years], height [cm], weight [kg].
+    """
+
+    __tablename__ = "patients"
+    __table_args__ = (
+        CheckConstraint(_in("sex", SEXES), name="sex"),
+        CheckConstraint(_in("affected_side", SIDES), name="affected_side"),
+        CheckConstraint("age IS NULL OR (age >= 0 AND age <= 150)", name="age"),
+        CheckConstraint("height_cm IS NULL OR height_cm > 0", name="height_cm"),
+        CheckConstraint("weight_kg IS NULL OR weight_kg > 0", name="weight_kg"),
+    )
+
+    code: Mapped[str] = mapped_column(String(64), unique=True)
+    age: Mapped[int | None] = mapped_column(Integer)
+    sex: Mapped[str] = mapped_column(String(16), default="unknown")
+    height_cm: Mapped[float | None] = mapped_column(Float)
+    weight_kg: Mapped[float | None] = mapped_column(Float)
+    affected_side: Mapped[str] = mapped_column(String(16), default="none")
+    diagnosis: Mapped[str] = mapped_column(String(255), default="")
+    notes: Mapped[str] = mapped_column(Text, default="")
+
+    scores: Mapped[list[ClinicalScore]] = relationship(
+        back_populates="patient", cascade="all, delete-orphan", order_by="ClinicalScore.date"
+    )
+
+
+class ClinicalScore(IdMixin, CreatedAtMixin, Base):
+    """One clinical assessment of a patient, e.g. Fugl-Meyer upper extremity ("FMA-UE")."""
+
+    __tablename__ = "clinical_scores"
+
+    patient_id: Mapped[int] = mapped_column(
+        ForeignKey("patients.id", ondelete="CASCADE"), index=True
+    )
+    instrument: Mapped[str] = mapped_column(String(64))
+    value: Mapped[float] = mapped_column(Float)
+    date: Mapped[date] = mapped_column(Date)
+
+    patient: Mapped[Patient] = relationship(back_populates="scores")

@@ -1,0 +1,113 @@
+"""Alembic migrations: up, down, agreement with the models, PostgreSQL SQL."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from pathlib import Path
+
+from alembic import command
+from alembic.autogenerate import compare_metadata
+from alembic.runtime.migration import MigrationContext
+from alembic.script import ScriptDirectory
+from sqlalchemy import inspect
+from typer.testing import CliRunner
+
+from myoreach.cli.main import app
+from myoreach.storage import (
+    Base,
+    alembic_config,
+    current_revision,
+    downgrade_database,
+    make_engine,
+    upgrade_database,
+)
+
+EXPECTED_TABLES = {
+    "users",
+    "patients",
+    "clinical_scores",
+    "calibrations",
+    "recordings",
+    "classifier_models",
+    "sessions",
+    "trials",
+    "trial_metrics",
+    "robot_samples",
+    "intents",
+    "session_events",
+    "emg_chunks",
+    "audit_log",
+}
+
+
+def _tables(url: str) -> set[str]:
+    eng = make_engine(url)
+    try:
+        return set(inspect(eng).get_table_names())
+    finally:
+        eng.dispose()
+
+
+def test_upgrade_then_downgrade_to_base(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'm.db'}"
+    head = ScriptDirectory.from_config(alembic_config(url)).get_current_head()
+    assert current_revision(url) is None
+    upgrade_database(url)
+    assert current_revision(url) == head
+    assert _tables(url) == EXPECTED_TABLES | {"alembic_version"}
+    downgrade_database(url, "base")
+    assert current_revision(url) is None
+    assert _tables(url) == {"alembic_version"}
+    upgrade_database(url)  # and up again on the same file
+    assert _tables(url) == EXPECTED_TABLES | {"alembic_version"}
+
+
+def test_models_and_migration_agree(db_url: str) -> None:
+    eng = make_engine(db_url)
+    try:
+        with eng.connect() as conn:
+            ctx = MigrationContext.configure(conn, opts={"compare_type": True})
+            diff = compare_metadata(ctx, Base.metadata)
+    finally:
+        eng.dispose()
+    assert diff == []
+
+
+def test_migration_renders_for_postgresql() -> None:
+    cfg = alembic_config("postgresql://user@localhost/myoreach")
+    out = io.StringIO()
+    cfg.output_buffer = out
+    with contextlib.redirect_stdout(out):
+        command.upgrade(cfg, "head", sql=True)
+    sql = out.getvalue()
+    assert sql.count("CREATE TABLE") == len(EXPECTED_TABLES) + 1  # + alembic_version
+    assert "BYTEA" in sql  # LargeBinary
+    assert "TIMESTAMP WITH TIME ZONE" in sql
+    assert "CONSTRAINT ck_emg_chunks_exactly_one_owner" in sql
+    assert "AUTOINCREMENT" not in sql.upper()
+
+
+def test_every_constraint_is_named() -> None:
+    for table in Base.metadata.tables.values():
+        for constraint in table.constraints:
+            assert constraint.name, f"unnamed constraint on {table.name}: {constraint}"
+        for index in table.indexes:
+            assert index.name
+
+
+def test_cli_upgrade_current_downgrade(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'cli.db'}"
+    runner = CliRunner()
+    r = runner.invoke(app, ["db", "current", "--url", url])
+    assert r.exit_code == 0 and r.stdout.strip() == "base"
+    r = runner.invoke(app, ["db", "upgrade", "--url", url])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["db", "current", "--url", url])
+    assert r.stdout.strip() == current_revision(url) and r.stdout.strip() != "base"
+    r = runner.invoke(app, ["db", "downgrade", "no-such-rev", "--url", url])
+    assert r.exit_code == 1
+    assert "no-such-rev" in r.output and "Traceback" not in r.output
+    assert current_revision(url) is not None  # bad input changed nothing
+    r = runner.invoke(app, ["db", "downgrade", "base", "--url", url])
+    assert r.exit_code == 0 and current_revision(url) is None
