@@ -1,0 +1,103 @@
+"""PathTracker: monotone progress, corners, look-ahead target, done."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from myoreach.tasks import PATH_NAMES, TARGETS, PathTracker, get_path
+
+
+def _follow(name: str, speed: float = 0.2, fs: float = 60.0) -> tuple[list[float], bool, list]:
+    """A point that moves towards the tracker's target at ``speed`` [m/s]."""
+    p = get_path(name)
+    tr = PathTracker(p)
+    x = p.start.copy()
+    prog: list[float] = []
+    visited = []
+    st = tr.update(x)
+    for _ in range(int(60 * fs)):
+        st = tr.update(x)
+        prog.append(st.progress)
+        visited.append(x.copy())
+        if st.done:
+            break
+        d = st.target_xy - x
+        n = float(np.linalg.norm(d))
+        if n > 0:
+            x = x + d / n * min(n, speed / fs)
+    return prog, st.done, visited
+
+
+@pytest.mark.parametrize("name", PATH_NAMES)
+def test_follower_reaches_done_monotonically(name: str) -> None:
+    prog, done, _ = _follow(name)
+    assert done
+    assert np.all(np.diff(prog) >= 0.0)
+    assert prog[-1] == pytest.approx(get_path(name).polyline_length)
+
+
+def test_co_ptp_follower_visits_every_target() -> None:
+    _, done, visited = _follow("co-ptp")
+    v = np.array(visited)
+    assert done
+    for k in range(1, 9):
+        assert np.linalg.norm(v - TARGETS[k], axis=1).min() <= 0.01, k
+
+
+def test_co_ptp_return_leg_not_skipped() -> None:
+    p = get_path("co-ptp")
+    tr = PathTracker(p)
+    c = TARGETS[0]
+    # Out along leg 1 in 1 cm steps to 9 cm: progress follows, target stays on the leg.
+    for i in range(1, 10):
+        st = tr.update(c + np.array([0.0, 0.01 * i]))
+        assert st.progress == pytest.approx(0.01 * i)
+        assert st.target_xy[1] <= TARGETS[1][1] + 1e-12
+    # Turning back before the target: progress stays (the corner was not reached).
+    st = tr.update(c + np.array([0.0, 0.07]))
+    assert st.progress == pytest.approx(0.09)
+    np.testing.assert_allclose(st.target_xy, TARGETS[1])
+    # Reach the target (within 1 cm): progress passes it, onto the return leg 5 mm back.
+    st = tr.update(TARGETS[1] - np.array([0.0, 0.005]))
+    assert st.progress == pytest.approx(0.105)
+    st = tr.update(c + np.array([0.0, 0.06]))
+    assert st.progress == pytest.approx(0.14)
+    # Jumping far ahead geometrically (target 5) does not move progress past the centre.
+    st = tr.update(TARGETS[5])
+    assert st.progress <= 0.2
+    assert not st.done
+
+
+def test_circle_does_not_finish_at_start() -> None:
+    p = get_path("circle")
+    tr = PathTracker(p)
+    st = tr.update(p.start)
+    assert not st.done
+    assert st.progress == 0.0
+    # Look-ahead target: 3 cm along the circle, clockwise from the top (towards +x).
+    a = 0.03 / 0.1
+    np.testing.assert_allclose(
+        st.target_xy, TARGETS[0] + 0.1 * np.array([np.sin(a), np.cos(a)]), atol=1e-6
+    )
+    # Going backwards (anticlockwise) leaves progress at 0.
+    st = tr.update(TARGETS[0] + 0.1 * np.array([-np.sin(0.2), np.cos(0.2)]))
+    assert st.progress == pytest.approx(0.0, abs=1e-9)
+    assert st.fraction == pytest.approx(0.0, abs=1e-9)
+
+
+def test_progress_limited_by_search_window() -> None:
+    p = get_path("sine2")
+    tr = PathTracker(p, search_window=0.05)
+    st = tr.update(p.end)  # far ahead along the path
+    assert st.progress <= 0.05 + 1e-12
+    assert not st.done
+
+
+def test_tracker_bad_input() -> None:
+    with pytest.raises(ValueError, match="lookahead"):
+        PathTracker(get_path("circle"), lookahead=0.0)
+    tr = PathTracker(get_path("circle"))
+    with pytest.raises(ValueError, match="position"):
+        tr.update([np.nan, 0.0])
+    assert tr.progress == 0.0
