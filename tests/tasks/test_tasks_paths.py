@@ -7,6 +7,7 @@ import pytest
 from scipy.integrate import quad
 
 from myoreach.tasks import DEFAULT_WORKSPACE, PATH_NAMES, TARGETS, get_path, sine_arc_length
+from myoreach.tasks.paths import CHORD_TOLERANCE, MAX_STEP
 
 C = np.array([0.0, -0.525])
 
@@ -41,7 +42,9 @@ def test_path_names() -> None:
 def test_lengths(name: str, expected: float) -> None:
     p = get_path(name)
     assert p.length == pytest.approx(expected, rel=1e-12)
-    assert p.polyline_length == pytest.approx(expected, abs=1e-6)
+    # The polyline lies within 1 µm of the curve; its length is a hair shorter.
+    assert p.polyline_length == pytest.approx(expected, rel=5e-6)
+    assert p.polyline_length <= expected + 1e-12
 
 
 def test_sine_length_values() -> None:
@@ -63,7 +66,7 @@ def test_circle_shape() -> None:
     np.testing.assert_allclose(p.end, p.start)
     # Clockwise seen from above: the signed area is negative.
     x, y = p.points[:, 0], p.points[:, 1] - C[1]
-    assert 0.5 * np.sum(x[:-1] * y[1:] - x[1:] * y[:-1]) == pytest.approx(-np.pi * 0.01, rel=1e-6)
+    assert 0.5 * np.sum(x[:-1] * y[1:] - x[1:] * y[:-1]) == pytest.approx(-np.pi * 0.01, rel=1e-4)
     # A quarter of the way along is target 3 (right).
     np.testing.assert_allclose(p.point_at(p.polyline_length / 4), TARGETS[3], atol=1e-6)
 
@@ -109,7 +112,7 @@ def test_distance_hand_made_points() -> None:
     d = circle.distance(
         [C, C + np.array([0.3, 0.0]), C + np.array([0.0, 0.05]), C + np.array([0.06, 0.08])]
     )
-    np.testing.assert_allclose(d, [0.1, 0.2, 0.05, 0.0], atol=2e-7)
+    np.testing.assert_allclose(d, [0.1, 0.2, 0.05, 0.0], atol=CHORD_TOLERANCE)
     co = get_path("co-ptp")
     h = np.sqrt(0.5)
     pts = [
@@ -123,7 +126,7 @@ def test_distance_hand_made_points() -> None:
     s1 = get_path("sine1")
     # Crest at x = 0.05 (y = -0.425); a point 0.02 above it (convex side) is 0.02 away, up to
     # the polyline's chord error at the crest.
-    assert s1.distance([0.05, -0.405])[0] == pytest.approx(0.02, abs=2e-7)
+    assert s1.distance([0.05, -0.405])[0] == pytest.approx(0.02, abs=CHORD_TOLERANCE)
     # Beyond the left end along -x.
     assert s1.distance([-0.25, -0.525])[0] == pytest.approx(0.05, abs=1e-6)
 
@@ -147,3 +150,22 @@ def test_distance_bad_input() -> None:
         p.distance(np.zeros((4, 3)))
     with pytest.raises(ValueError, match="finite"):
         p.distance([[0.0, np.inf]])
+
+
+def test_chord_error_and_step() -> None:
+    mid = lambda p: 0.5 * (p.points[1:] + p.points[:-1])  # noqa: E731
+    circle = get_path("circle")
+    r = np.linalg.norm(mid(circle) - C, axis=1)
+    assert 0.1 - r.min() <= CHORD_TOLERANCE
+    for name, k in (("sine1", 10.0 * np.pi), ("sine2", 5.0 * np.pi)):
+        p = get_path(name)
+        m = mid(p)
+        # Vertical gap times the cosine of the slope: the normal distance to first order.
+        gap = np.abs(m[:, 1] - (0.1 * np.sin(k * m[:, 0]) - 0.525))
+        normal = gap / np.sqrt(1.0 + (0.1 * k * np.cos(k * m[:, 0])) ** 2)
+        assert normal.max() <= CHORD_TOLERANCE
+        assert normal.max() >= 0.5 * CHORD_TOLERANCE  # not needlessly dense
+    for name in PATH_NAMES:
+        steps = np.linalg.norm(np.diff(get_path(name).points, axis=0), axis=1)
+        assert steps.max() <= MAX_STEP + 1e-12
+        assert steps.min() > 0.0

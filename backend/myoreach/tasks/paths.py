@@ -32,8 +32,10 @@ PathName = Literal["circle", "co-ptp", "sine1", "sine2"]
 #: Valid path names, in the paper's order.
 PATH_NAMES: Final[tuple[PathName, ...]] = get_args(PathName)
 
-#: Vertex spacing of the dense polylines [m]; the chord error is below 2e-7 m.
-POLYLINE_STEP: Final[float] = 1e-4
+#: Largest distance between a polyline segment and the ideal curve (chord error) [m].
+CHORD_TOLERANCE: Final[float] = 1e-6
+#: Longest polyline segment [m] (on straight or nearly straight stretches).
+MAX_STEP: Final[float] = 2e-3
 
 SINE_AMPLITUDE: Final[float] = 0.1
 SINE_X_RANGE: Final[tuple[float, float]] = (-0.2, 0.2)
@@ -48,7 +50,8 @@ class TaskPath:
     Attributes:
         name: path name (one of :data:`PATH_NAMES`).
         points: vertices (n, 2) [m], in the order the path is traced (read-only).
-        length: length L of the ideal curve [m] (the polyline's own length agrees to < 1e-6 m).
+        length: length L of the ideal curve [m] (the polyline, within 1 µm of the curve, is up
+            to 5e-6·L shorter).
         closed: True if the path ends where it starts (circle, CO-PTP).
         arc: arc length at each vertex (n,) [m], from 0 to the polyline length.
     """
@@ -124,8 +127,16 @@ def sine_arc_length(amplitude: float, wavenumber: float, x0: float, x1: float) -
     return float(scale * (e(x1) - e(x0)))
 
 
+def _step_for_curvature(kappa: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Segment length [m] whose chord error (sagitta Δ²κ/8) is 90 % of the tolerance."""
+    with np.errstate(divide="ignore"):
+        step = 0.9 * np.sqrt(8.0 * CHORD_TOLERANCE / kappa)
+    return np.minimum(step, MAX_STEP)
+
+
 def _circle() -> TaskPath:
-    n = int(np.ceil(2.0 * np.pi * TARGET_RADIUS / POLYLINE_STEP))
+    step = float(_step_for_curvature(np.array([1.0 / TARGET_RADIUS]))[0])
+    n = int(np.ceil(2.0 * np.pi * TARGET_RADIUS / step))
     theta = np.pi / 2.0 - np.linspace(0.0, 2.0 * np.pi, n + 1)  # clockwise from +y
     pts = WORKSPACE_CENTER + TARGET_RADIUS * np.column_stack([np.cos(theta), np.sin(theta)])
     pts[-1] = pts[0]
@@ -136,23 +147,27 @@ def _co_ptp() -> TaskPath:
     corners = [TARGETS[0]]
     for k in range(1, 9):
         corners += [TARGETS[k], TARGETS[0]]
-    pts = densify(np.array(corners), 1e-3)  # straight legs: no chord error
+    pts = densify(np.array(corners), MAX_STEP)  # straight legs: no chord error
     return TaskPath("co-ptp", pts, 16.0 * TARGET_RADIUS, closed=True)
 
 
 def _sine(name: str) -> TaskPath:
     k = SINE_WAVENUMBERS[name]
+    a = SINE_AMPLITUDE
     x0, x1 = SINE_X_RANGE
-    length = sine_arc_length(SINE_AMPLITUDE, k, x0, x1)
-    # Parameterise by x but space vertices ~evenly in arc length (dense near the steep parts).
-    xs = np.linspace(x0, x1, 200_001)
-    ys = SINE_AMPLITUDE * np.sin(k * xs)
-    s_fine = cumulative_length(np.column_stack([xs, ys]))
-    n = int(np.ceil(length / POLYLINE_STEP))
-    x = np.interp(np.linspace(0.0, s_fine[-1], n + 1), s_fine, xs)
+    length = sine_arc_length(a, k, x0, x1)
+    # Vertices on the curve, spaced by the local curvature (short steps at the crests).
+    xs = np.linspace(x0, x1, 100_001)
+    dy = a * k * np.cos(k * xs)
+    kappa = np.abs(a * k * k * np.sin(k * xs)) / (1.0 + dy * dy) ** 1.5
+    ds_dx = np.sqrt(1.0 + dy * dy)
+    # Vertex budget: ∫ ds / step(s), placed at whole numbers of it.
+    dens = ds_dx / _step_for_curvature(kappa)
+    budget = np.concatenate([[0.0], np.cumsum(0.5 * (dens[1:] + dens[:-1]) * np.diff(xs))])
+    n = int(np.ceil(budget[-1]))
+    x = np.interp(np.linspace(0.0, budget[-1], n + 1), budget, xs)
     x[0], x[-1] = x0, x1
-    pts = np.column_stack([x, SINE_AMPLITUDE * np.sin(k * x)]) + WORKSPACE_CENTER
-    pts[[0, -1], 1] = WORKSPACE_CENTER[1] + SINE_AMPLITUDE * np.sin(k * np.array([x0, x1]))
+    pts = np.column_stack([x, a * np.sin(k * x)]) + WORKSPACE_CENTER
     return TaskPath(name, pts, length, closed=False)
 
 

@@ -69,30 +69,46 @@ class PolylineDistance:
 
     def __init__(self, points: NDArray[np.float64]) -> None:
         """Build the index for ``points`` (n, 2) [m], n ≥ 2."""
-        self._pts = np.ascontiguousarray(points, dtype=np.float64)
-        self._n_seg = self._pts.shape[0] - 1
-        self._tree = cKDTree(self._pts)
-        self._max_seg = float(np.max(np.linalg.norm(np.diff(self._pts, axis=0), axis=1)))
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        self._n_pts = pts.shape[0]
+        self._n_seg = self._n_pts - 1
+        self._tree = cKDTree(pts, leafsize=32)
+        d = np.diff(pts, axis=0)
+        len2 = np.einsum("ij,ij->i", d, d)
+        self._max_seg2 = float(len2.max())
+        self._ax, self._ay = pts[:-1, 0].copy(), pts[:-1, 1].copy()
+        self._dx, self._dy = d[:, 0].copy(), d[:, 1].copy()
+        self._inv_len2 = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 0)
 
-    def __call__(self, xy: NDArray[np.float64], k: int = 8) -> NDArray[np.float64]:
+    def _to_segments(
+        self, qx: NDArray[np.float64], qy: NDArray[np.float64], seg: NDArray[np.intp]
+    ) -> NDArray[np.float64]:
+        """Squared distance of points (m, 1) to segments ``seg`` (m, j) → (m, j) [m²]."""
+        ex = qx - self._ax[seg]
+        ey = qy - self._ay[seg]
+        dx, dy = self._dx[seg], self._dy[seg]
+        t = np.clip((ex * dx + ey * dy) * self._inv_len2[seg], 0.0, 1.0)
+        ex -= t * dx
+        ey -= t * dy
+        return ex * ex + ey * ey
+
+    def __call__(self, xy: NDArray[np.float64], k: int = 4) -> NDArray[np.float64]:
         """Distance of each point ``xy`` (m, 2) [m] to the polyline → (m,) [m]."""
         q = np.asarray(xy, dtype=np.float64)
-        out = np.empty(q.shape[0])
+        out2 = np.empty(q.shape[0])
         todo = np.arange(q.shape[0])
-        n_pts = self._pts.shape[0]
         while todo.size:
-            kk = min(k, n_pts)
+            kk = min(k, self._n_pts)
             dv, iv = self._tree.query(q[todo], k=kk)
             dv = dv.reshape(todo.size, kk)
             iv = iv.reshape(todo.size, kk)
             # Segments adjacent to each candidate vertex: (i - 1, i) and (i, i + 1).
             seg = np.concatenate([iv - 1, iv], axis=1).clip(0, self._n_seg - 1)
-            d = _segment_distances(q[todo][:, None, :], self._pts[seg], self._pts[seg + 1])
-            best = d.min(axis=1)
-            out[todo] = best
-            if kk == n_pts:
+            best2 = self._to_segments(q[todo, :1], q[todo, 1:], seg).min(axis=1)
+            out2[todo] = best2
+            if kk == self._n_pts:
                 break
-            exact = dv[:, -1] ** 2 > best**2 + 0.25 * self._max_seg**2
+            exact = dv[:, -1] ** 2 > best2 + 0.25 * self._max_seg2
             todo = todo[~exact]
             k *= 4
-        return out
+        return np.sqrt(out2)
