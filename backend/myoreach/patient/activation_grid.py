@@ -1,0 +1,123 @@
+"""Cached isometric activations on a grid (hand position x force direction x force magnitude).
+
+Static optimisation for a hand force costs about 1 ms; live generation needs activations at
+2000 Hz. The grid solves it once per node at start-up (about 1 s for the default grid) and
+interpolates: bilinear in the hand position, linear (periodic) in the force direction and
+linear in the magnitude (exactly homogeneous below saturation: activations scale with force).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from myoreach.patient.arm_model import ArmModel, ArmModelError, load_arm_model
+from myoreach.patient.ik import ArmPlacement, solve_hand_posture
+from myoreach.patient.static_opt import activations_for_torque, isometric_torque
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """Nodes of the activation grid.
+
+    Attributes:
+        xs: Hand x positions [m] (robot frame), increasing.
+        ys: Hand y positions [m], increasing.
+        n_angles: Number of force directions over 360 deg (angle 0 = +y, clockwise).
+        magnitudes: Force magnitudes [N], increasing, > 0 (0 N gives zero activation).
+    """
+
+    xs: tuple[float, ...] = (-0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3)
+    ys: tuple[float, ...] = (-0.675, -0.525, -0.375)
+    n_angles: int = 24
+    magnitudes: tuple[float, ...] = (12.5, 25.0)
+
+
+def direction_angle(force_xy: npt.ArrayLike) -> FloatArray:
+    """Clockwise angle from +y of force vectors (..., 2) [rad] in [0, 2 pi)."""
+    f = np.asarray(force_xy, dtype=np.float64)
+    return np.mod(np.arctan2(f[..., 0], f[..., 1]), 2 * np.pi)
+
+
+@dataclass
+class ActivationGrid:
+    """Isometric activations ``table`` (nx, ny, n_angles, n_mag, 11) and their interpolation."""
+
+    spec: GridSpec
+    table: FloatArray
+    placement: ArmPlacement = field(default_factory=ArmPlacement)
+
+    @classmethod
+    def build(
+        cls,
+        arm: ArmModel | None = None,
+        spec: GridSpec | None = None,
+        placement: ArmPlacement | None = None,
+    ) -> ActivationGrid:
+        """Solve the static optimisation at every node (about 1 s for the default grid)."""
+        arm = arm or load_arm_model()
+        spec = spec or GridSpec()
+        placement = placement or ArmPlacement()
+        angles = np.arange(spec.n_angles) * 2 * np.pi / spec.n_angles
+        table = np.zeros((len(spec.xs), len(spec.ys), spec.n_angles, len(spec.magnitudes), 11))
+        for i, x in enumerate(spec.xs):
+            for j, y in enumerate(spec.ys):
+                q = solve_hand_posture(arm, (x, y), placement).q
+                for k, th in enumerate(angles):
+                    u = np.array([np.sin(th), np.cos(th)])
+                    for m, mag in enumerate(spec.magnitudes):
+                        tau = isometric_torque(arm, q, mag * u)
+                        table[i, j, k, m] = activations_for_torque(arm, q, tau).activation
+        return cls(spec=spec, table=table, placement=placement)
+
+    def activations(self, hand_xy: npt.ArrayLike, force_xy: npt.ArrayLike) -> FloatArray:
+        """Activations (n, 11) for hand positions (n, 2) [m] and hand forces (n, 2) [N].
+
+        Positions outside the grid are clamped to its edge; forces above the largest grid
+        magnitude are extrapolated linearly and activations clipped to [0, 1].
+        """
+        p = np.atleast_2d(np.asarray(hand_xy, dtype=np.float64))
+        f = np.atleast_2d(np.asarray(force_xy, dtype=np.float64))
+        if p.shape[-1] != 2 or f.shape[-1] != 2:
+            raise ArmModelError("hand_xy and force_xy must be (n, 2)")
+        p, f = np.broadcast_arrays(p, f)
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(f))):
+            raise ArmModelError("hand_xy and force_xy must be finite")
+        s = self.spec
+        xi, xw = _bracket(np.asarray(s.xs), p[:, 0])
+        yi, yw = _bracket(np.asarray(s.ys), p[:, 1])
+        na = s.n_angles
+        ang = direction_angle(f) * na / (2 * np.pi)
+        a0 = np.floor(ang).astype(int) % na
+        aw = ang - np.floor(ang)
+        a1 = (a0 + 1) % na
+        mag = np.hypot(f[:, 0], f[:, 1])
+        mags = np.concatenate([[0.0], np.asarray(s.magnitudes)])
+        mi, mw = _bracket(mags, mag, extrapolate=True)
+        tab = np.concatenate([np.zeros_like(self.table[:, :, :, :1]), self.table], axis=3)
+        out = np.zeros((p.shape[0], tab.shape[-1]))
+        for dx, wx in ((0, 1 - xw), (1, xw)):
+            for dy, wy in ((0, 1 - yw), (1, yw)):
+                for ai, wa in ((a0, 1 - aw), (a1, aw)):
+                    for dm, wm in ((0, 1 - mw), (1, mw)):
+                        w = (wx * wy * wa * wm)[:, None]
+                        out += w * tab[xi + dx, yi + dy, ai, mi + dm]
+        return np.clip(out, 0.0, 1.0)
+
+
+def _bracket(
+    nodes: FloatArray, v: FloatArray, extrapolate: bool = False
+) -> tuple[npt.NDArray[np.int_], FloatArray]:
+    """Lower node index and weight of the upper node for linear interpolation on ``nodes``."""
+    if nodes.size == 1:
+        return np.zeros(v.shape, dtype=int), np.zeros_like(v)
+    vv = v if extrapolate else np.clip(v, nodes[0], nodes[-1])
+    idx = np.clip(np.searchsorted(nodes, vv, side="right") - 1, 0, nodes.size - 2)
+    w = (vv - nodes[idx]) / (nodes[idx + 1] - nodes[idx])
+    if not extrapolate:
+        w = np.clip(w, 0.0, 1.0)
+    return idx, w

@@ -1,0 +1,128 @@
+<!--
+MyoReach virtual patient: right arm, shoulder (3 hinges) and elbow (1 hinge), 11 muscles.
+
+Frame: the model's world frame has the robot base frame's axes (x right, y forward = away from
+the patient, z up) with its origin at the centre of the right glenohumeral (GH) joint. The
+placement of the shoulder in the robot frame is done in Python (myoreach.patient.ik).
+
+Joints (q = 0: arm hanging beside the trunk, elbow extended, palm forward):
+  shoulder_abduction  axis -y (thorax)      + = abduction (hand moves lateral, +x)
+  shoulder_flexion    axis +x (after abd.)  + = flexion   (hand moves forward, +y)
+  shoulder_rotation   axis +z (humerus)     + = internal rotation
+  elbow_flexion       axis +x (humerus)     + = flexion
+
+Segment lengths and masses: Holzbaur et al. 2005 (MoBL / "Stanford VA upper limb" model):
+humerus GH to elbow 0.29 m, 2.03 kg; ulna + radius 1.22 kg; hand 0.46 kg, grip 0.33 m distal
+of the elbow. The load (dumbbell or nothing) is body "load", its mass set at run time.
+
+Muscles: one MuJoCo <muscle> per recorded channel, on a spatial tendon from origin to insertion
+(with via points where the real path wraps around bone). Maximum isometric force `force` [N]
+is the sum of the muscle's compartments in Holzbaur et al. 2005, Table 2 (also used by Saul et
+al. 2015): DELT1 1142.6, DELT2 1142.6, DELT3 259.9, SUPSP 487.8, INFSP 1210.8,
+TRIlong+TRIlat+TRImed 798.5+624.3+624.3, BIClong+BICshort 624.3+435.6, BRA 987.3, BRD 261.3,
+PECM1+2+3 364.4+515.4+390.6, LAT1+2+3 389.1+389.1+281.7.
+Optimal fibre lengths l0 [m] (same source): DELT1 0.098, DELT2 0.108, DELT3 0.137, SUPSP 0.068,
+INFSP 0.076, TRI 0.134 (long head), BIC 0.116 (long head), BRA 0.086, BRD 0.173, PECM 0.140,
+LAT 0.255. MuJoCo derives a muscle's l0 from lengthrange / (range[1] - range[0]); the Python
+loader (myoreach.patient.arm_model) computes each tendon's length range over the joint ranges
+and sets `range` so that the model's l0 equals the value above (tests pin it).
+Origins and insertions are simplified anatomical landmarks (acromion, scapular spine,
+supraspinous / infraspinous fossae, sternum, lower thoracic spine, greater tubercle, deltoid
+tuberosity, intertubercular groove, olecranon, radial / ulnar tuberosity, radial styloid) in
+the GH-centred frame, chosen so that moment-arm signs and magnitudes match Holzbaur 2005 Fig. 4
+to within about a centimetre over the joint ranges (tests pin signs).
+-->
+<mujoco model="myoreach_right_arm">
+  <compiler angle="degree" autolimits="true">
+    <lengthrange mode="none"/>
+  </compiler>
+  <option timestep="0.002" gravity="0 0 -9.81"/>
+  <default>
+    <joint damping="0.5" armature="0.01"/>
+    <muscle ctrllimited="true" ctrlrange="0 1"/>
+    <site size="0.005" rgba="0.8 0.2 0.2 1"/>
+    <geom contype="0" conaffinity="0" rgba="0.9 0.85 0.75 1"/>
+  </default>
+
+  <worldbody>
+    <!-- thorax + scapula (fixed): muscle origins -->
+    <geom name="thorax" type="box" pos="-0.17 -0.02 -0.2" size="0.14 0.09 0.22" rgba="0.7 0.7 0.8 0.3"/>
+    <site name="lat_origin" pos="-0.15 -0.10 -0.25"/>
+    <site name="supsp_origin" pos="-0.10 -0.03 0.04"/>
+    <site name="infsp_origin" pos="-0.10 -0.07 -0.04"/>
+    <site name="bic_origin" pos="0.0 0.012 0.03"/>
+    <site name="delt1_origin" pos="0.02 0.035 0.035"/>
+    <site name="delt2_origin" pos="0.035 0.0 0.04"/>
+    <site name="delt3_origin" pos="-0.01 -0.05 0.03"/>
+    <site name="pecm_origin" pos="-0.16 0.08 -0.05"/>
+
+    <body name="humerus" pos="0 0 0">
+      <joint name="shoulder_abduction" type="hinge" axis="0 -1 0" range="-30 180"/>
+      <joint name="shoulder_flexion" type="hinge" axis="1 0 0" range="-60 180"/>
+      <joint name="shoulder_rotation" type="hinge" axis="0 0 1" range="-90 90"/>
+      <inertial pos="0 0 -0.13" mass="2.03" diaginertia="0.0133 0.0133 0.0017"/>
+      <geom name="humerus_geom" type="capsule" fromto="0 0 0 0 0 -0.29" size="0.025"/>
+      <site name="lat_insertion" pos="-0.01 0.015 -0.06"/>
+      <site name="supsp_insertion" pos="0.02 0.0 0.025"/>
+      <site name="infsp_insertion" pos="0.015 -0.02 0.01"/>
+      <site name="tri_origin" pos="0.0 -0.015 -0.10"/>
+      <site name="bic_via_groove" pos="0.012 0.016 -0.01"/>
+      <site name="bic_via_distal" pos="0.0 0.025 -0.24"/>
+      <site name="delt_insertion" pos="0.015 0.005 -0.12"/>
+      <site name="delt1_insertion" pos="0.015 0.01 -0.12"/>
+      <site name="pecm_insertion" pos="0.01 0.02 -0.07"/>
+      <site name="bra_origin" pos="0.0 0.01 -0.17"/>
+      <site name="brd_origin" pos="0.02 0.02 -0.22"/>
+
+      <body name="forearm" pos="0 0 -0.29">
+        <joint name="elbow_flexion" type="hinge" axis="1 0 0" range="0 150"/>
+        <inertial pos="0 0 -0.12" mass="1.22" diaginertia="0.0066 0.0066 0.0006"/>
+        <geom name="forearm_geom" type="capsule" fromto="0 0 0 0 0 -0.26" size="0.02"/>
+        <site name="tri_insertion" pos="0.0 -0.025 0.015"/>
+        <site name="bic_insertion" pos="0.0 0.01 -0.045"/>
+        <site name="bra_insertion" pos="0.0 0.008 -0.03"/>
+        <site name="brd_insertion" pos="0.02 0.02 -0.24"/>
+        <body name="hand" pos="0 0 -0.26">
+          <inertial pos="0 0 -0.06" mass="0.46" diaginertia="0.0009 0.0009 0.0003"/>
+          <geom name="hand_geom" type="box" pos="0 0 -0.06" size="0.045 0.015 0.06"/>
+          <site name="grip" pos="0 0 -0.07" size="0.012" rgba="0.2 0.6 0.2 1"/>
+          <body name="load" pos="0 0 -0.07">
+            <inertial pos="0 0 0" mass="5.0" diaginertia="0.01 0.01 0.01"/>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+
+  <tendon>
+    <spatial name="latissimus_dorsi"><site site="lat_origin"/><site site="lat_insertion"/></spatial>
+    <spatial name="supraspinatus"><site site="supsp_origin"/><site site="supsp_insertion"/></spatial>
+    <spatial name="infraspinatus"><site site="infsp_origin"/><site site="infsp_insertion"/></spatial>
+    <spatial name="triceps_brachii"><site site="tri_origin"/><site site="tri_insertion"/></spatial>
+    <spatial name="biceps_brachii">
+      <site site="bic_origin"/><site site="bic_via_groove"/><site site="bic_via_distal"/>
+      <site site="bic_insertion"/>
+    </spatial>
+    <spatial name="anterior_deltoid"><site site="delt1_origin"/><site site="delt1_insertion"/></spatial>
+    <spatial name="posterior_deltoid"><site site="delt3_origin"/><site site="delt_insertion"/></spatial>
+    <spatial name="pectoralis_major"><site site="pecm_origin"/><site site="pecm_insertion"/></spatial>
+    <spatial name="brachialis"><site site="bra_origin"/><site site="bra_insertion"/></spatial>
+    <spatial name="brachioradialis"><site site="brd_origin"/><site site="brd_insertion"/></spatial>
+    <spatial name="middle_deltoid"><site site="delt2_origin"/><site site="delt_insertion"/></spatial>
+  </tendon>
+
+  <!-- lengthrange is set by the loader (see header); range here is a placeholder it replaces -->
+  <actuator>
+    <muscle name="latissimus_dorsi" tendon="latissimus_dorsi" force="1059.9"/>
+    <muscle name="supraspinatus" tendon="supraspinatus" force="487.8"/>
+    <muscle name="infraspinatus" tendon="infraspinatus" force="1210.8"/>
+    <muscle name="triceps_brachii" tendon="triceps_brachii" force="2047.1"/>
+    <muscle name="biceps_brachii" tendon="biceps_brachii" force="1059.9"/>
+    <muscle name="anterior_deltoid" tendon="anterior_deltoid" force="1142.6"/>
+    <muscle name="posterior_deltoid" tendon="posterior_deltoid" force="259.9"/>
+    <muscle name="pectoralis_major" tendon="pectoralis_major" force="1270.4"/>
+    <muscle name="brachialis" tendon="brachialis" force="987.3"/>
+    <muscle name="brachioradialis" tendon="brachioradialis" force="261.3"/>
+    <muscle name="middle_deltoid" tendon="middle_deltoid" force="1142.6"/>
+  </actuator>
+</mujoco>

@@ -1,0 +1,106 @@
+"""Static optimisation: muscle activations that produce given joint torques.
+
+For each instant, solve
+
+    minimise  sum_i a_i^2 + sum_j r_j^2
+    subject to  sum_i R_ji (F_i a_i + P_i) + R_max r_j = tau_j,   0 <= a_i <= 1,
+
+with R the moment arms (11, 4) [m], F the active force capacity at the current fibre length
+and velocity [N], P the passive force [N], and r weak "reserve" torque generators (strength
+``R_max`` [N m], as in OpenSim's static optimisation) that keep the problem feasible when the
+11 muscles cannot produce a torque (they should stay small). The equality is enforced by a
+large penalty weight and the bounded least squares is solved by ``scipy.optimize.lsq_linear``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import lsq_linear
+
+from myoreach.patient.arm_model import ArmModel, ArmModelError
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Strength of each reserve torque generator [N m] (using it fully costs as much as a muscle
+#: at full activation).
+RESERVE_TORQUE = 1.0
+
+#: Penalty weight on the torque equality [1/(N m)].
+TORQUE_WEIGHT = 300.0
+
+
+@dataclass(frozen=True)
+class ActivationSolution:
+    """Result of :func:`solve_activations`.
+
+    Attributes:
+        activation: Muscle activations (11,) in [0, 1], CHANNEL_NAMES order.
+        reserve: Reserve torques (4,) [N m] still needed (0 if the muscles suffice).
+        torque_error: Norm of the remaining torque mismatch [N m].
+    """
+
+    activation: FloatArray
+    reserve: FloatArray
+    torque_error: float
+
+
+def solve_activations(
+    moment_arms: FloatArray,
+    active_force: FloatArray,
+    passive_force: FloatArray,
+    torque: FloatArray,
+) -> ActivationSolution:
+    """Minimum-sum-of-squares activations for joint torques ``torque`` (4,) [N m].
+
+    Args:
+        moment_arms: (11, 4) [m], see :meth:`ArmModel.moment_arms`.
+        active_force: (11,) [N] force at full activation (:meth:`ArmModel.muscle_forces`).
+        passive_force: (11,) [N] passive force.
+        torque: (4,) [N m] joint torques the muscles must produce.
+    """
+    r = np.asarray(moment_arms, dtype=np.float64)
+    n_m, n_j = r.shape
+    tau = np.asarray(torque, dtype=np.float64)
+    if tau.shape != (n_j,) or not np.all(np.isfinite(tau)):
+        raise ArmModelError(f"torque must be a finite ({n_j},) array, got {torque!r}")
+    a_mat = r.T * np.asarray(active_force)[None, :]  # (4, 11): torque per unit activation
+    b = tau - r.T @ np.asarray(passive_force)
+    w = TORQUE_WEIGHT
+    big = np.zeros((n_j + n_m + n_j, n_m + n_j))
+    big[:n_j, :n_m] = w * a_mat
+    big[:n_j, n_m:] = w * RESERVE_TORQUE * np.eye(n_j)
+    big[n_j:, :] = np.eye(n_m + n_j)
+    rhs = np.concatenate([w * b, np.zeros(n_m + n_j)])
+    lower = np.concatenate([np.zeros(n_m), np.full(n_j, -np.inf)])
+    upper = np.concatenate([np.ones(n_m), np.full(n_j, np.inf)])
+    sol = lsq_linear(big, rhs, bounds=(lower, upper), method="bvls")
+    act = np.clip(sol.x[:n_m], 0.0, 1.0)
+    res = sol.x[n_m:] * RESERVE_TORQUE
+    err = float(np.linalg.norm(a_mat @ act + res - b))
+    return ActivationSolution(activation=act, reserve=res, torque_error=err)
+
+
+def activations_for_torque(
+    arm: ArmModel, q: npt.ArrayLike, torque: npt.ArrayLike, qdot: npt.ArrayLike | None = None
+) -> ActivationSolution:
+    """Activations producing ``torque`` (4,) [N m] at posture ``q`` (4,) [rad]."""
+    moment = arm.moment_arms(q)
+    active, passive = arm.muscle_forces(q, qdot)
+    return solve_activations(moment, active, passive, np.asarray(torque, dtype=np.float64))
+
+
+def isometric_torque(arm: ArmModel, q: npt.ArrayLike, hand_force_xy: npt.ArrayLike) -> FloatArray:
+    """Joint torques (4,) [N m] for the hand to push on the handle with ``hand_force_xy`` [N].
+
+    The handle pushes back with the opposite force, so the muscles must produce
+    ``J^T F_hand`` (J: grip Jacobian). Gravity is carried by the support plate (the paper's
+    forearm rests on it), so it does not appear.
+    """
+    f = np.asarray(hand_force_xy, dtype=np.float64)
+    if f.shape != (2,) or not np.all(np.isfinite(f)):
+        raise ArmModelError(f"hand force must be a finite (Fx, Fy) [N], got {hand_force_xy!r}")
+    jac = arm.hand_jacobian(q)
+    return np.asarray(jac.T @ np.array([f[0], f[1], 0.0]), dtype=np.float64)
