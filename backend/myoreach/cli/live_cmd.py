@@ -1,9 +1,182 @@
-"""Placeholder: filled in by the module's owner."""
+"""``myoreach relay``, ``myoreach replay`` and ``myoreach bench relay``: the live station."""
 
 from __future__ import annotations
 
+import asyncio
+from pathlib import Path
+from typing import Annotated
+
 import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+from myoreach.cli.bench import bench_app
+
+_err = Console(stderr=True)
+
+
+def _fail(message: str, code: int = 1) -> None:
+    _err.print(f"[red]error:[/red] {message}")
+    raise typer.Exit(code=code)
+
+
+def relay(
+    host: Annotated[str | None, typer.Option(help="Bind address (default 127.0.0.1).")] = None,
+    port: Annotated[int | None, typer.Option(help="TCP port (0 = any free port).")] = None,
+) -> None:
+    """Run the station's relay until Ctrl-C (token from MYOREACH_STATION_TOKEN)."""
+    from myoreach.live.relay import Relay, RelayConfigError
+    from myoreach.live.settings import LiveSettings
+
+    update: dict[str, object] = {}
+    if host is not None:
+        update["relay_host"] = host
+    if port is not None:
+        update["relay_port"] = port
+    settings = LiveSettings().model_copy(update=update)
+    try:
+        server = Relay(settings)
+    except RelayConfigError as exc:
+        _fail(str(exc), code=2)
+
+    async def main() -> None:
+        async with server.running():
+            typer.echo(f"relay listening on {server.url}", err=False)
+            await asyncio.Future()
+
+    try:
+        asyncio.run(main())
+    except OSError as exc:
+        _fail(f"cannot listen on {settings.relay_host}:{settings.relay_port}: {exc}")
+    except KeyboardInterrupt:
+        _err.print("relay stopped")
+
+
+def replay(
+    file: Annotated[Path, typer.Argument(help="Recording (.npz, myoreach.recording format).")],
+    lsl: Annotated[bool, typer.Option("--lsl", help="Publish as an LSL outlet.")] = False,
+    name: Annotated[str, typer.Option(help="LSL stream name.")] = "MyoReach-EMG",
+    realtime: Annotated[bool, typer.Option(help="Pace to the recording's rate.")] = True,
+    wait_consumer: Annotated[
+        float, typer.Option(help="Wait this long for an inlet before sending [s].")
+    ] = 10.0,
+    chunk: Annotated[int, typer.Option(min=1, help="Samples per push.")] = 50,
+) -> None:
+    """Replay a recording as a live EMG stream (LSL outlet with --lsl, else to the relay)."""
+    from myoreach.live.emg_source import ChunkError
+    from myoreach.live.replay_source import ReplaySource
+    from myoreach.live.settings import LiveSettings
+    from myoreach.recording import RecordingError
+
+    settings = LiveSettings()
+    try:
+        source = ReplaySource(file)
+    except (OSError, RecordingError, ChunkError, ValueError) as exc:
+        _fail(f"{file}: {exc}", code=2)
+    if lsl:
+        _replay_lsl(source, settings, name, realtime, wait_consumer, chunk)
+    else:
+        _replay_relay(source, settings, realtime, chunk)
+
+
+def _progress() -> Progress:
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} samples"),
+        TimeRemainingColumn(),
+        console=_err,
+    )
+
+
+def _replay_lsl(
+    source: object, settings: object, name: str, realtime: bool, wait: float, chunk: int
+) -> None:
+    from myoreach.live.lsl import LslOutlet, publish_recording, use_local_lsl
+    from myoreach.live.replay_source import ReplaySource
+    from myoreach.live.settings import LiveSettings
+
+    assert isinstance(source, ReplaySource) and isinstance(settings, LiveSettings)
+    cfg = Path(settings.lsl_config) if settings.lsl_config else settings.data_dir / "lsl_api.cfg"
+    use_local_lsl(cfg)
+    outlet = LslOutlet(name=name, fs=source.fs, n_channels=source.n_channels)
+    typer.echo(f"LSL outlet {name!r} open ({source.n_channels} ch, {source.fs:g} Hz)")
+    if wait > 0 and not outlet.wait_for_consumers(wait):
+        _err.print(f"[yellow]no inlet connected within {wait} s; sending anyway[/yellow]")
+    try:
+        with _progress() as prog:
+            task = prog.add_task("LSL replay", total=source.n_samples)
+            n = publish_recording(
+                outlet,
+                source.recording,
+                chunk_size=chunk,
+                realtime=realtime,
+                on_chunk=lambda k: prog.advance(task, k),
+            )
+    except KeyboardInterrupt:
+        _err.print("replay interrupted")
+        raise typer.Exit(code=130) from None
+    # give inlets time to take the tail before the outlet disappears
+    import time
+
+    time.sleep(0.5)
+    outlet.close()
+    typer.echo(f"sent {n} samples")
+
+
+def _replay_relay(source: object, settings: object, realtime: bool, chunk: int) -> None:
+    from myoreach.live.peer import Peer, PeerAuthError
+    from myoreach.live.replay_source import ReplaySource
+    from myoreach.live.sensor import stream_source
+    from myoreach.live.settings import LiveSettings
+
+    assert isinstance(source, ReplaySource) and isinstance(settings, LiveSettings)
+    token = settings.station_token.get_secret_value()
+    if not token:
+        _fail("no station token: set MYOREACH_STATION_TOKEN", code=2)
+    peer = Peer(settings.relay_url, "sensor", token, name="replay")
+
+    async def main() -> int:
+        async with asyncio.TaskGroup() as tg:
+            link = tg.create_task(peer.run())
+            await peer.wait_connected(5.0)
+            n = await stream_source(source, peer, chunk_samples=chunk, realtime=realtime)
+            await peer.drain()
+            link.cancel()
+        return n
+
+    try:
+        n = asyncio.run(main())
+    except* PeerAuthError as eg:
+        _fail(str(eg.exceptions[0]), code=2)
+    except* TimeoutError:
+        _fail(f"relay at {settings.relay_url} not reachable")
+    typer.echo(f"sent {n} samples")
+
+
+def bench_relay_cmd(
+    n: Annotated[int, typer.Option(min=10, help="Frames per run.")] = 2000,
+    rate: Annotated[float, typer.Option(min=1.0, help="Frames per second.")] = 500.0,
+    samples: Annotated[int, typer.Option(min=1, help="Samples per 11-channel chunk.")] = 50,
+) -> None:
+    """One-hop latency of the relay on loopback vs. a bare WebSocket forwarder."""
+    from myoreach.live.relay_bench import bench_relay
+
+    results = bench_relay(n=n, rate=rate, samples=samples)
+    base = results[0]
+    for r in results:
+        typer.echo(
+            f"{r.name:28s} received {r.received}/{r.sent}  p50 {r.p50_ms:.3f} ms"
+            f"  p99 {r.p99_ms:.3f} ms  max {r.max_ms:.3f} ms"
+            f"  (p99 x{r.p99_ms / base.p99_ms:.2f} vs baseline)"
+        )
+    relay_p99 = results[-1].p99_ms
+    verdict = "meets" if relay_p99 <= 2.0 else "misses"
+    typer.echo(f"relay one-hop p99 {relay_p99:.3f} ms {verdict} the 2 ms target")
 
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to ``app``."""
+    app.command("relay")(relay)
+    app.command("replay")(replay)
+    bench_app.command("relay")(bench_relay_cmd)

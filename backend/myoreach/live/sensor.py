@@ -1,0 +1,63 @@
+"""The sensor side: read an :class:`~myoreach.live.emg_source.EmgSource`, publish chunks."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+from myoreach.live import protocol as p
+from myoreach.live.emg_source import EmgSource
+from myoreach.live.peer import Peer
+
+
+async def stream_source(
+    source: EmgSource,
+    peer: Peer,
+    *,
+    chunk_samples: int = 50,
+    realtime: bool = True,
+    max_samples: int | None = None,
+    read_timeout: float = 0.2,
+) -> int:
+    """Publish ``source`` on the ``emg`` topic until it is exhausted; return samples sent.
+
+    Blocking reads (LSL) run in a worker thread, off the event loop. With ``realtime``, a
+    source that is not paced by itself (file replay) is paced to its rate: chunk ``k`` leaves
+    no earlier than its last sample's time after the start.
+
+    Args:
+        source: the EMG source.
+        peer: a connected (or connecting) peer with role ``sensor``.
+        chunk_samples: samples per chunk (50 = 25 ms at 2 kHz, the classifier's increment).
+        realtime: pace a replay to its sampling rate.
+        max_samples: stop after this many samples (``None`` = until exhausted).
+        read_timeout: longest wait for one read [s].
+    """
+    sent = 0
+    t0 = time.monotonic()
+    paced = realtime and source.name == "replay"
+    while not source.exhausted and (max_samples is None or sent < max_samples):
+        want = chunk_samples if max_samples is None else min(chunk_samples, max_samples - sent)
+        if source.name == "replay":
+            chunk = source.read(want, 0.0)
+        else:
+            chunk = await asyncio.to_thread(source.read, want, read_timeout)
+        if chunk is None:
+            continue
+        if paced:
+            delay = t0 + (chunk.first_index + chunk.n_samples) / chunk.fs - time.monotonic()
+            if delay > 0:
+                await asyncio.sleep(delay)
+        peer.publish(
+            p.EmgChunk.from_array(
+                chunk.samples,
+                source=source.name,
+                fs=chunk.fs,
+                first_index=chunk.first_index,
+                t_first=chunk.t_first,
+            )
+        )
+        sent += chunk.n_samples
+        if not paced:
+            await asyncio.sleep(0)
+    return sent
