@@ -11,7 +11,9 @@ from myoreach.signal import (
     FeatureParams,
     SignalError,
     extract_features,
+    extract_signal_features,
     feature_names,
+    has_running_sum_form,
     resolve_features,
     sliding_windows,
 )
@@ -168,3 +170,40 @@ def test_bad_feature_input(
 def test_feature_params_defaults() -> None:
     p = FeatureParams()
     assert (p.zc_threshold, p.ssc_threshold, p.wamp_threshold) == (0.0, 0.0, 1e-5)
+
+
+# --- running-sum form over a whole signal ------------------------------------------------
+
+
+@pytest.mark.parametrize(("length", "increment"), [(450, 50), (3, 1), (20, 33), (64, 64)])
+def test_signal_features_equal_window_features(length: int, increment: int) -> None:
+    rng = np.random.default_rng(length)
+    # a DC offset much larger than the signal: VAR must not lose precision to it
+    x = 1e-4 * rng.standard_normal((3000, 4)) + 5e-3
+    x[:, 1] -= 5e-3  # one channel centred, so ZC/SSC have crossings
+    every = tuple(FEATURES)
+    params = {"zc_threshold": 5e-5, "ssc_threshold": 2e-5, "wamp_threshold": 1e-4}
+    ref = extract_features(sliding_windows(x, length, increment), every, **params)
+    got = extract_signal_features(x, every, length, increment, **params)
+    assert got.shape == ref.shape
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=0)
+    counts = [every.index(n) for n in ("ZC", "SSC", "WAMP")]
+    for k in counts:  # counts are exact
+        np.testing.assert_array_equal(got[:, k * 4 : (k + 1) * 4], ref[:, k * 4 : (k + 1) * 4])
+
+
+def test_signal_features_edge_cases() -> None:
+    assert extract_signal_features(np.zeros((10, 3)), "HTD", 450, 50).shape == (0, 12)
+    assert has_running_sum_form("MAV") and not has_running_sum_form("LS")
+    with pytest.raises(SignalError, match="unknown feature"):
+        has_running_sum_form("NOPE")
+    with pytest.raises(SignalError, match="length must be >= 3"):
+        extract_signal_features(np.zeros((10, 3)), "HTD", 2, 1)
+    with pytest.raises(SignalError, match="unknown feature parameter"):
+        extract_signal_features(np.zeros((10, 3)), "HTD", 5, 1, thr=1.0)
+    bad = np.zeros((500, 2))
+    bad[3, 0] = np.nan
+    with pytest.raises(SignalError, match="NaN or inf"):
+        extract_signal_features(bad)
+    with pytest.raises(SignalError):
+        extract_signal_features(np.zeros(500))

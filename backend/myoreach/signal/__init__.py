@@ -23,6 +23,7 @@ from myoreach.signal.normalisation import (
     normalise,
 )
 from myoreach.signal.preprocess import Preprocessed, StreamingPreprocessor, preprocess
+from myoreach.signal.signal_features import extract_signal_features, has_running_sum_form
 from myoreach.signal.validation import validate_chunk
 from myoreach.signal.windows import (
     DEFAULT_WINDOW_INCREMENT,
@@ -54,7 +55,9 @@ __all__ = [
     "design_envelope",
     "design_notch",
     "extract_features",
+    "extract_signal_features",
     "feature_names",
+    "has_running_sum_form",
     "mvc_from_envelope",
     "n_windows",
     "normalise",
