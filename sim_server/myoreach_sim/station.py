@@ -1,0 +1,311 @@
+"""``RobotStation``: MuJoCo UR5 + controller + safety + simulated hand, no transport.
+
+Time is supplied by the caller (a simulated clock): :meth:`RobotStation.step` advances one
+500 Hz control period, :meth:`RobotStation.step_until` to a given station time. Headless runs
+and tests go as fast as the CPU allows; a live process calls ``step_until(now)`` in real time.
+Given the same seed and the same command sequence the run is bit-for-bit deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import scipy.signal
+
+from myoreach_sim.controller import ControllerConfig, ForceVelocityController, Mode
+from myoreach_sim.hand import HandConfig, SimulatedHand
+from myoreach_sim.kinematics import HandleKinematics
+from myoreach_sim.safety import (
+    LIMIT_ESTOP,
+    LIMIT_FORCE,
+    LIMIT_STALE_INTENT,
+    SafetyConfig,
+    SafetyLimiter,
+)
+from myoreach_sim.state import RobotState
+from myoreach_sim.ur5_model import (
+    HANDLE_FRAME,
+    HANDLE_HEIGHT,
+    HANDLE_LENGTH,
+    HANDLE_MASS,
+    WORKSPACE_CENTER,
+    build_mujoco,
+    load_pinocchio,
+)
+
+GRAVITY = 9.81
+CONTROL_DT = 0.002
+"""Control period [s] (500 Hz); the MuJoCo step has the same length."""
+HOME_SEED_Q = np.array([-np.pi / 2, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
+"""Elbow-up, wrist-down seed of the inverse kinematics [rad]."""
+HANDLE_ROTATION = np.diag([-1.0, 1.0, -1.0])
+"""Upright handle: tool z axis pointing down, tool x along -x of the base."""
+
+
+class InvalidCommandError(ValueError):
+    """A command was rejected (out of range, NaN, wrong type); the station is unchanged."""
+
+
+@dataclass(frozen=True)
+class StationConfig:
+    """Everything that configures a station (SI units)."""
+
+    mode: Mode = Mode.OPEN_LOOP
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    hand: HandConfig = field(default_factory=HandConfig)
+    start_xy: tuple[float, float] = (float(WORKSPACE_CENTER[0]), float(WORKSPACE_CENTER[1]))
+    """Initial handle position [m]."""
+    seed: int = 0
+    """Seed of the F/T sensor noise."""
+    ft_noise: float = 0.05
+    """Standard deviation of the F/T force noise [N]."""
+    ft_cutoff: float = 30.0
+    """Cut-off of the first-order Butterworth low-pass on the F/T force [Hz]."""
+
+
+class RobotStation:
+    """The robot side of one training station."""
+
+    def __init__(self, config: StationConfig | None = None) -> None:
+        self.config = config or StationConfig()
+        cfg = self.config
+        robot = load_pinocchio()
+        self.kin = HandleKinematics(robot)
+        self.model = build_mujoco(robot)
+        self.data = mujoco.MjData(self.model)
+        self._handle_body = self.model.body("handle").id
+        self._ft_site = self.model.site("ft_site").id
+        self._grip_site = self.model.site(HANDLE_FRAME).id
+        self._adr_force = int(self.model.sensor_adr[self.model.sensor("ft_force").id])
+        self._adr_torque = int(self.model.sensor_adr[self.model.sensor("ft_torque").id])
+        self._rng = np.random.default_rng(cfg.seed)
+        self._noise = np.zeros((0, 3))
+        self._noise_index = 0
+        b, a = scipy.signal.butter(1, cfg.ft_cutoff, fs=1.0 / CONTROL_DT)
+        self._ft_b = b
+        self._ft_a = a
+        self.controller = ForceVelocityController(
+            cfg.controller, cfg.mode, HANDLE_ROTATION, HANDLE_HEIGHT
+        )
+        self.limiter = SafetyLimiter(cfg.safety, CONTROL_DT)
+        self.hand = SimulatedHand(cfg.hand)
+        self.home_q = self.kin.inverse(
+            np.array([cfg.start_xy[0], cfg.start_xy[1], HANDLE_HEIGHT]),
+            HANDLE_ROTATION,
+            HOME_SEED_Q,
+        )
+        self._reset_arm()
+
+    # -- setup -----------------------------------------------------------------------------
+
+    def _reset_arm(self) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = self.home_q
+        self.data.act[:] = self.home_q
+        mujoco.mj_forward(self.model, self.data)
+        self.t = 0.0
+        self._n_steps = 0
+        self._intent_stamp = -math.inf
+        self._estop = False
+        self._protective = False
+        self._stale = False
+        self._limits: frozenset[str] = frozenset()
+        self._ft_x_prev = np.zeros(3)
+        self._ft_y_prev = np.zeros(3)
+        self._external_force = np.zeros(3)
+        self._external_until = -math.inf
+        self.force = np.zeros(3)
+        self.torque = np.zeros(3)
+        self.position, self.rotation, self.jacobian = self.kin.pose_and_jacobian(self.home_q)
+        self.velocity = np.zeros(3)
+        self.controller.reset()
+        self.limiter.reset()
+        if self.config.mode is Mode.CLOSED_LOOP:
+            self.hand.grip(self.position[:2])
+        else:
+            self.hand.release()
+
+    # -- commands ----------------------------------------------------------------------------
+
+    def submit_intent(self, cls: int, stamp: float, intensity: float | None = None) -> None:
+        """Accept an intent message: class 0..8, produced at station time ``stamp`` [s].
+
+        ``intensity`` is the EMG intensity reported by the host (>= 0, used only with
+        proportional control). Raises :class:`InvalidCommandError` and changes nothing for
+        a class outside 0..8, a non-integer class, a non-finite stamp or intensity.
+        """
+        if isinstance(cls, bool) or not isinstance(cls, int | np.integer) or not 0 <= cls <= 8:
+            raise InvalidCommandError(f"intent class must be an integer 0..8, got {cls!r}")
+        if isinstance(stamp, bool) or not isinstance(stamp, float | int | np.floating):
+            raise InvalidCommandError(f"intent stamp must be a number [s], got {stamp!r}")
+        if not math.isfinite(stamp):
+            raise InvalidCommandError(f"intent stamp must be finite, got {stamp!r}")
+        if intensity is not None and (
+            isinstance(intensity, bool)
+            or not isinstance(intensity, float | int | np.floating)
+            or not math.isfinite(intensity)
+            or intensity < 0.0
+        ):
+            raise InvalidCommandError(f"intensity must be a finite number >= 0, got {intensity!r}")
+        if stamp < self._intent_stamp:
+            return  # out of order: an older message never overrides a newer one
+        self._intent_stamp = float(stamp)
+        if self._estop or self._protective or self.t - stamp > self.config.safety.intent_deadline:
+            return
+        self.controller.set_intent(
+            self.t, int(cls), self.position[:2], None if intensity is None else float(intensity)
+        )
+
+    def set_patient_direction(self, direction: np.ndarray) -> None:
+        """Closed loop: where the simulated hand pushes (unit (2,) or zeros)."""
+        self.hand.set_direction(direction)
+
+    def apply_external_force(self, force: np.ndarray, duration: float) -> None:
+        """Push on the grip with ``force`` (3,) [N], base frame, for ``duration`` [s]."""
+        f = np.asarray(force, dtype=float)
+        if f.shape != (3,) or not np.all(np.isfinite(f)) or not math.isfinite(duration):
+            raise InvalidCommandError("external force must be a finite (3,) vector [N]")
+        self._external_force = f
+        self._external_until = self.t + float(duration)
+
+    def estop(self) -> None:
+        """Emergency stop: decelerate to rest; latched until :meth:`reset_estop`."""
+        self._estop = True
+        self.controller.reset()
+
+    def reset_estop(self) -> None:
+        """Clear a latched emergency stop and protective stop; the arm resumes at rest."""
+        self._estop = False
+        self._protective = False
+        self.controller.reset()
+
+    # -- simulation --------------------------------------------------------------------------
+
+    def _read_ft(self) -> None:
+        """Gravity-compensated, low-pass-filtered F/T force and torque in the base frame."""
+        d = self.data
+        r_site = d.site_xmat[self._ft_site].reshape(3, 3)
+        # MuJoCo's force sensor: force of the flange on the handle, site frame. The hand's
+        # force is minus that, minus the handle's weight (gravity compensation).
+        f_flange = r_site @ d.sensordata[self._adr_force : self._adr_force + 3]
+        f_hand = -f_flange - np.array([0.0, 0.0, -HANDLE_MASS * GRAVITY])
+        if self._noise_index >= self._noise.shape[0]:
+            self._noise = self._rng.normal(0.0, self.config.ft_noise, (4096, 3))
+            self._noise_index = 0
+        f_hand = f_hand + self._noise[self._noise_index]
+        self._noise_index += 1
+        b, a = self._ft_b, self._ft_a
+        y = (b[0] * f_hand + b[1] * self._ft_x_prev - a[1] * self._ft_y_prev) / a[0]
+        self._ft_x_prev = f_hand
+        self._ft_y_prev = y
+        self.force = y
+        self.torque = -r_site @ d.sensordata[self._adr_torque : self._adr_torque + 3]
+
+    def step(self) -> None:
+        """Advance one control period (2 ms): sense, control, limit, actuate, simulate."""
+        d = self.data
+        cfg = self.config
+        q = d.qpos.copy()
+        self.position, self.rotation, self.jacobian = self.kin.pose_and_jacobian(q)
+        self.velocity = self.jacobian[:3] @ d.qvel
+        self._read_ft()
+        if math.sqrt(float(self.force @ self.force)) > cfg.safety.force_limit:
+            if not self._protective:
+                self.controller.reset()
+            self._protective = True
+        self._stale = self.t - self._intent_stamp > cfg.safety.intent_deadline
+        if self._estop:
+            command = self.limiter.stop(LIMIT_ESTOP)
+        elif self._protective:
+            command = self.limiter.stop(LIMIT_FORCE)
+        elif self._stale and math.isfinite(self._intent_stamp):
+            if self.controller.intent != 0 or np.any(self.controller.virtual_force):
+                self.controller.reset()
+            command = self.limiter.stop(LIMIT_STALE_INTENT)
+        else:
+            twist = self.controller.step(self.t, self.position, self.rotation, self.force)
+            command = self.limiter.limit(twist, self.position[:2], self.jacobian)
+        self._limits = command.limits
+        d.ctrl[:6] = command.q_dot
+        d.ctrl[6:] = command.q_dot
+        self._apply_hand_force()
+        mujoco.mj_step(self.model, d)
+        self._n_steps += 1
+        self.t = self._n_steps * CONTROL_DT
+
+    def _apply_hand_force(self) -> None:
+        """Hand (and external) force at the grip point, as a wrench on the handle body."""
+        force = np.zeros(3)
+        force[:2] = self.hand.step(CONTROL_DT, self.position[:2], self.velocity[:2])
+        if self.t < self._external_until:
+            force += self._external_force
+        d = self.data
+        arm = self.position - d.xipos[self._handle_body]
+        d.xfrc_applied[self._handle_body, :3] = force
+        d.xfrc_applied[self._handle_body, 3:] = (
+            arm[1] * force[2] - arm[2] * force[1],
+            arm[2] * force[0] - arm[0] * force[2],
+            arm[0] * force[1] - arm[1] * force[0],
+        )
+
+    def step_until(self, t: float) -> None:
+        """Step until the station clock reaches ``t`` [s] (no-op if already there)."""
+        if not math.isfinite(t):
+            raise InvalidCommandError(f"time must be finite, got {t!r}")
+        while self.t + 0.5 * CONTROL_DT < t:
+            self.step()
+
+    @property
+    def protective_stop(self) -> bool:
+        """A protective (force) stop is latched."""
+        return self._protective
+
+    @property
+    def estopped(self) -> bool:
+        """An emergency stop is latched."""
+        return self._estop
+
+    def grip_position(self) -> np.ndarray:
+        """MuJoCo's grip site position (3,) [m] (the Pinocchio pose is used for control)."""
+        return self.data.site_xpos[self._grip_site].copy()
+
+    def state(self) -> RobotState:
+        """Snapshot of the station (see :class:`RobotState`)."""
+        d = self.data
+        ctrl = self.controller
+        stopped = self._estop or self._protective or self._stale
+        return RobotState(
+            t=self.t,
+            q=tuple(float(v) for v in d.qpos),
+            q_dot=tuple(float(v) for v in d.qvel),
+            position=_vec3(self.position),
+            velocity=_vec3(self.velocity),
+            ft_force=_vec3(self.force),
+            ft_torque=_vec3(self.torque),
+            intent=0 if stopped else int(ctrl.intent),
+            intent_age=self.t - self._intent_stamp,
+            virtual_force=(float(ctrl.virtual_force[0]), float(ctrl.virtual_force[1])),
+            command_force=(float(ctrl.total_force[0]), float(ctrl.total_force[1])),
+            mode=self.config.mode.value,
+            limits=tuple(sorted(self._limits)),
+            estop=self._estop,
+            protective_stop=self._protective,
+            stale=self._stale,
+        )
+
+
+def _vec3(v: np.ndarray) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+__all__ = [
+    "CONTROL_DT",
+    "HANDLE_LENGTH",
+    "InvalidCommandError",
+    "RobotStation",
+    "StationConfig",
+]

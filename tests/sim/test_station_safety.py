@@ -1,0 +1,256 @@
+"""RobotStation: the safety limits hold when a test tries to break them."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from myoreach.tasks import DEFAULT_WORKSPACE
+from myoreach_sim.controller import ControllerConfig, Mode
+from myoreach_sim.safety import SafetyConfig
+from myoreach_sim.station import InvalidCommandError, RobotStation, StationConfig
+
+PERIOD = 0.025
+
+
+def drive(station: RobotStation, cls: int, duration: float, direction=None) -> list:
+    """Send ``cls`` every 25 ms for ``duration`` s; returns the states at 125 Hz."""
+    states = []
+    end = station.t + duration
+    next_intent = station.t
+    while station.t < end - 1e-9:
+        if station.t >= next_intent - 1e-9:
+            station.submit_intent(cls, station.t)
+            if direction is not None:
+                station.set_patient_direction(np.asarray(direction, dtype=float))
+            next_intent += PERIOD
+        station.step_until(station.t + 0.008)
+        states.append(station.state())
+    return states
+
+
+def idle(station: RobotStation, duration: float) -> list:
+    states = []
+    end = station.t + duration
+    while station.t < end - 1e-9:
+        station.step_until(station.t + 0.008)
+        states.append(station.state())
+    return states
+
+
+def test_moves_at_the_documented_speed():
+    station = RobotStation()
+    states = drive(station, 3, 1.5)
+    assert states[-1].speed == pytest.approx(0.075, rel=0.02)
+    assert states[-1].velocity[0] > 0.07  # class 3 = right = +x
+    assert states[-1].limits == ()
+
+
+def test_command_stream_that_stops_brings_the_arm_to_rest():
+    station = RobotStation()
+    drive(station, 1, 1.0)
+    t_stop = station.t
+    assert station.state().speed > 0.05
+    after = idle(station, 0.6)
+    at_05 = [s for s in after if s.t >= t_stop + 0.5]
+    assert all(s.speed < 1e-3 for s in at_05)
+    assert after[-1].stale
+    assert "stale_intent" in after[-1].limits
+    assert after[-1].intent == 0
+    # the first 200 ms (deadline) it still moved
+    assert after[0].speed > 0.05
+
+
+def test_late_intent_is_ignored():
+    station = RobotStation()
+    station.step_until(1.0)
+    station.submit_intent(3, 0.5)  # 500 ms old on arrival, deadline 200 ms
+    idle(station, 0.5)
+    assert station.state().speed < 1e-3
+    assert station.state().intent == 0
+
+
+def test_push_out_of_the_workspace_stops_at_the_edge():
+    upper_x = DEFAULT_WORKSPACE.upper[0]
+    station = RobotStation(StationConfig(start_xy=(upper_x - 0.06, -0.525)))
+    states = drive(station, 3, 2.0)
+    xs = np.array([s.position[0] for s in states])
+    assert xs.max() <= upper_x
+    assert xs.max() > upper_x - 0.005  # it does go up to the edge
+    assert states[-1].speed < 0.005
+    assert "workspace" in states[-1].limits
+    # it slowed before the edge (within the 30 mm margin) instead of at it
+    near = [s.speed for s in states if upper_x - s.position[0] < 0.01]
+    assert max(near) < 0.025
+
+
+def test_push_out_diagonally_in_closed_loop_with_the_hand_pushing():
+    lower = DEFAULT_WORKSPACE.lower
+    station = RobotStation(StationConfig(mode=Mode.CLOSED_LOOP, start_xy=(-0.25, -0.64)))
+    d = np.array([-1.0, -1.0]) / math.sqrt(2.0)
+    states = drive(station, 6, 2.0, direction=d)
+    xy = np.array([s.position[:2] for s in states])
+    assert np.all(xy >= lower)
+    assert DEFAULT_WORKSPACE.contains_points(xy).all()
+    assert not station.protective_stop
+
+
+def test_tcp_speed_limit_holds_against_an_aggressive_controller():
+    config = StationConfig(controller=ControllerConfig(velocity_scale=1.0))  # 0.6 m/s wanted
+    station = RobotStation(config)
+    states = drive(station, 5, 0.5)
+    speeds = np.array([s.speed for s in states])
+    assert speeds.max() <= 0.25
+    assert speeds.max() > 0.24
+    assert "tcp_speed" in states[-1].limits
+
+
+def test_joint_speed_limit():
+    config = StationConfig(safety=SafetyConfig(joint_speed_limit=0.05))
+    station = RobotStation(config)
+    states = drive(station, 3, 1.0)
+    qd = np.array([s.q_dot for s in states])
+    assert np.abs(qd).max() <= 0.05
+    assert "joint_speed" in states[-1].limits
+
+
+def test_joint_acceleration_limit():
+    config = StationConfig(
+        controller=ControllerConfig(velocity_scale=1.0, blend_time=0.002),
+        safety=SafetyConfig(joint_accel_limit=0.5),
+    )
+    station = RobotStation(config)
+    prev = np.zeros(6)
+    station.submit_intent(1, 0.0)
+    hit = False
+    for _ in range(100):
+        station.step()
+        cmd = station.limiter.q_dot_prev
+        assert np.abs(cmd - prev).max() <= 0.5 * 0.002 + 1e-12
+        prev = cmd.copy()
+        hit |= "joint_accel" in station.state().limits
+    assert hit
+
+
+def test_force_spike_triggers_a_latched_protective_stop():
+    station = RobotStation(StationConfig(mode=Mode.CLOSED_LOOP))
+    drive(station, 1, 0.8, direction=(0.0, 1.0))
+    assert station.state().speed > 0.05
+    station.apply_external_force(np.array([60.0, 0.0, 0.0]), 0.05)
+    states = drive(station, 1, 0.6, direction=(0.0, 1.0))
+    assert station.protective_stop
+    assert states[-1].protective_stop
+    assert "force" in states[-1].limits
+    assert states[-1].speed < 1e-3
+    assert max(abs(s.ft_force[0]) for s in states) > 40.0
+    station.reset_estop()
+    states = drive(station, 5, 1.0, direction=(0.0, -1.0))
+    assert not station.protective_stop
+    assert states[-1].velocity[1] < -0.05
+
+
+def test_emergency_stop_during_motion_latches_until_reset():
+    station = RobotStation()
+    drive(station, 7, 1.0)
+    assert station.state().speed > 0.05
+    station.estop()
+    states = drive(station, 7, 0.5)  # intents keep coming: ignored
+    assert all(s.estop for s in states)
+    stopped = [s for s in states if s.t >= states[0].t + 0.2]
+    assert all(s.speed < 1e-3 for s in stopped)
+    assert "estop" in states[-1].limits
+    assert states[-1].intent == 0
+    station.reset_estop()
+    states = drive(station, 7, 1.0)
+    assert not states[-1].estop
+    assert states[-1].velocity[0] < -0.05  # left again
+
+
+@pytest.mark.parametrize(
+    ("cls", "stamp", "intensity"),
+    [
+        (1, float("nan"), None),
+        (1, float("inf"), None),
+        (1, 0.0, float("nan")),
+        (1, 0.0, -1.0),
+        (9, 0.0, None),
+        (-1, 0.0, None),
+        (1.5, 0.0, None),
+        (True, 0.0, None),
+        ("3", 0.0, None),
+    ],
+)
+def test_bad_commands_are_rejected_and_change_nothing(cls, stamp, intensity):
+    station = RobotStation()
+    drive(station, 3, 0.3)
+    before = station.state()
+    with pytest.raises(InvalidCommandError):
+        station.submit_intent(cls, stamp, intensity)
+    assert station.state() == before
+    assert station.controller.intent == 3
+    drive(station, 3, 0.1)  # still running normally
+    assert station.state().intent == 3
+
+
+def test_bad_external_inputs_are_rejected():
+    station = RobotStation()
+    with pytest.raises(InvalidCommandError):
+        station.apply_external_force(np.array([np.nan, 0.0, 0.0]), 0.1)
+    with pytest.raises(InvalidCommandError):
+        station.step_until(float("nan"))
+    with pytest.raises(ValueError):
+        station.set_patient_direction(np.array([np.nan, 1.0]))
+    with pytest.raises(ValueError):
+        SafetyConfig(tcp_speed_limit=float("nan"))
+
+
+def test_deterministic_given_a_seed():
+    runs = []
+    for seed in (7, 7, 8):
+        station = RobotStation(StationConfig(mode=Mode.CLOSED_LOOP, seed=seed))
+        drive(station, 2, 0.4, direction=(0.7071, 0.7071))
+        runs.append(station.state())
+    assert runs[0] == runs[1]
+    assert runs[0].ft_force != runs[2].ft_force
+
+
+def test_state_as_dict_is_json_ready():
+    station = RobotStation()
+    assert station.state().as_dict()["intent_age"] is None
+    drive(station, 4, 0.1)
+    d = station.state().as_dict()
+    round_trip = json.loads(json.dumps(d))
+    assert round_trip == d
+    assert set(d) >= {
+        "t",
+        "q",
+        "q_dot",
+        "position",
+        "velocity",
+        "ft_force",
+        "ft_torque",
+        "intent",
+        "virtual_force",
+        "mode",
+        "limits",
+        "estop",
+        "protective_stop",
+        "stale",
+    }
+    assert len(d["q"]) == 6
+    assert d["intent"] == 4
+    assert d["mode"] == "open-loop"
+
+
+def test_at_rest_the_force_sensor_reads_zero_after_gravity_compensation():
+    station = RobotStation(StationConfig(ft_noise=0.0))
+    idle(station, 0.5)
+    np.testing.assert_allclose(station.state().ft_force, 0.0, atol=0.05)
+    # with the hand pushing 3 N to the right and the arm stopped (e-stop), the sensor sees it
+    station.estop()
+    station.apply_external_force(np.array([3.0, 0.0, 0.0]), 1.0)
+    idle(station, 0.3)
+    np.testing.assert_allclose(station.state().ft_force, [3.0, 0.0, 0.0], atol=0.05)
