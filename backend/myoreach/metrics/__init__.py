@@ -1,0 +1,28 @@
+"""Trajectory metrics: the paper's smoothness, range deviation and normalised path length
+(Eq. 16–19), plus SPARC, speed peaks and movement time."""
+
+from myoreach.metrics.kinematics import (
+    movement_time,
+    n_speed_peaks,
+    smoothness,
+    speeds,
+    trajectory_length,
+)
+from myoreach.metrics.path_accuracy import normalized_path_length, range_deviation, range_error
+from myoreach.metrics.sparc import resample_uniform, sparc
+from myoreach.metrics.trajectory import TrajectoryMetrics, compute_metrics
+
+__all__ = [
+    "TrajectoryMetrics",
+    "compute_metrics",
+    "movement_time",
+    "n_speed_peaks",
+    "normalized_path_length",
+    "range_deviation",
+    "range_error",
+    "resample_uniform",
+    "smoothness",
+    "sparc",
+    "speeds",
+    "trajectory_length",
+]
