@@ -1,0 +1,1 @@
+"""Data sets the classifiers are trained and evaluated on."""

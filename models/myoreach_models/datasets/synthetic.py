@@ -1,0 +1,103 @@
+"""Protocol recordings (``myoreach.recording`` files) → labelled windows for the paper's
+evaluation (date groups, regions)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from myoreach.recording import Recording, RecordingError, load_recording
+from myoreach.signal.config import PreprocessConfig
+from myoreach.signal.windows import DEFAULT_WINDOW_LENGTH
+from myoreach_models.datasets.contraction_intensity import DatasetError
+from myoreach_models.datasets.window_set import (
+    Representation,
+    WindowSet,
+    preprocessing_dict,
+    windows_of_trial,
+)
+
+#: The paper segments recordings into 450-sample pieces; we step by a whole window.
+DEFAULT_INCREMENT = DEFAULT_WINDOW_LENGTH
+
+
+def load_recordings(data_dir: Path) -> list[Recording]:
+    """Every ``*.npz`` recording in ``data_dir`` (sorted by name).
+
+    Raises:
+        DatasetError: no directory, no recordings, unreadable file, or recordings that
+            disagree on sampling rate or channels.
+    """
+    data_dir = Path(data_dir)
+    if not data_dir.is_dir():
+        raise DatasetError(f"no such directory: {data_dir}")
+    paths = sorted(data_dir.glob("*.npz"))
+    if not paths:
+        raise DatasetError(f"no .npz recordings in {data_dir}")
+    recs = []
+    for p in paths:
+        try:
+            recs.append(load_recording(p))
+        except (RecordingError, OSError, ValueError) as exc:
+            raise DatasetError(f"{p}: {exc}") from exc
+    first = recs[0]
+    for p, r in zip(paths, recs, strict=True):
+        if r.fs != first.fs or r.channel_names != first.channel_names:
+            raise DatasetError(f"{p}: fs/channels differ from {paths[0].name}")
+    return recs
+
+
+def recordings_windows(
+    recordings: list[Recording],
+    cfg: PreprocessConfig | None = None,
+    window: int = DEFAULT_WINDOW_LENGTH,
+    increment: int = DEFAULT_INCREMENT,
+    representation: Representation = "filtered",
+    pure_only: bool = True,
+) -> WindowSet:
+    """Preprocess each recording (causally, from rest) and cut it into labelled windows.
+
+    A window's label is the cue at its last sample; with ``pure_only`` windows that straddle
+    a cue change are dropped (their class is ambiguous). Groups: ``date_group``, ``region``,
+    ``force_level`` [N], ``recording`` (index).
+    """
+    if not recordings:
+        raise DatasetError("no recordings")
+    fs = recordings[0].fs
+    cfg = cfg or PreprocessConfig(fs=fs)
+    ws: list[npt.NDArray[np.float32]] = []
+    ys: list[npt.NDArray[np.int64]] = []
+    dg: list[npt.NDArray[Any]] = []
+    rg: list[npt.NDArray[Any]] = []
+    fl: list[npt.NDArray[Any]] = []
+    ri: list[npt.NDArray[Any]] = []
+    for i, rec in enumerate(recordings):
+        w, ends = windows_of_trial(rec.emg, cfg, window, increment, representation)
+        lab = rec.label.astype(np.int64)
+        y = lab[ends]
+        if pure_only and len(ends):
+            starts = ends - window + 1
+            cs = np.concatenate([[0], np.cumsum(lab[1:] != lab[:-1])])  # change counter
+            keep = cs[ends] == cs[starts]
+            w, y = w[keep], y[keep]
+        ws.append(w)
+        ys.append(y)
+        for lst, v in ((dg, rec.date_group), (rg, rec.region), (fl, rec.force_level), (ri, i)):
+            lst.append(np.full(len(y), v))
+    return WindowSet(
+        windows=np.concatenate(ws),
+        labels=np.concatenate(ys),
+        groups={
+            "date_group": np.concatenate(dg).astype(np.int64),
+            "region": np.concatenate(rg),
+            "force_level": np.concatenate(fl).astype(np.float64),
+            "recording": np.concatenate(ri).astype(np.int64),
+        },
+        fs=fs,
+        channel_names=recordings[0].channel_names,
+        increment=increment,
+        preprocessing=preprocessing_dict(cfg, representation),
+    )

@@ -1,0 +1,209 @@
+"""Evaluation protocols: the paper's leave-one-date-group-out runs on protocol recordings and
+the ContractionIntensity ``within`` / ``level50`` protocols on real subjects."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from sklearn.metrics import confusion_matrix
+
+from myoreach_models.classifier import IntentClassifier
+from myoreach_models.datasets import contraction_intensity as ci
+from myoreach_models.datasets.contraction_intensity import DatasetError
+from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
+from myoreach_models.datasets.window_set import Representation, WindowSet
+from myoreach_models.factory import make_classifier
+from myoreach_models.hyperparameters import Hyperparameters
+from myoreach_models.neural import TrainingOptions
+from myoreach_models.stream_spec import StreamSpec
+
+ClassifierMaker = Callable[[], IntentClassifier]
+
+
+@dataclass
+class RunResult:
+    """One train/test run: accuracies in [0, 1], test labels and predictions ``(n_test,)``."""
+
+    validation_accuracy: float | None
+    accuracy: float
+    y_true: npt.NDArray[np.int64]
+    y_pred: npt.NDArray[np.int64]
+    seconds: float
+
+
+def spec_of(data: WindowSet, classes: npt.NDArray[np.int64]) -> StreamSpec:
+    """The :class:`StreamSpec` of a window set (with the classes the model outputs)."""
+    return StreamSpec(
+        channel_names=data.channel_names,
+        fs=data.fs,
+        window=data.window,
+        increment=data.increment,
+        classes=tuple(int(c) for c in classes),
+        preprocessing=data.preprocessing,
+    )
+
+
+def split_validation(
+    data: WindowSet, fraction: float = 0.2, seed: int = 0, by: str | None = None
+) -> tuple[WindowSet, WindowSet]:
+    """Random (train, validation) split; ``by`` names a group key split as whole units
+    (e.g. ``"trial"``, so overlapping windows of one trial never straddle the split)."""
+    rng = np.random.default_rng(seed)
+    if by is None:
+        idx = rng.permutation(len(data))
+        n_val = max(1, round(fraction * len(data)))
+        val = np.zeros(len(data), bool)
+        val[idx[:n_val]] = True
+    else:
+        units = np.unique(data.groups[by])
+        chosen = rng.permutation(units)[: max(1, round(fraction * len(units)))]
+        val = np.isin(data.groups[by], chosen)
+    return data.subset(~val), data.subset(val)
+
+
+def train_and_test(
+    make: ClassifierMaker,
+    train: WindowSet,
+    test: WindowSet,
+    *,
+    validation_fraction: float = 0.2,
+    validation_by: str | None = None,
+    seed: int = 0,
+    progress: bool = False,
+) -> tuple[IntentClassifier, RunResult]:
+    """Split ``train`` 80/20 into train/validation, fit, and score on ``test``."""
+    fit_set, val_set = split_validation(train, validation_fraction, seed, validation_by)
+    clf = make()
+    report = clf.fit(
+        fit_set.windows, fit_set.labels, (val_set.windows, val_set.labels), progress=progress
+    )
+    assert clf.classes_ is not None
+    clf.spec = spec_of(train, clf.classes_)
+    y_pred = clf.predict(test.windows)
+    return clf, RunResult(
+        validation_accuracy=report.validation_accuracy,
+        accuracy=float(np.mean(y_pred == test.labels)),
+        y_true=test.labels,
+        y_pred=y_pred,
+        seconds=report.seconds,
+    )
+
+
+def maker(
+    arch: str,
+    hp: Hyperparameters | None = None,
+    epochs: int | None = None,
+    seed: int = 0,
+    threads: int = 2,
+) -> ClassifierMaker:
+    """A factory of fresh classifiers of ``arch`` (networks get ``epochs`` and ``threads``)."""
+    opts = TrainingOptions(seed=seed, threads=threads)
+    if epochs:
+        opts = replace(opts, epochs=epochs)
+    return lambda: make_classifier(arch, hp, opts, seed)
+
+
+def _mean(values: list[float]) -> float:
+    return float(np.mean(values)) if values else float("nan")
+
+
+def evaluate_contraction_intensity(
+    data_dir: Path,
+    protocol: str,
+    make: ClassifierMaker,
+    subjects: list[int] | None = None,
+    progress: bool = False,
+    on_result: Callable[[int, RunResult], None] | None = None,
+) -> dict[str, Any]:
+    """Run ``protocol`` (``within`` / ``level50``) for each subject.
+
+    Returns:
+        ``{"dataset", "protocol", "per_subject": {"S1": acc, ...}, "mean_accuracy",
+        "per_subject_validation", "confusion_matrix"}`` (accuracies in [0, 1]).
+    """
+    if protocol not in ci.PROTOCOLS:
+        raise DatasetError(f"unknown protocol {protocol!r}; choose from {', '.join(ci.PROTOCOLS)}")
+    subjects = subjects or ci.available_subjects(data_dir)
+    if not subjects:
+        raise DatasetError(f"no S{{n}}.npz files in {data_dir}")
+    per, per_val, y_true, y_pred = {}, {}, [], []
+    for s in subjects:
+        data = ci.subject_windows(ci.load_subject(ci.subject_path(data_dir, s)))
+        train, test = ci.protocol_split(data, protocol)
+        _, res = train_and_test(make, train, test, validation_by="trial", progress=progress)
+        per[f"S{s}"] = res.accuracy
+        per_val[f"S{s}"] = res.validation_accuracy
+        y_true.append(res.y_true)
+        y_pred.append(res.y_pred)
+        if on_result:
+            on_result(s, res)
+    yt, yp = np.concatenate(y_true), np.concatenate(y_pred)
+    return {
+        "dataset": "contraction-intensity",
+        "protocol": protocol,
+        "per_subject": per,
+        "mean_accuracy": _mean(list(per.values())),
+        "per_subject_validation": per_val,
+        "classes": list(ci.CLASS_NAMES),
+        "confusion_matrix": confusion_matrix(yt, yp, labels=range(len(ci.CLASS_NAMES))).tolist(),
+    }
+
+
+def evaluate_synthetic(
+    data_dir: Path,
+    make: ClassifierMaker,
+    region: str | None = None,
+    increment: int | None = None,
+    representation: Representation = "filtered",
+    progress: bool = False,
+    on_result: Callable[[int, RunResult], None] | None = None,
+) -> dict[str, Any]:
+    """The paper's protocol: for each date group g, train on the others (80 % train, 20 %
+    validation, random windows) and test on g (external).
+
+    Args:
+        region: ``"L"``, ``"M"``, ``"R"``, or None for one model over all regions.
+
+    Returns:
+        ``{"per_group": {g: external acc}, "per_group_validation", "mean_accuracy" (external),
+        "mean_validation_accuracy", "confusion_matrix", "classes"}``.
+    """
+    recs = load_recordings(data_dir)
+    if region is not None:
+        recs = [r for r in recs if r.region == region]
+        if not recs:
+            raise DatasetError(f"no recordings of region {region} in {data_dir}")
+    kwargs: dict[str, Any] = {"increment": increment} if increment else {}
+    data = recordings_windows(recs, representation=representation, **kwargs)
+    groups = np.unique(data.groups["date_group"])
+    if len(groups) < 2:
+        raise DatasetError(f"need at least two date groups, found {groups.tolist()}")
+    classes = np.unique(data.labels)
+    per, per_val, y_true, y_pred = {}, {}, [], []
+    for g in groups:
+        is_g = data.groups["date_group"] == g
+        _, res = train_and_test(make, data.subset(~is_g), data.subset(is_g), progress=progress)
+        per[str(int(g))] = res.accuracy
+        per_val[str(int(g))] = res.validation_accuracy
+        y_true.append(res.y_true)
+        y_pred.append(res.y_pred)
+        if on_result:
+            on_result(int(g), res)
+    yt, yp = np.concatenate(y_true), np.concatenate(y_pred)
+    vals = [v for v in per_val.values() if v is not None]
+    return {
+        "dataset": "synthetic",
+        "protocol": "paper",
+        "region": region or "all",
+        "per_group": per,
+        "per_group_validation": per_val,
+        "mean_accuracy": _mean(list(per.values())),
+        "mean_validation_accuracy": _mean(vals),
+        "classes": [int(c) for c in classes],
+        "confusion_matrix": confusion_matrix(yt, yp, labels=classes).tolist(),
+    }

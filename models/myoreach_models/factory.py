@@ -1,0 +1,96 @@
+"""Architecture names → classifiers, and loading any saved classifier from its file.
+
+Names:
+
+- ``mlcnn``, ``cnn``: the paper's networks (Fig. 19) on per-channel standardised windows.
+- ``mlcnn-robust``, ``cnn-robust``: the same networks with per-window RMS scaling, a log-RMS
+  channel and ×[1/3, 3] amplitude augmentation (for changing force levels).
+- ``{model}-{features}[-{amplitude}]``: classical baselines, e.g. ``lda-htd`` (LibEMG's
+  pipeline), ``svm-td7-log``, ``lda-ls9-pattern``; see :mod:`myoreach_models.classical`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Final, cast
+
+from myoreach.signal import FEATURE_SETS
+from myoreach_models.classical import AMPLITUDE_MODES, MODELS, Amplitude, FeatureClassifier
+from myoreach_models.classifier import ClassifierError, IntentClassifier
+from myoreach_models.hyperparameters import Hyperparameters
+from myoreach_models.neural import ARTIFACT_FORMAT, NeuralClassifier, TrainingOptions
+
+NETWORK_ARCHS: Final[tuple[str, ...]] = ("mlcnn", "cnn", "mlcnn-robust", "cnn-robust")
+#: Architectures shown in help texts and the results table.
+ARCHITECTURES: Final[tuple[str, ...]] = (
+    *NETWORK_ARCHS,
+    "lda-htd",
+    "lda-htd-log",
+    "svm-td7-log",
+    "knn-htd",
+    "rf-td7-log",
+)
+ROBUST_GAIN: Final[float] = 3.0
+
+
+def make_classifier(
+    arch: str,
+    hp: Hyperparameters | None = None,
+    options: TrainingOptions | None = None,
+    seed: int = 0,
+) -> IntentClassifier:
+    """A fresh, unfitted classifier of architecture ``arch`` (see the module docstring).
+
+    Raises:
+        ClassifierError: unknown architecture name.
+    """
+    name = arch.lower()
+    if name in NETWORK_ARCHS:
+        base, _, variant = name.partition("-")
+        opts = options or TrainingOptions(seed=seed)
+        if variant == "robust":
+            opts = replace(opts, window_norm=True, gain_augment=max(opts.gain_augment, ROBUST_GAIN))
+        clf: IntentClassifier = NeuralClassifier(base, hp, opts)
+        clf.architecture = name
+        return clf
+    parts = name.split("-")
+    if 2 <= len(parts) <= 3 and parts[0] in MODELS:
+        sets = {s.lower(): s for s in FEATURE_SETS}
+        amplitude = parts[2] if len(parts) == 3 else "raw"
+        if parts[1] in sets and amplitude in AMPLITUDE_MODES:
+            return FeatureClassifier(parts[0], sets[parts[1]], cast(Amplitude, amplitude), seed)
+    raise ClassifierError(
+        f"unknown architecture {arch!r}; networks: {', '.join(NETWORK_ARCHS)}; classical: "
+        f"{{{','.join(MODELS)}}}-{{{','.join(s.lower() for s in FEATURE_SETS)}}}"
+        f"[-{{{','.join(AMPLITUDE_MODES[1:])}}}]"
+    )
+
+
+def is_network(arch: str) -> bool:
+    """Whether ``arch`` names a torch network."""
+    return arch.lower() in NETWORK_ARCHS
+
+
+def artifact_suffix(clf: IntentClassifier) -> str:
+    """File suffix of the classifier's artifact: ``.pt`` (torch) or ``.pkl`` (scikit-learn)."""
+    return ".pt" if isinstance(clf, NeuralClassifier) else ".pkl"
+
+
+def load_classifier(path: Path) -> IntentClassifier:
+    """Load any artifact written by a classifier's ``save`` (dispatch on the suffix).
+
+    Raises:
+        ClassifierError: missing or unreadable file, or not a MyoReach artifact.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ClassifierError(f"no such model artifact: {path}")
+    if path.suffix == ".pt":
+        clf: IntentClassifier = NeuralClassifier.load(path)
+        return clf
+    if path.suffix == ".pkl":
+        return FeatureClassifier.load(path)
+    raise ClassifierError(
+        f"{path}: unknown artifact suffix (expected .pt for {ARTIFACT_FORMAT} or .pkl)"
+    )
