@@ -1,0 +1,114 @@
+"""The arm model: muscle parameters from the literature, moment-arm signs, dynamics, IK."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from myoreach.channels import CHANNEL_NAMES
+from myoreach.patient.arm_model import MUSCLE_L0, ArmModel, ArmModelError
+from myoreach.patient.ik import ArmPlacement, solve_hand_posture
+
+DEG = np.pi / 180
+
+# Holzbaur et al. 2005, Table 2, compartments summed (the value each actuator must carry)
+HOLZBAUR_F0 = {
+    "latissimus_dorsi": 389.1 + 389.1 + 281.7,
+    "supraspinatus": 487.8,
+    "infraspinatus": 1210.8,
+    "triceps_brachii": 798.5 + 624.3 + 624.3,
+    "biceps_brachii": 624.3 + 435.6,
+    "anterior_deltoid": 1142.6,
+    "posterior_deltoid": 259.9,
+    "pectoralis_major": 364.4 + 515.4 + 390.6,
+    "brachialis": 987.3,
+    "brachioradialis": 261.3,
+    "middle_deltoid": 1142.6,
+}
+
+ABD, FLEX, ROT, ELB = 0, 1, 2, 3
+
+
+def test_muscles_are_the_channels_with_literature_forces_and_fibre_lengths(arm: ArmModel) -> None:
+    assert arm.n_muscles == len(CHANNEL_NAMES) == 11
+    np.testing.assert_allclose(
+        arm.max_isometric_force, [HOLZBAUR_F0[n] for n in CHANNEL_NAMES], atol=0.05
+    )
+    np.testing.assert_allclose(
+        arm.optimal_fibre_length, [MUSCLE_L0[n] for n in CHANNEL_NAMES], rtol=1e-9
+    )
+
+
+def _ma(arm: ArmModel, muscle: str, q_deg: tuple[float, float, float, float]) -> np.ndarray:
+    return arm.moment_arms(np.array(q_deg) * DEG)[CHANNEL_NAMES.index(muscle)]
+
+
+@pytest.mark.parametrize("q", [(0, 0, 0, 0), (0, 30, 10, 90), (45, 0, 0, 45)])
+def test_moment_arm_signs_match_anatomy(
+    arm: ArmModel, q: tuple[float, float, float, float]
+) -> None:
+    assert _ma(arm, "middle_deltoid", q)[ABD] > 0.01  # abductor
+    assert _ma(arm, "supraspinatus", q)[ABD] > 0.005
+    assert _ma(arm, "pectoralis_major", q)[ABD] < 0  # adductor
+    assert _ma(arm, "latissimus_dorsi", q)[ABD] < 0
+    assert _ma(arm, "latissimus_dorsi", q)[FLEX] < 0  # extensor
+    assert _ma(arm, "anterior_deltoid", q)[FLEX] > 0.01  # flexor
+    assert _ma(arm, "posterior_deltoid", q)[FLEX] < 0  # extensor
+    assert _ma(arm, "infraspinatus", q)[ROT] < 0  # external rotator
+    assert _ma(arm, "triceps_brachii", q)[ELB] < -0.01  # elbow extensor
+    for flexor in ("biceps_brachii", "brachialis", "brachioradialis"):
+        assert _ma(arm, flexor, q)[ELB] > 0.005
+    for shoulder_only in ("middle_deltoid", "supraspinatus", "pectoralis_major"):
+        assert _ma(arm, shoulder_only, q)[ELB] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_elbow_flexor_moment_arms_grow_toward_90_degrees(arm: ArmModel) -> None:
+    for m in ("biceps_brachii", "brachialis", "brachioradialis"):
+        assert _ma(arm, m, (0, 0, 0, 90))[ELB] > 1.5 * _ma(arm, m, (0, 0, 0, 0))[ELB]
+    # brachioradialis has the longest lever at 90 deg (Murray et al. 1995: ~6-7 cm)
+    assert 0.05 < _ma(arm, "brachioradialis", (0, 0, 0, 90))[ELB] < 0.09
+
+
+def test_moment_arms_equal_minus_length_derivative(arm: ArmModel) -> None:
+    q = np.array([20, 35, 15, 80]) * DEG
+    h = 1e-6
+    fd = np.column_stack(
+        [
+            -(arm.tendon_lengths(q + h * e) - arm.tendon_lengths(q - h * e)) / (2 * h)
+            for e in np.eye(4)
+        ]
+    )
+    np.testing.assert_allclose(arm.moment_arms(q), fd, atol=1e-7)
+
+
+def test_gravity_torque_at_90_degrees_abduction_matches_hand_computation(arm: ArmModel) -> None:
+    q = np.array([90, 0, 0, 0]) * DEG
+    tau = arm.inverse_dynamics(q, np.zeros(4), np.zeros(4), load_kg=5.0)
+    g = 9.81
+    # segment masses x horizontal distance of their centres of mass from the shoulder
+    expected = g * (2.03 * 0.13 + 1.22 * (0.29 + 0.12) + 0.46 * (0.55 + 0.06) + 5.0 * 0.62)
+    assert tau[ABD] == pytest.approx(expected, rel=1e-6)
+    no_load = arm.inverse_dynamics(q, np.zeros(4), np.zeros(4), load_kg=0.0)
+    assert tau[ABD] - no_load[ABD] == pytest.approx(g * 5.0 * 0.62, rel=1e-4)
+
+
+def test_ik_puts_the_grip_on_the_region_centres_with_forearm_on_the_plate(arm: ArmModel) -> None:
+    pl = ArmPlacement()
+    for xy in [(-0.2, -0.525), (0.0, -0.525), (0.2, -0.525), (0.0, -0.4)]:
+        post = solve_hand_posture(arm, xy, pl)
+        assert post.position_error < 0.025
+        np.testing.assert_allclose(arm.hand_position(post.q), pl.to_model(xy), atol=0.025)
+        assert abs(arm.forearm_direction(post.q)[2]) < 0.25  # near horizontal
+        assert np.all(post.q >= arm.joint_range[:, 0] - 1e-9)
+        assert np.all(post.q <= arm.joint_range[:, 1] + 1e-9)
+
+
+def test_bad_input_is_refused(arm: ArmModel) -> None:
+    with pytest.raises(ArmModelError):
+        arm.moment_arms(np.zeros(3))
+    with pytest.raises(ArmModelError):
+        arm.hand_position(np.array([0.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(ArmModelError):
+        arm.inverse_dynamics(np.zeros(4), np.zeros(4), np.zeros(4), load_kg=-1.0)
+    with pytest.raises(ArmModelError):
+        solve_hand_posture(arm, (0.0, float("inf")))

@@ -1,0 +1,123 @@
+"""Static optimisation: exactness against an independent solver, and the anatomy it produces."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from myoreach.channels import CHANNEL_NAMES
+from myoreach.patient.activation_grid import ActivationGrid
+from myoreach.patient.arm_model import ArmModel, ArmModelError
+from myoreach.patient.ik import solve_hand_posture
+from myoreach.patient.movements import MOVEMENTS, simulate_movement
+from myoreach.patient.static_opt import (
+    activations_for_torque,
+    isometric_torque,
+    solve_activations,
+)
+
+M = {n: i for i, n in enumerate(CHANNEL_NAMES)}
+CENTRE = (0.0, -0.525)
+
+
+def test_matches_an_independent_constrained_solver(arm: ArmModel) -> None:
+    q = solve_hand_posture(arm, CENTRE).q
+    moment = arm.moment_arms(q)
+    active, passive = arm.muscle_forces(q)
+    tau = isometric_torque(arm, q, np.array([6.0, 12.0]))
+    ours = solve_activations(moment, active, passive, tau)
+    a_mat = moment.T * active
+    ref = minimize(
+        lambda a: a @ a,
+        np.full(11, 0.1),
+        jac=lambda a: 2 * a,
+        bounds=[(0.0, 1.0)] * 11,
+        constraints=[{"type": "eq", "fun": lambda a: a_mat @ a - tau, "jac": lambda a: a_mat}],
+        method="SLSQP",
+        options={"ftol": 1e-12, "maxiter": 500},
+    )
+    assert ref.success
+    np.testing.assert_allclose(ours.activation, ref.x, atol=2e-3)
+    assert ours.torque_error < 0.02
+    assert np.all(np.abs(ours.reserve) < 0.05)
+
+
+def test_zero_torque_needs_no_activation_and_activation_scales_with_force(arm: ArmModel) -> None:
+    q = solve_hand_posture(arm, CENTRE).q
+    assert np.allclose(activations_for_torque(arm, q, np.zeros(4)).activation, 0.0, atol=1e-9)
+    f = np.array([-4.0, 7.0])
+    a1 = activations_for_torque(arm, q, isometric_torque(arm, q, f)).activation
+    a2 = activations_for_torque(arm, q, isometric_torque(arm, q, 2 * f)).activation
+    np.testing.assert_allclose(a2, 2 * a1, atol=2e-3)
+
+
+def test_bad_torque_is_refused(arm: ArmModel) -> None:
+    q = solve_hand_posture(arm, CENTRE).q
+    with pytest.raises(ArmModelError):
+        activations_for_torque(arm, q, np.array([0.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(ArmModelError):
+        isometric_torque(arm, q, np.zeros(3))
+
+
+def test_grid_interpolation_matches_direct_solution_between_nodes(
+    arm: ArmModel, grid: ActivationGrid
+) -> None:
+    xy, f = (0.05, -0.5), np.array([7.0, -12.0])
+    q = solve_hand_posture(arm, xy).q
+    direct = activations_for_torque(arm, q, isometric_torque(arm, q, f)).activation
+    np.testing.assert_allclose(grid.activations([xy], [f])[0], direct, atol=0.02)
+    assert np.allclose(grid.activations([xy], [[0.0, 0.0]]), 0.0)
+
+
+# --- anatomy, checked the way a physiologist would --------------------------------------
+
+
+@pytest.fixture(scope="module")
+def movements(arm: ArmModel) -> dict[str, dict[str, float]]:
+    return {m: simulate_movement(arm, m, 5.0, dt=0.05).mean_activation() for m in MOVEMENTS}
+
+
+def test_abduction_is_carried_by_middle_deltoid_and_supraspinatus(
+    movements: dict[str, dict[str, float]],
+) -> None:
+    a = movements["shoulder-abduction"]
+    assert max(a, key=lambda k: a[k]) == "middle_deltoid"
+    # the abductors outwork the elbow muscles, which have nothing to do
+    for elbow in ("triceps_brachii", "brachialis", "brachioradialis", "biceps_brachii"):
+        assert a["supraspinatus"] > a[elbow] + 0.01
+        assert a["middle_deltoid"] > 5 * a[elbow] + 0.1
+
+
+def test_elbow_flexion_is_carried_by_biceps_brachialis_brachioradialis(
+    movements: dict[str, dict[str, float]],
+) -> None:
+    a = movements["elbow-flexion"]
+    assert max(a, key=lambda k: a[k]) == "biceps_brachii"
+    flexors = a["biceps_brachii"] + a["brachialis"] + a["brachioradialis"]
+    assert flexors > 0.5 * sum(a.values())
+    assert a["triceps_brachii"] < 0.02
+
+
+def test_movement_timing_follows_the_paper(arm: ArmModel) -> None:
+    res = simulate_movement(arm, "shoulder-abduction", 5.0, dt=0.05)
+    assert res.t[-1] == pytest.approx(9.0)
+    k = int(np.argmax(res.q[:, 0]))
+    assert res.t[k] == pytest.approx(7.0, abs=0.06)
+    assert np.rad2deg(res.q[k, 0]) == pytest.approx(90.0, abs=0.1)
+    # hanging arm: nothing to do; arm out at 90 deg with 5 kg: the deltoid works hard
+    assert np.all(res.activation[res.t < 1.9, M["middle_deltoid"]] < 0.01)
+    assert res.activation[k, M["middle_deltoid"]] > 0.5
+    with pytest.raises(ArmModelError):
+        simulate_movement(arm, "jumping-jacks")
+
+
+def test_pushing_away_vs_pulling_back(grid: ActivationGrid) -> None:
+    push = grid.activations([CENTRE], [[0.0, 20.0]])[0]
+    pull = grid.activations([CENTRE], [[0.0, -20.0]])[0]
+    assert push[M["triceps_brachii"]] > pull[M["triceps_brachii"]] + 0.03
+    assert push[M["anterior_deltoid"]] > pull[M["anterior_deltoid"]] + 0.05
+    assert pull[M["posterior_deltoid"]] > push[M["posterior_deltoid"]] + 0.01
+    assert pull[M["latissimus_dorsi"]] > push[M["latissimus_dorsi"]] + 0.05
+    elbow_flexors = [M["biceps_brachii"], M["brachialis"], M["brachioradialis"]]
+    assert pull[elbow_flexors].sum() > push[elbow_flexors].sum()
