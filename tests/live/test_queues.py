@@ -71,3 +71,23 @@ def test_close_releases_waiting_producer():
 def test_bad_maxsize():
     with pytest.raises(ValueError, match="maxsize"):
         OutboundQueue("lossless", 0)
+
+
+def test_topic_policy_overrides_role_policy():
+    async def go():
+        q = OutboundQueue("drop_oldest", 2, {"robot.state": "latest", "emg": "lossless"})
+        for i in range(3):
+            await q.put("robot.state", b"s%d" % i)
+        await q.put("emg", b"e0")
+        await q.put("emg", b"e1")
+        blocked = asyncio.create_task(q.put("emg", b"e2"))
+        await asyncio.sleep(0.01)
+        was_blocked = not blocked.done()
+        out = [await q.get() for _ in range(2)]
+        await asyncio.wait_for(blocked, 1.0)
+        out += [await q.get() for _ in range(2)]
+        return was_blocked, out
+
+    was_blocked, out = asyncio.run(go())
+    assert was_blocked
+    assert out == [b"e0", b"e1", b"e2", b"s2"]

@@ -100,7 +100,17 @@ def test_lsl_replay_end_to_end(tmp_path):
         "HOME": str(tmp_path),
     }
     proc = subprocess.Popen(
-        [MYOREACH, "replay", "--lsl", str(path), "--name", stream, "--no-realtime"],
+        [
+            sys.executable,
+            "-m",
+            "myoreach.live",
+            "replay",
+            "--lsl",
+            str(path),
+            "--name",
+            stream,
+            "--no-realtime",
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -175,8 +175,13 @@ def bench_relay_cmd(
     typer.echo(f"relay one-hop p99 {relay_p99:.3f} ms {verdict} the 2 ms target")
 
 
-def register(app: typer.Typer) -> None:
-    """Add this module's commands to ``app``."""
+def add_live_commands(app: typer.Typer) -> None:
+    """Add the live station's commands (not the benchmarks) to ``app``."""
     app.command("relay")(relay)
     app.command("replay")(replay)
+
+
+def register(app: typer.Typer) -> None:
+    """Add this module's commands to ``app`` and its benchmarks to ``myoreach bench``."""
+    add_live_commands(app)
     bench_app.command("relay")(bench_relay_cmd)

@@ -27,6 +27,12 @@ ROLE_POLICY: Final[dict[str, QueuePolicy]] = {
     "robot": "drop_oldest",
 }
 
+#: Per-topic exceptions to the role's policy: the host needs every EMG sample but only the
+#: latest cursor position.
+TOPIC_POLICY: Final[dict[str, dict[str, QueuePolicy]]] = {
+    "host": {"emg": "lossless", "robot.state": "latest"},
+}
+
 _CONTROL_MAX: Final[int] = 64
 
 
@@ -40,12 +46,19 @@ class OutboundQueue:
     Args:
         policy: see the module docstring.
         maxsize: frames held by ``drop_oldest`` and ``lossless`` queues.
+        topic_policy: topics that follow another policy than ``policy``.
     """
 
-    def __init__(self, policy: QueuePolicy, maxsize: int) -> None:
+    def __init__(
+        self,
+        policy: QueuePolicy,
+        maxsize: int,
+        topic_policy: dict[str, QueuePolicy] | None = None,
+    ) -> None:
         if maxsize <= 0:
             raise ValueError(f"maxsize must be positive, got {maxsize}")
         self.policy: QueuePolicy = policy
+        self.topic_policy: dict[str, QueuePolicy] = dict(topic_policy or {})
         self.maxsize = maxsize
         self.dropped = 0
         self._control: deque[bytes] = deque(maxlen=_CONTROL_MAX)
@@ -66,11 +79,12 @@ class OutboundQueue:
         async with self._cond:
             if self._closed:
                 raise QueueClosedError("subscriber gone")
-            if self.policy == "latest":
+            policy = self.topic_policy.get(topic, self.policy)
+            if policy == "latest":
                 if self._latest.pop(topic, None) is not None:
                     self.dropped += 1
                 self._latest[topic] = frame
-            elif self.policy == "drop_oldest":
+            elif policy == "drop_oldest":
                 if len(self._fifo) >= self.maxsize:
                     self._fifo.popleft()
                     self.dropped += 1

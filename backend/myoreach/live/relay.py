@@ -26,7 +26,7 @@ from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
 
 from myoreach.live import protocol as p
-from myoreach.live.queues import ROLE_POLICY, OutboundQueue, QueueClosedError
+from myoreach.live.queues import ROLE_POLICY, TOPIC_POLICY, OutboundQueue, QueueClosedError
 from myoreach.live.settings import LiveSettings
 
 #: Topics each role may publish on.
@@ -204,7 +204,7 @@ class Relay:
             role=msg.role,
             name=msg.name,
             ws=ws,
-            queue=OutboundQueue(ROLE_POLICY[msg.role], s.queue_size),
+            queue=OutboundQueue(ROLE_POLICY[msg.role], s.queue_size, TOPIC_POLICY.get(msg.role)),
             topics=set(msg.subscribe),
             last_rx=asyncio.get_running_loop().time(),
         )

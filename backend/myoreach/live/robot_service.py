@@ -1,0 +1,149 @@
+"""The robot process: a :class:`myoreach_sim.station.RobotStation` behind a relay peer.
+
+The station runs in real time on the monotonic clock: every ``tick_s`` the intents received
+since the last tick are handed to the station and it is stepped (500 Hz control) up to now,
+in a worker thread so the event loop keeps serving heartbeats. An intent's ``t_mono`` (when
+the host produced it) becomes its station stamp, so the station's own deadline turns an
+intent that arrives late into rest. A lost host (its ``presence`` notice, or the relay link
+itself going down) is treated as rest at once; an ``estop`` message latches the station's
+emergency stop. The state is published on ``robot.state`` at ``state_hz``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from dataclasses import dataclass
+
+from myoreach.live import protocol as p
+from myoreach.live.peer import Peer
+from myoreach_sim.station import InvalidCommandError, RobotStation
+
+SUBSCRIPTIONS: tuple[str, ...] = ("intent", "estop", "presence")
+
+
+@dataclass
+class RobotCounters:
+    """What the robot did with what it received."""
+
+    intents_received: int = 0
+    intents_applied: int = 0
+    intents_stale: int = 0
+    intents_invalid: int = 0
+    host_lost: int = 0
+    states_published: int = 0
+
+
+class RobotService:
+    """Runs ``station`` for ``peer`` (role ``robot``, subscribed to :data:`SUBSCRIPTIONS`).
+
+    Args:
+        peer: the robot's relay peer.
+        station: the simulated station.
+        state_hz: robot state publication rate [Hz].
+        tick_s: control catch-up period [s].
+    """
+
+    def __init__(
+        self, peer: Peer, station: RobotStation, state_hz: float = 60.0, tick_s: float = 0.005
+    ) -> None:
+        self.peer = peer
+        self.station = station
+        self.state_hz = state_hz
+        self.tick_s = tick_s
+        self.counters = RobotCounters()
+        self._t0 = time.monotonic() - station.t
+        self._pending: list[tuple[int, float, float, int]] = []
+        self._rest_now = False
+        self._estop = False
+        self.last_intent_seq = -1
+
+    def station_time(self, t_mono: float) -> float:
+        """Station clock [s] of a monotonic time [s]."""
+        return t_mono - self._t0
+
+    async def run(self) -> None:
+        """Serve until cancelled (a task group owns the inbox and control loops)."""
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(self._inbox())
+            tg.create_task(self._control())
+
+    async def _inbox(self) -> None:
+        deadline = self.station.config.safety.intent_deadline
+        c = self.counters
+        while True:
+            msg = await self.peer.recv()
+            if isinstance(msg, p.Intent):
+                c.intents_received += 1
+                stamp = self.station_time(msg.t_mono)
+                if self.station_time(time.monotonic()) - stamp > deadline:
+                    c.intents_stale += 1
+                self._pending.append((msg.cls, stamp, msg.intensity, msg.seq))
+            elif isinstance(msg, p.Estop):
+                self._estop = True
+            elif (
+                isinstance(msg, p.PeerStatus)
+                and msg.role == "host"
+                and not msg.alive
+                and not self.peer.alive("host")
+            ):
+                c.host_lost += 1
+                self._rest_now = True
+
+    def _advance(
+        self, pending: list[tuple[int, float, float, int]], rest: bool, estop: bool, t: float
+    ) -> None:
+        """Worker thread: apply commands, then step the station to ``t`` [s]."""
+        st = self.station
+        c = self.counters
+        if estop:
+            st.estop()
+        for cls, stamp, intensity, seq in pending:
+            try:
+                st.submit_intent(cls, stamp, intensity)
+            except InvalidCommandError:
+                c.intents_invalid += 1
+                continue
+            if st.t - stamp <= st.config.safety.intent_deadline and not st.estopped:
+                c.intents_applied += 1
+                self.last_intent_seq = seq
+        if rest:
+            st.submit_intent(0, st.t)
+        st.step_until(t)
+
+    async def _control(self) -> None:
+        period = 1.0 / self.state_hz
+        next_state = time.monotonic()
+        while True:
+            pending, self._pending = self._pending, []
+            rest = self._rest_now or not self.peer.connected
+            self._rest_now = False
+            estop, self._estop = self._estop, False
+            now = time.monotonic()
+            await asyncio.to_thread(self._advance, pending, rest, estop, self.station_time(now))
+            if now >= next_state:
+                self.publish_state()
+                next_state += period
+                if next_state < now:
+                    next_state = now + period
+            await asyncio.sleep(self.tick_s)
+
+    def publish_state(self) -> None:
+        """Publish the station's state now."""
+        s = self.station.state()
+        self.peer.publish(
+            p.RobotState(
+                x=s.position[0],
+                y=s.position[1],
+                vx=s.velocity[0],
+                vy=s.velocity[1],
+                fx=s.ft_force[0],
+                fy=s.ft_force[1],
+                mode=s.mode,
+                estopped=s.estop,
+                intent_cls=s.intent,
+                intent_seq=self.last_intent_seq,
+                t_sim=s.t,
+            )
+        )
+        self.counters.states_published += 1
