@@ -62,10 +62,10 @@ class FeatureParams:
     wamp_threshold: float = 1e-5
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
+        for name in ("zc_threshold", "ssc_threshold", "wamp_threshold"):
+            value = getattr(self, name)
             if not isinstance(value, int | float) or not np.isfinite(value) or value < 0:
-                raise SignalError(f"{f.name} must be a finite number >= 0, got {value!r}")
+                raise SignalError(f"{name} must be a finite number >= 0, got {value!r}")
 
 
 class WindowBatch:

@@ -160,9 +160,15 @@ class WindowBuffer:
         if last >= self._next_end:
             count = (last - self._next_end) // self.increment + 1
             first_start = self._next_end - self.length + 1 - self._buf_start
-            view = np.lib.stride_tricks.sliding_window_view(buf, self.length, axis=0)
-            stop = first_start + (count - 1) * self.increment + 1
-            out = np.array(view[first_start : stop : self.increment], dtype=np.float64)
+            if count <= 8:  # the live case (one window per chunk): plain slices are cheaper
+                out = np.empty((count, self.n_channels, self.length), dtype=np.float64)
+                for k in range(count):
+                    begin = first_start + k * self.increment
+                    out[k] = buf[begin : begin + self.length].T
+            else:
+                view = np.lib.stride_tricks.sliding_window_view(buf, self.length, axis=0)
+                stop = first_start + (count - 1) * self.increment + 1
+                out = np.array(view[first_start : stop : self.increment], dtype=np.float64)
             self._next_end += count * self.increment
         else:
             out = np.zeros((0, self.n_channels, self.length), dtype=np.float64)
