@@ -80,5 +80,9 @@ def current(url: UrlOption = None) -> None:
 
 
 def register(app: typer.Typer) -> None:
-    """Add ``myoreach db`` to ``app``."""
+    """Add ``myoreach db``, and the ``user`` and ``api`` commands of the same owner."""
+    from myoreach.cli import api_cmd, user_cmd
+
     app.add_typer(db_app, name="db")
+    user_cmd.register(app)
+    api_cmd.register(app)

@@ -1,0 +1,76 @@
+"""The FastAPI application factory of the MyoReach REST API."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import APIRouter, FastAPI
+from fastapi.concurrency import run_in_threadpool
+from fastapi.middleware.cors import CORSMiddleware
+
+from myoreach.api.errors import install_error_handlers
+from myoreach.api.middleware import AccessLogMiddleware, BodySizeLimitMiddleware
+from myoreach.api.routers import audit, auth, health, models, patients, sessions
+from myoreach.api.security import LoginThrottle, Passwords
+from myoreach.api.settings import ApiSettings, resolve_jwt_secret
+from myoreach.api.station import NoStation, StationClient
+from myoreach.storage import make_engine, make_session_factory, upgrade_database
+
+API_PREFIX = "/api/v1"
+
+
+def create_app(settings: ApiSettings, station: StationClient | None = None) -> FastAPI:
+    """Build the API app. The lifespan migrates the database to the latest schema, opens
+    the engine and disposes of it at shutdown.
+
+    Args:
+        settings: The API process settings.
+        station: Link to the training station; default :class:`NoStation` (none connected).
+    """
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        await run_in_threadpool(upgrade_database, settings.database_url)
+        engine = make_engine(settings.database_url)
+        app.state.session_factory = make_session_factory(engine)
+        try:
+            yield
+        finally:
+            engine.dispose()
+
+    app = FastAPI(
+        title="MyoReach API",
+        version="1.0.0",
+        summary="Patients, sessions, metrics, progress and exports of MyoReach stations.",
+        lifespan=lifespan,
+        docs_url="/docs",
+        redoc_url=None,
+        openapi_url="/openapi.json",
+    )
+    app.state.settings = settings
+    app.state.station = station if station is not None else NoStation()
+    app.state.jwt_secret = resolve_jwt_secret(settings)
+    app.state.login_throttle = LoginThrottle(
+        settings.login_free_failures, settings.login_delay_base_s, settings.login_delay_max_s
+    )
+    app.state.passwords = Passwords(
+        settings.argon2_time_cost, settings.argon2_memory_kib, settings.argon2_parallelism
+    )
+    install_error_handlers(app)
+
+    v1 = APIRouter(prefix=API_PREFIX)
+    for module in (health, auth, patients, sessions, models, audit):
+        v1.include_router(module.router)
+    app.include_router(v1)
+
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["GET", "POST", "PATCH"],
+            allow_headers=["Authorization", "Content-Type"],
+        )
+    app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(AccessLogMiddleware)
+    return app

@@ -1,0 +1,230 @@
+"""EDF+ export of a session's raw EMG (pyedflib), streamed from the database.
+
+Signals: one per EMG channel, labelled with the muscle name (at most 16 characters, see
+:func:`edf_label`), physical unit µV, 1-s data records, 16-bit samples scaled to each
+channel's range. Annotations: changes of the classified intent, trial starts and ends, and
+the session events. The file is written to a temporary file in two passes over the EMG
+chunks (range, then samples), each holding one page of chunks and one data record in
+memory, then streamed to the client and deleted.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyedflib
+from sqlalchemy.orm import Session
+
+from myoreach.api.export.rows import iter_events, iter_intents, session_trials
+from myoreach.channels import CHANNEL_NAMES
+from myoreach.storage import TrainingSession, iter_emg_chunks
+
+#: EDF label length limit [characters].
+EDF_LABEL_LEN = 16
+_ABBREVIATIONS = {
+    "posterior": "post",
+    "anterior": "ant",
+    "middle": "mid",
+    "latissimus": "lat",
+    "pectoralis": "pect",
+}
+#: Volts to the exported physical unit (µV).
+_UV_PER_V = 1e6
+#: Most annotation signals edflib allows.
+_MAX_ANNOTATION_SIGNALS = 64
+INTENT_NAMES: tuple[str, ...] = (
+    "rest",
+    "forward",
+    "forward-right",
+    "right",
+    "back-right",
+    "back",
+    "back-left",
+    "left",
+    "forward-left",
+)
+
+
+class ExportError(ValueError):
+    """The session's data cannot be exported in the requested format."""
+
+
+def edf_label(name: str) -> str:
+    """The EDF signal label of a channel: the name itself when it fits in 16 characters,
+    else its words abbreviated (``posterior_deltoid`` → ``post_deltoid``), else cut."""
+    if len(name) <= EDF_LABEL_LEN:
+        return name
+    short = "_".join(_ABBREVIATIONS.get(w, w) for w in name.split("_"))
+    return short[:EDF_LABEL_LEN]
+
+
+def session_channel_names(session: TrainingSession, n_channels: int) -> list[str]:
+    """Channel names of a session's EMG: ``station["channel_names"]`` when the live pipeline
+    recorded them, else the paper's 11 muscles, else ``ch0``, ``ch1``..."""
+    names = session.station.get("channel_names") if isinstance(session.station, dict) else None
+    if isinstance(names, list) and len(names) == n_channels:
+        return [str(n) for n in names]
+    if n_channels == len(CHANNEL_NAMES):
+        return list(CHANNEL_NAMES)
+    return [f"ch{i}" for i in range(n_channels)]
+
+
+@dataclass
+class _Scan:
+    n_samples: int
+    n_channels: int
+    fs: float
+    t0: float
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+def _scan(db: Session, session_id: int, batch: int) -> _Scan:
+    n = 0
+    n_channels = 0
+    fs = 0.0
+    t0 = 0.0
+    lo = hi = np.zeros(0)
+    for block in iter_emg_chunks(db, session_id=session_id, batch=batch):
+        if n == 0:
+            n_channels, fs, t0 = block.data.shape[1], block.fs, block.t0
+            lo = np.full(n_channels, np.inf)
+            hi = np.full(n_channels, -np.inf)
+        elif block.data.shape[1] != n_channels or block.fs != fs:
+            raise ExportError(f"EMG chunk {block.seq} changes channel count or rate")
+        np.minimum(lo, block.data.min(axis=0), out=lo)
+        np.maximum(hi, block.data.max(axis=0), out=hi)
+        n += block.data.shape[0]
+    if n == 0:
+        raise ExportError("no EMG recorded for this session")
+    if fs != round(fs):
+        raise ExportError(f"EDF export needs an integer sampling rate, got {fs} Hz")
+    return _Scan(n, n_channels, fs, t0, lo, hi)
+
+
+def _physical_range(lo_v: float, hi_v: float) -> tuple[int, int]:
+    """Integer µV bounds enclosing [lo_v, hi_v] V (EDF stores them in 8 characters)."""
+    lo = math.floor(lo_v * _UV_PER_V) - 1
+    hi = math.ceil(hi_v * _UV_PER_V) + 1
+    if len(str(lo)) > 8 or len(str(hi)) > 8:
+        raise ExportError("EMG amplitude too large for EDF (|x| >= 10 V)")
+    return lo, hi
+
+
+def _annotations(
+    db: Session, session: TrainingSession, t0: float, duration: float, page: int
+) -> list[tuple[float, str]]:
+    """(onset [s] from the first EMG sample, text), inside the recording, by onset."""
+    out: list[tuple[float, str]] = []
+    last_class: int | None = None
+    for t, cls, *_ in iter_intents(db, session.id, page):
+        if cls != last_class:
+            name = INTENT_NAMES[cls] if 0 <= cls < len(INTENT_NAMES) else str(cls)
+            out.append((t - t0, f"intent {cls} {name}"))
+            last_class = cls
+    for t, kind, _payload in iter_events(db, session.id, page):
+        out.append((t - t0, f"event {kind}"))
+    if session.started_at is not None:
+        start = session.started_at
+        for trial in session_trials(db, session.id):
+            for at, what in ((trial.started_at, "start"), (trial.ended_at, "end")):
+                if at is not None:
+                    out.append(((at - start).total_seconds() - t0, f"trial {trial.index} {what}"))
+    return sorted((o, s) for o, s in out if 0.0 <= o < duration)
+
+
+def write_session_edf(
+    db: Session, session: TrainingSession, path: Path, batch: int = 16, page: int = 5000
+) -> int:
+    """Write the EMG of ``session`` to an EDF+ file at ``path``; return the samples per
+    channel written (the last data record is zero-padded to a whole second).
+
+    Raises:
+        ExportError: no EMG, inconsistent chunks, or a non-integer sampling rate.
+    """
+    scan = _scan(db, session.id, batch)
+    fs = int(scan.fs)
+    n_records = math.ceil(scan.n_samples / fs)
+    labels = [edf_label(n) for n in session_channel_names(session, scan.n_channels)]
+    if len(set(labels)) != len(labels):
+        labels = [f"{lab[:12]}_{i}" for i, lab in enumerate(labels)]
+    annotations = _annotations(db, session, scan.t0, n_records, page)
+    n_annot_signals = min(_MAX_ANNOTATION_SIGNALS, 1 + math.ceil(len(annotations) / n_records))
+    capacity = n_records * n_annot_signals - 1
+    if len(annotations) > capacity:
+        annotations = annotations[:capacity]
+    headers: list[dict[str, str | int | float | None]] = []
+    for ch, label in enumerate(labels):
+        lo, hi = _physical_range(float(scan.lo[ch]), float(scan.hi[ch]))
+        headers.append(
+            {
+                "label": label,
+                "dimension": "uV",
+                "sample_frequency": fs,
+                "physical_min": lo,
+                "physical_max": hi,
+                "digital_min": -32768,
+                "digital_max": 32767,
+                "transducer": "sEMG",
+                "prefilter": "",
+            }
+        )
+    writer = pyedflib.EdfWriter(str(path), scan.n_channels, file_type=pyedflib.FILETYPE_EDFPLUS)
+    try:
+        writer.setSignalHeaders(headers)
+        writer.set_number_of_annotation_signals(n_annot_signals)
+        writer.setDatarecordDuration(1)
+        start = session.started_at or session.created_at
+        if start is not None:
+            writer.setStartdatetime(start.replace(tzinfo=None, microsecond=0))
+        writer.setEquipment("MyoReach")
+        record = np.zeros((fs, scan.n_channels), dtype=np.float64)
+        fill = 0
+        for block in iter_emg_chunks(db, session_id=session.id, batch=batch):
+            data = block.data
+            pos = 0
+            while pos < data.shape[0]:
+                take = min(fs - fill, data.shape[0] - pos)
+                record[fill : fill + take] = data[pos : pos + take]
+                fill += take
+                pos += take
+                if fill == fs:
+                    _write_record(writer, record)
+                    fill = 0
+        if fill:
+            record[fill:] = 0.0
+            _write_record(writer, record)
+        for onset, text in annotations:
+            writer.writeAnnotation(onset, -1, text)
+    finally:
+        writer.close()
+    return scan.n_samples
+
+
+def _write_record(writer: pyedflib.EdfWriter, record: np.ndarray) -> None:
+    flat = np.ascontiguousarray((record * _UV_PER_V).T).ravel()
+    if writer.blockWritePhysicalSamples(flat) < 0:
+        raise OSError("pyedflib failed to write a data record")
+
+
+def edf_temp_file(directory: Path | None = None) -> Path:
+    """A new empty temporary file path for an EDF export."""
+    fd, name = tempfile.mkstemp(prefix="myoreach-export-", suffix=".edf", dir=directory)
+    os.close(fd)
+    return Path(name)
+
+
+def iter_file_and_delete(path: Path, chunk_bytes: int = 64 * 1024) -> Iterator[bytes]:
+    """Yield the bytes of ``path`` in chunks, then delete the file (also when abandoned)."""
+    try:
+        with path.open("rb") as fh:
+            while chunk := fh.read(chunk_bytes):
+                yield chunk
+    finally:
+        path.unlink(missing_ok=True)

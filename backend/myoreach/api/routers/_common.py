@@ -1,0 +1,45 @@
+"""Helpers shared by the routers: lookups that answer 404, pagination parameters."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, TypeVar
+
+from fastapi import HTTPException, Path, Query
+from sqlalchemy import Select, func, select
+from sqlalchemy.orm import Session
+
+from myoreach.storage import Patient, TrainingSession
+
+T = TypeVar("T")
+
+Offset = Annotated[int, Query(ge=0, le=1_000_000_000, description="Items to skip")]
+Limit = Annotated[int, Query(ge=1, le=200, description="Page size")]
+#: Largest id accepted in a path (32-bit signed: the ``Integer`` columns of PostgreSQL).
+MAX_ID = 2**31 - 1
+PatientId = Annotated[int, Path(ge=1, le=MAX_ID, description="Patient id")]
+SessionId = Annotated[int, Path(ge=1, le=MAX_ID, description="Session id")]
+
+
+def get_or_404(db: Session, model: type[T], obj_id: int, what: str) -> T:
+    """The row ``obj_id`` of ``model`` or a 404 naming ``what``."""
+    obj = db.get(model, obj_id) if 0 < obj_id <= MAX_ID else None
+    if obj is None:
+        raise HTTPException(404, f"{what} not found")
+    return obj
+
+
+def patient_or_404(db: Session, patient_id: int) -> Patient:
+    """The patient or 404."""
+    return get_or_404(db, Patient, patient_id, "patient")
+
+
+def session_or_404(db: Session, session_id: int) -> TrainingSession:
+    """The session or 404."""
+    return get_or_404(db, TrainingSession, session_id, "session")
+
+
+def paginate(db: Session, query: Select[Any], offset: int, limit: int) -> tuple[list[Any], int]:
+    """Rows ``offset .. offset+limit`` of ``query`` and the total row count."""
+    total = db.scalar(select(func.count()).select_from(query.order_by(None).subquery())) or 0
+    items = list(db.scalars(query.offset(offset).limit(limit)))
+    return items, int(total)

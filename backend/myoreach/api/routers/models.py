@@ -1,0 +1,83 @@
+"""``/api/v1/models``: the classifier registry (list, which are active, activate one)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Path, Query
+from sqlalchemy import select, update
+
+from myoreach.api.audit_log import record_audit
+from myoreach.api.deps import DbSession, ReadPrincipal, WritePrincipal
+from myoreach.api.errors import AUTH_ERRORS
+from myoreach.api.routers._common import MAX_ID, Limit, Offset, get_or_404, paginate
+from myoreach.api.schemas.common import Page
+from myoreach.api.schemas.models import ClassifierModelOut
+from myoreach.storage import ClassifierModel
+
+router = APIRouter(prefix="/models", tags=["models"], responses=AUTH_ERRORS)
+
+PatientFilter = Annotated[int | None, Query(ge=1, le=MAX_ID, description="Patient id")]
+Region = Literal["L", "M", "R"]
+
+
+@router.get("")
+def list_models(
+    db: DbSession,
+    who: ReadPrincipal,
+    patient_id: PatientFilter = None,
+    region: Region | None = None,
+    offset: Offset = 0,
+    limit: Limit = 50,
+) -> Page[ClassifierModelOut]:
+    """Registered classifiers, newest first, optionally of one patient and region."""
+    q = select(ClassifierModel)
+    if patient_id is not None:
+        q = q.where(ClassifierModel.patient_id == patient_id)
+    if region is not None:
+        q = q.where(ClassifierModel.region == region)
+    q = q.order_by(ClassifierModel.created_at.desc(), ClassifierModel.id.desc())
+    items, total = paginate(db, q, offset, limit)
+    return Page[ClassifierModelOut](
+        items=[ClassifierModelOut.model_validate(m) for m in items],
+        total=total,
+        offset=offset,
+        limit=limit,
+    )
+
+
+@router.get("/active")
+def active_models(
+    db: DbSession, who: ReadPrincipal, patient_id: PatientFilter = None
+) -> list[ClassifierModelOut]:
+    """The active classifiers (at most one per patient and region)."""
+    q = select(ClassifierModel).where(ClassifierModel.active.is_(True))
+    if patient_id is not None:
+        q = q.where(ClassifierModel.patient_id == patient_id)
+    q = q.order_by(ClassifierModel.patient_id, ClassifierModel.region)
+    return [ClassifierModelOut.model_validate(m) for m in db.scalars(q)]
+
+
+@router.post("/{model_id}/activate")
+def activate_model(
+    model_id: Annotated[int, Path(ge=1, le=MAX_ID)], db: DbSession, who: WritePrincipal
+) -> ClassifierModelOut:
+    """Make a model the active one of its patient and region (the previous one is
+    deactivated)."""
+    model = get_or_404(db, ClassifierModel, model_id, "model")
+    same_patient = (
+        ClassifierModel.patient_id.is_(None)
+        if model.patient_id is None
+        else ClassifierModel.patient_id == model.patient_id
+    )
+    same_region = (
+        ClassifierModel.region.is_(None)
+        if model.region is None
+        else ClassifierModel.region == model.region
+    )
+    db.execute(update(ClassifierModel).where(same_patient, same_region).values(active=False))
+    model.active = True
+    db.commit()
+    db.refresh(model)
+    record_audit(db, who.username, "model_activate", f"model/{model.id}")
+    return ClassifierModelOut.model_validate(model)

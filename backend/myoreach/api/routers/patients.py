@@ -1,0 +1,160 @@
+"""``/api/v1/patients``: create, list, read, update; clinical scores; calibrations."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, Response
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+
+from myoreach.api.audit_log import record_audit
+from myoreach.api.deps import DbSession, ReadPrincipal, WritePrincipal
+from myoreach.api.errors import AUTH_ERRORS, ErrorBody
+from myoreach.api.progress import patient_progress, progress_png
+from myoreach.api.routers._common import Limit, Offset, PatientId, paginate, patient_or_404
+from myoreach.api.schemas.common import Page
+from myoreach.api.schemas.patients import (
+    CalibrationIn,
+    CalibrationOut,
+    PatientCreate,
+    PatientOut,
+    PatientUpdate,
+    ScoreIn,
+    ScoreOut,
+)
+from myoreach.api.schemas.progress import ProgressOut
+from myoreach.api.schemas.sessions import SessionOut
+from myoreach.storage import Calibration, ClinicalScore, Patient, TrainingSession
+
+router = APIRouter(prefix="/patients", tags=["patients"], responses=AUTH_ERRORS)
+
+
+@router.post(
+    "", status_code=201, responses={409: {"model": ErrorBody, "description": "Code already used"}}
+)
+def create_patient(body: PatientCreate, db: DbSession, who: WritePrincipal) -> PatientOut:
+    """Register a patient under a pseudonymous code, with optional clinical scores."""
+    patient = Patient(**body.model_dump(exclude={"scores"}))
+    patient.scores = [ClinicalScore(**s.model_dump()) for s in body.scores]
+    db.add(patient)
+    try:
+        db.commit()
+    except IntegrityError:
+        db.rollback()
+        raise HTTPException(409, "a patient with this code already exists") from None
+    record_audit(db, who.username, "patient_create", f"patient/{patient.id}")
+    return PatientOut.model_validate(patient)
+
+
+@router.get("")
+def list_patients(
+    db: DbSession, who: ReadPrincipal, offset: Offset = 0, limit: Limit = 50
+) -> Page[PatientOut]:
+    """Patients by id, one page at a time."""
+    items, total = paginate(db, select(Patient).order_by(Patient.id), offset, limit)
+    return Page[PatientOut](
+        items=[PatientOut.model_validate(p) for p in items], total=total, offset=offset, limit=limit
+    )
+
+
+@router.get("/{patient_id}")
+def read_patient(patient_id: PatientId, db: DbSession, who: ReadPrincipal) -> PatientOut:
+    """One patient with its clinical scores."""
+    return PatientOut.model_validate(patient_or_404(db, patient_id))
+
+
+@router.patch("/{patient_id}")
+def update_patient(
+    patient_id: PatientId, body: PatientUpdate, db: DbSession, who: WritePrincipal
+) -> PatientOut:
+    """Change the given fields of a patient (the code never changes)."""
+    patient = patient_or_404(db, patient_id)
+    changed = body.model_dump(exclude_unset=True)
+    for key, value in changed.items():
+        if value is None and key in ("sex", "affected_side", "diagnosis", "notes"):
+            raise HTTPException(422, f"{key} cannot be null")
+        setattr(patient, key, value)
+    db.commit()
+    record_audit(
+        db, who.username, "patient_update", f"patient/{patient.id}", {"fields": sorted(changed)}
+    )
+    return PatientOut.model_validate(patient)
+
+
+@router.post("/{patient_id}/scores", status_code=201)
+def add_score(patient_id: PatientId, body: ScoreIn, db: DbSession, who: WritePrincipal) -> ScoreOut:
+    """Add a clinical score (e.g. FMA-UE) with its date."""
+    patient = patient_or_404(db, patient_id)
+    score = ClinicalScore(patient_id=patient.id, **body.model_dump())
+    db.add(score)
+    db.commit()
+    return ScoreOut.model_validate(score)
+
+
+@router.get("/{patient_id}/scores")
+def list_scores(patient_id: PatientId, db: DbSession, who: ReadPrincipal) -> list[ScoreOut]:
+    """The patient's clinical scores, oldest first."""
+    return [ScoreOut.model_validate(s) for s in patient_or_404(db, patient_id).scores]
+
+
+@router.get("/{patient_id}/sessions")
+def list_sessions(
+    patient_id: PatientId, db: DbSession, who: ReadPrincipal, offset: Offset = 0, limit: Limit = 50
+) -> Page[SessionOut]:
+    """The patient's sessions, newest first."""
+    patient_or_404(db, patient_id)
+    q = (
+        select(TrainingSession)
+        .where(TrainingSession.patient_id == patient_id)
+        .order_by(TrainingSession.created_at.desc(), TrainingSession.id.desc())
+    )
+    items, total = paginate(db, q, offset, limit)
+    return Page[SessionOut](
+        items=[SessionOut.model_validate(s) for s in items], total=total, offset=offset, limit=limit
+    )
+
+
+@router.post("/{patient_id}/calibrations", status_code=201)
+def add_calibration(
+    patient_id: PatientId, body: CalibrationIn, db: DbSession, who: WritePrincipal
+) -> CalibrationOut:
+    """Store an MVC calibration (one value per channel, same order as the names)."""
+    patient = patient_or_404(db, patient_id)
+    if len(body.mvc) != len(body.channel_names):
+        raise HTTPException(422, "mvc and channel_names must have the same length")
+    cal = Calibration(patient_id=patient.id, **body.model_dump())
+    db.add(cal)
+    db.commit()
+    return CalibrationOut.model_validate(cal)
+
+
+@router.get("/{patient_id}/calibrations")
+def list_calibrations(
+    patient_id: PatientId, db: DbSession, who: ReadPrincipal
+) -> list[CalibrationOut]:
+    """The patient's calibrations, newest first."""
+    patient_or_404(db, patient_id)
+    rows = db.scalars(
+        select(Calibration)
+        .where(Calibration.patient_id == patient_id)
+        .order_by(Calibration.created_at.desc(), Calibration.id.desc())
+    )
+    return [CalibrationOut.model_validate(c) for c in rows]
+
+
+@router.get("/{patient_id}/progress")
+def read_progress(patient_id: PatientId, db: DbSession, who: ReadPrincipal) -> ProgressOut:
+    """Per path and mode: session dates with the mean smoothness, range deviation,
+    normalised path length, SPARC and classifier accuracy of their trials, and the trend."""
+    patient_or_404(db, patient_id)
+    return patient_progress(db, patient_id)
+
+
+@router.get(
+    "/{patient_id}/progress.png",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {}}, "description": "PNG chart"}},
+)
+def progress_chart(patient_id: PatientId, db: DbSession, who: ReadPrincipal) -> Response:
+    """The progress of :func:`read_progress` as a PNG chart."""
+    patient_or_404(db, patient_id)
+    return Response(progress_png(patient_progress(db, patient_id)), media_type="image/png")

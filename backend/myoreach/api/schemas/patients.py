@@ -1,0 +1,97 @@
+"""Schemas of patients and clinical scores (demographics as in the paper's Table 2)."""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Literal
+
+from pydantic import Field
+
+from myoreach.api.schemas.common import InModel, OutModel, UtcDatetime
+
+Sex = Literal["female", "male", "other", "unknown"]
+Side = Literal["left", "right", "both", "none"]
+PatientCode = str
+
+
+class ScoreIn(InModel):
+    """A clinical score, e.g. Fugl-Meyer upper extremity: instrument "FMA-UE", 0..66."""
+
+    instrument: str = Field(min_length=1, max_length=64, examples=["FMA-UE"])
+    value: float = Field(ge=-1e6, le=1e6, allow_inf_nan=False)
+    date: dt.date
+
+
+class ScoreOut(OutModel):
+    """A stored clinical score."""
+
+    id: int
+    instrument: str
+    value: float
+    date: dt.date
+
+
+class PatientBase(InModel):
+    """Fields shared by creation and update. Age [years], height [cm], weight [kg]."""
+
+    age: int | None = Field(default=None, ge=0, le=150)
+    sex: Sex = "unknown"
+    height_cm: float | None = Field(default=None, gt=0, le=300, allow_inf_nan=False)
+    weight_kg: float | None = Field(default=None, gt=0, le=500, allow_inf_nan=False)
+    affected_side: Side = "none"
+    diagnosis: str = Field(default="", max_length=255)
+    notes: str = Field(default="", max_length=10_000)
+
+
+class PatientCreate(PatientBase):
+    """A new patient: a pseudonymous code (letters, digits, ``-``, ``_``), never a name."""
+
+    code: str = Field(pattern=r"^[A-Za-z0-9_-]{1,64}$", examples=["P001"])
+    scores: list[ScoreIn] = Field(default_factory=list, max_length=100)
+
+
+class PatientUpdate(InModel):
+    """Partial update: only the given fields change."""
+
+    age: int | None = Field(default=None, ge=0, le=150)
+    sex: Sex | None = None
+    height_cm: float | None = Field(default=None, gt=0, le=300, allow_inf_nan=False)
+    weight_kg: float | None = Field(default=None, gt=0, le=500, allow_inf_nan=False)
+    affected_side: Side | None = None
+    diagnosis: str | None = Field(default=None, max_length=255)
+    notes: str | None = Field(default=None, max_length=10_000)
+
+
+class PatientOut(OutModel):
+    """A patient as the API shows it."""
+
+    id: int
+    code: str
+    age: int | None
+    sex: str
+    height_cm: float | None
+    weight_kg: float | None
+    affected_side: str
+    diagnosis: str
+    notes: str
+    created_at: UtcDatetime
+    scores: list[ScoreOut]
+
+
+class CalibrationIn(InModel):
+    """MVC of each channel [V], in the order of ``channel_names``; ``fs`` [Hz]."""
+
+    mvc: list[float] = Field(min_length=1, max_length=64)
+    channel_names: list[str] = Field(min_length=1, max_length=64)
+    fs: float = Field(gt=0, le=1e6, allow_inf_nan=False)
+
+
+class CalibrationOut(OutModel):
+    """A stored calibration."""
+
+    id: int
+    patient_id: int
+    mvc: list[float]
+    channel_names: list[str]
+    fs: float
+    created_at: UtcDatetime

@@ -1,0 +1,62 @@
+"""Schemas of sessions, trials and trial metrics."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import Field
+
+from myoreach.api.schemas.common import InModel, OutModel, UtcDatetime
+
+Mode = Literal["open-loop", "closed-loop"]
+
+
+class SessionCreate(InModel):
+    """Plan a session for a patient: mode and task path (e.g. circle, co-ptp, sine1)."""
+
+    patient_id: int = Field(ge=1)
+    mode: Mode
+    path: str = Field(pattern=r"^[a-z0-9_-]{1,64}$", examples=["circle"])
+    options: dict[str, str | int | float | bool] = Field(default_factory=dict, max_length=32)
+
+
+class SessionOut(OutModel):
+    """A session as the API shows it."""
+
+    id: int
+    patient_id: int
+    clinician_id: int | None
+    mode: str
+    path: str
+    status: str
+    started_at: UtcDatetime | None
+    ended_at: UtcDatetime | None
+    created_at: UtcDatetime
+    station: dict[str, Any]
+
+
+class TrialMetricsOut(OutModel):
+    """Movement metrics of a trial (paper Eq. 16-19, SPARC). Speeds [m/s], time [s]."""
+
+    smoothness: float
+    range_deviation: float
+    normalized_path_length: float
+    sparc: float
+    n_speed_peaks: int
+    movement_time: float
+    mean_speed: float
+    max_speed: float
+    classifier_accuracy: float | None
+    extra: dict[str, Any]
+
+
+class TrialOut(OutModel):
+    """A trial with its metrics (None while running)."""
+
+    id: int
+    index: int
+    path: str
+    status: str
+    started_at: UtcDatetime | None
+    ended_at: UtcDatetime | None
+    metrics: TrialMetricsOut | None

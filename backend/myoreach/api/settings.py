@@ -1,0 +1,69 @@
+"""Settings of the REST API process (``myoreach api``)."""
+
+from __future__ import annotations
+
+import os
+import secrets
+from pathlib import Path
+
+from pydantic import Field, SecretStr
+
+from myoreach.settings import Settings
+
+JWT_SECRET_FILE = "jwt_secret"
+
+
+class ApiSettings(Settings):
+    """Settings of the API process (env ``MYOREACH_API_HOST``, ``MYOREACH_JWT_SECRET``, ...).
+
+    Attributes:
+        api_host: Interface to bind; loopback unless configured otherwise.
+        api_port: TCP port.
+        jwt_secret: HS256 signing key; when unset, one is generated once and stored in
+            ``data_dir/jwt_secret`` (file mode 0600).
+        token_lifetime_s: Lifetime of an access token [s] (default 15 min).
+        cors_origins: Origins allowed by CORS (default none: CORS closed).
+        max_body_bytes: Largest accepted request body [bytes].
+        login_free_failures: Failed logins per username or client before answers slow down.
+        login_delay_base_s: First delay after the free failures [s]; doubles per failure.
+        login_delay_max_s: Cap of the login delay [s].
+        export_page_rows: Rows fetched per database page while streaming an export.
+        argon2_time_cost, argon2_memory_kib, argon2_parallelism: Cost of new password hashes
+            (argon2-cffi's recommended defaults; the unknown-user dummy check uses the same).
+    """
+
+    api_host: str = "127.0.0.1"
+    api_port: int = Field(default=8000, ge=1, le=65535)
+    jwt_secret: SecretStr | None = None
+    token_lifetime_s: float = Field(default=900.0, gt=0.0)
+    cors_origins: list[str] = Field(default_factory=list)
+    max_body_bytes: int = Field(default=1_048_576, gt=0)
+    login_free_failures: int = Field(default=3, ge=0)
+    login_delay_base_s: float = Field(default=0.5, ge=0.0)
+    login_delay_max_s: float = Field(default=8.0, ge=0.0)
+    export_page_rows: int = Field(default=5000, ge=1)
+    argon2_time_cost: int = Field(default=3, ge=1)
+    argon2_memory_kib: int = Field(default=65536, ge=8)
+    argon2_parallelism: int = Field(default=4, ge=1)
+
+
+def resolve_jwt_secret(settings: ApiSettings) -> str:
+    """The JWT signing key: the configured one, else the one stored in ``data_dir``.
+
+    A missing key file is created with mode 0600 (owner read/write only) holding 64 random
+    bytes (URL-safe base64); an existing one is reused so tokens survive a restart.
+    """
+    if settings.jwt_secret is not None and settings.jwt_secret.get_secret_value():
+        return settings.jwt_secret.get_secret_value()
+    path: Path = settings.ensure_data_dir() / JWT_SECRET_FILE
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except FileExistsError:
+        secret = path.read_text().strip()
+        if not secret:
+            raise ValueError(f"JWT secret file {path} is empty; delete it to regenerate") from None
+        return secret
+    secret = secrets.token_urlsafe(64)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(secret)
+    return secret
