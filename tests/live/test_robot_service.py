@@ -1,0 +1,69 @@
+"""Robot process wrapper over real sockets: intents move the arm, a lost host means rest."""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from myoreach.live import protocol as p
+from myoreach.live.peer import Peer
+from myoreach.live.relay import Relay
+from myoreach.live.robot_service import SUBSCRIPTIONS, RobotService
+
+from .conftest import TOKEN
+
+
+async def latest_state(peer: Peer, timeout: float = 5.0) -> p.RobotState:
+    state = None
+    async with asyncio.timeout(timeout):
+        while state is None or (m := peer.recv_nowait()) is not None:
+            if state is None:
+                m = await peer.recv()
+            if isinstance(m, p.RobotState):
+                state = m
+    return state
+
+
+@pytest.mark.slow
+def test_intents_move_the_robot_and_lost_host_is_rest(live_settings):
+    from myoreach_sim.station import RobotStation
+
+    station = RobotStation()
+
+    async def go():
+        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
+            robot = Peer(relay.url, "robot", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=0.6)
+            host = Peer(relay.url, "host", TOKEN, timeout_s=0.6, reconnect=False)
+            dash = Peer(relay.url, "dashboard", TOKEN, subscribe=["robot.state"], timeout_s=0.6)
+            links = [tg.create_task(x.run()) for x in (robot, dash)]
+            host_link = tg.create_task(host.run())
+            for x in (robot, host, dash):
+                await x.wait_connected()
+            service = RobotService(robot, station)
+            serving = tg.create_task(service.run())
+            start = await latest_state(dash)
+            # push right (+x, class 3) for 0.8 s at the host's 40 Hz
+            for _ in range(32):
+                host.publish(p.Intent(cls=3, probabilities=[], intensity=0.5))
+                await asyncio.sleep(0.025)
+            moving = await latest_state(dash)
+            host_link.cancel()  # the host process dies
+            await asyncio.sleep(0.5)
+            after = await latest_state(dash)
+            dash.publish(p.Estop(reason="test"))
+            await asyncio.sleep(0.2)
+            stopped = await latest_state(dash)
+            for t in [*links, serving]:
+                t.cancel()
+            return start, moving, after, stopped, service.counters
+
+    start, moving, after, stopped, c = asyncio.run(go())
+    assert moving.x > start.x + 0.003  # moved right
+    assert abs(moving.y - start.y) < 0.5 * (moving.x - start.x)
+    assert moving.intent_cls == 3 and moving.intent_seq >= 0
+    assert c.intents_received == 32 and c.intents_applied >= 30
+    assert c.host_lost == 1
+    assert after.intent_cls == 0  # rest once the host is gone
+    assert abs(after.vx) < 0.01
+    assert stopped.estopped
