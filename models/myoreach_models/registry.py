@@ -1,0 +1,247 @@
+"""The model registry: trained classifiers as database rows (``classifier_models``) plus one
+artifact file each; loading checks the live stream against the stored metadata.
+
+The host asks :meth:`ModelRegistry.load_active` for a patient's model of one region (falling
+back to the patient's all-region model) and :class:`RegionModels` picks the L/M/R model from
+the cursor position.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from numpy.typing import ArrayLike
+from sqlalchemy import ColumnElement, Engine, select, update
+
+from myoreach.storage import ClassifierModel
+from myoreach.storage.db import make_session_factory
+from myoreach.tasks.workspace import REGIONS, Workspace
+from myoreach_models.classifier import ClassifierError, IntentClassifier
+from myoreach_models.factory import artifact_suffix, load_classifier
+from myoreach_models.stream_spec import StreamMismatchError, StreamSpec
+
+
+class RegistryError(LookupError):
+    """No such model, or its artifact is missing or disagrees with its row."""
+
+
+def hash_files(paths: Iterable[Path]) -> str:
+    """SHA-256 over the names and contents of ``paths`` (sorted by name): the training data id."""
+    h = hashlib.sha256()
+    for p in sorted(Path(p) for p in paths):
+        h.update(p.name.encode())
+        h.update(hashlib.sha256(p.read_bytes()).digest())
+    return h.hexdigest()
+
+
+@dataclass
+class LoadedModel:
+    """A classifier loaded from the registry with its row's metadata."""
+
+    id: int
+    classifier: IntentClassifier
+    spec: StreamSpec
+    patient_id: int | None
+    region: str | None
+    architecture: str
+    accuracies: dict[str, Any]
+
+
+def _patient_is(patient_id: int | None) -> ColumnElement[bool]:
+    col = ClassifierModel.patient_id
+    return col.is_(None) if patient_id is None else col == patient_id
+
+
+def _region_is(region: str | None) -> ColumnElement[bool]:
+    col = ClassifierModel.region
+    return col.is_(None) if region is None else col == region
+
+
+def _spec_of_row(row: ClassifierModel) -> StreamSpec:
+    return StreamSpec(
+        channel_names=tuple(row.channel_names),
+        fs=row.fs,
+        window=row.window,
+        increment=row.increment,
+        classes=tuple(int(c) for c in row.classes),
+        preprocessing=dict(row.preprocessing),
+    )
+
+
+class ModelRegistry:
+    """Register, list and load trained classifiers.
+
+    Args:
+        engine: SQLAlchemy engine of a migrated database (``upgrade_database`` run).
+        artifact_dir: directory for artifact files (created if needed).
+    """
+
+    def __init__(self, engine: Engine, artifact_dir: Path) -> None:
+        self.engine = engine
+        self.artifact_dir = Path(artifact_dir)
+        self._sessions = make_session_factory(engine)
+
+    def register(
+        self,
+        clf: IntentClassifier,
+        *,
+        patient_id: int | None = None,
+        region: str | None = None,
+        training_data_hash: str = "",
+        accuracies: dict[str, Any] | None = None,
+        activate: bool = True,
+    ) -> int:
+        """Store a fitted classifier (its ``spec`` must be set); returns the row id.
+
+        With ``activate`` the model becomes the active one of (patient, region), and any
+        previously active model of that pair is deactivated.
+        """
+        if clf.spec is None or clf.classes_ is None:
+            raise ClassifierError("register needs a fitted classifier with its stream spec set")
+        if region is not None and region not in REGIONS:
+            raise RegistryError(f"region must be one of {REGIONS} or None, got {region!r}")
+        self.artifact_dir.mkdir(parents=True, exist_ok=True)
+        spec = clf.spec
+        with self._sessions.begin() as s:
+            row = ClassifierModel(
+                patient_id=patient_id,
+                region=region,
+                architecture=clf.architecture,
+                hyperparameters=clf.hyperparameters(),
+                channel_names=list(spec.channel_names),
+                fs=spec.fs,
+                window=spec.window,
+                increment=spec.increment,
+                preprocessing=spec.preprocessing,
+                classes=list(spec.classes),
+                training_data_hash=training_data_hash,
+                accuracies=accuracies or {},
+                artifact_path="",
+                active=False,
+            )
+            s.add(row)
+            s.flush()
+            name = f"model_{row.id:06d}_{clf.architecture}{artifact_suffix(clf)}"
+            path = self.artifact_dir / name
+            tmp = path.with_name(path.name + ".tmp")
+            clf.save(tmp)
+            os.replace(tmp, path)
+            row.artifact_path = str(path)
+            if activate:
+                self._deactivate(s, patient_id, region)
+                row.active = True
+            return int(row.id)
+
+    @staticmethod
+    def _deactivate(s: Any, patient_id: int | None, region: str | None) -> None:
+        s.execute(
+            update(ClassifierModel)
+            .where(_patient_is(patient_id), _region_is(region))
+            .values(active=False)
+        )
+
+    def rows(self, patient_id: int | None = None) -> list[ClassifierModel]:
+        """Registered models (of one patient when given), newest first."""
+        q = select(ClassifierModel).order_by(ClassifierModel.id.desc())
+        if patient_id is not None:
+            q = q.where(ClassifierModel.patient_id == patient_id)
+        with self._sessions() as s:
+            return list(s.scalars(q))
+
+    def active_row(self, patient_id: int | None, region: str | None) -> ClassifierModel | None:
+        """The active model of (patient, region), else the patient's active all-region one."""
+        with self._sessions() as s:
+            for reg in (region, None) if region is not None else (None,):
+                q = select(ClassifierModel).where(
+                    ClassifierModel.active.is_(True), _patient_is(patient_id), _region_is(reg)
+                )
+                row = s.scalars(q.order_by(ClassifierModel.id.desc())).first()
+                if row is not None:
+                    return row
+        return None
+
+    def load(
+        self,
+        model_id: int,
+        *,
+        channel_names: tuple[str, ...] | list[str] | None = None,
+        fs: float | None = None,
+        window: int | None = None,
+        increment: int | None = None,
+        preprocessing: dict[str, Any] | None = None,
+    ) -> LoadedModel:
+        """Load model ``model_id``; the given live-stream properties must match its row.
+
+        Raises:
+            RegistryError: unknown id, missing artifact, or artifact disagreeing with its row.
+            StreamMismatchError: the live stream differs from what the model was trained on.
+        """
+        with self._sessions() as s:
+            row = s.get(ClassifierModel, model_id)
+        if row is None:
+            raise RegistryError(f"no classifier model with id {model_id}")
+        spec = _spec_of_row(row)
+        spec.check(
+            channel_names=channel_names,
+            fs=fs,
+            window=window,
+            increment=increment,
+            preprocessing=preprocessing,
+        )
+        try:
+            clf = load_classifier(Path(row.artifact_path))
+        except ClassifierError as exc:
+            raise RegistryError(f"model {model_id}: {exc}") from exc
+        if clf.spec is not None and clf.spec != spec:
+            raise RegistryError(f"model {model_id}: artifact metadata disagrees with its row")
+        if clf.input_shape != (spec.n_channels, spec.window):
+            raise StreamMismatchError(
+                f"model {model_id}: artifact input {clf.input_shape} != row "
+                f"({spec.n_channels}, {spec.window})"
+            )
+        return LoadedModel(
+            id=int(row.id),
+            classifier=clf,
+            spec=spec,
+            patient_id=row.patient_id,
+            region=row.region,
+            architecture=row.architecture,
+            accuracies=dict(row.accuracies),
+        )
+
+    def load_active(self, patient_id: int | None, region: str | None, **stream: Any) -> LoadedModel:
+        """Load the active model of (patient, region) (see :meth:`active_row`), checking the
+        live stream properties ``stream`` (keywords of :meth:`load`)."""
+        row = self.active_row(patient_id, region)
+        if row is None:
+            raise RegistryError(f"no active model for patient {patient_id}, region {region}")
+        return self.load(int(row.id), **stream)
+
+
+class RegionModels:
+    """A patient's L/M/R models, picked by the cursor's region of the workspace.
+
+    Regions without their own model use the patient's all-region model (as
+    :meth:`ModelRegistry.active_row` resolves them).
+    """
+
+    def __init__(
+        self,
+        registry: ModelRegistry,
+        patient_id: int | None,
+        workspace: Workspace | None = None,
+        **stream: Any,
+    ) -> None:
+        self.workspace = workspace or Workspace()
+        self.models: dict[str, LoadedModel] = {
+            r: registry.load_active(patient_id, r, **stream) for r in REGIONS
+        }
+
+    def for_cursor(self, xy: ArrayLike) -> LoadedModel:
+        """Model of the region containing the cursor ``xy`` ((x, y) [m], robot base frame)."""
+        return self.models[self.workspace.region_of(xy)]
