@@ -43,6 +43,9 @@ class Peer:
         outbox_size: frames kept while disconnected.
         inbox_size: received messages kept until :meth:`recv` takes them (oldest dropped).
         reconnect: re-establish a lost link (else :meth:`run` returns when the link is lost).
+        max_frame_bytes: largest frame accepted from the relay [bytes].
+        lossless: when the inbox is full, stop reading (TCP backpressure up to the relay's
+            lossless queue) instead of dropping the oldest message (the recorder).
     """
 
     def __init__(
@@ -59,6 +62,7 @@ class Peer:
         inbox_size: int = 4096,
         reconnect: bool = True,
         max_frame_bytes: int = 4 << 20,
+        lossless: bool = False,
     ) -> None:
         self.url = url
         self.role: p.Role = role
@@ -67,6 +71,7 @@ class Peer:
         self.heartbeat_s = heartbeat_s
         self.timeout_s = timeout_s
         self.reconnect = reconnect
+        self.lossless = lossless
         self.max_frame_bytes = max_frame_bytes
         self._token = token
         self._seq = itertools.count()
@@ -219,6 +224,9 @@ class Peer:
                 self.errors.append(msg)
             if isinstance(msg, p.PeerStatus):
                 self.presence[msg.peer_id] = msg
+            if self.lossless:
+                await self._inbox.put(msg)
+                continue
             if self._inbox.full():
                 self._inbox.get_nowait()
                 self.inbox_dropped += 1
