@@ -46,7 +46,7 @@ def test_preprocess_writes_the_stage_figure(
 
 
 def test_preprocess_default_output_name(app: typer.Typer, recording: Path) -> None:
-    res = CliRunner().invoke(app, ["preprocess", str(recording), "--notch", "0"])
+    res = CliRunner().invoke(app, ["preprocess", str(recording), "--notch", "0", "--steady"])
     assert res.exit_code == 0, res.output
     assert (recording.parent / "rec_stages.png").stat().st_size > 10_000
 

@@ -196,3 +196,38 @@ def test_bad_whole_array_raises() -> None:
         preprocess(np.zeros((0, 4)))
     with pytest.raises(SignalError):
         StreamingPreprocessor(n_channels=0)
+
+
+# --- initial state --------------------------------------------------------------------
+
+
+def test_steady_initial_state_removes_the_dc_step_transient() -> None:
+    offset = np.array([3e-2, -1e-2, 0.0])
+    x = np.tile(offset, (2000, 1))
+    rest = preprocess(x, PreprocessConfig(notch_harmonics=2))
+    steady = preprocess(x, PreprocessConfig(notch_harmonics=2, initial_state="steady"))
+    assert np.abs(rest.filtered[:, 0]).max() > 0.1 * 3e-2  # a step at t = 0 rings
+    np.testing.assert_allclose(steady.filtered, 0.0, atol=1e-12 * 3e-2)
+    # reference: scipy's steady state of the cascade, scaled by the first sample
+    sos = design_cleaning(PreprocessConfig(notch_harmonics=2))
+    ref, _ = sps.sosfilt(sos, x, axis=0, zi=sps.sosfilt_zi(sos)[:, :, None] * offset)
+    np.testing.assert_array_equal(steady.filtered, ref)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_steady_chunked_equals_whole(raw: np.ndarray, seed: int) -> None:
+    cfg = PreprocessConfig(initial_state="steady")
+    x = raw + np.float32(2e-2)
+    whole = preprocess(x, cfg)
+    sp = StreamingPreprocessor(cfg, N_CH)
+    filt, env = _stream(sp, x, _random_sizes(np.random.default_rng(seed), len(x)))
+    np.testing.assert_allclose(filt, whole.filtered, rtol=0, atol=1e-9 * 1e-4)
+    np.testing.assert_allclose(env, whole.envelope, rtol=0, atol=1e-9 * 1e-4)
+    sp.reset()  # after a reset the next first sample sets the state again
+    again = sp.process(x[:100])
+    np.testing.assert_allclose(again.filtered, whole.filtered[:100], rtol=0, atol=1e-15)
+
+
+def test_bad_initial_state() -> None:
+    with pytest.raises(SignalError, match="initial_state"):
+        PreprocessConfig(initial_state="warm")  # type: ignore[arg-type]

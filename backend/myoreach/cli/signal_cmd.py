@@ -73,6 +73,9 @@ def preprocess_cmd(
     low: Annotated[float, typer.Option(help="Band-pass lower edge [Hz].")] = 20.0,
     high: Annotated[float, typer.Option(help="Band-pass upper edge [Hz].")] = 450.0,
     envelope_hz: Annotated[float, typer.Option(help="Envelope low-pass cut-off [Hz].")] = 5.0,
+    steady: Annotated[
+        bool, typer.Option(help="Start the band-pass in the first sample's steady state.")
+    ] = False,
 ) -> None:
     """Filter a recording with the paper's chain and plot raw / band-passed / rectified /
     envelope of one channel (the paper's Fig. 17)."""
@@ -101,6 +104,7 @@ def preprocess_cmd(
             notch_hz=mains if mains > 0 else None,
             notch_harmonics=harmonics,
             envelope_hz=envelope_hz,
+            initial_state="steady" if steady else "rest",
         )
         result = preprocess(emg, cfg)
     except SignalError as exc:

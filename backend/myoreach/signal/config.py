@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -36,6 +36,12 @@ class PreprocessConfig(BaseModel):
         notch_q: quality factor of each notch (``scipy.signal.iirnotch``; -3 dB width f0/Q).
         envelope_hz: cut-off of the envelope low-pass [Hz], below fs/2.
         envelope_order: Butterworth order of the envelope low-pass.
+        initial_state: state of the band-pass + notch cascade at the first sample:
+            ``"rest"`` (zero state, the default: what ``scipy.signal.sosfilt`` does) or
+            ``"steady"`` (the steady state for a constant input equal to the first sample,
+            ``scipy.signal.sosfilt_zi`` scaled per channel), which removes the start-up
+            transient a DC offset of the electrodes otherwise causes. The envelope filter
+            always starts at rest.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -48,6 +54,7 @@ class PreprocessConfig(BaseModel):
     notch_q: float = Field(default=30.0, gt=0, allow_inf_nan=False)
     envelope_hz: float = Field(default=5.0, gt=0, allow_inf_nan=False)
     envelope_order: int = Field(default=2, ge=1, le=12)
+    initial_state: Literal["rest", "steady"] = "rest"
 
     if not TYPE_CHECKING:  # keep the pydantic-generated signature for type checkers
 

@@ -3,7 +3,9 @@
 band-pass -> notch -> (``filtered``) -> full-wave rectification -> envelope low-pass
 -> division by MVC (``envelope``).
 
-Every filter is causal (``scipy.signal.sosfilt``) and starts from rest (zero state), so the
+Every filter is causal (``scipy.signal.sosfilt``) and starts from rest (zero state; or,
+with ``initial_state="steady"``, the band-pass starts in the steady state of the first
+sample), so the
 streaming form, fed the same samples in chunks of any size, gives the offline output to
 rounding (about 1e-12 relative); no zero-phase ``filtfilt`` anywhere. The offline form
 calls ``scipy.signal.sosfilt`` on the whole array; the streaming form keeps each filter's
@@ -53,7 +55,8 @@ class Preprocessed:
 def preprocess(
     x: npt.ArrayLike, cfg: PreprocessConfig | None = None, mvc: npt.ArrayLike | None = None
 ) -> Preprocessed:
-    """Run the chain over a whole recording (causal, from rest).
+    """Run the chain over a whole recording (causal; from rest, or from the steady state of
+    the first sample when ``cfg.initial_state == "steady"``).
 
     Args:
         x: (n_samples, n_channels) raw sEMG [V].
@@ -72,7 +75,12 @@ def preprocess(
     cfg = cfg if cfg is not None else PreprocessConfig()
     xs = validate_chunk(arr, arr.shape[1])
     ref = None if mvc is None else check_mvc(mvc, arr.shape[1])
-    filtered = sps.sosfilt(design_cleaning(cfg), xs, axis=0)
+    sos_clean = design_cleaning(cfg)
+    if cfg.initial_state == "steady":
+        zi = sps.sosfilt_zi(sos_clean)[:, :, None] * xs[0][None, None, :]
+        filtered, _ = sps.sosfilt(sos_clean, xs, axis=0, zi=zi)
+    else:
+        filtered = sps.sosfilt(sos_clean, xs, axis=0)
     envelope = sps.sosfilt(design_envelope(cfg), np.abs(filtered), axis=0)
     if ref is not None:
         envelope /= ref
@@ -120,7 +128,7 @@ class StreamingPreprocessor:
         return self._n_seen
 
     def reset(self) -> None:
-        """Return every filter to rest (as at construction)."""
+        """Return every filter to its initial state (as at construction)."""
         self._clean.reset()
         self._env.reset()
         self._n_seen = 0
@@ -139,6 +147,8 @@ class StreamingPreprocessor:
         """
         x = validate_chunk(chunk, self.n_channels)
         block = np.array(x.T, dtype=np.float64, order="C")  # (n_channels, n_samples)
+        if self._n_seen == 0 and self.cfg.initial_state == "steady":
+            self._clean.set_steady(block[:, 0])
         self._clean.filter_inplace(block)
         envelope = np.abs(block)  # full-wave rectification, then the low-pass in place
         self._env.filter_inplace(envelope)

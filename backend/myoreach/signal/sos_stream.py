@@ -64,6 +64,17 @@ class SosStream:
         """Return to rest (zero state)."""
         self._zi = np.zeros((self.n_channels, self.sos.shape[0], 2), dtype=np.float64)
 
+    def set_steady(self, level: npt.NDArray[np.float64]) -> None:
+        """Set the state to the steady state for a constant input of ``level`` per channel.
+
+        Args:
+            level: (n_channels,) input value of each channel.
+        """
+        if self.sos.shape[0] == 0:
+            return
+        unit = sps.sosfilt_zi(self.sos)  # (n_sections, 2) for a unit step
+        self._zi = np.ascontiguousarray(unit[None, :, :] * level[:, None, None])
+
     def filter_inplace(self, x: npt.NDArray[np.float64]) -> None:
         """Filter one block, overwriting it with the output, and advance the state.
 
