@@ -160,3 +160,13 @@ def test_config_is_frozen() -> None:
     cfg = PreprocessConfig()
     with pytest.raises(ValueError, match="frozen"):
         cfg.fs = 1000.0  # type: ignore[misc]
+
+
+def test_config_round_trips_and_validates_stored_copies() -> None:
+    cfg = PreprocessConfig(fs=1000.0, notch_hz=60.0, notch_harmonics=3, initial_state="steady")
+    assert PreprocessConfig.model_validate(cfg.model_dump(mode="json")) == cfg
+    assert PreprocessConfig.model_validate_json(cfg.model_dump_json()) == cfg
+    with pytest.raises(SignalError, match="Nyquist"):
+        PreprocessConfig.model_validate({"fs": 800.0})
+    with pytest.raises(SignalError, match="invalid PreprocessConfig"):
+        PreprocessConfig.model_validate_json('{"band_order": 0}')

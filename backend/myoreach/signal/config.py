@@ -24,7 +24,8 @@ class PreprocessConfig(BaseModel):
     harmonics at or above Nyquist are skipped; a notch fundamental at or above Nyquist is
     an error.
 
-    Any invalid value raises :class:`SignalError` (a ``ValueError``) at construction.
+    Any invalid value raises :class:`SignalError` (a ``ValueError``) at construction, also
+    through ``model_validate`` / ``model_validate_json`` (e.g. a config stored with a model).
 
     Attributes:
         fs: sampling rate [Hz].
@@ -56,11 +57,25 @@ class PreprocessConfig(BaseModel):
     envelope_order: int = Field(default=2, ge=1, le=12)
     initial_state: Literal["rest", "steady"] = "rest"
 
-    if not TYPE_CHECKING:  # keep the pydantic-generated signature for type checkers
+    if not TYPE_CHECKING:  # keep the pydantic-generated signatures for type checkers
 
         def __init__(self, **data: Any) -> None:
             try:
                 super().__init__(**data)
+            except ValidationError as exc:
+                raise SignalError(f"invalid PreprocessConfig: {exc}") from None
+
+        @classmethod
+        def model_validate(cls, *args: Any, **kwargs: Any) -> PreprocessConfig:
+            try:
+                return super().model_validate(*args, **kwargs)
+            except ValidationError as exc:
+                raise SignalError(f"invalid PreprocessConfig: {exc}") from None
+
+        @classmethod
+        def model_validate_json(cls, *args: Any, **kwargs: Any) -> PreprocessConfig:
+            try:
+                return super().model_validate_json(*args, **kwargs)
             except ValidationError as exc:
                 raise SignalError(f"invalid PreprocessConfig: {exc}") from None
 
