@@ -206,7 +206,18 @@ class RobotStation:
         self.torque = -r_site @ d.sensordata[self._adr_torque : self._adr_torque + 3]
 
     def step(self) -> None:
-        """Advance one control period (2 ms): sense, control, limit, actuate, simulate."""
+        """Advance one control period (2 ms): :meth:`control`, then :meth:`physics`."""
+        self.control()
+        self.physics()
+
+    def physics(self) -> None:
+        """One 2 ms MuJoCo step with the current actuator commands; advances the clock."""
+        mujoco.mj_step(self.model, self.data)
+        self._n_steps += 1
+        self.t = self._n_steps * CONTROL_DT
+
+    def control(self) -> None:
+        """Sense, run the controller and the safety limits, set the actuators (no physics)."""
         d = self.data
         cfg = self.config
         q = d.qpos.copy()
@@ -233,9 +244,6 @@ class RobotStation:
         d.ctrl[:6] = command.q_dot
         d.ctrl[6:] = command.q_dot
         self._apply_hand_force()
-        mujoco.mj_step(self.model, d)
-        self._n_steps += 1
-        self.t = self._n_steps * CONTROL_DT
 
     def _apply_hand_force(self) -> None:
         """Hand (and external) force at the grip point, as a wrench on the handle body."""
