@@ -169,3 +169,12 @@ def test_chord_error_and_step() -> None:
         steps = np.linalg.norm(np.diff(get_path(name).points, axis=0), axis=1)
         assert steps.max() <= MAX_STEP + 1e-12
         assert steps.min() > 0.0
+
+
+def test_points_at() -> None:
+    p = get_path("co-ptp")
+    pts = p.points_at([-1.0, 0.05, 0.1, 0.45, 9.0])
+    expected = [C, C + np.array([0.0, 0.05]), TARGETS[1], C + np.array([0.05, 0.0]), C]
+    np.testing.assert_allclose(pts, expected, atol=1e-12)
+    with pytest.raises(ValueError, match="shape"):
+        p.points_at(np.zeros((2, 2)))

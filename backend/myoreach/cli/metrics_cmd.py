@@ -167,22 +167,19 @@ def bench_metrics_cmd(
     repeats: Annotated[int, typer.Option(help="Timed runs per case (median reported).")] = 5,
     path: Annotated[PathChoice, typer.Option("--path", help="Standard path.")] = PathChoice.circle,
 ) -> None:
-    """Time compute_metrics on a long trajectory at 60 Hz and 125 Hz (median of runs)."""
+    """Time compute_metrics on a long trajectory at 60 Hz and 125 Hz (median of runs).
+
+    Columns: all = compute_metrics; distance = TaskPath.distance of every sample; brute =
+    the same distances by every point against every segment (baseline, same process); gain =
+    brute / distance.
+    """
     from myoreach.tasks import get_path
 
     if minutes <= 0 or repeats < 1:
         _fail("--minutes must be > 0 and --repeats >= 1")
     task_path = get_path(path.value)
     table = Table(title=f"compute_metrics, {minutes:g} min trajectory, path {path.value}")
-    for col in (
-        "rate [Hz]",
-        "samples",
-        "compute_metrics [ms]",
-        "distance [ms]",
-        "SPARC [ms]",
-        "brute-force distance [ms]",
-        "distance speed-up",
-    ):
+    for col in ("Hz", "samples", "all [ms]", "distance [ms]", "SPARC [ms]", "brute [ms]", "gain"):
         table.add_column(col, justify="right")
     with Progress(transient=True) as progress:
         task = progress.add_task("benchmarking", total=2 * (2 * repeats + 2))

@@ -95,6 +95,15 @@ class TaskPath:
         """Point at arc length ``s`` [m] along the path (clipped to [0, length]), shape (2,)."""
         return point_at(self.points, self.arc, s)
 
+    def points_at(self, s: ArrayLike) -> NDArray[np.float64]:
+        """Points at arc lengths ``s`` (n,) [m] (clipped to the path) → (n, 2) [m]."""
+        ss = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.arc[-1])
+        if ss.ndim != 1:
+            raise ValueError(f"arc lengths must have shape (n,), got {ss.shape}")
+        return np.column_stack(
+            [np.interp(ss, self.arc, self.points[:, 0]), np.interp(ss, self.arc, self.points[:, 1])]
+        )
+
     def distance(self, xy: ArrayLike) -> NDArray[np.float64]:
         """Exact distance [m] of each point of ``xy`` (n, 2) [m] to the polyline → (n,).
 
