@@ -125,7 +125,7 @@ def test_subjects_are_reproducible_and_differ() -> None:
     c = SubjectProfile.from_seed(2, 7)
     np.testing.assert_array_equal(a.mvc_rms, b.mvc_rms)
     assert not np.allclose(a.mvc_rms, c.mvc_rms)
-    assert not np.allclose(a.band, c.band)
+    assert not np.allclose(a.spectral_centre, c.spectral_centre)
 
 
 def test_bad_input_is_refused() -> None:

@@ -4,15 +4,18 @@ Per muscle the signal is band-limited Gaussian noise whose standard deviation fo
 activation (the classic amplitude-modulated noise model of surface EMG, Hogan & Mann 1980):
 
     u   = log(1 + a (exp(A) - 1)) / A                 EMG amplitude from activation a
-    s_m = mvc_rms * u * (1 + g F) * [sqrt(1-w) H0 n0 + sqrt(w) H1 n1]
+    s_m = mvc_rms * u * (1 + g F) * sum_k sqrt(p_k) H_k n_k
 
-with H0 the fresh spectrum (2nd-order Butterworth band-pass, corners per muscle, most power
-20-150 Hz), H1 the same band compressed by ``FATIGUE_COMPRESSION`` (fatigue lowers the
-conduction velocity and the spectrum's median frequency), F the fatigue state (first-order
-low-pass of activation with the subject's time constant) and w = min(1, k F). The channels
-then get crosstalk from neighbouring muscles, the session's electrode gains, a white noise
-floor, power-line interference (fundamental and 3rd harmonic, frequency configurable) and
-occasional motion artefacts (low-frequency transients on a few channels).
+with n_k independent white noises shaped by three band-pass bases H_k (``SPECTRAL_BASES``,
+unit output variance, all applied to the 11 channels in one call) and p_k the muscle's power
+share in each (sum 1): a muscle's spectrum is the mix sum_k p_k |H_k|^2, most power 20-150 Hz,
+its median frequency set by the subject's ``spectral_centre``. F is the fatigue state
+(first-order low-pass of activation with the subject's time constant); fatigue raises the
+amplitude (gain g) and moves power toward the low basis (spectral compression: lower
+conduction velocity, lower median frequency). The channels then get crosstalk from
+neighbouring muscles, the session's electrode gains, a white noise floor, power-line
+interference (fundamental and 3rd harmonic, frequency configurable) and occasional motion
+artefacts (low-frequency transients on a few channels).
 
 Every random stream has its own generator and every filter keeps its state, so
 ``generate(a[:k]); generate(a[k:])`` equals ``generate(a)`` sample for sample.
@@ -31,8 +34,26 @@ from myoreach.patient.profiles import SessionProfile, SubjectProfile
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Spectral compression of fully fatigued muscle (frequency scale factor).
-FATIGUE_COMPRESSION: Final[float] = 0.65
+
+def fresh_shares(centre: npt.ArrayLike) -> FloatArray:
+    """Power shares (11, 3) in the (low, mid, high) bases of unfatigued muscles.
+
+    ``centre`` (11,) in [0, 1]: 0 puts 40 % of the power in the low basis, 1 in the high one;
+    the mid basis always holds 60 %.
+    """
+    c = np.clip(np.asarray(centre, dtype=np.float64), 0.0, 1.0)
+    return np.column_stack([0.4 * (1 - c), np.full_like(c, 0.6), 0.4 * c])
+
+
+#: Band-pass bases of the EMG spectrum (low, mid, high) [Hz], 2nd-order Butterworth each.
+SPECTRAL_BASES: Final[tuple[tuple[float, float], ...]] = (
+    (15.0, 70.0),
+    (30.0, 140.0),
+    (55.0, 220.0),
+)
+
+#: Power shares (low, mid, high) a fully fatigued muscle moves toward.
+FATIGUED_SHARES: Final[tuple[float, float, float]] = (0.75, 0.25, 0.0)
 
 #: Fatigue state at which the spectrum is fully the fatigued one.
 FATIGUE_FULL: Final[float] = 0.5
@@ -94,23 +115,13 @@ class EmgSynthesizer:
         self.fs = float(fs)
         self.mains_hz = float(mains_hz)
         ss = np.random.SeedSequence([seed, subject.subject, session.date_group, 0xE3])
-        self._rng_fresh, self._rng_fat, self._rng_floor, self._rng_art, self._rng_amp = (
-            np.random.default_rng(s) for s in ss.spawn(5)
-        )
+        rngs = [np.random.default_rng(s) for s in ss.spawn(4 + len(SPECTRAL_BASES))]
+        self._rng_floor, self._rng_art, self._rng_amp, _ = rngs[:4]
+        self._rng_bases = rngs[4:]
         n = N_CHANNELS
-        self._sos_fresh = [
-            _unit_band_sos(subject.band[i, 0], subject.band[i, 1], fs) for i in range(n)
-        ]
-        self._sos_fat = [
-            _unit_band_sos(
-                subject.band[i, 0] * FATIGUE_COMPRESSION,
-                subject.band[i, 1] * FATIGUE_COMPRESSION,
-                fs,
-            )
-            for i in range(n)
-        ]
-        self._zi_fresh = [np.zeros((s.shape[0], 2)) for s in self._sos_fresh]
-        self._zi_fat = [np.zeros((s.shape[0], 2)) for s in self._sos_fat]
+        self._sos = [_unit_band_sos(lo, hi, fs) for lo, hi in SPECTRAL_BASES]
+        self._zi = [np.zeros((sos.shape[0], 2, n)) for sos in self._sos]
+        self._shares = fresh_shares(subject.spectral_centre)
         mix = subject.crosstalk * session.crosstalk_scale
         self.mixing = np.eye(n) + mix  # channel c = sum_m mixing[c, m] * muscle m
         alpha = 1.0 / (subject.fatigue_tau * fs)
@@ -149,24 +160,26 @@ class EmgSynthesizer:
         a = np.clip(a / subj.strength[None, :], 0.0, 1.0)
         fat, self._fat_zi = signal.lfilter(self._fat_b, self._fat_a, a, axis=0, zi=self._fat_zi)
         self._fat_state = fat[-1].copy()
-        w = np.clip(fat / FATIGUE_FULL, 0.0, 1.0)
-        n0 = self._rng_fresh.standard_normal((n, N_CHANNELS))
-        n1 = self._rng_fat.standard_normal((n, N_CHANNELS))
-        for i in range(N_CHANNELS):
-            n0[:, i], self._zi_fresh[i] = signal.sosfilt(
-                self._sos_fresh[i], n0[:, i], zi=self._zi_fresh[i]
-            )
-            n1[:, i], self._zi_fat[i] = signal.sosfilt(
-                self._sos_fat[i], n1[:, i], zi=self._zi_fat[i]
-            )
-        carrier = np.sqrt(1.0 - w) * n0 + np.sqrt(w) * n1
+        phi = np.minimum(fat * (1.0 / FATIGUE_FULL), 1.0)
+        carrier = np.zeros((n, N_CHANNELS))
+        for k, sos in enumerate(self._sos):
+            noise = self._rng_bases[k].standard_normal((n, N_CHANNELS))
+            shaped, self._zi[k] = signal.sosfilt(sos, noise, axis=0, zi=self._zi[k])
+            fresh = self._shares[:, k]
+            share = fresh + phi * (FATIGUED_SHARES[k] - fresh)
+            carrier += np.sqrt(share) * shaped
         amp = subj.mvc_rms * emg_amplitude(a, subj.shape) * (1.0 + subj.fatigue_gain * fat)
         muscles = amp * carrier
         emg = (muscles @ self.mixing.T) * sess.gain
         emg += self._rng_floor.standard_normal((n, N_CHANNELS)) * sess.noise_rms
         t = (self._n + np.arange(n)) / self.fs
-        ph = 2 * np.pi * self.mains_hz * t[:, None] + sess.mains_phase
-        emg += sess.mains_amp * (np.sin(ph) + 0.3 * np.sin(3 * ph))
+        w = 2 * np.pi * self.mains_hz * t
+        p1, p3 = sess.mains_phase, 3 * sess.mains_phase
+        # sin(w t + p) = sin(w t) cos(p) + cos(w t) sin(p): trigonometry on (n,) only
+        emg += np.outer(np.sin(w), sess.mains_amp * np.cos(p1))
+        emg += np.outer(np.cos(w), sess.mains_amp * np.sin(p1))
+        emg += np.outer(np.sin(3 * w), 0.3 * sess.mains_amp * np.cos(p3))
+        emg += np.outer(np.cos(3 * w), 0.3 * sess.mains_amp * np.sin(p3))
         emg += self._artefacts(n)
         self._n += n
         return emg.astype(np.float32)
@@ -178,8 +191,9 @@ class EmgSynthesizer:
         idx = np.flatnonzero(events)
         if idx.size:
             # each artefact hits a random subset of channels (cable / sensor bumped)
-            hit = self._rng_amp.random((idx.size, N_CHANNELS)) < 0.3
-            size = self._rng_amp.normal(0.0, 1.0, (idx.size, N_CHANNELS))
+            z = self._rng_amp.standard_normal((idx.size, 2, N_CHANNELS))
+            hit = z[:, 0] < -0.5244  # P = 0.3
+            size = z[:, 1]
             # scale so that the filtered transient peaks near artefact_amp
             imp[idx] = hit * size * self.session.artefact_amp * self.fs / (4 * ARTEFACT_CORNER_HZ)
         out, self._art_zi = signal.sosfilt(self._art_sos, imp, axis=0, zi=self._art_zi)

@@ -55,7 +55,8 @@ class SubjectProfile:
         shape: Amplitude non-linearity A (11,), in (-3, 0): EMG u relates to activation a by
             a = (exp(A u) - 1) / (exp(A) - 1) (Manal & Buchanan 2003), so u rises more slowly
             than a at low force and faster near MVC (curvilinear EMG-force relation).
-        band: Corner frequencies of each muscle's spectrum (11, 2) [Hz].
+        spectral_centre: Where each muscle's spectrum sits (11,) in [0, 1]: the share of the
+            high spectral basis band against the low one (see ``emg_synth``).
         crosstalk: Crosstalk fraction between neighbours (11, 11), zero elsewhere.
         strength: Relative strength (11,) (activation needed = static-opt activation / it).
         fatigue_tau: Time constant of fatigue build-up and recovery [s].
@@ -66,7 +67,7 @@ class SubjectProfile:
     subject: int
     mvc_rms: FloatArray
     shape: FloatArray
-    band: FloatArray
+    spectral_centre: FloatArray
     crosstalk: FloatArray
     strength: FloatArray
     fatigue_tau: float
@@ -78,13 +79,11 @@ class SubjectProfile:
         """Draw a subject from ``(seed, subject)`` (same inputs, same person)."""
         rng = np.random.default_rng(np.random.SeedSequence([seed, subject, 0xA11]))
         n = N_CHANNELS
-        lo = rng.uniform(18.0, 35.0, n)
-        hi = rng.uniform(110.0, 170.0, n)
         return cls(
             subject=subject,
             mvc_rms=np.exp(rng.normal(np.log(0.4e-3), 0.35, n)),
             shape=rng.uniform(-1.0, -0.2, n),
-            band=np.column_stack([lo, hi]),
+            spectral_centre=rng.uniform(0.2, 0.8, n),
             crosstalk=neighbour_matrix() * rng.uniform(0.04, 0.18, (n, n)),
             strength=np.exp(rng.normal(0.0, 0.15, n)),
             fatigue_tau=float(rng.uniform(40.0, 90.0)),
