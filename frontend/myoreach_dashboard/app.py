@@ -1,0 +1,260 @@
+"""The clinician dashboard: a viser server with a log-in gate, per-tab state and idle logout.
+
+Every browser tab is a viser client with its own GUI and scene. Until a clinician logs in, a
+tab shows only the log-in form and the emergency-stop button; patient data and the live view
+are built per tab after log-in and torn down on log-out or idle timeout. One control thread
+steps the station at 60 Hz through the :class:`SessionRunner`; one UI thread pushes the live
+state to logged-in tabs and the patient screen at 10 Hz and enforces the idle timeout.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import viser
+from sqlalchemy.orm import Session, sessionmaker
+
+from myoreach.storage import make_engine, make_session_factory
+from myoreach_dashboard.auth import ClientLogin, authenticate
+from myoreach_dashboard.patient_screen import PatientScreen
+from myoreach_dashboard.patient_view import PatientViewScene
+from myoreach_dashboard.patients_panel import PatientsPanel
+from myoreach_dashboard.records import PatientRecords
+from myoreach_dashboard.runner import SessionRunner
+from myoreach_dashboard.session_panel import EmgEnvelopeBuffer, SessionPanel
+from myoreach_dashboard.settings import DashboardSettings
+from myoreach_dashboard.station import LocalStation
+from myoreach_dashboard.ur5_scene import Ur5Scene
+from myoreach_sim.ur5_model import HANDLE_HEIGHT
+
+#: Control period of the station loop [s] (the paper's robot log rate, 60 Hz).
+CONTROL_DT = 1.0 / 60.0
+#: Period of the GUI refresh [s].
+UI_DT = 0.1
+
+
+@dataclass
+class ClientContext:
+    """State of one browser tab."""
+
+    client: viser.ClientHandle
+    login: ClientLogin
+    patient_id: int | None = None
+    patient_code: str | None = None
+    patients: PatientsPanel | None = None
+    session: SessionPanel | None = None
+    view: PatientViewScene | None = None
+    arm: Ur5Scene | None = None
+    path_name: str | None = None
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+class DashboardApp:
+    """Clinician dashboard and patient screen.
+
+    Args:
+        settings: host, ports, idle timeout, database URL.
+        session_factory: database sessions (default: from ``settings.database_url``).
+        station: the station to drive (default: an in-process :class:`LocalStation`).
+    """
+
+    def __init__(
+        self,
+        settings: DashboardSettings,
+        session_factory: sessionmaker[Session] | None = None,
+        station: LocalStation | None = None,
+    ) -> None:
+        self.settings = settings
+        self.session_factory = session_factory or make_session_factory(
+            make_engine(settings.database_url)
+        )
+        self.records = PatientRecords(self.session_factory)
+        self.station = station or LocalStation(speed=settings.follower_speed)
+        self.runner = SessionRunner(self.station, self.records, settings.trial_timeout_s)
+        self.emg = EmgEnvelopeBuffer()
+        self._emg_lock = threading.Lock()
+        self._contexts: dict[int, ClientContext] = {}
+        self._contexts_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.server: viser.ViserServer | None = None
+        self.patient_screen: PatientScreen | None = None
+        self.loop_errors: deque[str] = deque(maxlen=20)
+
+    # --- lifecycle --------------------------------------------------------------------------
+    def start(self) -> None:
+        """Open both servers and start the control and UI threads."""
+        s = self.settings
+        self.server = viser.ViserServer(
+            host=s.dashboard_host, port=s.dashboard_port, label="MyoReach", verbose=False
+        )
+        self.server.gui.configure_theme(control_width="large", show_share_button=False)
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+        self.patient_screen = PatientScreen(s.dashboard_host, s.patient_screen_port)
+        for target, name in ((self._control_loop, "control"), (self._ui_loop, "ui")):
+            t = threading.Thread(target=target, name=f"dashboard-{name}", daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def stop(self) -> None:
+        """Stop the threads and both servers."""
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=5.0)
+        if self.server is not None:
+            self.server.stop()
+        if self.patient_screen is not None:
+            self.patient_screen.stop()
+
+    @property
+    def url(self) -> str:
+        """URL of the clinician dashboard."""
+        assert self.server is not None, "call start() first"
+        return f"http://{self.settings.dashboard_host}:{self.server.get_port()}/"
+
+    @property
+    def patient_screen_url(self) -> str:
+        """URL of the patient screen."""
+        assert self.patient_screen is not None, "call start() first"
+        return f"http://{self.settings.dashboard_host}:{self.patient_screen.port}/"
+
+    # --- clients ------------------------------------------------------------------------------
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        ctx = ClientContext(client=client, login=ClientLogin(self.settings.idle_timeout_s))
+        with self._contexts_lock:
+            self._contexts[client.client_id] = ctx
+        self._show_login(ctx, "")
+
+    def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        with self._contexts_lock:
+            self._contexts.pop(client.client_id, None)
+
+    def _add_estop(self, ctx: ClientContext) -> None:
+        button = ctx.client.gui.add_button("EMERGENCY STOP", color="red", order=-100.0)
+        button.on_click(lambda _: self.runner.emergency_stop())
+
+    def _show_login(self, ctx: ClientContext, notice: str) -> None:
+        gui = ctx.client.gui
+        with ctx.lock:
+            gui.reset()
+            ctx.client.scene.reset()
+            ctx.patients = ctx.session = None
+            ctx.view = ctx.arm = None
+            ctx.patient_id = ctx.patient_code = ctx.path_name = None
+            gui.set_panel_label("MyoReach — clinician log-in")
+            self._add_estop(ctx)
+            gui.add_markdown("### Log in with your clinician account")
+            username = gui.add_text("Username", "")
+            password = gui.add_text("Password", "")
+            button = gui.add_button("Log in")
+            message = gui.add_markdown(notice)
+
+        def attempt(_: object) -> None:
+            clinician = authenticate(self.session_factory, username.value, password.value)
+            if clinician is None:
+                password.value = ""  # type: ignore[misc]  # viser's setter follows another def
+                message.content = "**Invalid username or password.**"
+                return
+            ctx.login.log_in(clinician)
+            self._show_dashboard(ctx)
+
+        button.on_click(attempt)
+
+    def _show_dashboard(self, ctx: ClientContext) -> None:
+        clinician = ctx.login.clinician
+        assert clinician is not None
+        client, gui = ctx.client, ctx.client.gui
+        with ctx.lock:
+            gui.reset()
+            gui.set_panel_label(f"MyoReach — {clinician.username}")
+            self._add_estop(ctx)
+            logout = gui.add_button("Log out")
+            logout.on_click(lambda _: self._logout(ctx, "Logged out."))
+            tabs = gui.add_tab_group()
+
+            def opened(pid: int) -> None:
+                ctx.patient_id = pid
+                ctx.patient_code = self.records.detail(pid).patient.code
+
+            with tabs.add_tab("Patients"):
+                ctx.patients = PatientsPanel(client, self.records, opened, ctx.login.touch)
+            with tabs.add_tab("Session"):
+                ctx.session = SessionPanel(
+                    client,
+                    self.runner,
+                    self.records,
+                    lambda: ctx.patient_id,
+                    clinician.id,
+                    ctx.login.touch,
+                )
+            client.scene.set_up_direction("+z")
+            client.scene.add_grid("/floor", width=2.0, height=2.0, cell_size=0.1)
+            ctx.arm = Ur5Scene(client.scene, "/ur5")
+            ctx.view = PatientViewScene(client.scene, "/patient_view", z=HANDLE_HEIGHT)
+            client.camera.position = (0.75, -1.25, 0.75)
+            client.camera.look_at = (0.0, -0.42, 0.1)
+
+    def _logout(self, ctx: ClientContext, notice: str) -> None:
+        ctx.login.log_out()
+        self._show_login(ctx, notice)
+
+    # --- loops --------------------------------------------------------------------------------
+    def _control_loop(self) -> None:
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                state = self.runner.tick(CONTROL_DT)
+                with self._emg_lock:
+                    self.emg.push(state.emg)
+            except Exception as e:  # keep the station loop alive; the error is shown
+                self.loop_errors.append(f"control: {e!r}")
+                self.runner.emergency_stop()
+            next_t += CONTROL_DT
+            delay = next_t - time.monotonic()
+            if delay < -1.0:  # far behind (machine stalled): do not try to catch up
+                next_t = time.monotonic()
+            self._stop.wait(max(0.0, delay))
+
+    def _ui_loop(self) -> None:
+        while not self._stop.wait(UI_DT):
+            try:
+                self._refresh()
+            except Exception as e:  # a closing tab must not stop the refresh of the others
+                self.loop_errors.append(f"ui: {e!r}")
+
+    def _refresh(self) -> None:
+        state = self.station.state()
+        trail = list(self.runner.trail)
+        path = self.runner.path if self.runner.status != "idle" else None
+        with self._emg_lock:
+            emg = self.emg.uplot_data()
+        with self._contexts_lock:
+            contexts = list(self._contexts.values())
+        for ctx in contexts:
+            if ctx.login.expired():
+                self._logout(ctx, "Logged out after inactivity.")
+                continue
+            with ctx.lock:
+                if not ctx.login.logged_in or ctx.session is None or ctx.view is None:
+                    continue
+                with ctx.client.atomic():
+                    name = None if path is None else path.name
+                    if name != ctx.path_name:
+                        ctx.view.show_path(path)
+                        ctx.path_name = name
+                    ctx.view.update(state.handle_xy, trail)
+                    if ctx.arm is not None:
+                        ctx.arm.update(state.q)
+                    ctx.session.update(state, emg, ctx.patient_code)
+        if self.patient_screen is not None:
+            message = {
+                "running": "Follow the blue path",
+                "paused": "Paused",
+                "emergency_stop": "Stopped",
+                "finished": "Well done!",
+            }.get(self.runner.status, "Please wait")
+            self.patient_screen.update(path, state.handle_xy, trail, message)

@@ -1,0 +1,101 @@
+"""Markdown renderings of dashboard data (pure functions, tested without a browser)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from myoreach.tasks import DIRECTION_NAMES
+from myoreach_dashboard.records import METRIC_NAMES, PatientDetail, PatientSummary, TrialRow
+
+METRIC_LABELS: dict[str, str] = {
+    "smoothness": "Smoothness λs",
+    "range_deviation": "Range deviation λd",
+    "normalized_path_length": "Norm. path length λl",
+    "sparc": "SPARC",
+}
+
+
+def _opt(v: object, unit: str = "") -> str:
+    return "–" if v is None or v == "" else f"{v}{unit}"
+
+
+def patients_table(patients: Sequence[PatientSummary]) -> str:
+    """The patients list as a markdown table (code, age, sex, side, diagnosis, sessions)."""
+    if not patients:
+        return "_No patients match._"
+    rows = [
+        "| Code | Age | Sex | Side | Diagnosis | Sessions |",
+        "|---|---|---|---|---|---|",
+    ]
+    rows += [
+        f"| {p.code} | {_opt(p.age)} | {p.sex} | {p.affected_side} | {_opt(p.diagnosis)} "
+        f"| {p.n_sessions} |"
+        for p in patients
+    ]
+    return "\n".join(rows)
+
+
+def patient_page(d: PatientDetail) -> str:
+    """Demographics, clinical scores and past trials of one patient as markdown."""
+    p = d.patient
+    lines = [
+        f"### Patient {p.code}",
+        f"Age {_opt(p.age, ' y')} · sex {p.sex} · height {_opt(d.height_cm, ' cm')} · "
+        f"weight {_opt(d.weight_kg, ' kg')} · affected side {p.affected_side}",
+        f"Diagnosis: {_opt(p.diagnosis)}",
+        "",
+        "**Clinical scores**",
+    ]
+    if d.scores:
+        lines += ["| Date | Instrument | Value |", "|---|---|---|"]
+        lines += [f"| {s.date} | {s.instrument} | {s.value:g} |" for s in d.scores]
+    else:
+        lines.append("_none recorded_")
+    lines += ["", f"**Past sessions** ({p.n_sessions})"]
+    if d.trials:
+        lines += [
+            "| Session | Trial | Path | Mode | Status | λs | λd | λl | SPARC |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for t in d.trials:
+            m = [f"{t.metrics[k]:.3f}" if k in t.metrics else "–" for k in METRIC_NAMES]
+            lines.append(
+                f"| {t.session_id} | {t.index} | {t.path} | {t.mode} | {t.status} | "
+                + " | ".join(m)
+                + " |"
+            )
+    else:
+        lines.append("_no sessions yet_")
+    return "\n".join(lines)
+
+
+def metrics_comparison(
+    current: dict[str, float], previous: Sequence[TrialRow], path: str, mode: str
+) -> str:
+    """This trial's metrics next to the mean of the previous trials on the same path and mode."""
+    prev = [t.metrics for t in previous if t.path == path and t.mode == mode and t.metrics]
+    lines = [
+        f"**Trial metrics** ({path}, {mode})",
+        "",
+        f"| Metric | This trial | Previous mean (n={len(prev)}) |",
+        "|---|---|---|",
+    ]
+    for k in METRIC_NAMES:
+        now = f"{current[k]:.3f}" if k in current else "–"
+        before = f"{np.mean([m[k] for m in prev]):.3f}" if prev else "–"
+        lines.append(f"| {METRIC_LABELS[k]} | {now} | {before} |")
+    return "\n".join(lines)
+
+
+def probabilities_bar(probabilities: NDArray[np.float64], intent: int) -> str:
+    """Class probabilities as a markdown table of text bars; the applied intent in bold."""
+    lines = ["| Class | p | |", "|---|---|---|"]
+    for k, p in enumerate(probabilities):
+        name = f"{k} {DIRECTION_NAMES[k]}"
+        if k == intent:
+            name = f"**{name}**"
+        lines.append(f"| {name} | {p:.2f} | {'█' * round(10 * float(p))} |")
+    return "\n".join(lines)

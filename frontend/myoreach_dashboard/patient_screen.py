@@ -1,0 +1,76 @@
+"""The patient screen: a second browser view (own port) with only path, targets and cursor.
+
+It shows no patient data: the camera looks straight down on the workspace (forward, +y, at
+the top of the screen, as the patient sees the table), with large markers and no controls.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import viser
+from numpy.typing import NDArray
+
+from myoreach.tasks import WORKSPACE_CENTER, TaskPath
+from myoreach_dashboard.patient_view import PatientViewScene
+
+#: Height of the top-down camera above the workspace [m].
+CAMERA_HEIGHT = 0.36
+
+
+class PatientScreen:
+    """Viser server of the patient screen on ``host``:``port``."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.server = viser.ViserServer(host=host, port=port, label="MyoReach", verbose=False)
+        self.server.gui.configure_theme(
+            control_layout="collapsible", show_logo=False, show_share_button=False
+        )
+        self.server.scene.set_up_direction("+z")
+        self.view = PatientViewScene(self.server.scene, root="/patient_view", z=0.0, size=0.01)
+        cx, cy = (float(v) for v in WORKSPACE_CENTER)
+        self.banner = self.server.scene.add_label(
+            "/message",
+            "Please wait",
+            position=(cx, cy + 0.19, 0.0),
+            font_size_mode="scene",
+            font_scene_height=0.03,
+            anchor="bottom-center",
+        )
+        self.message = "Please wait"
+        self._path_name: str | None = None
+        self.server.on_client_connect(self._on_connect)
+
+    @property
+    def port(self) -> int:
+        """The TCP port it listens on."""
+        return self.server.get_port()
+
+    @staticmethod
+    def _on_connect(client: viser.ClientHandle) -> None:
+        cx, cy = (float(v) for v in WORKSPACE_CENTER)
+        client.camera.up_direction = (0.0, 1.0, 0.0)
+        client.camera.position = (cx, cy, CAMERA_HEIGHT)
+        client.camera.look_at = (cx, cy, 0.0)
+
+    def update(
+        self,
+        path: TaskPath | None,
+        cursor_xy: NDArray[np.float64],
+        trail: Sequence[NDArray[np.float64]],
+        message: str,
+    ) -> None:
+        """Show ``path`` (redrawn only when it changes), the cursor, its trail and a message."""
+        name = None if path is None else path.name
+        if name != self._path_name:
+            self.view.show_path(path)
+            self._path_name = name
+        self.view.update(cursor_xy, trail)
+        if message != self.message:
+            self.banner.text = message
+            self.message = message
+
+    def stop(self) -> None:
+        """Stop the server."""
+        self.server.stop()

@@ -1,0 +1,118 @@
+"""Patients tab of the clinician dashboard: list, search, create, open one."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import viser
+
+from myoreach.storage.people import SEXES, SIDES
+from myoreach_dashboard.formatting import patient_page, patients_table
+from myoreach_dashboard.records import PatientInput, PatientRecords, RecordError
+
+NO_PATIENT = "(none)"
+
+
+def _optional_number(text: str, name: str, kind: type[float] | type[int]) -> float | int | None:
+    text = text.strip()
+    if not text:
+        return None
+    try:
+        return kind(text)
+    except ValueError as e:
+        raise RecordError(f"{name} must be a number, got {text!r}") from e
+
+
+class PatientsPanel:
+    """Builds the patients widgets in ``client``'s GUI (call inside a tab context).
+
+    Args:
+        client: the logged-in browser tab.
+        records: the patient store.
+        on_open: called with the patient id when the clinician opens a patient.
+        touch: called on every interaction (resets the idle timer).
+    """
+
+    def __init__(
+        self,
+        client: viser.ClientHandle,
+        records: PatientRecords,
+        on_open: Callable[[int], None],
+        touch: Callable[[], None],
+    ) -> None:
+        self.records = records
+        self._on_open = on_open
+        self._touch = touch
+        self._ids: dict[str, int] = {}
+        gui = client.gui
+        self.search = gui.add_text("Search", "", hint="Part of a patient code or diagnosis")
+        self.table = gui.add_markdown("")
+        self.choice = gui.add_dropdown("Patient", options=(NO_PATIENT,))
+        self.open_button = gui.add_button("Open patient")
+        with gui.add_folder("New patient"):
+            self.code = gui.add_text("Code", "", hint="Pseudonymous code, no names")
+            self.age = gui.add_text("Age [years]", "")
+            self.sex = gui.add_dropdown("Sex", options=SEXES, initial_value="unknown")
+            self.height = gui.add_text("Height [cm]", "")
+            self.weight = gui.add_text("Weight [kg]", "")
+            self.side = gui.add_dropdown("Affected side", options=SIDES, initial_value="none")
+            self.diagnosis = gui.add_text("Diagnosis", "")
+            self.create_button = gui.add_button("Create patient")
+        self.message = gui.add_markdown("")
+        self.detail = gui.add_markdown("_Open a patient to see demographics and sessions._")
+
+        self.search.on_update(lambda _: self._interact(self.refresh))
+        self.open_button.on_click(lambda _: self._interact(self._open))
+        self.create_button.on_click(lambda _: self._interact(self._create))
+        self.refresh()
+
+    def _interact(self, action: Callable[[], None]) -> None:
+        self._touch()
+        action()
+
+    def refresh(self) -> None:
+        """Re-read the list with the current search text."""
+        patients = self.records.list_patients(self.search.value)
+        self.table.content = patients_table(patients)
+        self._ids = {p.code: p.id for p in patients}
+        options = tuple(self._ids) or (NO_PATIENT,)
+        current = self.choice.value
+        self.choice.options = options
+        if current in options:
+            self.choice.value = current  # type: ignore[misc]  # viser's setter follows another def
+
+    def _open(self) -> None:
+        pid = self._ids.get(self.choice.value)
+        if pid is None:
+            self.message.content = "**Choose a patient first.**"
+            return
+        self.show(pid)
+        self._on_open(pid)
+
+    def show(self, patient_id: int) -> None:
+        """Show the page of ``patient_id``."""
+        self.detail.content = patient_page(self.records.detail(patient_id))
+
+    def _create(self) -> None:
+        try:
+            age = _optional_number(self.age.value, "age", int)
+            new = PatientInput(
+                code=self.code.value,
+                age=None if age is None else int(age),
+                sex=self.sex.value,
+                height_cm=_optional_number(self.height.value, "height", float),
+                weight_kg=_optional_number(self.weight.value, "weight", float),
+                affected_side=self.side.value,
+                diagnosis=self.diagnosis.value,
+            )
+            created = self.records.create_patient(new)
+        except RecordError as e:
+            self.message.content = f"**Not created:** {e}"
+            return
+        self.message.content = f"Created patient **{created.code}**."
+        for field in (self.code, self.age, self.height, self.weight, self.diagnosis):
+            field.value = ""  # type: ignore[misc]  # viser's setter follows another def
+        self.search.value = ""  # type: ignore[misc]  # viser's setter follows another def
+        self.refresh()
+        self.choice.value = created.code  # type: ignore[misc]  # viser's setter follows another def
+        self._open()

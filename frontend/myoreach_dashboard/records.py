@@ -1,0 +1,284 @@
+"""Dashboard access to the patient store (:mod:`myoreach.storage`): patients, sessions, trials.
+
+Plain frozen dataclasses leave this module, never ORM objects, so the GUI threads never touch
+a database session. Bad input raises :class:`RecordError` and writes nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import UTC, date, datetime
+
+from sqlalchemy import func, or_, select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, selectinload, sessionmaker
+
+from myoreach.storage.people import SEXES, SIDES, ClinicalScore, Patient
+from myoreach.storage.sessions import TrainingSession, Trial, TrialMetrics
+
+#: Metric columns shown at the end of a trial and across sessions, in display order.
+METRIC_NAMES: tuple[str, ...] = (
+    "smoothness",
+    "range_deviation",
+    "normalized_path_length",
+    "sparc",
+)
+
+
+class RecordError(ValueError):
+    """Invalid or conflicting patient/session data; nothing was written."""
+
+
+@dataclass(frozen=True)
+class PatientInput:
+    """Fields of a new patient. Age [years], height [cm], weight [kg]; None = unknown."""
+
+    code: str
+    age: int | None = None
+    sex: str = "unknown"
+    height_cm: float | None = None
+    weight_kg: float | None = None
+    affected_side: str = "none"
+    diagnosis: str = ""
+
+
+@dataclass(frozen=True)
+class PatientSummary:
+    """One row of the patients list."""
+
+    id: int
+    code: str
+    age: int | None
+    sex: str
+    affected_side: str
+    diagnosis: str
+    n_sessions: int
+
+
+@dataclass(frozen=True)
+class ScoreRow:
+    """A clinical score: instrument (e.g. ``FMA-UE``), value, assessment date."""
+
+    instrument: str
+    value: float
+    date: date
+
+
+@dataclass(frozen=True)
+class TrialRow:
+    """A finished trial with its metrics (dimensionless except where stated)."""
+
+    session_id: int
+    index: int
+    path: str
+    mode: str
+    started_at: datetime | None
+    status: str
+    metrics: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class PatientDetail:
+    """Everything the patient page shows."""
+
+    patient: PatientSummary
+    height_cm: float | None
+    weight_kg: float | None
+    notes: str
+    scores: tuple[ScoreRow, ...]
+    trials: tuple[TrialRow, ...]
+
+
+def _validate(p: PatientInput) -> PatientInput:
+    code = p.code.strip()
+    if not code or len(code) > 64:
+        raise RecordError("patient code must be 1 to 64 characters")
+    if p.sex not in SEXES:
+        raise RecordError(f"sex must be one of {', '.join(SEXES)}")
+    if p.affected_side not in SIDES:
+        raise RecordError(f"affected side must be one of {', '.join(SIDES)}")
+    if p.age is not None and not 0 <= p.age <= 150:
+        raise RecordError("age must be between 0 and 150 years")
+    for name, v in (("height", p.height_cm), ("weight", p.weight_kg)):
+        if v is not None and not v > 0:
+            raise RecordError(f"{name} must be positive")
+    return PatientInput(
+        code=code,
+        age=p.age,
+        sex=p.sex,
+        height_cm=p.height_cm,
+        weight_kg=p.weight_kg,
+        affected_side=p.affected_side,
+        diagnosis=p.diagnosis.strip()[:255],
+    )
+
+
+def _summary(p: Patient, n_sessions: int) -> PatientSummary:
+    return PatientSummary(
+        id=p.id,
+        code=p.code,
+        age=p.age,
+        sex=p.sex,
+        affected_side=p.affected_side,
+        diagnosis=p.diagnosis,
+        n_sessions=n_sessions,
+    )
+
+
+class PatientRecords:
+    """Reads and writes patients, sessions and trial metrics through ``session_factory``."""
+
+    def __init__(self, session_factory: sessionmaker[Session]) -> None:
+        self._factory = session_factory
+
+    def list_patients(self, search: str = "") -> list[PatientSummary]:
+        """Patients whose code or diagnosis contains ``search`` (case-insensitive), by code."""
+        n_sessions = (
+            select(func.count(TrainingSession.id))
+            .where(TrainingSession.patient_id == Patient.id)
+            .scalar_subquery()
+        )
+        stmt = select(Patient, n_sessions).order_by(Patient.code)
+        if search.strip():
+            pattern = f"%{search.strip()}%"
+            stmt = stmt.where(or_(Patient.code.ilike(pattern), Patient.diagnosis.ilike(pattern)))
+        with self._factory() as db:
+            return [_summary(p, int(n)) for p, n in db.execute(stmt).all()]
+
+    def create_patient(self, new: PatientInput) -> PatientSummary:
+        """Insert a patient; raises :class:`RecordError` on invalid fields or a taken code."""
+        v = _validate(new)
+        with self._factory() as db:
+            patient = Patient(
+                code=v.code,
+                age=v.age,
+                sex=v.sex,
+                height_cm=v.height_cm,
+                weight_kg=v.weight_kg,
+                affected_side=v.affected_side,
+                diagnosis=v.diagnosis,
+            )
+            db.add(patient)
+            try:
+                db.commit()
+            except IntegrityError as e:
+                db.rollback()
+                raise RecordError(f"a patient with code {v.code!r} already exists") from e
+            return _summary(patient, 0)
+
+    def add_score(self, patient_id: int, instrument: str, value: float, on: date) -> None:
+        """Record a clinical score (e.g. ``FMA-UE``) for a patient."""
+        if not instrument.strip():
+            raise RecordError("instrument must not be empty")
+        with self._factory() as db:
+            if db.get(Patient, patient_id) is None:
+                raise RecordError(f"no patient with id {patient_id}")
+            db.add(
+                ClinicalScore(
+                    patient_id=patient_id, instrument=instrument.strip(), value=value, date=on
+                )
+            )
+            db.commit()
+
+    def detail(self, patient_id: int) -> PatientDetail:
+        """Demographics, clinical scores and all past trials of a patient."""
+        with self._factory() as db:
+            p = db.get(Patient, patient_id, options=[selectinload(Patient.scores)])
+            if p is None:
+                raise RecordError(f"no patient with id {patient_id}")
+            sessions = db.scalars(
+                select(TrainingSession)
+                .where(TrainingSession.patient_id == patient_id)
+                .options(selectinload(TrainingSession.trials).selectinload(Trial.metrics))
+                .order_by(TrainingSession.id)
+            ).all()
+            trials = tuple(
+                TrialRow(
+                    session_id=s.id,
+                    index=t.index,
+                    path=t.path,
+                    mode=s.mode,
+                    started_at=t.started_at,
+                    status=t.status,
+                    metrics=(
+                        {m: float(getattr(t.metrics, m)) for m in METRIC_NAMES}
+                        if t.metrics is not None
+                        else {}
+                    ),
+                )
+                for s in sessions
+                for t in s.trials
+            )
+            return PatientDetail(
+                patient=_summary(p, len(sessions)),
+                height_cm=p.height_cm,
+                weight_kg=p.weight_kg,
+                notes=p.notes,
+                scores=tuple(ScoreRow(s.instrument, s.value, s.date) for s in p.scores),
+                trials=trials,
+            )
+
+    def start_session(self, patient_id: int, clinician_id: int | None, mode: str, path: str) -> int:
+        """Create a running session and return its id."""
+        with self._factory() as db:
+            if db.get(Patient, patient_id) is None:
+                raise RecordError(f"no patient with id {patient_id}")
+            s = TrainingSession(
+                patient_id=patient_id,
+                clinician_id=clinician_id,
+                mode=mode,
+                path=path,
+                status="running",
+                started_at=datetime.now(UTC),
+                station={"source": "myoreach_dashboard"},
+            )
+            db.add(s)
+            try:
+                db.commit()
+            except IntegrityError as e:
+                db.rollback()
+                raise RecordError(f"invalid session: {e.orig}") from e
+            return s.id
+
+    def add_trial(
+        self,
+        session_id: int,
+        index: int,
+        path: str,
+        started_at: datetime,
+        status: str,
+        metrics: dict[str, float] | None,
+    ) -> None:
+        """Store a finished trial and, when given, its metrics (the TrialMetrics columns)."""
+        with self._factory() as db:
+            trial = Trial(
+                session_id=session_id,
+                index=index,
+                path=path,
+                started_at=started_at,
+                ended_at=datetime.now(UTC),
+                status=status,
+            )
+            if metrics is not None:
+                trial.metrics = TrialMetrics(
+                    smoothness=metrics["smoothness"],
+                    range_deviation=metrics["range_deviation"],
+                    normalized_path_length=metrics["normalized_path_length"],
+                    sparc=metrics["sparc"],
+                    n_speed_peaks=int(metrics["n_speed_peaks"]),
+                    movement_time=metrics["movement_time"],
+                    mean_speed=metrics["mean_speed"],
+                    max_speed=metrics["max_speed"],
+                )
+            db.add(trial)
+            db.commit()
+
+    def finish_session(self, session_id: int, status: str) -> None:
+        """Set the final status (``completed``, ``stopped``, ``emergency_stopped``, ...)."""
+        with self._factory() as db:
+            s = db.get(TrainingSession, session_id)
+            if s is None:
+                raise RecordError(f"no session with id {session_id}")
+            s.status = status
+            s.ended_at = datetime.now(UTC)
+            db.commit()

@@ -1,0 +1,238 @@
+"""Session runner: start, pause, stop and emergency-stop a training session on a station.
+
+One session = ``n_trials`` passes over one path in one mode. Each :meth:`SessionRunner.tick`
+picks the intent (the ideal virtual patient following the path, or the clinician/patient's
+manual direction), steps the station, records the handle, and at the end of a pass computes
+the trial metrics and stores them. The caller owns the timing (the dashboard calls ``tick``
+from one loop thread at 60 Hz); the runner itself never sleeps, so tests drive it directly.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from myoreach.tasks import PATH_NAMES, PathTracker, TaskPath, direction_class, get_path
+from myoreach_dashboard.records import PatientRecords
+from myoreach_dashboard.station import LocalStation, StationState
+from myoreach_dashboard.trial_metrics import MetricsError, compute_trial_metrics
+
+Mode = Literal["open-loop", "closed-loop"]
+IntentSource = Literal["virtual", "manual"]
+RunStatus = Literal["idle", "running", "paused", "finished", "emergency_stop"]
+
+MODES: tuple[Mode, ...] = ("open-loop", "closed-loop")
+INTENT_SOURCES: tuple[IntentSource, ...] = ("virtual", "manual")
+#: Length of the cursor trail kept for display [samples].
+TRAIL_SAMPLES: int = 600
+
+
+class RunnerError(RuntimeError):
+    """A command that does not fit the runner's current state (nothing was changed)."""
+
+
+@dataclass(frozen=True)
+class SessionPlan:
+    """What to run: patient, clinician, mode, path name, number of passes, intent source."""
+
+    patient_id: int
+    clinician_id: int | None
+    mode: Mode
+    path: str
+    n_trials: int = 1
+    source: IntentSource = "virtual"
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise RunnerError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.path not in PATH_NAMES:
+            raise RunnerError(f"path must be one of {', '.join(PATH_NAMES)}, got {self.path!r}")
+        if not 1 <= self.n_trials <= 20:
+            raise RunnerError(f"n_trials must be 1..20, got {self.n_trials}")
+        if self.source not in INTENT_SOURCES:
+            raise RunnerError(f"source must be one of {', '.join(INTENT_SOURCES)}")
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """A finished pass: its index, status and metrics (empty if it could not be scored)."""
+
+    index: int
+    status: str
+    metrics: dict[str, float] = field(default_factory=dict)
+
+
+class SessionRunner:
+    """Runs sessions on ``station`` and stores them through ``records``.
+
+    Args:
+        station: the in-process station (or anything with its methods).
+        records: where sessions and trial metrics are written.
+        trial_timeout: a pass that has not reached the path's end after this long stops [s].
+    """
+
+    def __init__(
+        self, station: LocalStation, records: PatientRecords, trial_timeout: float = 120.0
+    ) -> None:
+        self.station = station
+        self.records = records
+        self.trial_timeout = trial_timeout
+        self._lock = threading.RLock()
+        self.status: RunStatus = "idle"
+        self.plan: SessionPlan | None = None
+        self.path: TaskPath | None = None
+        self.session_id: int | None = None
+        self.results: list[TrialResult] = []
+        self.trail: deque[NDArray[np.float64]] = deque(maxlen=TRAIL_SAMPLES)
+        self.progress = 0.0
+        self.manual_intent = 0
+        self._tracker: PathTracker | None = None
+        self._trial_index = 0
+        self._trial_started: datetime = datetime.now(UTC)
+        self._t: list[float] = []
+        self._xy: list[NDArray[np.float64]] = []
+
+    # --- commands -------------------------------------------------------------------------
+    def start(self, plan: SessionPlan) -> int:
+        """Start a session (from idle or finished); returns the session id."""
+        with self._lock:
+            if self.status in ("running", "paused"):
+                raise RunnerError("a session is already running; stop it first")
+            if self.status == "emergency_stop":
+                raise RunnerError("emergency stop is latched; reset the station first")
+            self.session_id = self.records.start_session(
+                plan.patient_id, plan.clinician_id, plan.mode, plan.path
+            )
+            self.plan = plan
+            self.path = get_path(plan.path)
+            self.results = []
+            self._trial_index = 0
+            self.manual_intent = 0
+            self._begin_trial()
+            self.status = "running"
+            return self.session_id
+
+    def pause(self) -> None:
+        """Hold the arm still; :meth:`resume` continues the same pass."""
+        with self._lock:
+            if self.status != "running":
+                raise RunnerError(f"cannot pause: session is {self.status}")
+            self.station.set_intent(0)
+            self.station.pause(True)
+            self.status = "paused"
+
+    def resume(self) -> None:
+        """Continue a paused session."""
+        with self._lock:
+            if self.status != "paused":
+                raise RunnerError(f"cannot resume: session is {self.status}")
+            self.station.pause(False)
+            self.status = "running"
+
+    def stop(self) -> None:
+        """End the session now; the current pass is stored as ``stopped`` with its metrics."""
+        with self._lock:
+            if self.status not in ("running", "paused"):
+                raise RunnerError(f"cannot stop: session is {self.status}")
+            self.station.set_intent(0)
+            self.station.pause(False)
+            self._end_trial("stopped")
+            self._finish("stopped")
+
+    def emergency_stop(self) -> None:
+        """Latch the station's emergency stop; a running session ends ``emergency_stopped``."""
+        with self._lock:
+            self.station.emergency_stop()
+            if self.status in ("running", "paused"):
+                self._end_trial("interrupted")
+                self._finish("emergency_stopped")
+            self.status = "emergency_stop"
+
+    def reset(self) -> None:
+        """Clear a latched emergency stop; the handle returns to the workspace centre."""
+        with self._lock:
+            if self.status in ("running", "paused"):
+                raise RunnerError("cannot reset while a session runs")
+            self.station.reset()
+            self.trail.clear()
+            self.status = "idle"
+
+    def set_manual_intent(self, intent: int) -> None:
+        """Direction 0..8 held by the person steering (used when the source is manual)."""
+        if not 0 <= intent <= 8:
+            raise RunnerError(f"intent must be 0..8, got {intent}")
+        self.manual_intent = intent
+
+    # --- loop -----------------------------------------------------------------------------
+    def tick(self, dt: float) -> StationState:
+        """One control period of ``dt`` [s]: intent, station step, recording, trial end."""
+        with self._lock:
+            if self.status == "running" and self.path is not None and self._tracker:
+                xy = self.station.state().handle_xy
+                track = self._tracker.update(xy)
+                self.progress = track.fraction
+                if self.plan is not None and self.plan.source == "manual":
+                    intent = self.manual_intent
+                else:
+                    intent = direction_class(track.target_xy - xy)
+                self.station.set_intent(intent)
+            state = self.station.step(dt)
+            if self.status == "running":
+                self.trail.append(state.handle_xy)
+                self._t.append(state.t)
+                self._xy.append(state.handle_xy)
+                assert self._tracker is not None
+                done = self._tracker.update(state.handle_xy).done
+                timed_out = self._t[-1] - self._t[0] > self.trial_timeout
+                if done or timed_out:
+                    self._end_trial("completed" if done else "stopped")
+                    self._next_or_finish()
+            return state
+
+    # --- internals ------------------------------------------------------------------------
+    def _begin_trial(self) -> None:
+        assert self.path is not None
+        self.station.reset(self.path.start)
+        self._tracker = PathTracker(self.path)
+        self._trial_started = datetime.now(UTC)
+        self._t, self._xy = [], []
+        self.trail.clear()
+        self.progress = 0.0
+
+    def _end_trial(self, status: str) -> None:
+        assert self.path is not None and self.session_id is not None and self.plan is not None
+        metrics: dict[str, float] = {}
+        try:
+            metrics = compute_trial_metrics(np.array(self._t), np.array(self._xy), self.path)
+        except MetricsError:
+            metrics = {}
+        self.records.add_trial(
+            self.session_id,
+            self._trial_index,
+            self.plan.path,
+            self._trial_started,
+            status,
+            metrics or None,
+        )
+        self.results.append(TrialResult(self._trial_index, status, metrics))
+
+    def _next_or_finish(self) -> None:
+        assert self.plan is not None
+        self._trial_index += 1
+        if self._trial_index < self.plan.n_trials:
+            self._begin_trial()
+        else:
+            self.station.set_intent(0)
+            self._finish("completed")
+
+    def _finish(self, status: str) -> None:
+        assert self.session_id is not None
+        self.records.finish_session(self.session_id, status)
+        self.status = "finished"
+        self._tracker = None

@@ -1,0 +1,189 @@
+"""Session tab: mode, path, intent source, start/pause/stop, manual steering, live read-outs."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import viser
+import viser.uplot as uplot
+from numpy.typing import NDArray
+
+from myoreach.channels import CHANNEL_NAMES, EMG_FS
+from myoreach.tasks import DIRECTION_NAMES, PATH_NAMES
+from myoreach_dashboard.formatting import metrics_comparison, probabilities_bar
+from myoreach_dashboard.records import PatientRecords
+from myoreach_dashboard.runner import RunnerError, SessionPlan, SessionRunner
+from myoreach_dashboard.station import StationState
+
+MODE_LABELS: dict[str, str] = {
+    "open loop (isometric)": "open-loop",
+    "closed loop (isotonic)": "closed-loop",
+}
+SOURCE_LABELS: dict[str, str] = {
+    "virtual patient": "virtual",
+    "manual (be the patient)": "manual",
+}
+ARROWS = ("rest", "↑", "↗", "→", "↘", "↓", "↙", "←", "↖")
+#: Labels of the manual steering buttons, class 0..8.
+STEER_OPTIONS: tuple[str, ...] = tuple(f"{k} {a}" for k, a in enumerate(ARROWS))
+#: EMG display: envelope window [samples] and shown history [envelope points].
+EMG_WINDOW = 40
+EMG_HISTORY = 150
+_COLORS = (
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
+    "#e377c2", "#7f7f7f", "#bcbd22", "#17becf", "#000000",
+)  # fmt: skip
+
+
+class EmgEnvelopeBuffer:
+    """Rolling RMS envelope of the 11 channels for display, in [mV], EMG_HISTORY points.
+
+    Fed every control period with the station's latest chunk; not thread-safe by itself.
+    """
+
+    def __init__(self) -> None:
+        self.values = np.zeros((EMG_HISTORY, len(CHANNEL_NAMES)))
+        self._pending = np.zeros((0, len(CHANNEL_NAMES)))
+
+    def push(self, chunk: NDArray[np.float32]) -> None:
+        """Append a chunk (n_samples, 11) [V]; every EMG_WINDOW samples add one point."""
+        self._pending = np.vstack([self._pending, chunk.astype(np.float64)])
+        n = self._pending.shape[0] // EMG_WINDOW
+        if n == 0:
+            return
+        blocks = self._pending[: n * EMG_WINDOW].reshape(n, EMG_WINDOW, -1)
+        self._pending = self._pending[n * EMG_WINDOW :]
+        rms_mv = 1e3 * np.sqrt(np.mean(blocks**2, axis=1))
+        self.values = np.vstack([self.values, rms_mv])[-EMG_HISTORY:]
+
+    def uplot_data(self) -> tuple[NDArray[np.float64], ...]:
+        """(time axis [s], channel 0, ..., channel 10) for ``add_uplot``."""
+        t = (np.arange(EMG_HISTORY) - EMG_HISTORY + 1) * EMG_WINDOW / EMG_FS
+        return (t, *(self.values[:, c].copy() for c in range(self.values.shape[1])))
+
+
+class SessionPanel:
+    """Builds the session widgets in ``client``'s GUI (call inside a tab context).
+
+    Args:
+        client: the logged-in browser tab.
+        runner: the station's session runner (shared by all clinicians).
+        records: the patient store (previous sessions for the comparison).
+        patient_id: returns the patient opened on this tab, or None.
+        clinician_id: the logged-in clinician's id.
+        touch: called on every interaction (resets the idle timer).
+    """
+
+    def __init__(
+        self,
+        client: viser.ClientHandle,
+        runner: SessionRunner,
+        records: PatientRecords,
+        patient_id: Callable[[], int | None],
+        clinician_id: int,
+        touch: Callable[[], None],
+    ) -> None:
+        self.runner = runner
+        self.records = records
+        self._patient_id = patient_id
+        self._clinician_id = clinician_id
+        self._touch = touch
+        self._shown_results = -1
+        gui = client.gui
+        self.patient_label = gui.add_markdown("_No patient opened (Patients tab)._")
+        self.mode = gui.add_dropdown("Mode", options=tuple(MODE_LABELS))
+        self.path = gui.add_dropdown("Path", options=PATH_NAMES)
+        self.source = gui.add_dropdown("Intent source", options=tuple(SOURCE_LABELS))
+        self.n_trials = gui.add_number("Trials", initial_value=1, min=1, max=20, step=1)
+        self.start_button = gui.add_button("Start session", color="green", icon=None)
+        self.pause_button = gui.add_button("Pause / resume")
+        self.stop_button = gui.add_button("Stop session")
+        self.reset_button = gui.add_button("Reset emergency stop")
+        self.steer = gui.add_button_group("Steer", options=STEER_OPTIONS)
+        self.message = gui.add_markdown("")
+        self.status = gui.add_markdown("")
+        self.probabilities = gui.add_markdown("")
+        self.emg_plot = gui.add_uplot(
+            EmgEnvelopeBuffer().uplot_data(),
+            (
+                uplot.Series(label="t [s]"),
+                *(
+                    uplot.Series(label=name, stroke=_COLORS[i], width=1)
+                    for i, name in enumerate(CHANNEL_NAMES)
+                ),
+            ),
+            title="EMG RMS envelope [mV]",
+            aspect=1.6,
+        )
+        self.metrics = gui.add_markdown("")
+
+        self.start_button.on_click(lambda _: self._command(self._start))
+        self.pause_button.on_click(lambda _: self._command(self._pause_resume))
+        self.stop_button.on_click(lambda _: self._command(runner.stop))
+        self.reset_button.on_click(lambda _: self._command(runner.reset))
+        self.steer.on_click(lambda e: self._command(lambda: self._steer(e.target.value)))
+
+    def _command(self, action: Callable[[], object]) -> None:
+        self._touch()
+        try:
+            action()
+        except RunnerError as e:
+            self.message.content = f"**{e}**"
+            return
+        self.message.content = ""
+
+    def _start(self) -> None:
+        pid = self._patient_id()
+        if pid is None:
+            raise RunnerError("open a patient first (Patients tab)")
+        plan = SessionPlan(
+            patient_id=pid,
+            clinician_id=self._clinician_id,
+            mode=MODE_LABELS[self.mode.value],  # type: ignore[arg-type]
+            path=self.path.value,
+            n_trials=int(self.n_trials.value),
+            source=SOURCE_LABELS[self.source.value],  # type: ignore[arg-type]
+        )
+        self._shown_results = 0
+        self.metrics.content = ""
+        self.runner.start(plan)
+
+    def _pause_resume(self) -> None:
+        if self.runner.status == "paused":
+            self.runner.resume()
+        else:
+            self.runner.pause()
+
+    def _steer(self, label: str) -> None:
+        self.runner.set_manual_intent(STEER_OPTIONS.index(label))
+
+    def update(
+        self,
+        state: StationState,
+        emg: tuple[NDArray[np.float64], ...],
+        patient_code: str | None,
+    ) -> None:
+        """Refresh the live read-outs (called at the UI rate); ``emg`` as for ``add_uplot``."""
+        r = self.runner
+        self.patient_label.content = (
+            f"Patient **{patient_code}**" if patient_code else "_No patient opened (Patients tab)._"
+        )
+        x, y = state.handle_xy
+        safety = "**EMERGENCY STOP**" if state.safety == "emergency_stop" else state.safety
+        self.status.content = (
+            f"Session: **{r.status}** · trial {len(r.results) + (r.status == 'running')}"
+            f" · progress {100 * r.progress:.0f} %  \n"
+            f"Cursor x = {x:+.3f} m, y = {y:+.3f} m  \n"
+            f"Intent: **{state.intent} {DIRECTION_NAMES[state.intent]}** · safety: {safety}  \n"
+            f"Joints q [rad]: {' '.join(f'{v:+.2f}' for v in state.q)}"
+        )
+        self.probabilities.content = probabilities_bar(state.probabilities, state.intent)
+        self.emg_plot.data = emg
+        if self._shown_results >= 0 and len(r.results) > self._shown_results and r.plan:
+            self._shown_results = len(r.results)
+            detail = self.records.detail(r.plan.patient_id)
+            previous = [t for t in detail.trials if t.session_id != r.session_id]
+            self.metrics.content = metrics_comparison(
+                r.results[-1].metrics, previous, r.plan.path, r.plan.mode
+            )

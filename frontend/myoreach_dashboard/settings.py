@@ -1,0 +1,29 @@
+"""Settings of the dashboard process (env prefix ``MYOREACH_``)."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from myoreach.settings import Settings
+
+
+class DashboardSettings(Settings):
+    """Settings of ``myoreach dashboard``.
+
+    Attributes:
+        dashboard_host: Interface the clinician and patient screens bind to.
+        dashboard_port: TCP port of the clinician dashboard.
+        patient_screen_port: TCP port of the patient screen (a second browser view).
+        idle_timeout_s: A logged-in clinician with no GUI activity for this long is logged
+            out [s].
+        trial_timeout_s: A trial that has not reached the end of its path after this long is
+            stopped [s].
+        follower_speed: Handle speed of the in-process station when an intent is active [m/s].
+    """
+
+    dashboard_host: str = "127.0.0.1"
+    dashboard_port: int = Field(default=8090, ge=1, le=65535)
+    patient_screen_port: int = Field(default=8091, ge=1, le=65535)
+    idle_timeout_s: float = Field(default=900.0, gt=0.0)
+    trial_timeout_s: float = Field(default=120.0, gt=0.0)
+    follower_speed: float = Field(default=0.08, gt=0.0, le=0.5)

@@ -1,0 +1,93 @@
+"""Patients, scores, sessions and trial metrics through the real storage models (SQLite)."""
+
+from __future__ import annotations
+
+from datetime import UTC, date, datetime
+
+import pytest
+
+from myoreach.storage import Patient, TrainingSession
+from myoreach_dashboard.records import PatientInput, PatientRecords, RecordError
+
+METRICS = {
+    "smoothness": 0.8,
+    "range_deviation": 0.95,
+    "normalized_path_length": 1.02,
+    "sparc": -1.6,
+    "n_speed_peaks": 3.0,
+    "movement_time": 7.5,
+    "mean_speed": 0.08,
+    "max_speed": 0.1,
+}
+
+
+def test_create_list_search(session_factory) -> None:
+    r = PatientRecords(session_factory)
+    r.create_patient(PatientInput(code=" P-002 ", age=61, sex="male", diagnosis="stroke, left"))
+    r.create_patient(PatientInput(code="P-001", affected_side="right", diagnosis="TBI"))
+    assert [p.code for p in r.list_patients()] == ["P-001", "P-002"]
+    assert [p.code for p in r.list_patients("stroke")] == ["P-002"]
+    assert [p.code for p in r.list_patients("p-00")] == ["P-001", "P-002"]
+    assert r.list_patients("zzz") == []
+
+
+@pytest.mark.parametrize(
+    ("bad", "message"),
+    [
+        (PatientInput(code="  "), "code"),
+        (PatientInput(code="X", age=200), "age"),
+        (PatientInput(code="X", sex="robot"), "sex"),
+        (PatientInput(code="X", affected_side="up"), "side"),
+        (PatientInput(code="X", height_cm=-1.0), "height"),
+    ],
+)
+def test_invalid_patient_is_refused_and_nothing_written(session_factory, bad, message) -> None:
+    r = PatientRecords(session_factory)
+    with pytest.raises(RecordError, match=message):
+        r.create_patient(bad)
+    with session_factory() as db:
+        assert db.query(Patient).count() == 0
+
+
+def test_duplicate_code_is_refused(session_factory) -> None:
+    r = PatientRecords(session_factory)
+    r.create_patient(PatientInput(code="P-1"))
+    with pytest.raises(RecordError, match="already exists"):
+        r.create_patient(PatientInput(code="P-1"))
+    assert len(r.list_patients()) == 1
+
+
+def test_detail_scores_sessions_and_metrics_round_trip(session_factory) -> None:
+    r = PatientRecords(session_factory)
+    pid = r.create_patient(PatientInput(code="P-9", age=50, height_cm=172.0)).id
+    r.add_score(pid, "FMA-UE", 38.0, date(2026, 1, 5))
+    sid = r.start_session(pid, None, "open-loop", "circle")
+    r.add_trial(sid, 0, "circle", datetime.now(UTC), "completed", METRICS)
+    r.add_trial(sid, 1, "circle", datetime.now(UTC), "stopped", None)
+    r.finish_session(sid, "completed")
+    d = r.detail(pid)
+    assert d.patient.code == "P-9" and d.patient.n_sessions == 1 and d.height_cm == 172.0
+    assert [(s.instrument, s.value) for s in d.scores] == [("FMA-UE", 38.0)]
+    assert [t.index for t in d.trials] == [0, 1]
+    assert d.trials[0].metrics == {k: METRICS[k] for k in d.trials[0].metrics}
+    assert set(d.trials[0].metrics) == {
+        "smoothness",
+        "range_deviation",
+        "normalized_path_length",
+        "sparc",
+    }
+    assert d.trials[1].metrics == {}
+    with session_factory() as db:
+        s = db.get(TrainingSession, sid)
+        assert s is not None and s.status == "completed" and s.ended_at is not None
+    assert r.list_patients()[0].n_sessions == 1
+
+
+def test_unknown_ids_raise(session_factory) -> None:
+    r = PatientRecords(session_factory)
+    with pytest.raises(RecordError):
+        r.detail(12345)
+    with pytest.raises(RecordError):
+        r.start_session(12345, None, "open-loop", "circle")
+    with pytest.raises(RecordError):
+        r.finish_session(999, "completed")

@@ -1,0 +1,205 @@
+"""The in-process station and the session runner, on the real UR5 kinematics and SQLite."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from myoreach.storage import TrainingSession, Trial
+from myoreach.tasks import DEFAULT_WORKSPACE, WORKSPACE_CENTER, get_path
+from myoreach_dashboard.records import PatientInput, PatientRecords
+from myoreach_dashboard.runner import RunnerError, SessionPlan, SessionRunner
+from myoreach_dashboard.station import LocalStation, one_hot_probabilities
+from myoreach_sim.kinematics import HandleKinematics
+from myoreach_sim.ur5_model import HANDLE_HEIGHT
+
+DT = 1.0 / 60.0
+
+
+@pytest.fixture(scope="module")
+def station() -> LocalStation:
+    return LocalStation(speed=0.1)
+
+
+@pytest.fixture
+def runner(station: LocalStation, session_factory) -> SessionRunner:
+    station.reset()
+    return SessionRunner(station, PatientRecords(session_factory), trial_timeout=30.0)
+
+
+@pytest.fixture
+def patient_id(runner: SessionRunner) -> int:
+    return runner.records.create_patient(PatientInput(code="P-1")).id
+
+
+def test_intent_moves_handle_and_joints_follow_by_ik(station: LocalStation) -> None:
+    station.reset()
+    station.set_intent(3)  # right: +x
+    for _ in range(30):
+        s = station.step(DT)
+    assert s.handle_xy == pytest.approx(
+        WORKSPACE_CENTER + np.array([0.1 * 30 * DT, 0.0]), abs=1e-12
+    )
+    p, r = HandleKinematics().pose(s.q)
+    assert p == pytest.approx([*s.handle_xy, HANDLE_HEIGHT], abs=1e-5)
+    assert r[:, 2] == pytest.approx([0.0, 0.0, -1.0], abs=1e-5)  # handle hangs down
+    assert s.emg.shape == (33, 11) and s.emg.dtype == np.float32
+
+
+def test_handle_stays_in_workspace(station: LocalStation) -> None:
+    station.reset()
+    station.set_intent(1)  # forward until the border
+    for _ in range(150):
+        s = station.step(DT)
+    assert s.handle_xy[1] == pytest.approx(DEFAULT_WORKSPACE.upper[1])
+
+
+def test_emergency_stop_latches_until_reset(station: LocalStation) -> None:
+    station.reset()
+    station.set_intent(7)
+    station.step(DT)
+    station.emergency_stop()
+    stopped = station.state()
+    station.set_intent(7)
+    for _ in range(10):
+        s = station.step(DT)
+    assert s.safety == "emergency_stop" and s.intent == 0
+    np.testing.assert_array_equal(s.handle_xy, stopped.handle_xy)
+    np.testing.assert_array_equal(s.q, stopped.q)
+    station.reset()
+    assert station.state().safety == "ok"
+
+
+def test_bad_commands_raise_and_change_nothing(station: LocalStation) -> None:
+    station.reset()
+    before = station.state()
+    with pytest.raises(ValueError, match="intent"):
+        station.set_intent(9)
+    with pytest.raises(ValueError, match="probabilities"):
+        station.set_intent(1, np.ones(3))
+    with pytest.raises(ValueError, match="workspace"):
+        station.reset(np.array([1.0, 1.0]))
+    assert station.state().intent == before.intent
+    np.testing.assert_array_equal(station.state().handle_xy, before.handle_xy)
+
+
+def test_one_hot_probabilities_sum_to_one() -> None:
+    p = one_hot_probabilities(4, 0.6)
+    assert p.sum() == pytest.approx(1.0) and p[4] == 0.6 and p.argmax() == 4
+
+
+def _run(runner: SessionRunner, max_steps: int = 60 * 40) -> int:
+    n = 0
+    while runner.status == "running" and n < max_steps:
+        runner.tick(DT)
+        n += 1
+    return n
+
+
+def test_virtual_patient_completes_the_circle_and_metrics_are_stored(
+    runner: SessionRunner, patient_id: int, session_factory
+) -> None:
+    sid = runner.start(SessionPlan(patient_id, None, "open-loop", "circle", n_trials=2))
+    n = _run(runner)
+    assert runner.status == "finished"
+    # Two passes of 2π·0.1 m at 0.1 m/s: about 6.3 s each (the tracker's 1 cm end tolerance).
+    assert 2 * 5.5 < n * DT < 2 * 7.5
+    assert [r.status for r in runner.results] == ["completed", "completed"]
+    m = runner.results[0].metrics
+    assert m["range_deviation"] > 0.97
+    assert 0.85 < m["normalized_path_length"] < 1.1
+    assert m["mean_speed"] == pytest.approx(0.1, rel=0.02)
+    with session_factory() as db:
+        s = db.get(TrainingSession, sid)
+        assert s is not None and s.status == "completed"
+        trials = db.query(Trial).filter_by(session_id=sid).order_by(Trial.index).all()
+        assert [t.status for t in trials] == ["completed", "completed"]
+        assert trials[0].metrics is not None
+        assert trials[0].metrics.smoothness == pytest.approx(m["smoothness"])
+
+
+def test_pause_holds_and_stop_stores_a_stopped_trial(
+    runner: SessionRunner, patient_id: int, session_factory
+) -> None:
+    sid = runner.start(SessionPlan(patient_id, None, "closed-loop", "sine1"))
+    for _ in range(30):
+        runner.tick(DT)
+    runner.pause()
+    held = runner.station.state().handle_xy
+    for _ in range(30):
+        runner.tick(DT)
+    np.testing.assert_array_equal(runner.station.state().handle_xy, held)
+    runner.resume()
+    for _ in range(30):
+        runner.tick(DT)
+    assert not np.allclose(runner.station.state().handle_xy, held)
+    runner.stop()
+    assert runner.status == "finished" and runner.results[-1].status == "stopped"
+    with session_factory() as db:
+        s = db.get(TrainingSession, sid)
+        assert s is not None and s.status == "stopped"
+
+
+def test_emergency_stop_ends_session_and_blocks_start(
+    runner: SessionRunner, patient_id: int, session_factory
+) -> None:
+    plan = SessionPlan(patient_id, None, "open-loop", "co-ptp")
+    sid = runner.start(plan)
+    for _ in range(20):
+        runner.tick(DT)
+    runner.emergency_stop()
+    assert runner.status == "emergency_stop"
+    xy = runner.station.state().handle_xy
+    for _ in range(20):
+        runner.tick(DT)
+    np.testing.assert_array_equal(runner.station.state().handle_xy, xy)
+    with pytest.raises(RunnerError, match="emergency"):
+        runner.start(plan)
+    with session_factory() as db:
+        s = db.get(TrainingSession, sid)
+        assert s is not None and s.status == "emergency_stopped"
+        assert db.query(Trial).filter_by(session_id=sid).one().status == "interrupted"
+    runner.reset()
+    assert runner.status == "idle"
+
+
+def test_manual_source_follows_the_held_direction(runner: SessionRunner, patient_id: int) -> None:
+    runner.start(SessionPlan(patient_id, None, "open-loop", "sine2", source="manual"))
+    start = get_path("sine2").start
+    runner.set_manual_intent(3)
+    for _ in range(30):
+        runner.tick(DT)
+    assert runner.station.state().handle_xy == pytest.approx(
+        start + np.array([0.05, 0.0]), abs=1e-9
+    )
+    runner.set_manual_intent(0)
+    for _ in range(10):
+        runner.tick(DT)
+    assert runner.station.state().handle_xy == pytest.approx(
+        start + np.array([0.05, 0.0]), abs=1e-9
+    )
+    with pytest.raises(RunnerError):
+        runner.set_manual_intent(12)
+    runner.stop()
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"mode": "sideways"},
+        {"path": "square"},
+        {"n_trials": 0},
+        {"source": "telepathy"},
+    ],
+)
+def test_invalid_plans_raise(kwargs) -> None:
+    base = {"patient_id": 1, "clinician_id": None, "mode": "open-loop", "path": "circle"}
+    with pytest.raises(RunnerError):
+        SessionPlan(**(base | kwargs))
+
+
+def test_commands_in_the_wrong_state_raise(runner: SessionRunner) -> None:
+    for command in (runner.pause, runner.resume, runner.stop):
+        with pytest.raises(RunnerError):
+            command()
+    assert runner.status == "idle"
