@@ -116,3 +116,14 @@ def test_benchmark_cases_and_baselines() -> None:
         assert r.baseline is None or r.baseline in names
     stream = next(r for r in results if r.name.startswith("StreamingPreprocessor"))
     assert stream.calls == 8 and stream.unit == "chunk"  # 200 samples / 25
+
+
+def test_filter_response_figure_and_table(app: typer.Typer, tmp_path: Path) -> None:
+    out = tmp_path / "resp.png"
+    args = ["filter-response", "--out", str(out), "--fs", "1000", "--notch", "60"]
+    res = CliRunner(env={"COLUMNS": "200"}).invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    assert "-3.01" in res.output  # both band edges are -3 dB points
+    res = CliRunner().invoke(app, ["filter-response", "--out", str(out), "--fs", "800"])
+    assert res.exit_code == 1 and "Nyquist" in res.output and "Traceback" not in res.output

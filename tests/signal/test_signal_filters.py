@@ -15,6 +15,7 @@ from myoreach.signal import (
     design_notch,
     preprocess,
 )
+from myoreach.signal.response import design_response_db, measured_gain_db
 
 
 def test_bandpass_matches_scipy_butter() -> None:
@@ -170,3 +171,16 @@ def test_config_round_trips_and_validates_stored_copies() -> None:
         PreprocessConfig.model_validate({"fs": 800.0})
     with pytest.raises(SignalError, match="invalid PreprocessConfig"):
         PreprocessConfig.model_validate_json('{"band_order": 0}')
+
+
+def test_measured_gain_matches_design_response() -> None:
+    cfg = PreprocessConfig(fs=1000.0, notch_hz=60.0, notch_harmonics=2)
+    for f in (10.0, 30.0, 95.0, 300.0, 480.0):
+        assert measured_gain_db(cfg, f) == pytest.approx(
+            float(design_response_db(cfg, [f])[0]), abs=0.2
+        )
+    assert measured_gain_db(cfg, 120.0) < -60.0
+    with pytest.raises(SignalError, match="freq must be in"):
+        measured_gain_db(cfg, 500.0)
+    with pytest.raises(SignalError, match="settle"):
+        measured_gain_db(cfg, 100.0, seconds=1.0, settle=2.0)

@@ -1,4 +1,5 @@
-"""``myoreach preprocess`` (filter a recording, plot the stages) and ``myoreach bench signal``."""
+"""``myoreach preprocess`` (filter a recording, plot the stages), ``myoreach filter-response``
+(the chain's frequency response) and ``myoreach bench signal`` (throughput)."""
 
 from __future__ import annotations
 
@@ -124,6 +125,43 @@ def preprocess_cmd(
     out_console.print(f"wrote {target}", soft_wrap=True)
 
 
+def filter_response_cmd(
+    out: Annotated[Path, typer.Option(help="Figure to write.")] = Path("filter_response.png"),
+    fs: Annotated[float, typer.Option(help="Sampling rate [Hz].")] = 2000.0,
+    notch: Annotated[
+        float | None, typer.Option(help="Notch fundamental [Hz]; 0 = none (default: mains_hz).")
+    ] = None,
+    harmonics: Annotated[int, typer.Option(help="How many notch harmonics.")] = 1,
+    low: Annotated[float, typer.Option(help="Band-pass lower edge [Hz].")] = 20.0,
+    high: Annotated[float, typer.Option(help="Band-pass upper edge [Hz].")] = 450.0,
+) -> None:
+    """Plot the band-pass + notch response (design) with gains measured on sinusoids."""
+    from myoreach.settings import Settings
+    from myoreach.signal import PreprocessConfig, SignalError
+    from myoreach.signal.plots import plot_response
+
+    mains = Settings().mains_hz if notch is None else notch
+    try:
+        cfg = PreprocessConfig(
+            fs=fs, band_hz=(low, high), notch_hz=mains if mains > 0 else None,
+            notch_harmonics=harmonics,
+        )  # fmt: skip
+        in_band = float(np.sqrt(low * high))  # geometric band centre
+        probes = [5.0, 10.0, low, in_band, high, *cfg.notch_frequencies, 0.9 * cfg.nyquist]
+        probes = sorted({p for p in probes if 0 < p < cfg.nyquist})
+        measured = plot_response(cfg, out, tuple(probes))
+    except SignalError as exc:
+        _fail(str(exc))
+    table = Table(title="gain measured on sinusoids through preprocess()")
+    table.add_column("frequency [Hz]", justify="right")
+    table.add_column("gain [dB]", justify="right")
+    for f, g in measured.items():
+        table.add_row(f"{f:g}", f"{g:.2f}")
+    console = _out()
+    console.print(table)
+    console.print(f"wrote {out}", soft_wrap=True)
+
+
 def bench_signal(
     seconds: Annotated[float, typer.Option(help="Signal duration per case [s].")] = 60.0,
     channels: Annotated[int, typer.Option(help="Number of channels.")] = 11,
@@ -177,6 +215,7 @@ def bench_signal(
 
 
 def register(app: typer.Typer) -> None:
-    """Add ``preprocess`` to ``app`` and ``signal`` to ``myoreach bench``."""
+    """Add ``preprocess`` and ``filter-response`` to ``app``, ``signal`` to ``bench``."""
     app.command("preprocess")(preprocess_cmd)
+    app.command("filter-response")(filter_response_cmd)
     bench_app.command("signal")(bench_signal)

@@ -9,7 +9,9 @@ import numpy.typing as npt
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from myoreach.signal.config import PreprocessConfig
 from myoreach.signal.preprocess import Preprocessed
+from myoreach.signal.response import design_response_db, measured_gain_db
 
 
 def plot_stages(
@@ -56,3 +58,47 @@ def plot_stages(
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     return path
+
+
+def plot_response(
+    cfg: PreprocessConfig, path: Path, probe_hz: tuple[float, ...] = ()
+) -> dict[float, float]:
+    """Magnitude response of the band-pass + notch cascade, with gains measured on sinusoids
+    through :func:`~myoreach.signal.preprocess.preprocess` marked on it.
+
+    Args:
+        cfg: the chain's parameters.
+        path: image file to write.
+        probe_hz: frequencies to measure [Hz], each in (0, fs/2).
+
+    Returns:
+        Measured gain [dB] of each probe frequency.
+    """
+    grid = np.geomspace(0.5, cfg.nyquist * 0.999, 4000)
+    freqs = np.unique(np.concatenate((grid, cfg.notch_frequencies)))  # dips reach the floor
+    fig = Figure(figsize=(9, 4.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ax.semilogx(freqs, design_response_db(cfg, freqs), lw=1.0, label="design (sosfreqz)")
+    measured = {f: measured_gain_db(cfg, f) for f in probe_hz}
+    floor = -80.0
+    if measured:
+        gains = np.array(list(measured.values()))
+        label = f"measured on sinusoids (preprocess; below {floor:g} dB drawn at {floor:g})"
+        ax.plot(list(measured), np.maximum(gains, floor), "o", color="tab:red", label=label)
+    for f0 in cfg.notch_frequencies:
+        ax.axvline(f0, color="0.7", lw=0.6, ls=":")
+    ax.set_ylim(floor - 2.0, 5.0)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("gain [dB]")
+    notch = "no notch" if cfg.notch_hz is None else f"notch {cfg.notch_frequencies} Hz"
+    ax.set_title(
+        f"band-pass {cfg.band_hz[0]:g}-{cfg.band_hz[1]:g} Hz (N={cfg.band_order}), {notch}, "
+        f"fs {cfg.fs:g} Hz"
+    )
+    ax.grid(alpha=0.3, which="both")
+    fig.legend(loc="outside lower center", ncols=2)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    return measured
