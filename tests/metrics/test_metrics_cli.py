@@ -102,6 +102,17 @@ def test_missing_file_and_bad_path_name(tmp_path: Path) -> None:
     assert "square" in res.stderr
 
 
+def test_lowpass_option(tmp_path: Path) -> None:
+    f, _, _ = _circle_csv(tmp_path)
+    res = runner.invoke(app, ["metrics", "--path", "circle", "--lowpass", "3", str(f)])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["smoothness"] > 0.95  # filter edges: a little below 1
+    res = runner.invoke(app, ["metrics", "--path", "circle", "--lowpass", "100", str(f)])
+    assert res.exit_code == 1
+    assert "cut-off" in res.stderr
+    assert res.stderr.count("\n") == 1
+
+
 def test_binary_file(tmp_path: Path) -> None:
     f = tmp_path / "bin.csv"
     f.write_bytes(b"\xff\xfe\x00\x81" * 20)

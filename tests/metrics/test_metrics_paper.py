@@ -7,6 +7,7 @@ import pytest
 
 from myoreach.metrics import (
     compute_metrics,
+    lowpass_positions,
     normalized_path_length,
     range_deviation,
     range_error,
@@ -140,3 +141,25 @@ def test_as_dict_keys() -> None:
         assert key in d
     assert d["path"] == "circle"
     assert d["n_samples"] == 61
+
+
+def test_lowpass_removes_sensor_noise_from_speed_metrics() -> None:
+    t, xy = _circle(0.1, n=601)
+    noisy = xy + np.random.default_rng(0).normal(0.0, 2e-4, xy.shape)
+    path = get_path("circle")
+    raw = compute_metrics(t, noisy, path)
+    filt = compute_metrics(t, noisy, path, lowpass_hz=2.0)
+    assert raw.smoothness < 0.8  # noise inflates the max speed
+    assert filt.smoothness > 0.9
+    assert raw.n_speed_peaks > 50
+    assert filt.n_speed_peaks < raw.n_speed_peaks / 5
+    # Path metrics always use the raw samples.
+    assert filt.range_error == raw.range_error
+    assert filt.normalized_path_length == raw.normalized_path_length
+    # A clean constant-speed circle is left alone (away from the ends).
+    clean = lowpass_positions(t, xy, 2.0)
+    np.testing.assert_allclose(clean[60:-60], xy[60:-60], atol=2e-6)
+    with pytest.raises(ValueError, match="cut-off"):
+        compute_metrics(t, noisy, path, lowpass_hz=40.0)
+    with pytest.raises(ValueError, match="more than"):
+        lowpass_positions(t[:5], xy[:5], 2.0)

@@ -47,6 +47,10 @@ def metrics_cmd(
     plot: Annotated[
         Path | None, typer.Option(help="Also draw the trajectory and its speed to this PNG.")
     ] = None,
+    lowpass: Annotated[
+        float | None,
+        typer.Option(help="Low-pass the positions at this cut-off [Hz] for the speed metrics."),
+    ] = None,
 ) -> None:
     """Print the trajectory's metrics (paper Eq. 16-19, SPARC, ...) as one JSON object."""
     from myoreach.metrics import compute_metrics
@@ -58,7 +62,10 @@ def metrics_cmd(
     except TrajectoryFileError as exc:
         _fail(str(exc))
     task_path = get_path(path.value)
-    m = compute_metrics(t, xy, task_path)
+    try:
+        m = compute_metrics(t, xy, task_path, lowpass_hz=lowpass)
+    except ValueError as exc:
+        _fail(f"{file}: {exc}")
     if plot is not None:
         from myoreach.metrics.plots import plot_trajectory
 

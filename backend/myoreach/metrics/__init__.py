@@ -1,6 +1,7 @@
 """Trajectory metrics: the paper's smoothness, range deviation and normalised path length
 (Eq. 16–19), plus SPARC, speed peaks and movement time."""
 
+from myoreach.metrics.filtering import lowpass_positions
 from myoreach.metrics.kinematics import (
     movement_time,
     n_speed_peaks,
@@ -15,6 +16,7 @@ from myoreach.metrics.trajectory import TrajectoryMetrics, compute_metrics
 __all__ = [
     "TrajectoryMetrics",
     "compute_metrics",
+    "lowpass_positions",
     "movement_time",
     "n_speed_peaks",
     "normalized_path_length",

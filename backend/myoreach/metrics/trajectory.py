@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from myoreach.metrics.filtering import lowpass_positions
 from myoreach.metrics.kinematics import movement_time, n_speed_peaks, speeds, trajectory_length
 from myoreach.metrics.sparc import is_uniform, resample_uniform, sparc
 from myoreach.metrics.validation import as_trajectory
@@ -61,19 +62,26 @@ class TrajectoryMetrics:
 
 
 def compute_metrics(
-    t: ArrayLike, xy: ArrayLike, path: TaskPath, speed_threshold: float = 0.05
+    t: ArrayLike,
+    xy: ArrayLike,
+    path: TaskPath,
+    speed_threshold: float = 0.05,
+    lowpass_hz: float | None = None,
 ) -> TrajectoryMetrics:
     """Compute every metric of the trajectory ``xy`` (n_samples, 2) [m] at times ``t`` [s].
 
     SPARC needs uniform sampling: a non-uniform speed profile is first resampled linearly at
     1 / median interval. ``speed_threshold`` is the fraction of peak speed for movement time.
+    With ``lowpass_hz`` [Hz], the speed metrics (λs, SPARC, peaks, movement time, speeds) use
+    zero-phase low-passed positions (:func:`lowpass_positions`); the path metrics (Rx, λd,
+    λl) always use the raw samples, as the paper does. Default: no filtering (the paper's way).
 
     Raises:
-        ValueError: bad shapes, non-finite values, fewer than 3 samples, or ``t`` not strictly
-            increasing.
+        ValueError: bad shapes, non-finite values, fewer than 3 samples, ``t`` not strictly
+            increasing, or a bad ``lowpass_hz``.
     """
     tt, p = as_trajectory(t, xy)
-    v = speeds(tt, p)
+    v = speeds(tt, p if lowpass_hz is None else lowpass_positions(tt, p, lowpass_hz))
     vmax = float(v.max())
     ds = path.distance(p)
     n = p.shape[0]
