@@ -18,7 +18,7 @@ import viser
 from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.storage import make_engine, make_session_factory
-from myoreach_dashboard.auth import ClientLogin, authenticate
+from myoreach_dashboard.auth import ClientLogin, ClinicianAuthenticator
 from myoreach_dashboard.patient_screen import PatientScreen
 from myoreach_dashboard.patient_view import PatientViewScene
 from myoreach_dashboard.patients_panel import PatientsPanel
@@ -72,6 +72,7 @@ class DashboardApp:
             make_engine(settings.database_url)
         )
         self.records = PatientRecords(self.session_factory)
+        self.authenticator = ClinicianAuthenticator(self.session_factory, settings)
         self.station = station or LocalStation(speed=settings.follower_speed)
         self.runner = SessionRunner(self.station, self.records, settings.trial_timeout_s)
         self.emg = EmgEnvelopeBuffer()
@@ -154,7 +155,9 @@ class DashboardApp:
             message = gui.add_markdown(notice)
 
         def attempt(_: object) -> None:
-            clinician = authenticate(self.session_factory, username.value, password.value)
+            clinician = self.authenticator.authenticate(
+                username.value, password.value, tab=f"tab:{ctx.client.client_id}"
+            )
             if clinician is None:
                 password.value = ""  # type: ignore[misc]  # viser's setter follows another def
                 message.content = "**Invalid username or password.**"

@@ -1,9 +1,11 @@
-"""Clinician log-in for the dashboard: the API's users table and its argon2 hash rules.
+"""Clinician log-in for the dashboard: the API's accounts, password rules and throttling.
 
-A clinician logs in with the same account as on the REST API (``users`` table of
-:mod:`myoreach.storage`): the password is checked against the stored argon2 hash, and an
-inactive account is refused. :class:`ClientLogin` keeps one browser tab's log-in state and
-its idle clock.
+A clinician logs in with the same account as on the REST API: the ``users`` table of
+:mod:`myoreach.storage`, checked with the API's :class:`~myoreach.api.security.Passwords`
+(argon2id; an unknown user costs one verification too), an inactive account refused, scopes
+from the role (:func:`~myoreach.api.security.grant_scopes`), repeated failures slowed down by
+the API's :class:`~myoreach.api.security.LoginThrottle`, and every attempt written to the
+audit log. :class:`ClientLogin` keeps one browser tab's log-in state and its idle clock.
 """
 
 from __future__ import annotations
@@ -12,55 +14,74 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from argon2 import PasswordHasher
-from argon2.exceptions import InvalidHashError, VerificationError
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from myoreach.storage.people import User
+from myoreach.api.audit_log import record_audit
+from myoreach.api.security import LoginThrottle, Passwords, grant_scopes
+from myoreach.api.settings import ApiSettings
+from myoreach.storage import User
 
-_HASHER = PasswordHasher()
+#: Scopes the dashboard needs: reading patients and running sessions.
+REQUIRED_SCOPES: tuple[str, ...] = ("read", "write")
 
 
 @dataclass(frozen=True)
 class Clinician:
-    """A logged-in account: database id, user name and role (``clinician`` or ``admin``)."""
+    """A logged-in account: database id, user name, role and granted API scopes."""
 
     id: int
     username: str
     role: str
+    scopes: tuple[str, ...]
 
 
-def hash_password(password: str) -> str:
-    """Argon2 hash of ``password`` (the API's default ``argon2.PasswordHasher`` parameters)."""
-    if not password:
-        raise ValueError("password must not be empty")
-    return _HASHER.hash(password)
+class ClinicianAuthenticator:
+    """Checks dashboard log-ins against the users table with the API's rules.
 
-
-def authenticate(
-    session_factory: sessionmaker[Session], username: str, password: str
-) -> Clinician | None:
-    """The active account ``username`` if ``password`` matches its hash, else None.
-
-    Unknown user, wrong password, a malformed stored hash and an inactive account all give
-    None, so the caller shows one message that does not reveal which it was.
+    Args:
+        session_factory: database sessions.
+        settings: the API settings (argon2 cost, login throttling).
+        sleep: how a throttling delay is waited [s] (injectable for tests).
     """
-    if not username or not password:
-        return None
-    with session_factory() as db:
-        user = db.scalars(select(User).where(User.username == username)).first()
-        if user is None:
-            # Spend the same time as a real check, so timing does not reveal unknown names.
-            _HASHER.hash(password)
-            return None
-        try:
-            _HASHER.verify(user.password_hash, password)
-        except (VerificationError, InvalidHashError):
-            return None
-        if not user.active:
-            return None
-        return Clinician(id=user.id, username=user.username, role=user.role)
+
+    def __init__(
+        self,
+        session_factory: sessionmaker[Session],
+        settings: ApiSettings,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self._factory = session_factory
+        self.passwords = Passwords(
+            settings.argon2_time_cost, settings.argon2_memory_kib, settings.argon2_parallelism
+        )
+        self.throttle = LoginThrottle(
+            settings.login_free_failures, settings.login_delay_base_s, settings.login_delay_max_s
+        )
+        self._sleep = sleep
+
+    def authenticate(self, username: str, password: str, tab: str) -> Clinician | None:
+        """The active account ``username`` if ``password`` matches, else None.
+
+        ``tab`` identifies the browser tab (throttling key beside the username). Unknown
+        user, wrong password, inactive account and a role without the dashboard's scopes all
+        give None, so the caller shows one message that does not say which it was.
+        """
+        keys = (f"user:{username}", f"client:{tab}")
+        delay = self.throttle.delay_for(*keys)
+        if delay > 0:
+            self._sleep(delay)
+        with self._factory() as db:
+            user = db.scalar(select(User).where(User.username == username)) if username else None
+            ok = self.passwords.verify(user.password_hash if user else None, password)
+            scopes = grant_scopes(user.role, []) if user is not None else ()
+            if not ok or user is None or not user.active or not set(REQUIRED_SCOPES) <= set(scopes):
+                self.throttle.record_failure(*keys)
+                record_audit(db, username[:64], "login_failed", "dashboard")
+                return None
+            self.throttle.reset(*keys)
+            record_audit(db, user.username, "login", "dashboard")
+            return Clinician(id=user.id, username=user.username, role=user.role, scopes=scopes)
 
 
 class ClientLogin:

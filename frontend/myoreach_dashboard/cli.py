@@ -8,7 +8,6 @@ from typing import Annotated
 import typer
 from rich.console import Console
 from rich.progress import track
-from sqlalchemy.exc import IntegrityError, OperationalError
 
 from myoreach.cli.bench import bench_app
 
@@ -55,35 +54,6 @@ def serve(
         pass
     finally:
         app.stop()
-
-
-@dashboard_app.command("create-clinician")
-def create_clinician(
-    username: str,
-    password: Annotated[str, typer.Option(prompt=True, hide_input=True, confirmation_prompt=True)],
-    role: Annotated[str, typer.Option(help="clinician or admin")] = "clinician",
-) -> None:
-    """Add a clinician account (argon2-hashed password) to the database."""
-    from myoreach.settings import Settings
-    from myoreach.storage import USER_ROLES, User, make_engine, make_session_factory
-    from myoreach_dashboard.auth import hash_password
-
-    if role not in USER_ROLES:
-        _fail(f"role must be one of {', '.join(USER_ROLES)}")
-    if not username.strip() or not password:
-        _fail("username and password must not be empty")
-    factory = make_session_factory(make_engine(Settings().database_url))
-    try:
-        with factory() as db:
-            db.add(
-                User(username=username.strip(), password_hash=hash_password(password), role=role)
-            )
-            db.commit()
-    except IntegrityError:
-        _fail(f"user {username!r} already exists")
-    except OperationalError as e:
-        _fail(f"database not ready (run `myoreach db upgrade`): {e.orig}")
-    _console.print(f"created {role} {username!r}")
 
 
 @bench_app.command("dashboard-tick")

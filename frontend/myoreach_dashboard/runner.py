@@ -18,10 +18,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from myoreach.metrics import compute_metrics
 from myoreach.tasks import PATH_NAMES, PathTracker, TaskPath, direction_class, get_path
 from myoreach_dashboard.records import PatientRecords
 from myoreach_dashboard.station import LocalStation, StationState
-from myoreach_dashboard.trial_metrics import MetricsError, compute_trial_metrics
 
 Mode = Literal["open-loop", "closed-loop"]
 IntentSource = Literal["virtual", "manual"]
@@ -29,8 +29,35 @@ RunStatus = Literal["idle", "running", "paused", "finished", "emergency_stop"]
 
 MODES: tuple[Mode, ...] = ("open-loop", "closed-loop")
 INTENT_SOURCES: tuple[IntentSource, ...] = ("virtual", "manual")
+#: Columns of the storage's ``trial_metrics`` table filled from :func:`compute_metrics`.
+TRIAL_METRIC_COLUMNS: tuple[str, ...] = (
+    "smoothness",
+    "range_deviation",
+    "normalized_path_length",
+    "sparc",
+    "n_speed_peaks",
+    "movement_time",
+    "mean_speed",
+    "max_speed",
+)
 #: Length of the cursor trail kept for display [samples].
 TRAIL_SAMPLES: int = 600
+
+
+def trial_metrics(
+    t: NDArray[np.float64], xy: NDArray[np.float64], path: TaskPath
+) -> dict[str, float]:
+    """The ``trial_metrics`` columns of a pass (times (n,) [s], handle (n, 2) [m]).
+
+    Empty when the pass cannot be scored: fewer than 3 samples, or the handle never moved
+    (smoothness and SPARC undefined).
+    """
+    try:
+        m = compute_metrics(t, xy, path)
+    except ValueError:
+        return {}
+    values = {name: float(getattr(m, name)) for name in TRIAL_METRIC_COLUMNS}
+    return values if all(np.isfinite(list(values.values()))) else {}
 
 
 class RunnerError(RuntimeError):
@@ -207,11 +234,7 @@ class SessionRunner:
 
     def _end_trial(self, status: str) -> None:
         assert self.path is not None and self.session_id is not None and self.plan is not None
-        metrics: dict[str, float] = {}
-        try:
-            metrics = compute_trial_metrics(np.array(self._t), np.array(self._xy), self.path)
-        except MetricsError:
-            metrics = {}
+        metrics = trial_metrics(np.array(self._t), np.array(self._xy), self.path)
         self.records.add_trial(
             self.session_id,
             self._trial_index,

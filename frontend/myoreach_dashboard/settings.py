@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from myoreach.settings import Settings
+from myoreach.api.settings import ApiSettings
 
 
-class DashboardSettings(Settings):
+class DashboardSettings(ApiSettings):
     """Settings of ``myoreach dashboard``.
+
+    It extends the API settings, so log-in uses the same password cost and throttling.
 
     Attributes:
         dashboard_host: Interface the clinician and patient screens bind to.

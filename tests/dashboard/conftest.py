@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 from sqlalchemy.orm import Session, sessionmaker
 
+from myoreach.api.security import hash_password
 from myoreach.storage import User, make_engine, make_session_factory, upgrade_database
-from myoreach_dashboard.auth import hash_password
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
