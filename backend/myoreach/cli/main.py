@@ -25,6 +25,9 @@ _COMMAND_MODULES = (
     "myoreach.cli.live_cmd",
     "myoreach_sim.cli",
     "myoreach_models.cli",
+    "myoreach.cli.api_cmd",
+    "myoreach.cli.user_cmd",
+    "myoreach_dashboard.cli",
 )
 
 for _name in _COMMAND_MODULES:
