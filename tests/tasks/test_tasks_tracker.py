@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from myoreach.tasks import PATH_NAMES, TARGETS, PathTracker, get_path
+from myoreach.tasks.tracker import corner_arcs
 
 
 def _follow(name: str, speed: float = 0.2, fs: float = 60.0) -> tuple[list[float], bool, list]:
@@ -101,3 +102,42 @@ def test_tracker_bad_input() -> None:
     with pytest.raises(ValueError, match="position"):
         tr.update([np.nan, 0.0])
     assert tr.progress == 0.0
+
+
+@pytest.mark.parametrize("name", PATH_NAMES)
+def test_progress_equals_arc_length_along_the_path(name: str) -> None:
+    # Samples exactly on the path at 0.1 m/s, 60 Hz: progress is their arc length.
+    p = get_path(name)
+    s = np.arange(0.0, p.polyline_length, 0.1 / 60.0)
+    s = np.append(s, p.polyline_length)
+    tr = PathTracker(p)
+    prog = np.array([tr.update(q).progress for q in p.points_at(s)])
+    # Within corner_tolerance (1 cm) of a corner or the end, the corner counts as reached:
+    # progress may then run up to 2 cm ahead (the mirror point on the CO-PTP return leg).
+    corners = corner_arcs(p)
+    far = np.min(np.abs(s[:, None] - corners[None, :]), axis=1) > tr.corner_tolerance
+    np.testing.assert_allclose(prog[far], s[far], atol=1e-9)
+    assert np.all(prog >= s - 1e-9)
+    assert np.all(prog - s <= 2 * tr.corner_tolerance + 1e-9)
+    assert np.all(np.diff(prog) >= 0.0)
+    assert tr.state().done
+    assert tr.state().fraction == 1.0
+
+
+@pytest.mark.parametrize("name", ["co-ptp", "sine1"])
+def test_noisy_trajectory_progress_monotone(name: str) -> None:
+    p = get_path(name)
+    s = np.arange(0.0, p.polyline_length, 0.1 / 60.0)
+    q = p.points_at(s) + np.random.default_rng(3).normal(0.0, 2e-3, (s.size, 2))
+    tr = PathTracker(p)
+    prog = np.array([tr.update(x).progress for x in q])
+    assert np.all(np.diff(prog) >= 0.0)
+    # Near the true arc length despite 2 mm noise (corner jumps ≤ 2 cm), never a leg ahead.
+    assert np.max(np.abs(prog - s)) < 0.025
+
+
+def test_corner_arcs() -> None:
+    np.testing.assert_allclose(corner_arcs(get_path("co-ptp")), 0.1 * np.arange(1, 17), atol=1e-12)
+    for name in ("circle", "sine1", "sine2"):  # smooth: only the end
+        c = corner_arcs(get_path(name))
+        assert c.tolist() == [get_path(name).polyline_length]
