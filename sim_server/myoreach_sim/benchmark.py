@@ -28,6 +28,8 @@ class SimBenchmark:
     """Simulated time [s]."""
     real_time_factor: float
     """Simulated / wall time of the full loop (intents, controller, physics)."""
+    cpu_time_factor: float
+    """Simulated / CPU time of this process for the same loop (insensitive to other load)."""
     physics_only_factor: float
     """Same for ``mj_step`` alone on the same model (baseline)."""
     control_median_us: float
@@ -48,6 +50,7 @@ def bench_station(mode: Mode, seconds: float = 10.0, path_name: str = "circle") 
     control = np.empty(n)
     full = np.empty(n)
     perf = time.perf_counter
+    cpu_begin = time.process_time()
     t_begin = perf()
     for k in range(n):
         t0 = perf()
@@ -63,6 +66,7 @@ def bench_station(mode: Mode, seconds: float = 10.0, path_name: str = "circle") 
         control[k] = t2 - t1
         full[k] = t3 - t0
     wall = perf() - t_begin
+    cpu = time.process_time() - cpu_begin
     # Baseline: physics only, same model and state.
     data = mujoco.MjData(station.model)
     data.qpos[:] = station.data.qpos
@@ -75,6 +79,7 @@ def bench_station(mode: Mode, seconds: float = 10.0, path_name: str = "circle") 
         mode=mode.value,
         simulated=n * CONTROL_DT,
         real_time_factor=n * CONTROL_DT / wall,
+        cpu_time_factor=n * CONTROL_DT / cpu,
         physics_only_factor=n * CONTROL_DT / physics,
         control_median_us=float(np.median(control) * 1e6),
         control_p99_us=float(np.percentile(control, 99) * 1e6),

@@ -121,8 +121,9 @@ def simulate_report(
     out_dir: Annotated[Path, typer.Option(help="Folder for plots, CSVs and metrics.json.")],
     duration: Annotated[float, typer.Option(help="Simulated time per run [s].")] = 40.0,
     seed: Annotated[int, typer.Option(help="Seed of the F/T sensor noise.")] = 0,
+    write_csvs: Annotated[bool, typer.Option("--csv/--no-csv", help="Also write CSVs.")] = False,
 ) -> None:
-    """Every path in both modes: trajectory plots, CSVs, metrics.json and a Markdown table."""
+    """Every path in both modes: trajectory plots, metrics.json, a Markdown table (+ CSVs)."""
     if not (math.isfinite(duration) and 0.0 < duration <= 3600.0):
         _fail(f"--duration must be in (0, 3600] s, got {duration}")
     from myoreach.tasks import get_path
@@ -136,7 +137,8 @@ def simulate_report(
             key = f"{mode.value}/{path.value}"
             log, summary = _run(mode.value, path.value, duration, seed, None, key)
             stem = f"{mode.value}_{path.value}"
-            write_csv(log, out_dir / f"{stem}.csv")
+            if write_csvs:
+                write_csv(log, out_dir / f"{stem}.csv")
             plot_run(log, get_path(path.value), mode.value, summary, out_dir / f"{stem}.png")
             results[key] = summary
     (out_dir / "metrics.json").write_text(json.dumps(results, indent=2) + "\n")
@@ -213,7 +215,8 @@ def bench_sim(
         b = bench_station(mode, seconds)
         typer.echo(
             f"{b.mode:12s} simulated {b.simulated:.1f} s:"
-            f" real-time factor {b.real_time_factor:.1f}x"
+            f" real-time factor {b.real_time_factor:.1f}x wall-clock,"
+            f" {b.cpu_time_factor:.1f}x per CPU second of this process"
             f" (physics only {b.physics_only_factor:.0f}x, i.e. the loop costs"
             f" {b.physics_only_factor / b.real_time_factor:.1f}x the bare mj_step);"
             f" controller step median {b.control_median_us:.1f} us, p99 {b.control_p99_us:.1f} us"

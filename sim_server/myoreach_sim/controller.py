@@ -9,7 +9,8 @@ Per control step:
    magnitude scales with the EMG intensity the host reports.
 2. Intent changes are blended by Eq. 15 over ``blend_time`` T = 0.4 s:
    ``F = F_last * T_remaining / T + F_next * T_passed / T``.
-3. Closed loop adds the measured, gravity-compensated interaction force of the hand.
+3. Closed loop adds the measured, gravity-compensated interaction force of the hand (with a
+   0.3 N dead band against sensor noise).
 4. PD (Kp 0.15, Ki 0, Kd 0.5, per-step difference as in Algorithm 1) turns the planar force
    into a planar velocity: ``v = velocity_scale * (Kp F + Ki sum F + Kd (F - F_prev))``.
    ``velocity_scale`` = 0.125 m/s per N makes 4 N (open loop) 0.075 m/s and 6.5 N 0.12 m/s,
@@ -60,6 +61,9 @@ class ControllerConfig:
     kd: float = 0.5
     velocity_scale: float = 0.125
     """Cartesian speed per unit of PD output [m/s per N]."""
+    force_deadband: float = 0.3
+    """Measured interaction forces are shrunk by this much (0 below it) [N]: the F/T noise
+    (0.05 N rms) alone would make the handle creep at rest in closed loop."""
     rotation_stiffness: float = 20.0
     """Virtual torsional spring holding the handle orientation [N m/rad]."""
     rotation_scale: float = 1.0
@@ -128,8 +132,8 @@ class ForceVelocityController:
         self.total_force = np.zeros(2)
         self._f_prev = np.zeros(2)
         self._f_int = np.zeros(2)
-        self._t_prev = np.zeros(3)
-        self._t_int = np.zeros(3)
+        self._t_prev = (0.0, 0.0, 0.0)
+        self._t_int = (0.0, 0.0, 0.0)
 
     @property
     def force_magnitude(self) -> float:
@@ -155,8 +159,8 @@ class ForceVelocityController:
         self.total_force = np.zeros(2)
         self._f_prev = np.zeros(2)
         self._f_int = np.zeros(2)
-        self._t_prev = np.zeros(3)
-        self._t_int = np.zeros(3)
+        self._t_prev = (0.0, 0.0, 0.0)
+        self._t_int = (0.0, 0.0, 0.0)
 
     def _intent_force(self, xy: np.ndarray) -> np.ndarray:
         """Unblended virtual force of the current intent (2,) [N]."""
@@ -193,8 +197,12 @@ class ForceVelocityController:
         fx = float(self.virtual_force[0])
         fy = float(self.virtual_force[1])
         if self.mode is Mode.CLOSED_LOOP:
-            fx += float(interaction_force[0])
-            fy += float(interaction_force[1])
+            hx, hy = float(interaction_force[0]), float(interaction_force[1])
+            norm = math.hypot(hx, hy)
+            if norm > cfg.force_deadband:
+                shrink = (norm - cfg.force_deadband) / norm
+                fx += hx * shrink
+                fy += hy * shrink
         # Plain floats: this runs at 500 Hz and numpy's per-call cost dominates for 2-vectors.
         px, py = float(self._f_prev[0]), float(self._f_prev[1])
         ix, iy = float(self._f_int[0]) + fx, float(self._f_int[1]) + fy
@@ -203,13 +211,24 @@ class ForceVelocityController:
         self.total_force = np.array([fx, fy])
         self._f_prev = self.total_force
         self._f_int = np.array([ix, iy])
-        torque = cfg.rotation_stiffness * orientation_error(rotation, self.rotation_desired)
-        self._t_int += torque
-        u_t = cfg.kp * torque + cfg.ki * self._t_int + cfg.kd * (torque - self._t_prev)
-        self._t_prev = torque
-        twist = np.empty(6)
-        twist[0] = cfg.velocity_scale * ux
-        twist[1] = cfg.velocity_scale * uy
-        twist[2] = cfg.height_gain * (self.height_desired - float(position[2]))
-        twist[3:] = cfg.rotation_scale * u_t
-        return twist
+        k_theta = cfg.rotation_stiffness
+        tx, ty, tz = (
+            k_theta * e for e in orientation_error(rotation, self.rotation_desired).tolist()
+        )
+        jx, jy, jz = self._t_int
+        jx, jy, jz = jx + tx, jy + ty, jz + tz
+        qx, qy, qz = self._t_prev
+        self._t_int = (jx, jy, jz)
+        self._t_prev = (tx, ty, tz)
+        rs = cfg.rotation_scale
+        vs = cfg.velocity_scale
+        return np.array(
+            [
+                vs * ux,
+                vs * uy,
+                cfg.height_gain * (self.height_desired - float(position[2])),
+                rs * (cfg.kp * tx + cfg.ki * jx + cfg.kd * (tx - qx)),
+                rs * (cfg.kp * ty + cfg.ki * jy + cfg.kd * (ty - qy)),
+                rs * (cfg.kp * tz + cfg.ki * jz + cfg.kd * (tz - qz)),
+            ]
+        )

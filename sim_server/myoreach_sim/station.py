@@ -119,7 +119,6 @@ class RobotStation:
         self._external_force = np.zeros(3)
         self._external_until = -math.inf
         self.force = np.zeros(3)
-        self.torque = np.zeros(3)
         self.position, self.rotation, self.jacobian = self.kin.pose_and_jacobian(self.home_q)
         self.velocity = np.zeros(3)
         self.controller.reset()
@@ -186,7 +185,7 @@ class RobotStation:
     # -- simulation --------------------------------------------------------------------------
 
     def _read_ft(self) -> None:
-        """Gravity-compensated, low-pass-filtered F/T force and torque in the base frame."""
+        """Gravity-compensated, low-pass-filtered F/T force in the base frame."""
         d = self.data
         r_site = d.site_xmat[self._ft_site].reshape(3, 3)
         # MuJoCo's force sensor: force of the flange on the handle, site frame. The hand's
@@ -203,7 +202,6 @@ class RobotStation:
         self._ft_x_prev = f_hand
         self._ft_y_prev = y
         self.force = y
-        self.torque = -r_site @ d.sensordata[self._adr_torque : self._adr_torque + 3]
 
     def step(self) -> None:
         """Advance one control period (2 ms): :meth:`control`, then :meth:`physics`."""
@@ -277,6 +275,12 @@ class RobotStation:
         """An emergency stop is latched."""
         return self._estop
 
+    def ft_torque(self) -> np.ndarray:
+        """Torque of the handle on the flange at the F/T site (3,) [N m], base frame (raw)."""
+        d = self.data
+        r_site = d.site_xmat[self._ft_site].reshape(3, 3)
+        return -r_site @ d.sensordata[self._adr_torque : self._adr_torque + 3]
+
     def grip_position(self) -> np.ndarray:
         """MuJoCo's grip site position (3,) [m] (the Pinocchio pose is used for control)."""
         return self.data.site_xpos[self._grip_site].copy()
@@ -293,7 +297,7 @@ class RobotStation:
             position=_vec3(self.position),
             velocity=_vec3(self.velocity),
             ft_force=_vec3(self.force),
-            ft_torque=_vec3(self.torque),
+            ft_torque=_vec3(self.ft_torque()),
             intent=0 if stopped else int(ctrl.intent),
             intent_age=self.t - self._intent_stamp,
             virtual_force=(float(ctrl.virtual_force[0]), float(ctrl.virtual_force[1])),

@@ -58,13 +58,21 @@ def test_steady_virtual_force_and_speed(mode, magnitude):
 
 
 def test_pd_derivative_term_on_a_force_step():
-    c = make(Mode.CLOSED_LOOP)
+    c = make(Mode.CLOSED_LOOP, force_deadband=0.0)
     c.step(0.0, P0, R_UP, np.zeros(3))
     twist = c.step(0.002, P0, R_UP, np.array([2.0, 0.0, 0.0]))
     # u = Kp F + Kd (F - F_prev) = 0.15*2 + 0.5*2 = 1.3; v = 0.125 * 1.3
     assert twist[0] == pytest.approx(0.125 * 1.3)
     twist = c.step(0.004, P0, R_UP, np.array([2.0, 0.0, 0.0]))
     assert twist[0] == pytest.approx(0.125 * 0.3)
+
+
+def test_closed_loop_force_dead_band():
+    c = make(Mode.CLOSED_LOOP)  # 0.3 N dead band
+    c.step(0.0, P0, R_UP, np.array([0.2, -0.1, 0.0]))
+    np.testing.assert_allclose(c.total_force, 0.0)
+    c.step(0.002, P0, R_UP, np.array([3.0, 4.0, 0.0]))  # |F| 5 N -> 4.7 N, same direction
+    np.testing.assert_allclose(c.total_force, [3.0 * 4.7 / 5.0, 4.0 * 4.7 / 5.0])
 
 
 def test_open_loop_ignores_the_measured_force():

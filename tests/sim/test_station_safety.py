@@ -254,3 +254,11 @@ def test_at_rest_the_force_sensor_reads_zero_after_gravity_compensation():
     station.apply_external_force(np.array([3.0, 0.0, 0.0]), 1.0)
     idle(station, 0.3)
     np.testing.assert_allclose(station.state().ft_force, [3.0, 0.0, 0.0], atol=0.05)
+
+
+def test_closed_loop_rest_does_not_creep_on_sensor_noise():
+    station = RobotStation(StationConfig(mode=Mode.CLOSED_LOOP, ft_noise=0.2))
+    states = drive(station, 0, 2.0, direction=(0.0, 0.0))
+    assert max(s.speed for s in states[-50:]) < 1e-3
+    p0 = np.array(states[0].position)
+    assert np.linalg.norm(np.array(states[-1].position) - p0) < 1e-3
