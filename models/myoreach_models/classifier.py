@@ -12,7 +12,7 @@ import numpy.typing as npt
 
 from myoreach_models.stream_spec import StreamSpec
 
-Windows = npt.NDArray[np.float32]
+Windows = npt.NDArray[np.floating[Any]]
 """Windows of the preprocessed signal, ``(n_windows, n_channels, window_length)``."""
 
 

@@ -19,7 +19,7 @@ from myoreach_models.datasets.synthetic import load_recordings, recordings_windo
 from myoreach_models.datasets.window_set import Representation, WindowSet
 from myoreach_models.factory import make_classifier
 from myoreach_models.hyperparameters import Hyperparameters
-from myoreach_models.neural import TrainingOptions
+from myoreach_models.neural import NeuralClassifier, TrainingOptions
 from myoreach_models.stream_spec import StreamSpec
 
 ClassifierMaker = Callable[[], IntentClassifier]
@@ -76,12 +76,19 @@ def train_and_test(
     seed: int = 0,
     progress: bool = False,
 ) -> tuple[IntentClassifier, RunResult]:
-    """Split ``train`` 80/20 into train/validation, fit, and score on ``test``."""
+    """Split ``train`` 80/20 into train/validation, fit, and score on ``test``.
+
+    Networks keep the weights of their best validation epoch; classical models are refit
+    on all of ``train`` after the validation score is taken.
+    """
     fit_set, val_set = split_validation(train, validation_fraction, seed, validation_by)
     clf = make()
     report = clf.fit(
         fit_set.windows, fit_set.labels, (val_set.windows, val_set.labels), progress=progress
     )
+    if not isinstance(clf, NeuralClassifier):
+        # cheap models: validation accuracy from the split, then refit on all training data
+        clf.fit(train.windows, train.labels)
     assert clf.classes_ is not None
     clf.spec = spec_of(train, clf.classes_)
     y_pred = clf.predict(test.windows)

@@ -16,6 +16,7 @@ import copy
 import os
 import pickle
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -23,6 +24,7 @@ from typing import Any, ClassVar
 import numpy as np
 import numpy.typing as npt
 import torch
+from rich.console import Console
 from rich.progress import Progress
 from torch import nn
 
@@ -86,6 +88,9 @@ class NeuralClassifier(IntentClassifier):
         self.hp = hp or Hyperparameters()
         self.options = options or TrainingOptions()
         self.net: nn.Module | None = None
+        #: Called after each epoch with (epoch starting at 1, validation accuracy) when a
+        #: validation set is given; may raise (e.g. ``optuna.TrialPruned``) to stop training.
+        self.on_epoch: Callable[[int, float], None] | None = None
         self._mean: npt.NDArray[np.float32] | None = None
         self._std: npt.NDArray[np.float32] | None = None
 
@@ -157,7 +162,8 @@ class NeuralClassifier(IntentClassifier):
         history: list[dict[str, float]] = []
         best_acc, best_state, since_best = -1.0, copy.deepcopy(net.state_dict()), 0
         train_acc = 0.0
-        with Progress(disable=not progress, transient=True) as bar:
+        console = Console(stderr=True)
+        with Progress(console=console, disable=not progress, transient=True) as bar:
             task = bar.add_task(f"training {self.architecture}", total=opts.epochs)
             for epoch in range(opts.epochs):
                 net.train()
@@ -190,6 +196,8 @@ class NeuralClassifier(IntentClassifier):
                         best_acc, best_state, since_best = acc, copy.deepcopy(net.state_dict()), 0
                     else:
                         since_best += 1
+                    if self.on_epoch is not None:
+                        self.on_epoch(epoch + 1, acc)
                 history.append(rec)
                 bar.update(task, advance=1, description=f"{self.architecture} epoch {epoch + 1}")
                 if val is not None and opts.patience and since_best >= opts.patience:

@@ -1,0 +1,1 @@
+"""The ``myoreach`` commands of the classifiers (evaluate, train, tune, results-table, bench)."""

@@ -1,0 +1,182 @@
+"""``myoreach evaluate``: one architecture on one protocol, printed as JSON or a table."""
+
+from __future__ import annotations
+
+import json
+import math
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from myoreach_models.commands.common import err_console, fail, parse_subjects, user_errors
+
+
+class DatasetName(StrEnum):
+    """Data sets ``evaluate`` knows."""
+
+    synthetic = "synthetic"
+    contraction_intensity = "contraction-intensity"
+
+
+class ProtocolName(StrEnum):
+    """Evaluation protocols."""
+
+    paper = "paper"
+    within = "within"
+    level50 = "level50"
+
+
+#: LibEMG LDA + HTD window accuracies on ContractionIntensity (README of the data set).
+LIBEMG_REFERENCE: dict[str, dict[str, float]] = {
+    "within": {"S1": 0.933, "S2": 0.792, "S3": 0.907},
+    "level50": {"S1": 0.673, "S2": 0.655, "S3": 0.782},
+}
+
+
+def run_evaluation(
+    dataset: str,
+    data: Path,
+    protocol: str,
+    arch: str,
+    subjects: list[int] | None = None,
+    region: str | None = None,
+    epochs: int | None = None,
+    increment: int | None = None,
+    threads: int = 2,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run one evaluation and return its result dict (see :mod:`myoreach_models.evaluation`)."""
+    from myoreach_models.evaluation import (
+        RunResult,
+        evaluate_contraction_intensity,
+        evaluate_synthetic,
+        maker,
+    )
+    from myoreach_models.factory import make_classifier
+
+    make_classifier(arch)  # fail early on a bad name
+    make = maker(arch, epochs=epochs, threads=threads)
+    console = err_console()
+
+    def report(unit: int, res: RunResult) -> None:
+        if progress:
+            val = "-" if res.validation_accuracy is None else f"{res.validation_accuracy:.3f}"
+            console.print(
+                f"{arch} {protocol} {unit}: test {res.accuracy:.3f}, validation {val}, "
+                f"{res.seconds:.1f} s",
+                highlight=False,
+            )
+
+    if dataset == DatasetName.synthetic.value:
+        if protocol != ProtocolName.paper.value:
+            fail("the synthetic data set has one protocol: --protocol paper")
+        result = evaluate_synthetic(
+            data, make, region=region, increment=increment, progress=progress, on_result=report
+        )
+    else:
+        if protocol not in (ProtocolName.within.value, ProtocolName.level50.value):
+            fail("contraction-intensity protocols are within and level50")
+        result = evaluate_contraction_intensity(
+            data, protocol, make, subjects=subjects, progress=progress, on_result=report
+        )
+    result["arch"] = arch
+    return result
+
+
+def strict_json(obj: Any) -> Any:
+    """NaN → None so the JSON is strict."""
+    if isinstance(obj, float) and math.isnan(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [strict_json(v) for v in obj]
+    return obj
+
+
+def evaluate_cmd(
+    dataset: Annotated[DatasetName, typer.Option(help="Which data set.")],
+    data: Annotated[Path, typer.Option(help="Directory of the data set's files.")],
+    protocol: Annotated[ProtocolName, typer.Option(help="paper (synthetic), within, level50.")],
+    arch: Annotated[
+        str, typer.Option(help="mlcnn, cnn, mlcnn-robust, cnn-robust, lda-htd, svm-td7-log, ...")
+    ] = "mlcnn",
+    subjects: Annotated[
+        str | None, typer.Option(help="Subjects, e.g. 1,2,3 or 1-3 (default: all files).")
+    ] = None,
+    region: Annotated[
+        str, typer.Option(help="Synthetic only: L, M, R, or all (one model for all regions).")
+    ] = "all",
+    epochs: Annotated[int | None, typer.Option(help="Network epochs (default 30).")] = None,
+    increment: Annotated[
+        int | None, typer.Option(help="Synthetic only: window step [samples] (default 450).")
+    ] = None,
+    threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    plot_dir: Annotated[
+        Path | None, typer.Option(help="Write the confusion matrix plot into this directory.")
+    ] = None,
+) -> None:
+    """Train and test one architecture under one protocol; print per-subject (or per-group)
+    accuracies and their mean."""
+    if not data.is_dir():
+        fail(f"--data {data}: no such directory")
+    if region not in ("L", "M", "R", "all"):
+        fail(f"--region must be L, M, R or all, got {region!r}")
+    if epochs is not None and epochs < 1:
+        fail("--epochs must be >= 1")
+    try:
+        result = run_evaluation(
+            dataset.value,
+            data,
+            protocol.value,
+            arch,
+            subjects=parse_subjects(subjects),
+            region=None if region == "all" else region,
+            epochs=epochs,
+            increment=increment,
+            threads=threads,
+            progress=True,
+        )
+        if plot_dir is not None:
+            from myoreach_models.plots import plot_confusion
+
+            labels = [str(c) for c in result["classes"]]
+            path = plot_confusion(
+                result["confusion_matrix"],
+                labels,
+                f"{arch}, {dataset.value} {protocol.value}",
+                plot_dir / f"confusion_{dataset.value}_{protocol.value}_{arch}.png",
+            )
+            result["confusion_plot"] = str(path)
+    except user_errors() as exc:
+        fail(str(exc))
+    if as_json:
+        typer.echo(json.dumps(strict_json(result)))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    per = result.get("per_subject") or result.get("per_group") or {}
+    val = result.get("per_subject_validation") or result.get("per_group_validation") or {}
+    ref = LIBEMG_REFERENCE.get(protocol.value, {})
+    table = Table(title=f"{arch} on {dataset.value} / {protocol.value}")
+    table.add_column("subject" if "per_subject" in result else "date group")
+    table.add_column("test accuracy", justify="right")
+    table.add_column("validation", justify="right")
+    if ref:
+        table.add_column("LibEMG LDA+HTD", justify="right")
+    for k, v in per.items():
+        row = [k, f"{v:.3f}", "-" if val.get(k) is None else f"{val[k]:.3f}"]
+        if ref:
+            row.append(f"{ref[k]:.3f}" if k in ref else "-")
+        table.add_row(*row)
+    table.add_row("mean", f"{result['mean_accuracy']:.3f}", "", "" if ref else None)
+    Console().print(table)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``evaluate``."""
+    app.command("evaluate")(evaluate_cmd)

@@ -1,0 +1,149 @@
+"""``myoreach results-table``: every architecture × protocol on the synthetic protocol data and
+the real subjects, as a Markdown table written into ``docs/classifiers.md``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from myoreach_models.commands.common import err_console, fail, parse_subjects, user_errors
+from myoreach_models.commands.evaluate import LIBEMG_REFERENCE, run_evaluation, strict_json
+
+BEGIN = "<!-- results-table:begin -->"
+END = "<!-- results-table:end -->"
+DEFAULT_ARCHS = "mlcnn,cnn,mlcnn-robust,lda-htd,lda-htd-log,svm-td7-log"
+
+
+def _fmt(x: float | None) -> str:
+    return "–" if x is None else f"{100 * x:.1f}"
+
+
+def render_table(results: list[dict[str, Any]]) -> str:
+    """Markdown: one row per architecture, one column per (data set, protocol, unit)."""
+    columns: list[tuple[str, str]] = []  # (key, header)
+    cells: dict[str, dict[str, str]] = {}
+    for r in results:
+        arch = r["arch"]
+        row = cells.setdefault(arch, {})
+        if r["dataset"] == "synthetic":
+            key = f"syn-{r['region']}"
+            header = f"synthetic paper ({r['region']}) val / ext"
+            row[key] = f"{_fmt(r['mean_validation_accuracy'])} / {_fmt(r['mean_accuracy'])}"
+            if (key, header) not in columns:
+                columns.append((key, header))
+        else:
+            p = r["protocol"]
+            for s, acc in r["per_subject"].items():
+                key = f"{p}-{s}"
+                if (key, f"{p} {s}") not in columns:
+                    columns.append((key, f"{p} {s}"))
+                row[key] = _fmt(acc)
+            if (f"{p}-mean", f"{p} mean") not in columns:
+                columns.append((f"{p}-mean", f"{p} mean"))
+            row[f"{p}-mean"] = f"**{_fmt(r['mean_accuracy'])}**"
+    lines = [
+        "| architecture | " + " | ".join(h for _, h in columns) + " |",
+        "|---|" + "---:|" * len(columns),
+    ]
+    for arch, row in cells.items():
+        lines.append(f"| {arch} | " + " | ".join(row.get(k, "") for k, _ in columns) + " |")
+    ref_row = []
+    for k, _ in columns:
+        p, _, s = k.partition("-")
+        ref = LIBEMG_REFERENCE.get(p, {})
+        if s == "mean" and ref:
+            ref_row.append(_fmt(sum(ref.values()) / len(ref)))
+        else:
+            ref_row.append(_fmt(ref[s]) if s in ref else "")
+    if any(ref_row):
+        lines.append("| LibEMG LDA+HTD (reference) | " + " | ".join(ref_row) + " |")
+    return "\n".join(lines)
+
+
+def write_section(path: Path, body: str) -> None:
+    """Replace the text between the results markers of ``path`` (append them if absent)."""
+    text = path.read_text() if path.exists() else "# Intent classifiers\n"
+    block = f"{BEGIN}\n{body}\n{END}"
+    if BEGIN in text and END in text:
+        head, _, rest = text.partition(BEGIN)
+        _, _, tail = rest.partition(END)
+        text = head + block + tail
+    else:
+        text = text.rstrip("\n") + "\n\n" + block + "\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+
+
+def results_table_cmd(
+    real_data: Annotated[
+        Path | None, typer.Option(help="ContractionIntensity directory (S{n}.npz).")
+    ] = None,
+    synthetic_data: Annotated[
+        Path | None, typer.Option(help="Directory of synthetic protocol recordings.")
+    ] = None,
+    archs: Annotated[str, typer.Option(help="Comma-separated architectures.")] = DEFAULT_ARCHS,
+    subjects: Annotated[str, typer.Option(help="Real subjects.")] = "1-3",
+    regions: Annotated[str, typer.Option(help="Synthetic: comma-separated of all,L,M,R.")] = "all",
+    epochs: Annotated[int | None, typer.Option(help="Network epochs.")] = None,
+    increment: Annotated[int | None, typer.Option(help="Synthetic window step.")] = None,
+    cache: Annotated[
+        Path, typer.Option(help="Per-run JSON results are kept (and reused) here.")
+    ] = Path("results"),
+    out: Annotated[Path, typer.Option(help="Markdown file to update.")] = Path(
+        "docs/classifiers.md"
+    ),
+    threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
+) -> None:
+    """Run (or reuse cached) evaluations and write the results table into OUT."""
+    if real_data is None and synthetic_data is None:
+        fail("give --real-data and/or --synthetic-data")
+    arch_list = [a.strip() for a in archs.split(",") if a.strip()]
+    region_list = [r.strip() for r in regions.split(",") if r.strip()]
+    if any(r not in ("all", "L", "M", "R") for r in region_list):
+        fail(f"--regions must list all, L, M, R; got {regions!r}")
+    runs: list[tuple[str, Path, str, str | None]] = []
+    if synthetic_data is not None:
+        runs += [("synthetic", synthetic_data, "paper", r) for r in region_list]
+    if real_data is not None:
+        runs += [("contraction-intensity", real_data, p, None) for p in ("within", "level50")]
+    console = err_console()
+    cache.mkdir(parents=True, exist_ok=True)
+    results = []
+    try:
+        subj = parse_subjects(subjects)
+        for arch in arch_list:
+            for dataset, data, protocol, region in runs:
+                tag = f"{dataset}_{protocol}_{region or 'subjects'}_{arch}_e{epochs or 'default'}"
+                path = cache / f"{tag}.json"
+                if path.exists():
+                    results.append(json.loads(path.read_text()))
+                    console.print(f"reusing {path}", highlight=False)
+                    continue
+                console.print(f"running {tag}", highlight=False)
+                res = run_evaluation(
+                    dataset,
+                    data,
+                    protocol,
+                    arch,
+                    subjects=subj,
+                    region=None if region in (None, "all") else region,
+                    epochs=epochs,
+                    increment=increment,
+                    threads=threads,
+                )
+                path.write_text(json.dumps(strict_json(res)))
+                results.append(res)
+    except user_errors() as exc:
+        fail(str(exc))
+    table = render_table(results)
+    write_section(out, table)
+    typer.echo(table)
+    console.print(f"wrote the table into {out}", highlight=False)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``results-table``."""
+    app.command("results-table")(results_table_cmd)

@@ -1,0 +1,125 @@
+"""``myoreach train``: train a classifier for a patient (and region) from protocol recordings
+and register it (database row + artifact file)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from myoreach_models.commands.common import err_console, fail, user_errors
+
+
+def train_cmd(
+    data: Annotated[Path, typer.Option(help="Directory of protocol recordings (.npz).")],
+    arch: Annotated[str, typer.Option(help="Architecture, e.g. mlcnn, cnn, lda-htd.")] = "mlcnn",
+    patient: Annotated[
+        int | None, typer.Option(help="Patient id in the database (default: none).")
+    ] = None,
+    region: Annotated[
+        str, typer.Option(help="L, M, R: train on that region's recordings; all: every region.")
+    ] = "all",
+    epochs: Annotated[int | None, typer.Option(help="Network epochs (default 30).")] = None,
+    window: Annotated[int, typer.Option(help="Window length [samples].")] = 450,
+    increment: Annotated[int, typer.Option(help="Window step for training [samples].")] = 450,
+    live_increment: Annotated[
+        int, typer.Option(help="Window step the host will use live [samples].")
+    ] = 50,
+    activate: Annotated[
+        bool, typer.Option(help="Make it the active model of (patient, region).")
+    ] = True,
+    threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+) -> None:
+    """Train on the recordings in DATA (80 % train, 20 % validation by recording) and register
+    the model with its metadata in the project's database."""
+    from myoreach.settings import Settings
+    from myoreach.signal import PreprocessConfig
+    from myoreach.storage import Patient, make_engine, make_session_factory, upgrade_database
+    from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
+    from myoreach_models.evaluation import maker, spec_of, split_validation
+    from myoreach_models.registry import ModelRegistry, hash_files
+
+    if region not in ("L", "M", "R", "all"):
+        fail(f"--region must be L, M, R or all, got {region!r}")
+    if not data.is_dir():
+        fail(f"--data {data}: no such directory")
+    settings = Settings()
+    console = err_console()
+    try:
+        make = maker(arch, epochs=epochs, threads=threads)
+        clf = make()
+        recs = load_recordings(data)
+        paths = sorted(data.glob("*.npz"))
+        if region != "all":
+            keep = [i for i, r in enumerate(recs) if r.region == region]
+            if not keep:
+                fail(f"no recordings of region {region} in {data}")
+            recs = [recs[i] for i in keep]
+            paths = [paths[i] for i in keep]
+        cfg = PreprocessConfig(fs=recs[0].fs, notch_hz=settings.mains_hz)
+        ws = recordings_windows(recs, cfg, window=window, increment=increment)
+        by = "recording" if len(recs) >= 5 else None
+        fit_set, val_set = split_validation(ws, 0.2, 0, by)
+        console.print(
+            f"training {arch} on {len(fit_set)} windows ({len(recs)} recordings), "
+            f"validating on {len(val_set)}",
+            highlight=False,
+        )
+        report = clf.fit(
+            fit_set.windows, fit_set.labels, (val_set.windows, val_set.labels), progress=True
+        )
+        assert clf.classes_ is not None
+        spec = spec_of(ws, clf.classes_)
+        clf.spec = type(spec)(**{**spec.__dict__, "increment": live_increment})
+        if settings.database_url.startswith("sqlite"):
+            settings.ensure_data_dir()
+        upgrade_database(settings.database_url)
+        engine = make_engine(settings.database_url)
+        try:
+            if patient is not None:
+                with make_session_factory(engine)() as s:
+                    if s.get(Patient, patient) is None:
+                        fail(f"no patient with id {patient}")
+            registry = ModelRegistry(engine, settings.data_dir / "models")
+            model_id = registry.register(
+                clf,
+                patient_id=patient,
+                region=None if region == "all" else region,
+                training_data_hash=hash_files(paths),
+                accuracies={
+                    "train": report.train_accuracy,
+                    "validation": report.validation_accuracy,
+                },
+                activate=activate,
+            )
+            row = registry.rows()[0]
+        finally:
+            engine.dispose()
+    except user_errors() as exc:
+        fail(str(exc))
+    result = {
+        "id": model_id,
+        "architecture": arch,
+        "patient": patient,
+        "region": region,
+        "train_accuracy": report.train_accuracy,
+        "validation_accuracy": report.validation_accuracy,
+        "artifact_path": row.artifact_path,
+        "seconds": report.seconds,
+    }
+    if as_json:
+        typer.echo(json.dumps(result))
+    else:
+        console.print(
+            f"registered model {model_id} ({arch}, patient {patient}, region {region}): "
+            f"validation accuracy {report.validation_accuracy:.3f}, artifact {row.artifact_path}",
+            highlight=False,
+        )
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``train``."""
+    app.command("train")(train_cmd)

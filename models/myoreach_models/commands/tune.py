@@ -1,0 +1,137 @@
+"""``myoreach tune``: Optuna over Table 1's ranges, study stored on the project's database."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+
+from myoreach_models.commands.common import err_console, fail, parse_subjects, user_errors
+from myoreach_models.commands.evaluate import DatasetName, ProtocolName
+
+if TYPE_CHECKING:
+    from myoreach_models.datasets.window_set import WindowSet
+
+
+def _tuning_data(
+    dataset: str,
+    data: Path,
+    protocol: str,
+    subjects: list[int] | None,
+    region: str | None,
+    increment: int | None,
+) -> tuple[WindowSet, WindowSet]:
+    """(train, validation) window sets; the test part of a protocol is never touched."""
+    from myoreach_models.datasets import contraction_intensity as ci
+    from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
+    from myoreach_models.evaluation import split_validation
+
+    if dataset == DatasetName.synthetic.value:
+        recs = load_recordings(data)
+        if region is not None:
+            recs = [r for r in recs if r.region == region]
+            if not recs:
+                fail(f"no recordings of region {region} in {data}")
+        kwargs: dict[str, Any] = {"increment": increment} if increment else {}
+        ws = recordings_windows(recs, **kwargs)
+        return split_validation(ws, 0.2, 0, "recording" if len(recs) >= 5 else None)
+    if protocol not in ci.PROTOCOLS:
+        fail("contraction-intensity protocols are within and level50")
+    subject = (subjects or ci.available_subjects(data) or [1])[0]
+    train, _ = ci.protocol_split(
+        ci.subject_windows(ci.load_subject(ci.subject_path(data, subject))), protocol
+    )
+    return split_validation(train, 0.2, 0, "trial")
+
+
+def tune_cmd(
+    dataset: Annotated[DatasetName, typer.Option(help="Which data set.")],
+    data: Annotated[Path, typer.Option(help="Directory of the data set's files.")],
+    protocol: Annotated[ProtocolName, typer.Option(help="paper, within, level50.")] = (
+        ProtocolName.paper
+    ),
+    arch: Annotated[str, typer.Option(help="Network to tune (mlcnn, cnn, ...).")] = "mlcnn",
+    trials: Annotated[int, typer.Option(help="Number of trials to run.")] = 50,
+    epochs: Annotated[int, typer.Option(help="Maximum epochs per trial.")] = 10,
+    subjects: Annotated[
+        str | None, typer.Option(help="contraction-intensity: subject to tune on (first used).")
+    ] = None,
+    region: Annotated[str, typer.Option(help="synthetic: L, M, R or all.")] = "all",
+    increment: Annotated[int | None, typer.Option(help="synthetic: window step.")] = None,
+    study_name: Annotated[
+        str | None, typer.Option(help="Study name (default: derived from the arguments).")
+    ] = None,
+    storage: Annotated[
+        str | None,
+        typer.Option(help="Optuna storage URL (default: the project's database URL)."),
+    ] = None,
+    plot_dir: Annotated[Path, typer.Option(help="Where the plots go.")] = Path("plots"),
+    threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
+    seed: Annotated[int, typer.Option(help="Sampler seed.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+) -> None:
+    """Tune a network's Table 1 hyperparameters with Optuna (TPE, median pruning); print the
+    best trial and the parameter importances and save their plots. Several machines sharing
+    one --storage URL (e.g. PostgreSQL) work on the same study."""
+    from myoreach.settings import Settings
+    from myoreach_models.factory import is_network
+    from myoreach_models.neural import TrainingOptions
+    from myoreach_models.tuning import importances, make_objective, run_study, save_plots
+
+    if trials < 1 or epochs < 1:
+        fail("--trials and --epochs must be >= 1")
+    if not is_network(arch):
+        fail(f"--arch must be a network (mlcnn, cnn, mlcnn-robust, cnn-robust), got {arch!r}")
+    if not data.is_dir():
+        fail(f"--data {data}: no such directory")
+    if region not in ("L", "M", "R", "all"):
+        fail(f"--region must be L, M, R or all, got {region!r}")
+    settings = Settings()
+    url = storage or settings.database_url
+    if url.startswith("sqlite") and storage is None:
+        settings.ensure_data_dir()
+    name = study_name or f"{arch}-{dataset.value}-{protocol.value}-{region}"
+    console = err_console()
+    try:
+        train, val = _tuning_data(
+            dataset.value,
+            data,
+            protocol.value,
+            parse_subjects(subjects),
+            None if region == "all" else region,
+            increment,
+        )
+        opts = TrainingOptions(epochs=epochs, patience=0, threads=threads)
+        study = run_study(make_objective(arch, train, val, opts), trials, name, url, seed)
+    except user_errors() as exc:
+        fail(str(exc))
+    imp = importances(study)
+    plots = save_plots(study, plot_dir)
+    best = study.best_trial
+    result = {
+        "study": name,
+        "storage": url,
+        "n_trials": len(study.trials),
+        "best_value": best.value,
+        "best_params": best.params,
+        "importances": imp,
+        "plots": [str(p) for p in plots],
+    }
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    console.print(f"best trial {best.number}: validation accuracy {best.value:.4f}")
+    for k, v in best.params.items():
+        console.print(f"  {k} = {v}")
+    if imp:
+        console.print("parameter importances:")
+        for k, v in imp.items():
+            console.print(f"  {k}: {v:.3f}")
+    console.print(f"plots: {', '.join(str(p) for p in plots)}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``tune``."""
+    app.command("tune")(tune_cmd)

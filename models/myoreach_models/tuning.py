@@ -1,0 +1,126 @@
+"""Optuna over Table 1's ranges for a network, with median pruning on validation accuracy."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import optuna
+from rich.console import Console
+from rich.progress import Progress
+
+from myoreach_models.classifier import ClassifierError
+from myoreach_models.datasets.window_set import WindowSet
+from myoreach_models.factory import is_network, make_classifier
+from myoreach_models.hyperparameters import SEARCH_SPACE, Hyperparameters
+from myoreach_models.neural import NeuralClassifier, TrainingOptions
+
+
+def suggest(trial: optuna.Trial) -> Hyperparameters:
+    """Hyperparameters drawn from :data:`SEARCH_SPACE` (Table 1)."""
+    values: dict[str, Any] = {}
+    for name, (low, high, log) in SEARCH_SPACE.items():
+        if isinstance(low, int) and isinstance(high, int):
+            values[name] = trial.suggest_int(name, low, high, log=log)
+        else:
+            values[name] = trial.suggest_float(name, float(low), float(high), log=log)
+    return Hyperparameters(**values)
+
+
+def make_objective(
+    arch: str, train: WindowSet, validation: WindowSet, options: TrainingOptions
+) -> Callable[[optuna.Trial], float]:
+    """Objective: best validation accuracy of ``arch`` trained with the trial's parameters;
+    reports every epoch so the pruner can stop bad trials early."""
+    if not is_network(arch):
+        raise ClassifierError(f"tune works on networks (mlcnn, cnn, ...), not {arch!r}")
+
+    def objective(trial: optuna.Trial) -> float:
+        clf = make_classifier(arch, suggest(trial), replace(options, seed=trial.number))
+        assert isinstance(clf, NeuralClassifier)
+
+        def on_epoch(epoch: int, acc: float) -> None:
+            trial.report(acc, epoch)
+            if trial.should_prune():
+                raise optuna.TrialPruned()
+
+        clf.on_epoch = on_epoch
+        report = clf.fit(train.windows, train.labels, (validation.windows, validation.labels))
+        assert report.validation_accuracy is not None
+        return report.validation_accuracy
+
+    return objective
+
+
+def run_study(
+    objective: Callable[[optuna.Trial], float],
+    n_trials: int,
+    study_name: str,
+    storage: str | None,
+    seed: int = 0,
+    progress: bool = True,
+) -> optuna.Study:
+    """Create or resume ``study_name`` on ``storage`` (any SQLAlchemy URL; None = memory) and
+    run ``n_trials`` more trials (TPE sampler, median pruner), with a progress bar."""
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(
+        study_name=study_name,
+        storage=storage,
+        direction="maximize",
+        sampler=optuna.samplers.TPESampler(seed=seed),
+        pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=2),
+        load_if_exists=True,
+    )
+    with Progress(console=Console(stderr=True), disable=not progress, transient=True) as bar:
+        task = bar.add_task(f"tuning {study_name}", total=n_trials)
+
+        def tick(study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+            best = (
+                study.best_value
+                if any(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
+                else float("nan")
+            )
+            bar.update(task, advance=1, description=f"trial {trial.number} best {best:.3f}")
+
+        study.optimize(objective, n_trials=n_trials, callbacks=[tick])
+    return study
+
+
+def importances(study: optuna.Study) -> dict[str, float]:
+    """fANOVA parameter importances (empty with fewer than two completed trials)."""
+    done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    if len(done) < 2:
+        return {}
+    try:
+        return dict(optuna.importance.get_param_importances(study))
+    except (RuntimeError, ValueError):
+        return {}
+
+
+def save_plots(study: optuna.Study, out_dir: Path) -> list[Path]:
+    """Optimisation history and parameter importances as PNGs in ``out_dir``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from optuna.visualization import matplotlib as ovm
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    plots: list[tuple[str, Callable[[optuna.Study], Any]]] = [
+        ("history", ovm.plot_optimization_history)
+    ]
+    if importances(study):
+        plots.append(("importances", ovm.plot_param_importances))
+    for name, fn in plots:
+        ax = fn(study)
+        fig = ax.figure
+        fig.set_size_inches(7, 4)
+        fig.tight_layout()
+        path = out_dir / f"{study.study_name}_{name}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+    return written
