@@ -204,16 +204,22 @@ def bench_synth_cmd(
     a = np.random.default_rng(0).uniform(0.0, 0.5, (n, 11))
     table = Table(title=f"sEMG synthesis, {seconds:g} s of 11 channels at 2000 Hz")
     table.add_column("mode")
-    table.add_column("time [s]", justify="right")
-    table.add_column("x real time", justify="right")
-    for mode, chunk in (("offline (one block)", n), ("live (50 ms chunks)", 100)):
+    table.add_column("wall [s]", justify="right")
+    table.add_column("x real time (wall)", justify="right")
+    table.add_column("x real time (CPU)", justify="right")
+    for mode, chunk in (
+        ("offline (one block)", n),
+        ("live (100 ms chunks)", 200),
+        ("live (50 ms chunks)", 100),
+    ):
         syn = EmgSynthesizer(SubjectProfile.from_seed(1), SessionProfile.from_seed(1, 1))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k in range(0, n, chunk):
             syn.generate(a[k : k + chunk])
-        dt = time.perf_counter() - t0
-        table.add_row(mode, f"{dt:.3f}", f"{seconds / dt:.0f}")
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
+        table.add_row(mode, f"{dt:.3f}", f"{seconds / dt:.0f}", f"{seconds / max(dc, 1e-9):.0f}")
     Console().print(table)
+    Console().print("CPU-time figures are less disturbed by other load on the machine.")
 
 
 def register(app: typer.Typer) -> None:

@@ -119,8 +119,9 @@ class EmgSynthesizer:
         self._rng_floor, self._rng_art, self._rng_amp, _ = rngs[:4]
         self._rng_bases = rngs[4:]
         n = N_CHANNELS
-        self._sos = [_unit_band_sos(lo, hi, fs) for lo, hi in SPECTRAL_BASES]
-        self._zi = [np.zeros((sos.shape[0], 2, n)) for sos in self._sos]
+        # float32 noise path: half the memory traffic, ample precision for a noise carrier
+        self._sos = [_unit_band_sos(lo, hi, fs).astype(np.float32) for lo, hi in SPECTRAL_BASES]
+        self._zi = [np.zeros((sos.shape[0], 2, n), dtype=np.float32) for sos in self._sos]
         self._shares = fresh_shares(subject.spectral_centre)
         mix = subject.crosstalk * session.crosstalk_scale
         self.mixing = np.eye(n) + mix  # channel c = sum_m mixing[c, m] * muscle m
@@ -160,18 +161,18 @@ class EmgSynthesizer:
         a = np.clip(a / subj.strength[None, :], 0.0, 1.0)
         fat, self._fat_zi = signal.lfilter(self._fat_b, self._fat_a, a, axis=0, zi=self._fat_zi)
         self._fat_state = fat[-1].copy()
-        phi = np.minimum(fat * (1.0 / FATIGUE_FULL), 1.0)
-        carrier = np.zeros((n, N_CHANNELS))
+        phi = np.minimum(fat * (1.0 / FATIGUE_FULL), 1.0).astype(np.float32)
+        carrier = np.zeros((n, N_CHANNELS), dtype=np.float32)
         for k, sos in enumerate(self._sos):
-            noise = self._rng_bases[k].standard_normal((n, N_CHANNELS))
+            noise = self._rng_bases[k].standard_normal((n, N_CHANNELS), dtype=np.float32)
             shaped, self._zi[k] = signal.sosfilt(sos, noise, axis=0, zi=self._zi[k])
-            fresh = self._shares[:, k]
-            share = fresh + phi * (FATIGUED_SHARES[k] - fresh)
+            fresh = self._shares[:, k].astype(np.float32)
+            share = fresh + phi * (np.float32(FATIGUED_SHARES[k]) - fresh)
             carrier += np.sqrt(share) * shaped
         amp = subj.mvc_rms * emg_amplitude(a, subj.shape) * (1.0 + subj.fatigue_gain * fat)
         muscles = amp * carrier
         emg = (muscles @ self.mixing.T) * sess.gain
-        emg += self._rng_floor.standard_normal((n, N_CHANNELS)) * sess.noise_rms
+        emg += self._rng_floor.standard_normal((n, N_CHANNELS), dtype=np.float32) * sess.noise_rms
         t = (self._n + np.arange(n)) / self.fs
         w = 2 * np.pi * self.mains_hz * t
         p1, p3 = sess.mains_phase, 3 * sess.mains_phase
@@ -187,8 +188,10 @@ class EmgSynthesizer:
     def _artefacts(self, n: int) -> FloatArray:
         """Motion artefacts (n, 11) [V]: impulses at Poisson times, low-pass filtered."""
         events = self._rng_art.random(n) < self.session.artefact_rate / self.fs
-        imp = np.zeros((n, N_CHANNELS))
         idx = np.flatnonzero(events)
+        if idx.size == 0 and not np.any(np.abs(self._art_zi) > 1e-12):
+            return np.zeros((n, N_CHANNELS))  # nothing ringing: skip the filter
+        imp = np.zeros((n, N_CHANNELS))
         if idx.size:
             # each artefact hits a random subset of channels (cable / sensor bumped)
             z = self._rng_amp.standard_normal((idx.size, 2, N_CHANNELS))
