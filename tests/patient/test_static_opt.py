@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.optimize import minimize
 
 from myoreach.channels import CHANNEL_NAMES
-from myoreach.patient.activation_grid import ActivationGrid
+from myoreach.patient.activation_grid import ActivationGrid, GridSpec
 from myoreach.patient.arm_model import ArmModel, ArmModelError
 from myoreach.patient.ik import solve_hand_posture
 from myoreach.patient.movements import MOVEMENTS, simulate_movement
@@ -121,3 +123,18 @@ def test_pushing_away_vs_pulling_back(grid: ActivationGrid) -> None:
     assert pull[M["latissimus_dorsi"]] > push[M["latissimus_dorsi"]] + 0.05
     elbow_flexors = [M["biceps_brachii"], M["brachialis"], M["brachioradialis"]]
     assert pull[elbow_flexors].sum() > push[elbow_flexors].sum()
+
+
+def test_grid_cache_round_trips_and_rejects_a_stale_file(
+    grid: ActivationGrid, tmp_path: Path
+) -> None:
+    path = tmp_path / "grid.npz"
+    grid.save(path)
+    again = ActivationGrid.load_or_build(path)
+    np.testing.assert_array_equal(again.table, grid.table)
+    # a cache written for another model / grid must not be reused
+    np.savez(path, table=np.zeros_like(grid.table), fingerprint=np.str_("stale"))
+    rebuilt = ActivationGrid.load_or_build(path, spec=GridSpec(xs=(0.0,), ys=(-0.525,)))
+    assert rebuilt.table.shape[:2] == (1, 1) and rebuilt.table.max() > 0.05
+    with np.load(path) as z:
+        assert str(z["fingerprint"]) == rebuilt.fingerprint()

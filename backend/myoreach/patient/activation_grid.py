@@ -8,16 +8,23 @@ linear in the magnitude (exactly homogeneous below saturation: activations scale
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
-from myoreach.patient.arm_model import ArmModel, ArmModelError, load_arm_model
+from myoreach.patient.arm_model import ArmModel, ArmModelError, arm_xml_text, load_arm_model
 from myoreach.patient.ik import ArmPlacement, solve_hand_posture
 from myoreach.patient.static_opt import activations_for_torque, isometric_torque
 
 FloatArray = npt.NDArray[np.float64]
+
+#: Version of the code that fills the table (muscle calibration, IK, static optimisation);
+#: part of the cache fingerprint. Bump it when any of them changes results.
+GRID_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -74,6 +81,44 @@ class ActivationGrid:
                         table[i, j, k, m] = activations_for_torque(arm, q, tau).activation
         return cls(spec=spec, table=table, placement=placement)
 
+    def fingerprint(self) -> str:
+        """Hash of what the table depends on: the arm model file, the grid and the placement."""
+        return grid_fingerprint(self.spec, self.placement)
+
+    def save(self, path: Path) -> None:
+        """Write the table and its fingerprint to ``path`` (``.npz``, via a rename)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez(tmp, table=self.table, fingerprint=np.str_(self.fingerprint()))
+        tmp.replace(path)
+
+    @classmethod
+    def load_or_build(
+        cls,
+        path: Path | None,
+        spec: GridSpec | None = None,
+        placement: ArmPlacement | None = None,
+    ) -> ActivationGrid:
+        """The grid cached at ``path`` if its fingerprint matches, else built (and saved).
+
+        A cache from another model version, grid or placement is rebuilt, never reused.
+        """
+        spec = spec or GridSpec()
+        placement = placement or ArmPlacement()
+        want = grid_fingerprint(spec, placement)
+        if path is not None and Path(path).is_file():
+            try:
+                with np.load(path, allow_pickle=False) as z:
+                    if str(z["fingerprint"]) == want:
+                        return cls(spec=spec, table=np.array(z["table"]), placement=placement)
+            except (OSError, KeyError, ValueError):
+                pass  # unreadable cache: rebuild it
+        grid = cls.build(spec=spec, placement=placement)
+        if path is not None:
+            grid.save(Path(path))
+        return grid
+
     def activations(self, hand_xy: npt.ArrayLike, force_xy: npt.ArrayLike) -> FloatArray:
         """Activations (n, 11) for hand positions (n, 2) [m] and hand forces (n, 2) [N].
 
@@ -107,6 +152,13 @@ class ActivationGrid:
                         w = (wx * wy * wa * wm)[:, None]
                         out += w * tab[xi + dx, yi + dy, ai, mi + dm]
         return np.clip(out, 0.0, 1.0)
+
+
+def grid_fingerprint(spec: GridSpec, placement: ArmPlacement) -> str:
+    """SHA-256 (hex, 16 chars) of GRID_VERSION, the arm model text, grid spec and placement."""
+    h = hashlib.sha256(f"{GRID_VERSION}\n{arm_xml_text()}".encode())
+    h.update(json.dumps([asdict(spec), asdict(placement)], sort_keys=True).encode())
+    return h.hexdigest()[:16]
 
 
 def _bracket(

@@ -209,10 +209,11 @@ class ArmModel:
 
 
 @cache
-def _xml_text() -> str:
+def arm_xml_text() -> str:
+    """The text of the packaged ``arm.xml``."""
     return resources.files("myoreach.patient").joinpath("arm.xml").read_text(encoding="utf-8")
 
 
 def load_arm_model() -> ArmModel:
     """Compile ``arm.xml`` (shipped with the package) and calibrate its muscles (~50 ms)."""
-    return ArmModel(mujoco.MjModel.from_xml_string(_xml_text()))
+    return ArmModel(mujoco.MjModel.from_xml_string(arm_xml_text()))
