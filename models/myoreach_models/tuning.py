@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -115,7 +116,9 @@ def save_plots(study: optuna.Study, out_dir: Path) -> list[Path]:
     if importances(study):
         plots.append(("importances", ovm.plot_param_importances))
     for name, fn in plots:
-        ax = fn(study)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            ax = fn(study)
         fig = ax.figure
         fig.set_size_inches(7, 4)
         fig.tight_layout()

@@ -1,0 +1,144 @@
+"""The commands on tiny recordings: JSON contract, registration, tuning, clean failures."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from myoreach_models.cli import register
+
+from .synthetic_data import write_protocol_recordings
+
+
+@pytest.fixture(scope="module")
+def app():
+    a = typer.Typer()
+    register(a)
+    return a
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    d = tmp_path_factory.mktemp("recs")
+    write_protocol_recordings(d, n_groups=3)
+    return d
+
+
+def test_evaluate_json_contract(app, recordings, tmp_path):
+    res = CliRunner().invoke(
+        app,
+        [
+            "evaluate",
+            "--dataset",
+            "synthetic",
+            "--data",
+            str(recordings),
+            "--protocol",
+            "paper",
+            "--arch",
+            "lda-htd",
+            "--json",
+            "--plot-dir",
+            str(tmp_path),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert set(out["per_group"]) == {"1", "2", "3"}
+    assert 0.8 < out["mean_accuracy"] <= 1.0
+    assert (tmp_path / "confusion_synthetic_paper_lda-htd.png").stat().st_size > 1000
+
+
+def test_evaluate_bad_input_exits_cleanly(app, recordings, tmp_path):
+    runner = CliRunner()
+    cases = [
+        ["--dataset", "synthetic", "--data", str(tmp_path / "nope"), "--protocol", "paper"],
+        ["--dataset", "synthetic", "--data", str(recordings), "--protocol", "within"],
+        [
+            "--dataset",
+            "synthetic",
+            "--data",
+            str(recordings),
+            "--protocol",
+            "paper",
+            "--arch",
+            "transformer",
+        ],
+        [
+            "--dataset",
+            "contraction-intensity",
+            "--data",
+            str(recordings),
+            "--protocol",
+            "within",
+            "--subjects",
+            "x",
+        ],
+    ]
+    for args in cases:
+        res = runner.invoke(app, ["evaluate", *args])
+        assert res.exit_code == 2, (args, res.output)
+        assert "error:" in res.output and "Traceback" not in res.output
+
+
+def test_train_registers_a_model(app, recordings, tmp_path, monkeypatch):
+    monkeypatch.setenv("MYOREACH_DATA_DIR", str(tmp_path))
+    monkeypatch.delenv("MYOREACH_DATABASE_URL", raising=False)
+    res = CliRunner().invoke(
+        app, ["train", "--data", str(recordings), "--arch", "lda-htd", "--region", "L", "--json"]
+    )
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["id"] == 1 and out["validation_accuracy"] > 0.8
+    from myoreach.storage import make_engine
+    from myoreach_models.registry import ModelRegistry
+
+    engine = make_engine(f"sqlite:///{tmp_path / 'myoreach.db'}")
+    loaded = ModelRegistry(engine, tmp_path / "models").load_active(
+        None, "L", fs=1000.0, increment=50
+    )
+    engine.dispose()
+    assert loaded.region == "L" and loaded.spec.window == 450
+
+
+def test_tune_runs_trials_on_the_database(app, recordings, tmp_path, monkeypatch):
+    monkeypatch.setenv("MYOREACH_DATA_DIR", str(tmp_path))
+    res = CliRunner().invoke(
+        app,
+        [
+            "tune",
+            "--dataset",
+            "synthetic",
+            "--data",
+            str(recordings),
+            "--arch",
+            "cnn",
+            "--trials",
+            "2",
+            "--epochs",
+            "1",
+            "--threads",
+            "1",
+            "--increment",
+            "225",
+            "--plot-dir",
+            str(tmp_path / "plots"),
+            "--json",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["n_trials"] == 2 and out["storage"].startswith("sqlite:///")
+    assert set(out["best_params"]) == {
+        "learning_rate",
+        "num_filters_1",
+        "num_filters_2",
+        "dropout_rate",
+        "dense_units",
+        "batch_size",
+        "l2_reg",
+    }
+    assert (tmp_path / "plots" / f"{out['study']}_history.png").exists()
