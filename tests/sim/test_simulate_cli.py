@@ -132,3 +132,22 @@ def test_cli_rejects_bad_arguments(tmp_path, args):
     assert result.exit_code != 0
     assert not out.exists()
     assert "Traceback" not in result.output
+
+
+COMPLETION_TIME = {"circle": 11.0, "co-ptp": 26.0, "sine1": 15.0, "sine2": 10.0}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", [Mode.OPEN_LOOP, Mode.CLOSED_LOOP])
+@pytest.mark.parametrize("path_name", ["circle", "co-ptp", "sine1", "sine2"])
+def test_every_path_completes_inside_the_workspace_under_the_speed_limit(mode, path_name):
+    path = get_path(path_name)
+    log = run_simulation(mode, path, COMPLETION_TIME[path_name], seed=0)
+    summary = summarize(log, path)
+    assert summary["path_completed"]
+    assert summary["workspace_violations"] == 0
+    assert summary["protective_stops"] == 0
+    assert summary["max_tcp_speed"] < 0.25
+    assert summary["range_deviation"] > 0.99
+    assert 0.9 < summary["normalized_path_length"] < 1.1
+    assert path.distance(log.xy).max() < 0.015
