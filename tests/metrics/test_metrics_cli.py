@@ -113,6 +113,24 @@ def test_lowpass_option(tmp_path: Path) -> None:
     assert res.stderr.count("\n") == 1
 
 
+def test_per_reach(tmp_path: Path) -> None:
+    f, _, _ = _circle_csv(tmp_path)
+    res = runner.invoke(app, ["metrics", "--path", "circle", "--per-reach", str(f)])
+    assert res.exit_code == 1
+    assert "--per-reach needs --path co-ptp" in res.stderr
+    # Out and back along leg 1 only: reach 1 is scored, the others have no samples.
+    s = np.concatenate([np.linspace(0, 0.1, 61), np.linspace(0.1, 0.0, 61)[1:]])
+    write_trajectory_csv(f, np.arange(s.size) / 60.0, C + np.column_stack([0 * s, s]))
+    res = runner.invoke(app, ["metrics", "--path", "co-ptp", "--per-reach", str(f)])
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    assert sorted(d["reaches"]) == [str(k) for k in range(1, 9)]
+    assert d["reaches"]["1"]["normalized_path_length"] == pytest.approx(1.0, abs=1e-9)
+    assert d["reaches"]["1"]["range_error"] == pytest.approx(0.0, abs=1e-12)
+    assert d["reaches"]["5"] is None
+    assert d["normalized_path_length"] == pytest.approx(0.2 / 1.6)
+
+
 def test_binary_file(tmp_path: Path) -> None:
     f = tmp_path / "bin.csv"
     f.write_bytes(b"\xff\xfe\x00\x81" * 20)

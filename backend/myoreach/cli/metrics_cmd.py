@@ -51,6 +51,9 @@ def metrics_cmd(
         float | None,
         typer.Option(help="Low-pass the positions at this cut-off [Hz] for the speed metrics."),
     ] = None,
+    per_reach: Annotated[
+        bool, typer.Option(help="co-ptp only: add the metrics of each reach (directions 1-8).")
+    ] = False,
 ) -> None:
     """Print the trajectory's metrics (paper Eq. 16-19, SPARC, ...) as one JSON object."""
     from myoreach.metrics import compute_metrics
@@ -61,11 +64,20 @@ def metrics_cmd(
         t, xy = read_trajectory_csv(file)
     except TrajectoryFileError as exc:
         _fail(str(exc))
+    if per_reach and path is not PathChoice.co_ptp:
+        _fail("--per-reach needs --path co-ptp")
     task_path = get_path(path.value)
     try:
         m = compute_metrics(t, xy, task_path, lowpass_hz=lowpass)
     except ValueError as exc:
         _fail(f"{file}: {exc}")
+    result: dict[str, object] = dict(m.as_dict())
+    if per_reach:
+        from myoreach.metrics import reach_metrics
+
+        result["reaches"] = {
+            str(k): None if r is None else r.as_dict() for k, r in reach_metrics(t, xy).items()
+        }
     if plot is not None:
         from myoreach.metrics.plots import plot_trajectory
 
@@ -73,7 +85,7 @@ def metrics_cmd(
             plot_trajectory(t, xy, task_path, m, plot)
         except OSError as exc:
             _fail(f"{plot}: cannot write figure: {exc.strerror}")
-    typer.echo(json.dumps(m.as_dict()))
+    typer.echo(json.dumps(result))
 
 
 def paths_cmd(

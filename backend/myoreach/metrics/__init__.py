@@ -10,6 +10,7 @@ from myoreach.metrics.kinematics import (
     trajectory_length,
 )
 from myoreach.metrics.path_accuracy import normalized_path_length, range_deviation, range_error
+from myoreach.metrics.segments import reach_metrics, segment_metrics
 from myoreach.metrics.sparc import resample_uniform, sparc
 from myoreach.metrics.trajectory import TrajectoryMetrics, compute_metrics
 
@@ -22,7 +23,9 @@ __all__ = [
     "normalized_path_length",
     "range_deviation",
     "range_error",
+    "reach_metrics",
     "resample_uniform",
+    "segment_metrics",
     "smoothness",
     "sparc",
     "speeds",
