@@ -90,6 +90,7 @@ def _doc(description: str) -> dict[str, Any]:
 
 #: OpenAPI documentation of the errors an authenticated endpoint may answer.
 AUTH_ERRORS: dict[int | str, dict[str, Any]] = {
+    400: _doc("Malformed request body"),
     401: _doc("Missing, expired or invalid token"),
     403: _doc("Token lacks the required scope"),
     404: _doc("Not found (or not visible to the caller)"),

@@ -13,10 +13,6 @@ from myoreach.api.errors import error_response
 _log = logging.getLogger("myoreach.api.access")
 
 
-class _BodyTooLargeError(Exception):
-    pass
-
-
 class BodySizeLimitMiddleware:
     """Answers 413 when a request body exceeds ``max_bytes`` (declared or streamed)."""
 
@@ -42,28 +38,31 @@ class BodySizeLimitMiddleware:
                     return
         seen = 0
         started = False
+        refused = False
 
         async def limited_receive() -> Message:
-            nonlocal seen
+            nonlocal seen, refused
+            if refused:
+                return {"type": "http.disconnect"}
             msg = await receive()
             if msg["type"] == "http.request":
                 seen += len(msg.get("body", b""))
-                if seen > self.max_bytes:
-                    raise _BodyTooLargeError
+                if seen > self.max_bytes and not started:
+                    # Answer 413 now; the app sees a disconnect and its answer is dropped.
+                    refused = True
+                    await error_response(413, message)(scope, receive, send)
+                    return {"type": "http.disconnect"}
             return msg
 
         async def tracking_send(msg: Message) -> None:
             nonlocal started
+            if refused:
+                return
             if msg["type"] == "http.response.start":
                 started = True
             await send(msg)
 
-        try:
-            await self.app(scope, limited_receive, tracking_send)
-        except _BodyTooLargeError:
-            if started:
-                raise
-            await error_response(413, message)(scope, receive, send)
+        await self.app(scope, limited_receive, tracking_send)
 
 
 class AccessLogMiddleware:

@@ -24,6 +24,7 @@ PROGRESS_METRICS: tuple[str, ...] = (
     "classifier_accuracy",
 )
 _SECONDS_PER_DAY = 86_400.0
+_FLAT_TOL = 1e-9
 
 
 def _utc(value: datetime) -> datetime:
@@ -42,11 +43,14 @@ def metric_trend(name: str, dates: list[datetime], values: list[float | None]) -
         # All on the same instant: no time axis; use the session order instead.
         days = np.arange(len(y), dtype=float)
     slope = float(np.polyfit(days, y, 1)[0])
+    # A change over the whole span below rounding noise counts as flat (no direction).
+    span = float(np.ptp(days))
+    tol = _FLAT_TOL * max(1.0, float(np.max(np.abs(y))))
     if name == "normalized_path_length":
         dist_slope = float(np.polyfit(days, np.abs(y - 1.0), 1)[0])
-        improving = None if dist_slope == 0 else dist_slope < 0
+        improving = None if abs(dist_slope) * span <= tol else dist_slope < 0
     else:
-        improving = None if slope == 0 else slope > 0
+        improving = None if abs(slope) * span <= tol else slope > 0
     return MetricTrend(slope_per_day=slope, change=float(y[-1] - y[0]), improving=improving)
 
 

@@ -9,8 +9,6 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from myoreach.settings import Settings
-
 user_app = typer.Typer(help="Clinician and admin accounts.", no_args_is_help=True)
 _console = Console(stderr=True)
 
@@ -32,7 +30,8 @@ def create(
     """Create an account. The password is read from stdin (never from the command line)."""
     from sqlalchemy import select
 
-    from myoreach.api.security import hash_password
+    from myoreach.api.security import Passwords
+    from myoreach.api.settings import ApiSettings
     from myoreach.storage import (
         USER_ROLES,
         User,
@@ -54,18 +53,21 @@ def create(
     password = sys.stdin.readline().rstrip("\r\n")
     if len(password) < MIN_PASSWORD_LEN:
         fail(f"password must have at least {MIN_PASSWORD_LEN} characters")
+    settings = ApiSettings()
     if url is None:
-        settings = Settings()
         if settings.database_url.startswith("sqlite"):
             settings.ensure_data_dir()
         url = settings.database_url
+    passwords = Passwords(
+        settings.argon2_time_cost, settings.argon2_memory_kib, settings.argon2_parallelism
+    )
     upgrade_database(url)
     engine = make_engine(url)
     try:
         with make_session_factory(engine)() as db:
             if db.scalar(select(User).where(User.username == username)) is not None:
                 fail(f"user {username!r} already exists")
-            db.add(User(username=username, password_hash=hash_password(password), role=role))
+            db.add(User(username=username, password_hash=passwords.hash(password), role=role))
             db.commit()
     finally:
         engine.dispose()

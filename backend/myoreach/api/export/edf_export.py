@@ -179,7 +179,6 @@ def write_session_edf(
     try:
         writer.setSignalHeaders(headers)
         writer.set_number_of_annotation_signals(n_annot_signals)
-        writer.setDatarecordDuration(1)
         start = session.started_at or session.created_at
         if start is not None:
             writer.setStartdatetime(start.replace(tzinfo=None, microsecond=0))

@@ -1,0 +1,147 @@
+"""Sessions: plan, start (no station: 503; with a station: running), stop, e-stop, trials."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import httpx
+import pytest
+from sqlalchemy import select
+
+from myoreach.api import StartCommand, StationClient
+from myoreach.storage import SessionEvent
+
+from .conftest import LiveServer, start_server
+from .seed import add_patient, add_session, metrics_row
+
+
+def _events(live: LiveServer, sid: int) -> list[str]:
+    with live.db() as db:
+        return list(
+            db.scalars(
+                select(SessionEvent.kind)
+                .where(SessionEvent.session_id == sid)
+                .order_by(SessionEvent.id)
+            )
+        )
+
+
+def _plan(c: httpx.Client, pid: int, **kw: Any) -> dict:
+    r = c.post(
+        "/api/v1/sessions", json={"patient_id": pid, "mode": "open-loop", "path": "circle", **kw}
+    )
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def test_start_without_station_is_503_and_recorded(live: LiveServer, clin: httpx.Client) -> None:
+    pid = add_patient(live.db, "SES-1")
+    s = _plan(clin, pid)
+    assert s["status"] == "planned" and s["started_at"] is None
+    r = clin.post(f"/api/v1/sessions/{s['id']}/start")
+    assert r.status_code == 503
+    assert "no station connected" in r.json()["error"]["message"]
+    assert clin.get(f"/api/v1/sessions/{s['id']}").json()["status"] == "planned"
+    assert _events(live, s["id"]) == ["start_requested", "start_failed"]
+    listed = clin.get(f"/api/v1/patients/{pid}/sessions").json()
+    assert listed["total"] == 1 and listed["items"][0]["id"] == s["id"]
+
+
+def test_stop_and_emergency_stop_mark_the_session(live: LiveServer, clin: httpx.Client) -> None:
+    pid = add_patient(live.db, "SES-2")
+    a, b = _plan(clin, pid), _plan(clin, pid, mode="closed-loop", path="sine1")
+    r = clin.post(f"/api/v1/sessions/{a['id']}/stop")
+    assert r.status_code == 200 and r.json()["status"] == "stopped" and r.json()["ended_at"]
+    assert clin.post(f"/api/v1/sessions/{a['id']}/stop").status_code == 409
+    assert clin.post(f"/api/v1/sessions/{a['id']}/start").status_code == 409
+    # any authenticated user, even read-only, may press the emergency stop
+    with live.client(live.token("clin", scope="read")) as ro:
+        r = ro.post(f"/api/v1/sessions/{b['id']}/emergency-stop")
+    assert r.status_code == 200 and r.json()["status"] == "emergency_stopped"
+    assert _events(live, b["id"]) == ["emergency_stop", "station_unreachable"]
+    # an ended session keeps its status but the e-stop is still recorded and forwarded
+    r = clin.post(f"/api/v1/sessions/{a['id']}/emergency-stop")
+    assert r.json()["status"] == "stopped"
+
+
+def test_plan_for_unknown_patient_is_404(clin: httpx.Client) -> None:
+    r = clin.post(
+        "/api/v1/sessions", json={"patient_id": 987654, "mode": "open-loop", "path": "circle"}
+    )
+    assert r.status_code == 404
+    r = clin.post("/api/v1/sessions", json={"patient_id": 1, "mode": "teleport", "path": "circle"})
+    assert r.status_code == 422
+
+
+def test_trials_with_metrics(live: LiveServer, clin: httpx.Client) -> None:
+    pid = add_patient(live.db, "SES-3")
+    sid = add_session(
+        live.db,
+        pid,
+        trial_metrics=[
+            metrics_row(0.5, 0.9, 1.1, -2.0, 0.95),
+            metrics_row(0.6, 0.8, 1.05, -1.8, None),
+        ],
+    )
+    trials = clin.get(f"/api/v1/sessions/{sid}/trials").json()
+    assert [t["index"] for t in trials] == [0, 1]
+    assert trials[0]["metrics"]["smoothness"] == 0.5
+    assert trials[1]["metrics"]["classifier_accuracy"] is None
+    one = clin.get(f"/api/v1/sessions/{sid}/trials/1").json()
+    assert one == trials[1]
+    assert clin.get(f"/api/v1/sessions/{sid}/trials/7").status_code == 404
+
+
+class RecordingStation:
+    """A station that accepts every command and remembers it (stands in for the relay)."""
+
+    def __init__(self) -> None:
+        self.commands: list[tuple[str, Any]] = []
+
+    async def start_session(self, command: StartCommand) -> dict[str, Any]:
+        self.commands.append(("start", command))
+        return {"station": "bench-1", "channel_names": ["a", "b"]}
+
+    async def stop_session(self, session_id: int) -> None:
+        self.commands.append(("stop", session_id))
+
+    async def emergency_stop(self, session_id: int) -> None:
+        self.commands.append(("estop", session_id))
+
+
+@pytest.fixture(scope="module")
+def with_station(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Iterator[tuple[LiveServer, RecordingStation]]:
+    station = RecordingStation()
+    assert isinstance(station, StationClient)
+    srv, server, thread = start_server(tmp_path_factory.mktemp("station"), station=station)
+    yield srv, station
+    server.should_exit = True
+    thread.join(timeout=10)
+
+
+def test_commands_are_forwarded_to_the_station(with_station) -> None:
+    srv, station = with_station
+    pid = add_patient(srv.db, "ST-1")
+    with srv.client(srv.token("clin")) as c:
+        s = _plan(c, pid, options={"force_n": 4.0})
+        r = c.post(f"/api/v1/sessions/{s['id']}/start")
+        assert r.status_code == 200, r.text
+        body = r.json()
+        assert body["status"] == "running" and body["started_at"]
+        assert body["station"]["station"] == "bench-1"
+        assert c.post(f"/api/v1/sessions/{s['id']}/emergency-stop").json()["status"] == (
+            "emergency_stopped"
+        )
+    kind, cmd = station.commands[0]
+    assert kind == "start" and cmd == StartCommand(
+        session_id=s["id"],
+        patient_id=pid,
+        mode="open-loop",
+        path="circle",
+        options={"force_n": 4.0},
+    )
+    assert station.commands[1] == ("estop", s["id"])
+    assert _events(srv, s["id"]) == ["start_requested", "started", "emergency_stop"]
