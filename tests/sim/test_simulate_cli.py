@@ -90,14 +90,15 @@ def test_cli_writes_the_csv_and_prints_the_metrics(tmp_path):
     assert plot.stat().st_size > 10_000
 
 
-def test_cli_stop_intents_at_brings_the_handle_to_rest(tmp_path):
+@pytest.mark.parametrize("mode", ["open-loop", "closed-loop"])
+def test_cli_stop_intents_at_brings_the_handle_to_rest(tmp_path, mode):
     out = tmp_path / "stop.csv"
     result = runner.invoke(
         app,
         [
             "simulate",
             "--mode",
-            "open-loop",
+            mode,
             "--path",
             "sine1",
             "--duration",
