@@ -85,6 +85,8 @@ def test_abduction_is_carried_by_middle_deltoid_and_supraspinatus(
 ) -> None:
     a = movements["shoulder-abduction"]
     assert max(a, key=lambda k: a[k]) == "middle_deltoid"
+    assert a["supraspinatus"] > 0.04
+    assert a["middle_deltoid"] + a["supraspinatus"] > 0.6 * sum(a.values())
     # the abductors outwork the elbow muscles, which have nothing to do
     for elbow in ("triceps_brachii", "brachialis", "brachioradialis", "biceps_brachii"):
         assert a["supraspinatus"] > a[elbow] + 0.01

@@ -48,7 +48,7 @@ to within about a centimetre over the joint ranges (tests pin signs).
     <!-- thorax + scapula (fixed): muscle origins -->
     <geom name="thorax" type="box" pos="-0.17 -0.02 -0.2" size="0.14 0.09 0.22" rgba="0.7 0.7 0.8 0.3"/>
     <site name="lat_origin" pos="-0.15 -0.10 -0.25"/>
-    <site name="supsp_origin" pos="-0.10 -0.03 0.04"/>
+    <site name="supsp_origin" pos="-0.10 -0.01 0.045"/>
     <site name="infsp_origin" pos="-0.10 -0.07 -0.04"/>
     <site name="bic_origin" pos="0.0 0.012 0.03"/>
     <site name="delt1_origin" pos="0.02 0.035 0.035"/>
@@ -62,6 +62,9 @@ to within about a centimetre over the joint ranges (tests pin signs).
       <joint name="shoulder_rotation" type="hinge" axis="0 0 1" range="-90 90"/>
       <inertial pos="0 0 -0.13" mass="2.03" diaginertia="0.0133 0.0133 0.0017"/>
       <geom name="humerus_geom" type="capsule" fromto="0 0 0 0 0 -0.29" size="0.025"/>
+      <!-- humeral head: the supraspinatus tendon wraps over it (keeps its ~2.5 cm lever) -->
+      <geom name="humeral_head" type="sphere" size="0.022" rgba="0.9 0.85 0.75 0.4"/>
+      <site name="supsp_side" pos="0.0 0.0 0.04"/>
       <site name="lat_insertion" pos="-0.01 0.015 -0.06"/>
       <site name="supsp_insertion" pos="0.02 0.0 0.025"/>
       <site name="infsp_insertion" pos="0.015 -0.02 0.01"/>
@@ -96,7 +99,10 @@ to within about a centimetre over the joint ranges (tests pin signs).
 
   <tendon>
     <spatial name="latissimus_dorsi"><site site="lat_origin"/><site site="lat_insertion"/></spatial>
-    <spatial name="supraspinatus"><site site="supsp_origin"/><site site="supsp_insertion"/></spatial>
+    <spatial name="supraspinatus">
+      <site site="supsp_origin"/><geom geom="humeral_head" sidesite="supsp_side"/>
+      <site site="supsp_insertion"/>
+    </spatial>
     <spatial name="infraspinatus"><site site="infsp_origin"/><site site="infsp_insertion"/></spatial>
     <spatial name="triceps_brachii"><site site="tri_origin"/><site site="tri_insertion"/></spatial>
     <spatial name="biceps_brachii">
