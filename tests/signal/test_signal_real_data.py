@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from scipy import signal as sps
 
 from myoreach.signal import (
@@ -12,6 +13,7 @@ from myoreach.signal import (
     StreamingPreprocessor,
     WindowBuffer,
     extract_features,
+    extract_signal_features,
     mvc_from_envelope,
     preprocess,
     sliding_windows,
@@ -61,3 +63,25 @@ def test_real_trial_through_the_chain(contraction_intensity_dir: Path) -> None:
     assert feats.shape == (offline.shape[0], 32)
     assert np.isfinite(feats).all()
     np.testing.assert_allclose(feats, extract_features(offline, "HTD"), rtol=1e-9, atol=1e-12)
+
+
+def test_htd_with_lda_reproduces_libemg_on_s1(contraction_intensity_dir: Path) -> None:
+    """End-to-end check of the feature conventions: our chain + HTD + LDA on S1, protocol
+    ``within`` (levels 20P..80P, train reps 1-2, test reps 3-4, windows 200/50), lands on
+    LibEMG 2.0.3's published 0.933 (README of the dataset) within 2 points."""
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+
+    z = dict(np.load(contraction_intensity_dir / "S1.npz"))
+    cfg = PreprocessConfig(fs=1000.0, notch_hz=60.0)
+    levels = {"20P", "30P", "40P", "50P", "60P", "70P", "80P"}
+    feats, labels, reps = [], [], []
+    for i in np.flatnonzero([lv in levels for lv in z["level"]]):
+        trial = z["emg"][z["start"][i] : z["stop"][i]]
+        f = extract_signal_features(preprocess(trial, cfg).filtered, "HTD", 200, 50)
+        feats.append(f)
+        labels.append(np.full(len(f), z["cls"][i]))
+        reps.append(np.full(len(f), z["rep"][i]))
+    x, y, rep = (np.concatenate(a) for a in (feats, labels, reps))
+    lda = LinearDiscriminantAnalysis().fit(x[rep <= 2], y[rep <= 2])
+    accuracy = lda.score(x[rep >= 3], y[rep >= 3])
+    assert accuracy == pytest.approx(0.933, abs=0.02)
