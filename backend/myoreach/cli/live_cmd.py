@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
@@ -12,7 +12,11 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from myoreach.cli.bench import bench_app
 
+if TYPE_CHECKING:
+    from myoreach.live.settings import LiveSettings as LiveSettingsT
+
 _err = Console(stderr=True)
+MODES = ("open-loop", "closed-loop")
 
 
 def _fail(message: str, code: int = 1) -> None:
@@ -175,10 +179,151 @@ def bench_relay_cmd(
     typer.echo(f"relay one-hop p99 {relay_p99:.3f} ms {verdict} the 2 ms target")
 
 
+def _settings_or_exit() -> LiveSettingsT:
+    from pydantic import ValidationError
+
+    from myoreach.live.settings import LiveSettings
+
+    try:
+        settings = LiveSettings()
+    except ValidationError as exc:
+        _fail(f"invalid settings: {exc}", code=2)
+    if not settings.station_token.get_secret_value():
+        _fail("no station token: set MYOREACH_STATION_TOKEN", code=2)
+    return settings
+
+
+def robot(
+    mode: Annotated[str, typer.Option(help="open-loop or closed-loop.")] = "open-loop",
+) -> None:
+    """Run the robot process (MuJoCo UR5 station) on the relay."""
+    from myoreach.live.processes import robot_main, run_until_signal
+
+    if mode not in MODES:
+        _fail(f"--mode must be one of {', '.join(MODES)}, got {mode!r}", code=2)
+    run_until_signal(robot_main(_settings_or_exit(), mode))
+
+
+def host(
+    patient_id: Annotated[int, typer.Option(help="Patient whose registered models to use.")],
+) -> None:
+    """Run the host intent service for a patient's registered models."""
+    from myoreach.live.processes import host_main, run_until_signal
+
+    run_until_signal(host_main(_settings_or_exit(), patient_id))
+
+
+def recorder(
+    session_id: Annotated[int, typer.Option(help="Session row to record under.")],
+) -> None:
+    """Run the recorder of one session."""
+    from myoreach.live.processes import recorder_main, run_until_signal
+
+    run_until_signal(recorder_main(_settings_or_exit(), session_id))
+
+
+def virtual_patient(
+    path: Annotated[str, typer.Option(help="Task path the patient follows.")] = "circle",
+    duration: Annotated[
+        float | None, typer.Option(min=0.0, help="Seconds of EMG, then stop (default: endless).")
+    ] = None,
+    wait_for_trial: Annotated[bool, typer.Option(help="Start at the trial_start event.")] = False,
+) -> None:
+    """Stream the virtual patient's sEMG (reacting to the robot state) to the relay."""
+    from myoreach.live.processes import run_until_signal, virtual_sensor_main
+    from myoreach.tasks import PATH_NAMES
+
+    if path not in PATH_NAMES:
+        _fail(f"--path must be one of {', '.join(PATH_NAMES)}, got {path!r}", code=2)
+    run_until_signal(virtual_sensor_main(_settings_or_exit(), path, duration, wait_for_trial))
+
+
+def session(
+    virtual_patient: Annotated[
+        bool, typer.Option("--virtual-patient", help="Drive the session with the virtual patient.")
+    ] = False,
+    mode: Annotated[str, typer.Option(help="open-loop or closed-loop.")] = "open-loop",
+    path: Annotated[str, typer.Option(help="circle, co-ptp, sine1 or sine2.")] = "circle",
+    duration: Annotated[float, typer.Option(help="Trial duration [s].")] = 20.0,
+    db: Annotated[str | None, typer.Option("--db", help="SQLAlchemy URL of the database.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """Run one complete session through the real processes and sockets; print its report."""
+    import json
+
+    from myoreach.live.session_runner import SessionError, SessionRequest, run_session
+    from myoreach.settings import Settings
+    from myoreach.tasks import PATH_NAMES
+
+    if not virtual_patient:
+        _fail("only --virtual-patient sessions can run unattended", code=2)
+    if mode not in MODES:
+        _fail(f"--mode must be one of {', '.join(MODES)}, got {mode!r}", code=2)
+    if path not in PATH_NAMES:
+        _fail(f"--path must be one of {', '.join(PATH_NAMES)}, got {path!r}", code=2)
+    if not 0.5 <= duration <= 3600:
+        _fail(f"--duration must be in [0.5, 3600] s, got {duration}", code=2)
+    base = Settings()
+    url = db or base.database_url
+    req = SessionRequest(mode=mode, path=path, duration=duration, database_url=url,
+                         data_dir=base.ensure_data_dir())  # fmt: skip
+    try:
+        report = asyncio.run(run_session(req, lambda m: _err.print(f"[dim]{m}[/dim]")))
+    except SessionError as exc:
+        _fail(str(exc))
+    except KeyboardInterrupt:
+        _fail("session interrupted (processes stopped, session marked interrupted)", code=130)
+    except Exception as exc:  # database URL problems and the like: a message, no traceback
+        from sqlalchemy.exc import ArgumentError, SQLAlchemyError
+
+        if isinstance(exc, SQLAlchemyError | ArgumentError | OSError):
+            _fail(f"{type(exc).__name__}: {exc}")
+        raise
+    if as_json:
+        typer.echo(json.dumps(report))
+    else:
+        for key, value in report.items():
+            typer.echo(f"{key}: {value}")
+
+
+def up(
+    mode: Annotated[str, typer.Option(help="Robot mode: open-loop or closed-loop.")] = "open-loop",
+    path: Annotated[str, typer.Option(help="Path the virtual patient follows.")] = "circle",
+    api_port: Annotated[int, typer.Option(help="REST API port.")] = 8000,
+    dashboard_port: Annotated[int, typer.Option(help="Clinician dashboard port.")] = 8090,
+) -> None:
+    """Start relay, robot, host, virtual patient, API and dashboard; Ctrl-C stops all."""
+    from myoreach.live.station_up import UpError, UpPlan, run_up
+    from myoreach.live.supervisor import ChildStartError
+    from myoreach.tasks import PATH_NAMES
+
+    if mode not in MODES:
+        _fail(f"--mode must be one of {', '.join(MODES)}, got {mode!r}", code=2)
+    if path not in PATH_NAMES:
+        _fail(f"--path must be one of {', '.join(PATH_NAMES)}, got {path!r}", code=2)
+    from myoreach.live.settings import LiveSettings
+
+    plan = UpPlan(LiveSettings(), mode, path, api_port, dashboard_port)
+    try:
+        reason = asyncio.run(run_up(plan, lambda m: _err.print(m)))
+    except KeyboardInterrupt:
+        _err.print("station stopped")
+        return
+    except (UpError, ChildStartError) as exc:
+        _fail(str(exc))
+    _fail(f"station stopped: {reason}")
+
+
 def add_live_commands(app: typer.Typer) -> None:
     """Add the live station's commands (not the benchmarks) to ``app``."""
     app.command("relay")(relay)
     app.command("replay")(replay)
+    app.command("session")(session)
+    app.command("up")(up)
+    app.command("robot-process")(robot)
+    app.command("host-process")(host)
+    app.command("recorder-process")(recorder)
+    app.command("virtual-patient")(virtual_patient)
 
 
 def register(app: typer.Typer) -> None:

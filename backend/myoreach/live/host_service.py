@@ -11,14 +11,17 @@ monotonic time it finished, starting with ``emg_sent`` (the sensor's stamp of th
 from __future__ import annotations
 
 import asyncio
+import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 from myoreach.channels import EMG_FS
 from myoreach.live import protocol as p
 from myoreach.live.emg_source import ChunkError, validate_chunk
 from myoreach.live.host_pipeline import IntentPipeline
 from myoreach.live.peer import Peer
+
+SUBSCRIPTIONS: tuple[str, ...] = ("emg", "robot.state", "session.event")
 
 #: Stamps of an intent, in pipeline order.
 STAGES: tuple[str, ...] = (
@@ -49,7 +52,7 @@ class HostService:
     """Runs one pipeline on the chunks arriving at ``peer``.
 
     Args:
-        peer: a peer with role ``host`` subscribed to ``emg`` and ``robot.state``.
+        peer: a peer with role ``host`` subscribed to :data:`SUBSCRIPTIONS`.
         pipeline: the intent pipeline of this patient.
         expected_fs: rate the pipeline runs at [Hz].
     """
@@ -69,6 +72,10 @@ class HostService:
                 self.pipeline.set_cursor((msg.x, msg.y))
             elif isinstance(msg, p.EmgChunk):
                 await self.handle_chunk(msg)
+            elif isinstance(msg, p.SessionEvent) and msg.kind == "session_end":
+                detail = json.dumps(asdict(self.counters))
+                self.peer.publish(p.SessionEvent(session_id=msg.session_id, kind="host_stats",
+                                                 detail=detail))  # fmt: skip
 
     async def handle_chunk(self, msg: p.EmgChunk) -> None:
         """Check, classify and publish the intents of one chunk (refused chunks are counted)."""

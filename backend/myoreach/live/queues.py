@@ -1,6 +1,6 @@
 """Per-subscriber outbound queues of the relay: bounded, one policy per subscriber.
 
-- ``latest``: one slot per topic; a new frame replaces the unsent one (display peers).
+- ``latest``: one slot per topic; a new frame replaces the unsent one (display streams).
 - ``drop_oldest``: bounded FIFO; when full the oldest frame is dropped and counted.
 - ``lossless``: bounded FIFO; when full :meth:`OutboundQueue.put` waits (backpressure on the
   publisher) until the subscriber has taken a frame (the recorder).
@@ -19,18 +19,25 @@ QueuePolicy = Literal["latest", "drop_oldest", "lossless"]
 
 #: Default policy of each role.
 ROLE_POLICY: Final[dict[str, QueuePolicy]] = {
-    "dashboard": "latest",
-    "api": "latest",
+    "dashboard": "drop_oldest",
+    "api": "drop_oldest",
     "recorder": "lossless",
     "sensor": "drop_oldest",
     "host": "drop_oldest",
     "robot": "drop_oldest",
 }
 
-#: Per-topic exceptions to the role's policy: the host needs every EMG sample but only the
-#: latest cursor position.
+#: Streams a display only needs the newest message of.
+DISPLAY_TOPICS: Final[tuple[str, ...]] = ("robot.state", "emg", "intent", "relay.stats")
+
+#: Per-topic exceptions to the role's policy: displays keep the latest of each stream (but
+#: every event and presence notice); the host needs every EMG sample but only the latest
+#: cursor position.
 TOPIC_POLICY: Final[dict[str, dict[str, QueuePolicy]]] = {
+    "dashboard": dict.fromkeys(DISPLAY_TOPICS, "latest"),
+    "api": dict.fromkeys(DISPLAY_TOPICS, "latest"),
     "host": {"emg": "lossless", "robot.state": "latest"},
+    "sensor": {"robot.state": "latest"},
 }
 
 _CONTROL_MAX: Final[int] = 64

@@ -165,6 +165,9 @@ class Relay:
         peer = await self._authenticate(ws)
         if peer is None:
             return
+        if p.PeerStatus.TOPIC in peer.topics:
+            for other in list(self._peers.values()):
+                await peer.queue.put(p.PeerStatus.TOPIC, self._status_frame(other, alive=True))
         self._peers[peer.peer_id] = peer
         await self._announce(peer, alive=True)
         try:
@@ -311,7 +314,7 @@ class Relay:
         except (QueueClosedError, ConnectionClosed):
             return
 
-    async def _announce(self, peer: _Peer, alive: bool) -> None:
+    def _status_frame(self, peer: _Peer, alive: bool) -> bytes:
         msg = p.PeerStatus(
             peer_id=peer.peer_id,
             role=peer.role,  # type: ignore[arg-type]
@@ -320,7 +323,10 @@ class Relay:
             t_mono=p.now(),
             seq=next(self._seq),
         )
-        await self._forward(p.PeerStatus.TOPIC, p.encode(msg), exclude=peer.peer_id)
+        return p.encode(msg)
+
+    async def _announce(self, peer: _Peer, alive: bool) -> None:
+        await self._forward(p.PeerStatus.TOPIC, self._status_frame(peer, alive), peer.peer_id)
 
     async def _watchdog(self, peer: _Peer) -> None:
         """Send heartbeats to ``peer``; close its connection when it falls silent."""

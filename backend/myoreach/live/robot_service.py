@@ -12,14 +12,20 @@ emergency stop. The state is published on ``robot.state`` at ``state_hz``.
 from __future__ import annotations
 
 import asyncio
+import json
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
 
 from myoreach.live import protocol as p
 from myoreach.live.peer import Peer
+from myoreach.tasks import PathTracker, get_path
+from myoreach_sim.controller import Mode
 from myoreach_sim.station import InvalidCommandError, RobotStation
 
-SUBSCRIPTIONS: tuple[str, ...] = ("intent", "estop", "presence")
+SUBSCRIPTIONS: tuple[str, ...] = ("intent", "estop", "presence", "session.event")
 
 
 @dataclass
@@ -32,6 +38,19 @@ class RobotCounters:
     intents_invalid: int = 0
     host_lost: int = 0
     states_published: int = 0
+    latency_ms: list[float] = field(default_factory=list)
+    """Per applied intent: EMG chunk sent by the sensor -> intent handed to the controller."""
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-able counters with latency percentiles instead of the raw list."""
+        out: dict[str, Any] = {k: v for k, v in asdict(self).items() if k != "latency_ms"}
+        lat = np.asarray(self.latency_ms)
+        out["latency_ms"] = {
+            "n": int(lat.size),
+            "p50": float(np.percentile(lat, 50)) if lat.size else None,
+            "p99": float(np.percentile(lat, 99)) if lat.size else None,
+        }
+        return out
 
 
 class RobotService:
@@ -53,7 +72,8 @@ class RobotService:
         self.tick_s = tick_s
         self.counters = RobotCounters()
         self._t0 = time.monotonic() - station.t
-        self._pending: list[tuple[int, float, float, int]] = []
+        self._pending: list[tuple[int, float, float, int, float]] = []
+        self._hand: PathTracker | None = None
         self._rest_now = False
         self._estop = False
         self.last_intent_seq = -1
@@ -78,9 +98,12 @@ class RobotService:
                 stamp = self.station_time(msg.t_mono)
                 if self.station_time(time.monotonic()) - stamp > deadline:
                     c.intents_stale += 1
-                self._pending.append((msg.cls, stamp, msg.intensity, msg.seq))
+                sent = msg.stamps.get("emg_sent", msg.t_mono)
+                self._pending.append((msg.cls, stamp, msg.intensity, msg.seq, sent))
             elif isinstance(msg, p.Estop):
                 self._estop = True
+            elif isinstance(msg, p.SessionEvent):
+                self._session_event(msg)
             elif (
                 isinstance(msg, p.PeerStatus)
                 and msg.role == "host"
@@ -90,15 +113,34 @@ class RobotService:
                 c.host_lost += 1
                 self._rest_now = True
 
+    def _session_event(self, msg: p.SessionEvent) -> None:
+        """Closed loop: the simulated hand follows the trial's path; answer stats requests."""
+        if msg.kind == "trial_start" and self.station.config.mode is Mode.CLOSED_LOOP:
+            name = msg.detail.split(":", 1)[-1]
+            try:
+                self._hand = PathTracker(get_path(name))
+            except ValueError:
+                self._hand = None
+        elif msg.kind == "trial_end":
+            self._hand = None
+        elif msg.kind == "session_end":
+            detail = json.dumps(self.counters.summary())
+            self.peer.publish(p.SessionEvent(session_id=msg.session_id, kind="robot_stats",
+                                             detail=detail))  # fmt: skip
+
     def _advance(
-        self, pending: list[tuple[int, float, float, int]], rest: bool, estop: bool, t: float
+        self,
+        pending: list[tuple[int, float, float, int, float]],
+        rest: bool,
+        estop: bool,
+        t: float,
     ) -> None:
         """Worker thread: apply commands, then step the station to ``t`` [s]."""
         st = self.station
         c = self.counters
         if estop:
             st.estop()
-        for cls, stamp, intensity, seq in pending:
+        for cls, stamp, intensity, seq, sent in pending:
             try:
                 st.submit_intent(cls, stamp, intensity)
             except InvalidCommandError:
@@ -106,9 +148,15 @@ class RobotService:
                 continue
             if st.t - stamp <= st.config.safety.intent_deadline and not st.estopped:
                 c.intents_applied += 1
+                c.latency_ms.append((time.monotonic() - sent) * 1e3)
                 self.last_intent_seq = seq
         if rest:
             st.submit_intent(0, st.t)
+        if self._hand is not None:
+            xy = np.asarray(st.position[:2], dtype=float)
+            target = self._hand.update(xy).target_xy - xy
+            norm = float(np.hypot(*target))
+            st.set_patient_direction(target / norm if norm > 1e-6 else np.zeros(2))
         st.step_until(t)
 
     async def _control(self) -> None:

@@ -9,6 +9,9 @@ from myoreach.live import protocol as p
 from myoreach.live.emg_source import EmgSource
 from myoreach.live.peer import Peer
 
+#: Sources that produce samples on demand (paced here), unlike LSL (paced by its outlet).
+_GENERATED = frozenset({"replay", "virtual"})
+
 
 async def stream_source(
     source: EmgSource,
@@ -23,7 +26,8 @@ async def stream_source(
 
     Blocking reads (LSL) run in a worker thread, off the event loop. With ``realtime``, a
     source that is not paced by itself (file replay) is paced to its rate: chunk ``k`` leaves
-    no earlier than its last sample's time after the start.
+    no earlier than its last sample's time after the start. The virtual patient is paced
+    the same way.
 
     Args:
         source: the EMG source.
@@ -35,10 +39,11 @@ async def stream_source(
     """
     sent = 0
     t0 = time.monotonic()
-    paced = realtime and source.name == "replay"
+    generated = source.name in _GENERATED
+    paced = realtime and generated
     while not source.exhausted and (max_samples is None or sent < max_samples):
         want = chunk_samples if max_samples is None else min(chunk_samples, max_samples - sent)
-        if source.name == "replay":
+        if generated:
             chunk = source.read(want, 0.0)
         else:
             chunk = await asyncio.to_thread(source.read, want, read_timeout)

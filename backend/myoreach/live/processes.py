@@ -1,0 +1,151 @@
+"""The station's processes: one coroutine per role, each run by ``python -m myoreach.live``.
+
+Every process builds its :class:`~myoreach.live.settings.LiveSettings` once, connects one
+:class:`~myoreach.live.peer.Peer` and runs its service in a task group until cancelled
+(SIGTERM and SIGINT cancel it, so the recorder writes its last batch).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import signal
+from collections.abc import Coroutine
+from pathlib import Path
+from typing import Any
+
+from myoreach.live import protocol as p
+from myoreach.live.peer import Peer
+from myoreach.live.settings import LiveSettings
+
+
+def run_until_signal(main: Coroutine[Any, Any, None]) -> None:
+    """Run ``main``; SIGTERM / SIGINT cancel it (clean shutdown, exit code 0)."""
+
+    async def wrapper() -> None:
+        task = asyncio.current_task()
+        loop = asyncio.get_running_loop()
+        assert task is not None
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.add_signal_handler(sig, task.cancel)
+        await main
+
+    with contextlib.suppress(asyncio.CancelledError, KeyboardInterrupt):
+        asyncio.run(wrapper())
+
+
+def make_peer(settings: LiveSettings, role: p.Role, topics: tuple[str, ...], **kw: Any) -> Peer:
+    """A peer of ``role`` for the relay of ``settings``."""
+    return Peer(
+        settings.relay_url,
+        role,
+        settings.station_token.get_secret_value(),
+        subscribe=topics,
+        heartbeat_s=settings.heartbeat_s,
+        timeout_s=settings.heartbeat_timeout_s,
+        **kw,
+    )
+
+
+async def robot_main(settings: LiveSettings, mode: str) -> None:
+    """The robot: MuJoCo UR5 station + controller behind the relay."""
+    from myoreach.live.robot_service import SUBSCRIPTIONS, RobotService
+    from myoreach_sim.controller import Mode
+    from myoreach_sim.station import RobotStation, StationConfig
+
+    station = await asyncio.to_thread(RobotStation, StationConfig(mode=Mode(mode)))
+    peer = make_peer(settings, "robot", SUBSCRIPTIONS, name="ur5-sim")
+    service = RobotService(peer, station)
+    async with asyncio.TaskGroup() as tg:
+        tg.create_task(peer.run())
+        tg.create_task(service.run())
+
+
+async def host_main(settings: LiveSettings, patient_id: int) -> None:
+    """The host: the patient's registered models on the EMG stream."""
+    from myoreach.live.host_pipeline import HostConfig, IntentPipeline
+    from myoreach.live.host_service import SUBSCRIPTIONS, HostService
+    from myoreach.live.virtual_model import load_patient_models
+    from myoreach.storage import make_engine
+
+    config = HostConfig(preprocess=_preprocess_config(settings))
+    engine = make_engine(settings.database_url)
+    models = await asyncio.to_thread(
+        load_patient_models, engine, settings.data_dir / "models", patient_id, config
+    )
+    pipeline = IntentPipeline(models, config)
+    peer = make_peer(settings, "host", SUBSCRIPTIONS, name=f"host-patient-{patient_id}")
+    service = HostService(peer, pipeline)
+    async with asyncio.TaskGroup() as tg:
+        tg.create_task(peer.run())
+        tg.create_task(service.run())
+
+
+def _preprocess_config(settings: LiveSettings) -> Any:
+    from myoreach.signal import PreprocessConfig
+
+    return PreprocessConfig(notch_hz=settings.mains_hz)
+
+
+async def virtual_sensor_main(
+    settings: LiveSettings,
+    path: str,
+    duration: float | None,
+    wait_for_trial: bool,
+) -> None:
+    """The virtual patient's EMG, reacting to the robot state, streamed to the relay.
+
+    With ``wait_for_trial`` it starts at the first ``trial_start`` event and stops after
+    ``duration`` [s] (else it streams at once).
+    """
+    from myoreach.live.sensor import stream_source
+    from myoreach.live.virtual_source import VirtualPatientSource, load_or_build_grid
+    from myoreach.patient.virtual_patient import VirtualPatient
+    from myoreach.tasks import get_path
+
+    grid = await asyncio.to_thread(load_or_build_grid, grid_cache(settings))
+    patient = VirtualPatient(path=get_path(path), grid=grid, mains_hz=settings.mains_hz)
+    source = VirtualPatientSource(patient, duration=duration)
+    peer = make_peer(settings, "sensor", ("robot.state", "session.event"), name="virtual")
+    started = asyncio.Event()
+    if not wait_for_trial:
+        started.set()
+
+    async def follow() -> None:
+        while True:
+            msg = await peer.recv()
+            if isinstance(msg, p.RobotState):
+                source.set_robot_state((msg.x, msg.y), (msg.vx, msg.vy), msg.t_sim)
+            elif isinstance(msg, p.SessionEvent) and msg.kind == "trial_start":
+                started.set()
+
+    async with asyncio.TaskGroup() as tg:
+        tg.create_task(peer.run())
+        follower = tg.create_task(follow())
+        await started.wait()
+        await stream_source(source, peer, chunk_samples=50, realtime=True)
+        await peer.drain()
+        follower.cancel()
+        await asyncio.Future()  # stay connected until stopped
+
+
+def grid_cache(settings: LiveSettings) -> Path:
+    """Where the virtual patient's activation grid is cached."""
+    return settings.data_dir / "cache" / "activation_grid.npy"
+
+
+async def recorder_main(settings: LiveSettings, session_id: int) -> None:
+    """The recorder of one session."""
+    from myoreach.live.recorder import SUBSCRIPTIONS, Recorder
+    from myoreach.storage import make_engine, make_session_factory
+
+    engine = make_engine(settings.database_url)
+    factory = make_session_factory(engine)
+    peer = make_peer(settings, "recorder", SUBSCRIPTIONS, name="recorder", lossless=True)
+    recorder = Recorder(peer, factory, session_id)
+    try:
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(peer.run())
+            tg.create_task(recorder.run())
+    finally:
+        engine.dispose()

@@ -1,0 +1,101 @@
+"""``myoreach up``: the whole station, each piece its own supervised process.
+
+Relay, robot, host, virtual patient, API and dashboard are started in that order; the
+supervisor prints where to open the dashboard and how to log in, then waits. Ctrl-C (or a
+child that dies) stops every child cleanly, the station's peers first.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import secrets
+import shutil
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from myoreach.live.settings import LiveSettings
+from myoreach.live.supervisor import Supervisor
+
+
+class UpError(RuntimeError):
+    """The station could not be brought up."""
+
+
+@dataclass(frozen=True)
+class UpPlan:
+    """What to start.
+
+    Attributes:
+        settings: live settings (relay port, token; a random token if empty).
+        mode: robot mode.
+        path: task path of the virtual patient.
+        api_port: REST API port.
+        dashboard_port: clinician dashboard port.
+    """
+
+    settings: LiveSettings
+    mode: str = "open-loop"
+    path: str = "circle"
+    api_port: int = 8000
+    dashboard_port: int = 8090
+
+
+def myoreach_command() -> list[str]:
+    """The root ``myoreach`` command of this environment (its console script)."""
+    script = Path(sys.executable).parent / "myoreach"
+    found = str(script) if script.exists() else shutil.which("myoreach")
+    if found is None:
+        raise UpError("the myoreach console script is not installed in this environment")
+    return [found]
+
+
+async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
+    """Bring the station up and supervise it until cancelled or a child dies.
+
+    Returns:
+        Why it stopped (``"interrupted"`` or ``"<child> exited"``).
+    """
+    from myoreach.live.session_runner import prepare_station
+
+    s = plan.settings
+    s.ensure_data_dir()
+    patient_id = await asyncio.to_thread(prepare_station, s.data_dir, s.database_url, say)
+    token = s.station_token.get_secret_value() or secrets.token_urlsafe(16)
+    env = {
+        "MYOREACH_DATA_DIR": str(s.data_dir),
+        "MYOREACH_DATABASE_URL": s.database_url,
+        "MYOREACH_RELAY_PORT": str(s.relay_port),
+        "MYOREACH_STATION_TOKEN": token,
+        "MYOREACH_API_PORT": str(plan.api_port),
+        "MYOREACH_DASHBOARD_PORT": str(plan.dashboard_port),
+    }
+    sup = Supervisor(s.data_dir / "logs" / "station", env)
+    root = myoreach_command()
+    reason = "interrupted"
+    try:
+        say("starting relay")
+        await sup.start("relay", ["relay"], ready_line="relay listening")
+        say("starting robot, host, virtual patient")
+        await sup.start("robot", ["robot-process", "--mode", plan.mode])
+        await sup.start("host", ["host-process", "--patient-id", str(patient_id)])
+        await sup.start("sensor", ["virtual-patient", "--path", plan.path, "--wait-for-trial"])
+        say("starting API and dashboard")
+        await sup.start("api", ["api"], command=root)
+        dash = await sup.start(
+            "dashboard", ["dashboard", "serve"], command=root,
+            ready_line="Clinician dashboard:", timeout=120,
+        )  # fmt: skip
+        say(dash.ready)
+        say(f"REST API: http://127.0.0.1:{plan.api_port}/docs")
+        say(
+            "log in with a clinician account; create one with\n"
+            "  myoreach user create --username NAME --role clinician --password-stdin"
+        )
+        say(f"logs: {sup.log_dir}; Ctrl-C stops everything")
+        died = await sup.watch()
+        reason = f"{died.name} exited (code {died.returncode}); see {died.log_path}"
+    finally:
+        await sup.stop_all(order=("sensor", "host", "robot", "dashboard", "api", "relay"))
+    return reason

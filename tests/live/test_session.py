@@ -1,0 +1,126 @@
+"""``myoreach session``: one complete session through the real processes and sockets."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import psutil
+import pytest
+from sqlalchemy import create_engine, select
+
+from myoreach.live.session_runner import SessionRequest, run_session
+from myoreach.storage import TrainingSession
+
+#: A loaded CI machine (2 cores, every engineer's suite) can stall a process's event loop past
+#: the 150 ms default; the heartbeat timeout itself is tested in test_relay.py.
+LENIENT = {"MYOREACH_HEARTBEAT_TIMEOUT_S": "1.0"}
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+    """Shared by the tests of this module: the virtual patient's grid and model are cached."""
+    return tmp_path_factory.mktemp("station")
+
+
+@pytest.mark.slow
+def test_session_json_contract(data_dir):
+    db = f"sqlite:///{data_dir / 'myoreach.db'}"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "myoreach.live",
+            "session",
+            "--virtual-patient",
+            "--mode",
+            "open-loop",
+            "--path",
+            "circle",
+            "--duration",
+            "3",
+            "--db",
+            db,
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=400,
+        env={**os.environ, "MYOREACH_DATA_DIR": str(data_dir), **LENIENT},
+    )
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    print(json.dumps(report, indent=1))
+    assert report["status"] == "completed"
+    assert report["emg_samples_expected"] == 6000
+    assert report["emg_samples_recorded"] == 6000  # nothing lost on the way to the database
+    assert report["host"]["gaps"] == 0 and report["host"]["samples"] == 6000
+    # one intent per 50-sample increment once the first 450-sample window is full
+    assert report["intents_sent"] == (6000 - 450) // 50 + 1
+    assert report["intents_recorded"] == report["intents_sent"]
+    assert 0.9 * report["intents_sent"] <= report["intents_applied"] <= report["intents_sent"]
+    assert report["frames_rejected"] == 0
+    lat = report["latency_ms"]
+    assert 0 < lat["p50"] <= lat["p99"]
+    m = report["metrics"]
+    for key in ("smoothness", "range_deviation", "normalized_path_length"):
+        assert key in m
+    assert 0 < m["range_deviation"] <= 1 and m["trajectory_length"] > 0.01  # the arm moved
+    engine = create_engine(db)
+    with engine.connect() as c:
+        status = c.scalar(
+            select(TrainingSession.status).where(TrainingSession.id == report["session_id"])
+        )
+    engine.dispose()
+    assert status == "completed"
+
+
+@pytest.mark.slow
+def test_crashed_host_leaves_data_and_marks_interrupted(data_dir):
+    """SIGKILL the host process mid-trial: the session ends interrupted, data kept."""
+    db = f"sqlite:///{data_dir / 'crash.db'}"
+    req = SessionRequest(
+        mode="open-loop", path="circle", duration=4.0, database_url=db, data_dir=data_dir
+    )
+    started = asyncio.Event()
+
+    def say(msg: str) -> None:
+        if msg.startswith("trial:"):
+            started.set()
+
+    async def killer() -> None:
+        await started.wait()
+        await asyncio.sleep(1.5)
+        me = psutil.Process()
+        for child in me.children(recursive=True):
+            if "host-process" in child.cmdline():
+                os.kill(child.pid, signal.SIGKILL)
+                return
+        raise AssertionError("host process not found")
+
+    async def go():
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(killer())
+            return await run_session(req, say)
+
+    os.environ.update(LENIENT)
+    try:
+        report = asyncio.run(go())
+    finally:
+        for k in LENIENT:
+            os.environ.pop(k, None)
+    assert report["status"] == "interrupted"
+    assert "host" in report["lost_processes"]
+    assert 0 < report["intents_recorded"] < (8000 - 450) // 50 + 1
+    assert report["emg_samples_recorded"] == 8000  # the sensor and recorder kept going
+    engine = create_engine(db)
+    with engine.connect() as c:
+        status = c.scalar(
+            select(TrainingSession.status).where(TrainingSession.id == report["session_id"])
+        )
+    engine.dispose()
+    assert status == "interrupted"
