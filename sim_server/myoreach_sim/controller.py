@@ -104,8 +104,11 @@ class VirtualForceBlender:
 
     def __call__(self, t: float, f_next: np.ndarray) -> np.ndarray:
         """Blended force (2,) [N] at time ``t`` [s], given the new intent's force (2,) [N]."""
-        passed = min(max(t - self._t_change, 0.0), self.blend_time)
-        w = passed / self.blend_time
+        passed = t - self._t_change
+        if passed >= self.blend_time:  # no blend running: the new force as is
+            self._current = np.asarray(f_next, dtype=float)
+            return self._current
+        w = max(passed, 0.0) / self.blend_time
         self._current = self._f_last * (1.0 - w) + np.asarray(f_next) * w
         return self._current
 

@@ -66,6 +66,16 @@ class StationConfig:
     ft_cutoff: float = 30.0
     """Cut-off of the first-order Butterworth low-pass on the F/T force [Hz]."""
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mode", Mode(self.mode))
+        start = np.asarray(self.start_xy, dtype=float)
+        if start.shape != (2,) or not self.safety.workspace.contains(start):
+            raise ValueError(f"start_xy {self.start_xy} must be a point inside the workspace")
+        if not (math.isfinite(self.ft_noise) and self.ft_noise >= 0.0):
+            raise ValueError(f"ft_noise must be >= 0 N, got {self.ft_noise}")
+        if not (math.isfinite(self.ft_cutoff) and 0.0 < self.ft_cutoff < 0.5 / CONTROL_DT):
+            raise ValueError(f"ft_cutoff must be in (0, 250) Hz, got {self.ft_cutoff}")
+
 
 class RobotStation:
     """The robot side of one training station."""

@@ -205,6 +205,11 @@ def test_bad_external_inputs_are_rejected():
         station.set_patient_direction(np.array([np.nan, 1.0]))
     with pytest.raises(ValueError):
         SafetyConfig(tcp_speed_limit=float("nan"))
+    with pytest.raises(ValueError, match="inside the workspace"):
+        StationConfig(start_xy=(0.5, -0.525))
+    with pytest.raises(ValueError):
+        StationConfig(mode="sideways")
+    assert StationConfig(mode="closed-loop").mode is Mode.CLOSED_LOOP
 
 
 def test_deterministic_given_a_seed():
