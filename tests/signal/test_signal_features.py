@@ -154,6 +154,7 @@ def test_every_set_is_finite_on_noise() -> None:
         (TINY, "HTD", {"zc_thresh": 0.1}, "unknown feature parameter"),
         (TINY, "HTD", {"wamp_threshold": -1.0}, "wamp_threshold must be"),
         (TINY, "HTD", {"ssc_threshold": float("nan")}, "ssc_threshold must be"),
+        (TINY, "HTD", {"zc_threshold": True}, "zc_threshold must be"),
         (TINY[0], "HTD", {}, r"\(n_windows, n_channels, length\)"),
         (TINY[:, :, :2], "HTD", {}, "length >= 3"),
         (np.full((2, 2, 5), np.nan), "HTD", {}, "NaN or inf"),

@@ -231,3 +231,19 @@ def test_steady_chunked_equals_whole(raw: np.ndarray, seed: int) -> None:
 def test_bad_initial_state() -> None:
     with pytest.raises(SignalError, match="initial_state"):
         PreprocessConfig(initial_state="warm")  # type: ignore[arg-type]
+
+
+def test_set_mvc_applies_from_the_next_chunk(raw: np.ndarray) -> None:
+    mvc = np.full(N_CH, 2e-4)
+    sp = StreamingPreprocessor(n_channels=N_CH)
+    first = sp.process(raw[:1000])
+    sp.set_mvc(mvc)
+    second = sp.process(raw[1000:2000])
+    whole = preprocess(raw[:2000])
+    np.testing.assert_allclose(first.envelope, whole.envelope[:1000], atol=1e-18)
+    np.testing.assert_allclose(second.envelope, whole.envelope[1000:] / mvc, rtol=1e-12)
+    with pytest.raises(SignalError, match="mvc"):
+        sp.set_mvc(np.zeros(N_CH))
+    assert sp.mvc is not None and np.array_equal(sp.mvc, mvc)  # unchanged by the bad call
+    sp.set_mvc(None)
+    assert sp.mvc is None

@@ -64,7 +64,8 @@ class FeatureParams:
     def __post_init__(self) -> None:
         for name in ("zc_threshold", "ssc_threshold", "wamp_threshold"):
             value = getattr(self, name)
-            if not isinstance(value, int | float) or not np.isfinite(value) or value < 0:
+            numeric = isinstance(value, int | float) and not isinstance(value, bool)
+            if not numeric or not np.isfinite(value) or value < 0:
                 raise SignalError(f"{name} must be a finite number >= 0, got {value!r}")
 
 

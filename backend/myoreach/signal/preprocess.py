@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import signal as sps
 
+from myoreach.channels import N_CHANNELS
 from myoreach.signal.config import PreprocessConfig
 from myoreach.signal.errors import SignalError
 from myoreach.signal.filters import design_cleaning, design_envelope
@@ -105,7 +106,7 @@ class StreamingPreprocessor:
     def __init__(
         self,
         cfg: PreprocessConfig | None = None,
-        n_channels: int = 11,
+        n_channels: int = N_CHANNELS,
         mvc: npt.ArrayLike | None = None,
     ) -> None:
         if n_channels < 1:
@@ -121,6 +122,15 @@ class StreamingPreprocessor:
     def mvc(self) -> npt.NDArray[np.float64] | None:
         """(n_channels,) MVC reference [V], or None."""
         return None if self._mvc is None else self._mvc.copy()
+
+    def set_mvc(self, mvc: npt.ArrayLike | None) -> None:
+        """Use a new MVC reference (e.g. after a calibration) from the next chunk on; None
+        stops normalising. Filter states are kept.
+
+        Raises:
+            SignalError: bad MVC vector (the previous reference stays).
+        """
+        self._mvc = None if mvc is None else check_mvc(mvc, self.n_channels)
 
     @property
     def n_seen(self) -> int:
