@@ -267,3 +267,18 @@ def test_closed_loop_rest_does_not_creep_on_sensor_noise():
     assert max(s.speed for s in states[-50:]) < 1e-3
     p0 = np.array(states[0].position)
     assert np.linalg.norm(np.array(states[-1].position) - p0) < 1e-3
+
+
+def test_proportional_control_follows_the_reported_intensity():
+    speeds = {}
+    for proportional, intensity in ((False, 0.25), (True, 0.25), (True, 0.5)):
+        config = StationConfig(controller=ControllerConfig(proportional=proportional))
+        station = RobotStation(config)
+        end = 1.2
+        while station.t < end:
+            station.submit_intent(1, station.t, intensity)
+            station.step_until(station.t + PERIOD)
+        speeds[(proportional, intensity)] = station.state().speed
+    assert speeds[(False, 0.25)] == pytest.approx(0.075, rel=0.02)  # off: intensity ignored
+    assert speeds[(True, 0.25)] == pytest.approx(0.0375, rel=0.02)  # half the reference
+    assert speeds[(True, 0.5)] == pytest.approx(0.075, rel=0.02)
