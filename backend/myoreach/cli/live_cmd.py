@@ -314,6 +314,49 @@ def up(
     _fail(f"station stopped: {reason}")
 
 
+def bench_host_cmd(
+    seconds: Annotated[float, typer.Option(min=1.0, help="Seconds of EMG per stream.")] = 10.0,
+    streams: Annotated[int, typer.Option(min=1, help="Concurrent streams.")] = 20,
+    arch: Annotated[str, typer.Option(help="Classifier architecture.")] = "lda-htd-log",
+) -> None:
+    """Host pipeline: per-stage latency and concurrent 11-channel 2 kHz streams per process."""
+    import numpy as np
+
+    from myoreach.live.host_bench import run_streams
+    from myoreach.signal import preprocess, sliding_windows
+    from myoreach_models.factory import make_classifier
+
+    rng = np.random.default_rng(0)
+    n = round(seconds * 2000)
+    emg = (rng.normal(0, 1e-4, (n, 11)) * (1 + np.sin(np.arange(n) / 700)[:, None])).astype(
+        np.float32
+    )
+    labels = (np.arange(n) // 1000) % 9
+    w = sliding_windows(preprocess(emg).filtered, 450, 450).astype(np.float32)
+    clf = make_classifier(arch)
+    clf.fit(w, labels[449::450][: w.shape[0]])
+    with _progress() as prog:
+        one_task = prog.add_task("1 stream", total=n // 50)
+        one = run_streams(clf, emg, 1, on_chunk=lambda: prog.advance(one_task))
+        many_task = prog.add_task(f"{streams} streams", total=n // 50)
+        many = run_streams(clf, emg, streams, on_chunk=lambda: prog.advance(many_task))
+    for r in (one, many):
+        typer.echo(
+            f"{r.streams:3d} stream(s) x {r.seconds:g} s: wall {r.wall_s:.2f} s, CPU "
+            f"{r.cpu_s:.2f} s, real-time factor {r.realtime_factor:.1f}"
+        )
+    typer.echo("per-stage latency (p50 / p99) [ms], 1 stream:")
+    for k, (p50, p99) in one.stage_ms.items():
+        typer.echo(f"  {k:28s} {p50:7.3f} / {p99:7.3f}")
+    cpu_rtf = many.streams * many.seconds / many.cpu_s
+    verdict = "meets" if many.realtime_factor >= 1.0 else "misses"
+    typer.echo(
+        f"{streams} concurrent streams: {verdict} real time (factor {many.realtime_factor:.1f},"
+        f" CPU-time factor {cpu_rtf:.1f}); one process keeps up with about"
+        f" {int(many.realtime_factor * streams)} streams on this machine (target >= 20)"
+    )
+
+
 def add_live_commands(app: typer.Typer) -> None:
     """Add the live station's commands (not the benchmarks) to ``app``."""
     app.command("relay")(relay)
@@ -330,3 +373,4 @@ def register(app: typer.Typer) -> None:
     """Add this module's commands to ``app`` and its benchmarks to ``myoreach bench``."""
     add_live_commands(app)
     bench_app.command("relay")(bench_relay_cmd)
+    bench_app.command("host")(bench_host_cmd)
