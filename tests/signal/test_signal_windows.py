@@ -67,11 +67,16 @@ def test_window_buffer_equals_offline(length: int, increment: int, seed: int) ->
     rng = np.random.default_rng(seed)
     x = rng.standard_normal((1300, 4))
     buf = WindowBuffer(4, length, increment)
-    got, i = [], 0
+    got, ends, i = [], [], 0
     while i < len(x):
         n = int(rng.choice([1, 1, 2, 7, 49, 50, 333]))
         got.append(buf.push(x[i : i + n]))
+        ends.append(buf.last_end_indices)
+        assert ends[-1].shape == (got[-1].shape[0],)
         i += n
+    np.testing.assert_array_equal(
+        np.concatenate(ends), window_end_indices(len(x), length, increment)
+    )
     assert all(g.shape[1:] == (4, length) for g in got)
     windows = np.concatenate(got)
     np.testing.assert_array_equal(windows, sliding_windows(x, length, increment))

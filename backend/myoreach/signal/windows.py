@@ -129,11 +129,18 @@ class WindowBuffer:
         self._buf_start = 0  # stream index of self._buf[0]
         self._n_seen = 0
         self._next_end = self.length - 1  # stream index where the next window ends
+        self._last_ends = np.zeros(0, dtype=np.int64)
 
     @property
     def n_seen(self) -> int:
         """Samples pushed since construction or the last :meth:`reset`."""
         return self._n_seen
+
+    @property
+    def last_end_indices(self) -> npt.NDArray[np.int64]:
+        """(n,) stream index of the last sample of each window the last :meth:`push`
+        returned (the same numbers :func:`window_end_indices` gives offline)."""
+        return self._last_ends.copy()
 
     @property
     def next_end(self) -> int:
@@ -169,13 +176,16 @@ class WindowBuffer:
                 view = np.lib.stride_tricks.sliding_window_view(buf, self.length, axis=0)
                 stop = first_start + (count - 1) * self.increment + 1
                 out = np.array(view[first_start : stop : self.increment], dtype=np.float64)
+            ends = self._next_end + self.increment * np.arange(count, dtype=np.int64)
             self._next_end += count * self.increment
         else:
             out = np.zeros((0, self.n_channels, self.length), dtype=np.float64)
+            ends = np.zeros(0, dtype=np.int64)
         # Keep only what the next window needs (nothing, if it starts after this chunk).
         keep_from = max(self._next_end - self.length + 1 - self._buf_start, 0)
         keep_from = min(keep_from, buf.shape[0])
         self._buf = buf[keep_from:].copy()
         self._buf_start += keep_from
         self._n_seen = n_seen
+        self._last_ends = ends
         return out
