@@ -20,10 +20,11 @@ from myoreach.metrics import compute_metrics
 from myoreach.tasks import DEFAULT_WORKSPACE, TaskPath, get_path
 from myoreach_sim.controller import ControllerConfig, Mode
 from myoreach_sim.ideal_intents import INTENT_PERIOD, IdealIntentSource
+from myoreach_sim.state import STATE_HZ
 from myoreach_sim.station import CONTROL_DT, RobotStation, StationConfig
 
-STATE_PERIOD = 4 * CONTROL_DT
-"""Logging period [s] (125 Hz, the state publication rate)."""
+STATE_PERIOD = 1.0 / STATE_HZ
+"""Logging period [s] (125 Hz, the state publication rate; 4 control steps)."""
 CSV_HEADER = ("t", "x", "y", "vx", "vy", "fx", "fy", "intent")
 
 

@@ -5,6 +5,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
+STATE_HZ = 125.0
+"""Rate at which the robot state is published (and logged by ``myoreach simulate``) [Hz]."""
+
 
 @dataclass(frozen=True)
 class RobotState:
