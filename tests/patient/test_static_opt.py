@@ -103,6 +103,15 @@ def test_elbow_flexion_is_carried_by_biceps_brachialis_brachioradialis(
     assert a["triceps_brachii"] < 0.02
 
 
+def test_shoulder_flexion_is_led_by_anterior_deltoid(
+    movements: dict[str, dict[str, float]],
+) -> None:
+    a = movements["shoulder-flexion"]
+    assert max(a, key=lambda k: a[k]) == "anterior_deltoid"
+    # shoulder extensors stay quiet while the arm is raised forward against gravity
+    assert a["latissimus_dorsi"] < 0.02 and a["posterior_deltoid"] < 0.05
+
+
 def test_movement_timing_follows_the_paper(arm: ArmModel) -> None:
     res = simulate_movement(arm, "shoulder-abduction", 5.0, dt=0.05)
     assert res.t[-1] == pytest.approx(9.0)

@@ -59,7 +59,8 @@ class MovementResult:
     Attributes:
         t: Time (n,) [s].
         q: Joint angles (n, 4) [rad], ``JOINT_NAMES`` order.
-        torque: Required joint torques (n, 4) [N m].
+        torque: Joint torques the muscles must supply (n, 4) [N m] (inverse dynamics, minus
+            what a joint limit carries when the joint rests on it).
         activation: Muscle activations (n, 11), ``CHANNEL_NAMES`` order.
         reserve: Reserve torques (n, 4) [N m] the muscles could not supply.
     """
@@ -129,8 +130,14 @@ def simulate_movement(
     torque = np.zeros_like(q)
     act = np.zeros((t.size, arm.n_muscles))
     res = np.zeros_like(q)
+    lo, hi = arm.joint_range[:, 0], arm.joint_range[:, 1]
     for k in range(t.size):
-        torque[k] = arm.inverse_dynamics(q[k], qd[k], qdd[k], load_kg)
+        tau = arm.inverse_dynamics(q[k], qd[k], qdd[k], load_kg)
+        # a joint resting on its limit (e.g. the extended elbow: olecranon in its fossa) gets
+        # from bone and ligaments whatever torque holds it there; muscles supply the rest
+        at_lo, at_hi = q[k] <= lo + 1e-9, q[k] >= hi - 1e-9
+        tau = np.where(at_lo, np.minimum(tau, 0.0), tau)
+        torque[k] = np.where(at_hi, np.maximum(tau, 0.0), tau)
         sol = activations_for_torque(arm, q[k], torque[k], qd[k])
         act[k], res[k] = sol.activation, sol.reserve
     return MovementResult(t=t, q=q, torque=torque, activation=act, reserve=res)
