@@ -41,6 +41,8 @@ CONTROL_DT = 0.002
 """Control period [s] (500 Hz); the MuJoCo step has the same length."""
 HOME_SEED_Q = np.array([-np.pi / 2, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
 """Elbow-up, wrist-down seed of the inverse kinematics [rad]."""
+FUTURE_STAMP_TOLERANCE = 1.0
+"""Intent stamps up to this far after the station clock are accepted (as "now") [s]."""
 HANDLE_ROTATION = np.diag([-1.0, 1.0, -1.0])
 """Upright handle: tool z axis pointing down, tool x along -x of the base."""
 
@@ -145,7 +147,10 @@ class RobotStation:
 
         ``intensity`` is the EMG intensity reported by the host (>= 0, used only with
         proportional control). Raises :class:`InvalidCommandError` and changes nothing for
-        a class outside 0..8, a non-integer class, a non-finite stamp or intensity.
+        a class outside 0..8, a non-integer class, a non-finite stamp or intensity, or a stamp
+        more than :data:`FUTURE_STAMP_TOLERANCE` after the station clock (it would keep a
+        stale intent alive). A stamp slightly ahead of the clock is taken as the current time;
+        a stamp older than the last one, or older than the deadline, is ignored.
         """
         if isinstance(cls, bool) or not isinstance(cls, int | np.integer) or not 0 <= cls <= 8:
             raise InvalidCommandError(f"intent class must be an integer 0..8, got {cls!r}")
@@ -160,9 +165,15 @@ class RobotStation:
             or intensity < 0.0
         ):
             raise InvalidCommandError(f"intensity must be a finite number >= 0, got {intensity!r}")
+        if stamp > self.t + FUTURE_STAMP_TOLERANCE:
+            raise InvalidCommandError(
+                f"intent stamp {stamp!r} s lies more than {FUTURE_STAMP_TOLERANCE} s after the "
+                f"station clock {self.t:.3f} s"
+            )
+        stamp = min(float(stamp), self.t)  # a clock slightly ahead counts as "now"
         if stamp < self._intent_stamp:
             return  # out of order: an older message never overrides a newer one
-        self._intent_stamp = float(stamp)
+        self._intent_stamp = stamp
         if self._estop or self._protective or self.t - stamp > self.config.safety.intent_deadline:
             return
         self.controller.set_intent(

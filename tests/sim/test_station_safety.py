@@ -64,6 +64,16 @@ def test_command_stream_that_stops_brings_the_arm_to_rest():
     assert after[0].speed > 0.05
 
 
+def test_slightly_future_stamp_counts_as_now():
+    station = RobotStation()
+    station.step_until(0.5)
+    station.submit_intent(3, 0.9)  # clock jitter: 0.4 s ahead, taken as t = 0.5 s
+    assert station.state().intent_age == 0.0
+    states = idle(station, 0.8)
+    assert states[-1].stale
+    assert states[-1].speed < 1e-3
+
+
 def test_late_intent_is_ignored():
     station = RobotStation()
     station.step_until(1.0)
@@ -174,6 +184,7 @@ def test_emergency_stop_during_motion_latches_until_reset():
     [
         (1, float("nan"), None),
         (1, float("inf"), None),
+        (1, 1e6, None),  # far in the future: would keep the intent alive
         (1, 0.0, float("nan")),
         (1, 0.0, -1.0),
         (9, 0.0, None),
