@@ -5,12 +5,16 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import APIRouter, FastAPI
+from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
 
 from myoreach.api.errors import install_error_handlers
-from myoreach.api.middleware import AccessLogMiddleware, BodySizeLimitMiddleware
+from myoreach.api.middleware import (
+    AccessLogMiddleware,
+    BodySizeLimitMiddleware,
+    UnhandledErrorMiddleware,
+)
 from myoreach.api.routers import audit, auth, health, models, patients, sessions
 from myoreach.api.security import LoginThrottle, Passwords
 from myoreach.api.settings import ApiSettings, resolve_jwt_secret
@@ -59,11 +63,10 @@ def create_app(settings: ApiSettings, station: StationClient | None = None) -> F
     )
     install_error_handlers(app)
 
-    v1 = APIRouter(prefix=API_PREFIX)
     for module in (health, auth, patients, sessions, models, audit):
-        v1.include_router(module.router)
-    app.include_router(v1)
+        app.include_router(module.router, prefix=API_PREFIX)
 
+    app.add_middleware(UnhandledErrorMiddleware)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

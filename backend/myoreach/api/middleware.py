@@ -13,6 +13,19 @@ from myoreach.api.errors import error_response
 _log = logging.getLogger("myoreach.api.access")
 
 
+def route_template(scope: Scope, prefix: str = "/api/v1") -> str:
+    """The matched route's path template (``/api/v1/patients/{patient_id}``), or
+    ``<unmatched>``: never the concrete path, which carries ids. Routers included under
+    ``prefix`` report their path relative to it; the prefix is put back."""
+    path = getattr(scope.get("route"), "path", None)
+    if path is None:
+        return "<unmatched>"
+    full = str(scope.get("path", ""))
+    if full.startswith(prefix + "/") and not str(path).startswith(prefix + "/"):
+        return prefix + str(path)
+    return str(path)
+
+
 class BodySizeLimitMiddleware:
     """Answers 413 when a request body exceeds ``max_bytes`` (declared or streamed)."""
 
@@ -87,7 +100,7 @@ class AccessLogMiddleware:
         try:
             await self.app(scope, receive, send_wrapper)
         finally:
-            route = getattr(scope.get("route"), "path", "<unmatched>")
+            route = route_template(scope)
             _log.info(
                 "%s %s %s %.1fms",
                 scope["method"],
@@ -95,3 +108,32 @@ class AccessLogMiddleware:
                 status["code"],
                 (time.perf_counter() - t0) * 1e3,
             )
+
+
+class UnhandledErrorMiddleware:
+    """Turns an unexpected exception into the common 500 body and logs only its type and
+    route: exception messages (e.g. SQL parameters) may hold patient data, so neither they
+    nor tracebacks reach the log."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        started = False
+
+        async def tracking_send(msg: Message) -> None:
+            nonlocal started
+            if msg["type"] == "http.response.start":
+                started = True
+            await send(msg)
+
+        try:
+            await self.app(scope, receive, tracking_send)
+        except Exception as exc:
+            route = route_template(scope)
+            _log.error("unhandled %s in %s %s", type(exc).__name__, scope["method"], route)
+            if not started:
+                await error_response(500, "internal server error")(scope, receive, send)

@@ -82,7 +82,10 @@ def current(url: UrlOption = None) -> None:
 def register(app: typer.Typer) -> None:
     """Add ``myoreach db``, and the ``user`` and ``api`` commands of the same owner."""
     from myoreach.cli import api_cmd, user_cmd
+    from myoreach.cli.bench import bench_app
+    from myoreach.cli.export_bench import bench_export
 
     app.add_typer(db_app, name="db")
     user_cmd.register(app)
     api_cmd.register(app)
+    bench_app.command("export")(bench_export)
