@@ -220,7 +220,8 @@ def bench_sim(
             f" (physics only {b.physics_only_factor:.0f}x, i.e. the loop costs"
             f" {b.physics_only_factor / b.real_time_factor:.1f}x the bare mj_step);"
             f" controller step median {b.control_median_us:.1f} us, p99 {b.control_p99_us:.1f} us"
-            f" (budget 2000 us at 500 Hz); full step median {b.step_median_us:.1f} us"
+            f" (budget 2000 us at 500 Hz); full step median {b.step_median_us:.1f} us,"
+            f" i.e. {2000.0 / b.step_median_us:.1f}x real time at the median step"
         )
 
 
