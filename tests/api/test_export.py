@@ -13,12 +13,14 @@ import pyedflib
 import pytest
 from sqlalchemy import insert
 
-from myoreach.api.export import edf_label, iter_session_csv, iter_session_json
+from myoreach.api.export import edf_label, iter_session_csv, iter_session_json, write_session_edf
 from myoreach.channels import CHANNEL_NAMES
 from myoreach.storage import (
+    IntentRow,
     Patient,
     RobotSample,
     TrainingSession,
+    make_emg_chunk,
     make_engine,
     make_session_factory,
     upgrade_database,
@@ -206,3 +208,38 @@ def test_exports_stream_in_bounded_memory(tmp_path: Path) -> None:
         assert peak_big < 1.3 * peak_small, (name, peak_small, peak_big)
         assert peak_big < total_big  # the whole document is never held
     engine.dispose()
+
+
+def test_edf_keeps_every_annotation_when_dense(tmp_path: Path) -> None:
+    """300 intent changes in 3 s exceed what 1-s records hold: shorter records are used."""
+    url = f"sqlite:///{tmp_path / 'dense.db'}"
+    upgrade_database(url)
+    engine = make_engine(url)
+    rng = np.random.default_rng(3)
+    emg = rng.uniform(-1e-3, 1e-3, (6000, 11)).astype(np.float32)
+    with make_session_factory(engine)() as db:
+        p = Patient(code="DENSE")
+        db.add(p)
+        db.flush()
+        s = TrainingSession(patient_id=p.id, mode="open-loop", path="circle")
+        db.add(s)
+        db.flush()
+        db.add(make_emg_chunk(emg, seq=0, t0=0.0, fs=2000.0, session_id=s.id))
+        db.add_all(
+            [
+                IntentRow(session_id=s.id, t=i * 0.01, intent_class=i % 2, intensity=0.1)
+                for i in range(300)
+            ]
+        )
+        db.commit()
+        assert write_session_edf(db, s, tmp_path / "d.edf") == 6000
+    engine.dispose()
+    with pyedflib.EdfReader(str(tmp_path / "d.edf")) as f:
+        onsets, _, texts = f.readAnnotations()
+        assert f.getSampleFrequency(0) == 2000.0
+        assert f.datarecord_duration < 1.0
+        got = f.readSignal(3)
+        lsb = (f.getPhysicalMaximum(3) - f.getPhysicalMinimum(3)) / 65535
+    assert len(texts) == 300
+    np.testing.assert_allclose(onsets, np.arange(300) * 0.01, atol=1e-4)
+    np.testing.assert_allclose(got[:6000], emg[:, 3] * 1e6, atol=lsb)

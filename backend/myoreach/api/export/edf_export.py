@@ -1,11 +1,11 @@
 """EDF+ export of a session's raw EMG (pyedflib), streamed from the database.
 
 Signals: one per EMG channel, labelled with the muscle name (at most 16 characters, see
-:func:`edf_label`), physical unit µV, 1-s data records, 16-bit samples scaled to each
-channel's range. Annotations: changes of the classified intent, trial starts and ends, and
-the session events. The file is written to a temporary file in two passes over the EMG
-chunks (range, then samples), each holding one page of chunks and one data record in
-memory, then streamed to the client and deleted.
+:func:`edf_label`), physical unit µV, 1-s data records (shorter when many annotations need
+room), 16-bit samples scaled to each channel's range. Annotations: changes of the
+classified intent, trial starts and ends, and the session events. The file is written to a
+temporary file in two passes over the EMG chunks (range, then samples), each holding one
+page of chunks and one data record in memory, then streamed to the client and deleted.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +39,8 @@ _ABBREVIATIONS = {
 _UV_PER_V = 1e6
 #: Most annotation signals edflib allows.
 _MAX_ANNOTATION_SIGNALS = 64
+#: Data record durations tried, longest first [s].
+_RECORD_DURATIONS = (1.0, 0.5, 0.25, 0.2, 0.1, 0.05, 0.02, 0.01)
 INTENT_NAMES: tuple[str, ...] = (
     "rest",
     "forward",
@@ -143,22 +146,28 @@ def write_session_edf(
     db: Session, session: TrainingSession, path: Path, batch: int = 16, page: int = 5000
 ) -> int:
     """Write the EMG of ``session`` to an EDF+ file at ``path``; return the samples per
-    channel written (the last data record is zero-padded to a whole second).
+    channel written (the last data record is zero-padded to the record length: 1 s, or
+    shorter when the annotations need more records).
 
     Raises:
         ExportError: no EMG, inconsistent chunks, or a non-integer sampling rate.
     """
     scan = _scan(db, session.id, batch)
     fs = int(scan.fs)
-    n_records = math.ceil(scan.n_samples / fs)
     labels = [edf_label(n) for n in session_channel_names(session, scan.n_channels)]
     if len(set(labels)) != len(labels):
         labels = [f"{lab[:12]}_{i}" for i, lab in enumerate(labels)]
-    annotations = _annotations(db, session, scan.t0, n_records, page)
-    n_annot_signals = min(_MAX_ANNOTATION_SIGNALS, 1 + math.ceil(len(annotations) / n_records))
+    # Annotation onsets are kept to the 1-s grid's length; shorter records only add room.
+    annotations = _annotations(db, session, scan.t0, math.ceil(scan.n_samples / fs), page)
+    record_s, n_annot_signals = _record_layout(fs, scan.n_samples, len(annotations))
+    spr = round(fs * record_s)
+    n_records = math.ceil(scan.n_samples / spr)
     capacity = n_records * n_annot_signals - 1
     if len(annotations) > capacity:
-        annotations = annotations[:capacity]
+        annotations = [
+            *annotations[: capacity - 1],
+            (annotations[capacity - 1][0], "annotations truncated"),
+        ]
     headers: list[dict[str, str | int | float | None]] = []
     for ch, label in enumerate(labels):
         lo, hi = _physical_range(float(scan.lo[ch]), float(scan.hi[ch]))
@@ -179,21 +188,25 @@ def write_session_edf(
     try:
         writer.setSignalHeaders(headers)
         writer.set_number_of_annotation_signals(n_annot_signals)
+        if record_s != 1.0:
+            with warnings.catch_warnings():  # "forcing a record duration": intended here
+                warnings.simplefilter("ignore", UserWarning)
+                writer.setDatarecordDuration(record_s)
         start = session.started_at or session.created_at
         if start is not None:
             writer.setStartdatetime(start.replace(tzinfo=None, microsecond=0))
         writer.setEquipment("MyoReach")
-        record = np.zeros((fs, scan.n_channels), dtype=np.float64)
+        record = np.zeros((spr, scan.n_channels), dtype=np.float64)
         fill = 0
         for block in iter_emg_chunks(db, session_id=session.id, batch=batch):
             data = block.data
             pos = 0
             while pos < data.shape[0]:
-                take = min(fs - fill, data.shape[0] - pos)
+                take = min(spr - fill, data.shape[0] - pos)
                 record[fill : fill + take] = data[pos : pos + take]
                 fill += take
                 pos += take
-                if fill == fs:
+                if fill == spr:
                     _write_record(writer, record)
                     fill = 0
         if fill:
@@ -204,6 +217,24 @@ def write_session_edf(
     finally:
         writer.close()
     return scan.n_samples
+
+
+def _record_layout(fs: int, n_samples: int, n_annotations: int) -> tuple[float, int]:
+    """(data record duration [s], annotation signals) with room for every annotation.
+
+    edflib stores one annotation per annotation signal per data record, at most 64 signals;
+    1-s records are used unless the annotations need more records (shorter ones)."""
+    layout = (1.0, _MAX_ANNOTATION_SIGNALS)
+    for record_s in _RECORD_DURATIONS:
+        spr = fs * record_s
+        if abs(spr - round(spr)) > 1e-9 or round(spr) < 1:
+            continue
+        n_records = math.ceil(n_samples / round(spr))
+        signals = 1 + math.ceil(n_annotations / n_records)
+        layout = (record_s, min(signals, _MAX_ANNOTATION_SIGNALS))
+        if signals <= _MAX_ANNOTATION_SIGNALS:
+            break
+    return layout
 
 
 def _write_record(writer: pyedflib.EdfWriter, record: np.ndarray) -> None:
