@@ -181,12 +181,15 @@ async def _drive(
                                         detail=f"0:{req.path}"))  # fmt: skip
             with _ignore_timeout():
                 async with asyncio.timeout(15):
-                    while seen.result is None:
+                    while seen.result is None and peer.alive("recorder"):
                         await asyncio.sleep(0.05)
             peer.publish(p.SessionEvent(session_id=session_id, kind="session_end"))
             with _ignore_timeout():
                 async with asyncio.timeout(20):  # the host answers after its EMG backlog
-                    while not {"host_stats", "robot_stats"} <= seen.stats.keys():
+                    while any(
+                        peer.alive(role) and f"{role}_stats" not in seen.stats
+                        for role in ("host", "robot")
+                    ):
                         await asyncio.sleep(0.05)
             await asyncio.sleep(1.1)  # one more relay stats period
         finally:
