@@ -149,3 +149,14 @@ def test_grid_cache_round_trips_and_rejects_a_stale_file(
     assert rebuilt.table.shape[:2] == (1, 1) and rebuilt.table.max() > 0.05
     with np.load(path) as z:
         assert str(z["fingerprint"]) == rebuilt.fingerprint()
+
+
+def test_single_position_fast_path_equals_general_interpolation(grid: ActivationGrid) -> None:
+    rng = np.random.default_rng(1)
+    f = rng.normal(0.0, 12.0, (50, 2))
+    same = grid.activations(np.tile([0.07, -0.49], (50, 1)), f)
+    # a second, different position forces the general path; compare the common rows
+    mixed = grid.activations(
+        np.vstack([np.tile([0.07, -0.49], (50, 1)), [[0.2, -0.6]]]), np.vstack([f, [[1.0, 1.0]]])
+    )
+    np.testing.assert_allclose(same, mixed[:50], atol=1e-12)

@@ -218,6 +218,23 @@ def bench_synth_cmd(
             syn.generate(a[k : k + chunk])
         dt, dc = time.perf_counter() - t0, time.process_time() - c0
         table.add_row(mode, f"{dt:.3f}", f"{seconds / dt:.0f}", f"{seconds / max(dc, 1e-9):.0f}")
+    from myoreach.patient.virtual_patient import VirtualPatient
+    from myoreach.tasks import get_path
+
+    vp = VirtualPatient(seed=1, path=get_path("circle"))
+    xy = np.array([0.1, -0.525])
+    t0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(0, n, 100):
+        vp.set_robot_state(xy, (0.0, 0.0), vp.time)
+        vp.generate(100)
+        xy = xy + 0.004 * vp.intent.force_xy * 0.05
+    dt, dc = time.perf_counter() - t0, time.process_time() - c0
+    table.add_row(
+        "virtual patient, closed loop (50 ms)",
+        f"{dt:.3f}",
+        f"{seconds / dt:.0f}",
+        f"{seconds / max(dc, 1e-9):.0f}",
+    )
     Console().print(table)
     Console().print("CPU-time figures are less disturbed by other load on the machine.")
 

@@ -81,6 +81,15 @@ class ActivationGrid:
                         table[i, j, k, m] = activations_for_torque(arm, q, tau).activation
         return cls(spec=spec, table=table, placement=placement)
 
+    def _padded(self) -> FloatArray:
+        """The table with a zero-force layer in front of the magnitudes (cached)."""
+        pad = getattr(self, "_pad", None)
+        if pad is None or pad.shape[3] != self.table.shape[3] + 1:
+            zero = np.zeros_like(self.table[:, :, :, :1])
+            pad = np.concatenate([zero, self.table], axis=3)
+            self._pad = pad
+        return pad
+
     def fingerprint(self) -> str:
         """Hash of what the table depends on: the arm model file, the grid and the placement."""
         return grid_fingerprint(self.spec, self.placement)
@@ -133,8 +142,6 @@ class ActivationGrid:
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(f))):
             raise ArmModelError("hand_xy and force_xy must be finite")
         s = self.spec
-        xi, xw = _bracket(np.asarray(s.xs), p[:, 0])
-        yi, yw = _bracket(np.asarray(s.ys), p[:, 1])
         na = s.n_angles
         ang = direction_angle(f) * na / (2 * np.pi)
         a0 = np.floor(ang).astype(int) % na
@@ -143,7 +150,24 @@ class ActivationGrid:
         mag = np.hypot(f[:, 0], f[:, 1])
         mags = np.concatenate([[0.0], np.asarray(s.magnitudes)])
         mi, mw = _bracket(mags, mag, extrapolate=True)
-        tab = np.concatenate([np.zeros_like(self.table[:, :, :, :1]), self.table], axis=3)
+        tab = self._padded()
+        if np.all(p == p[0]):
+            # one hand position (the live case): interpolate in space once
+            xi, xw = _bracket(np.asarray(s.xs), p[:1, 0])
+            yi, yw = _bracket(np.asarray(s.ys), p[:1, 1])
+            sub = (
+                (1 - xw[0]) * (1 - yw[0]) * tab[xi[0], yi[0]]
+                + xw[0] * (1 - yw[0]) * tab[xi[0] + 1, yi[0]]
+                + (1 - xw[0]) * yw[0] * tab[xi[0], yi[0] + 1]
+                + xw[0] * yw[0] * tab[xi[0] + 1, yi[0] + 1]
+            )
+            out = np.zeros((p.shape[0], tab.shape[-1]))
+            for ai, wa in ((a0, 1 - aw), (a1, aw)):
+                for dm, wm in ((0, 1 - mw), (1, mw)):
+                    out += (wa * wm)[:, None] * sub[ai, mi + dm]
+            return np.clip(out, 0.0, 1.0)
+        xi, xw = _bracket(np.asarray(s.xs), p[:, 0])
+        yi, yw = _bracket(np.asarray(s.ys), p[:, 1])
         out = np.zeros((p.shape[0], tab.shape[-1]))
         for dx, wx in ((0, 1 - xw), (1, xw)):
             for dy, wy in ((0, 1 - yw), (1, yw)):

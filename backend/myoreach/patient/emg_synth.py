@@ -58,6 +58,9 @@ FATIGUED_SHARES: Final[tuple[float, float, float]] = (0.75, 0.25, 0.0)
 #: Fatigue state at which the spectrum is fully the fatigued one.
 FATIGUE_FULL: Final[float] = 0.5
 
+#: Minimum block of noise generated at once [samples] (amortises per-call overhead).
+NOISE_BLOCK: Final[int] = 2000
+
 #: Low-pass corner of motion artefacts [Hz].
 ARTEFACT_CORNER_HZ: Final[float] = 6.0
 
@@ -132,6 +135,7 @@ class EmgSynthesizer:
         self._art_sos = signal.butter(2, ARTEFACT_CORNER_HZ, fs=fs, output="sos")
         self._art_zi = np.zeros((self._art_sos.shape[0], 2, n))
         self._fat_state = np.zeros(n)
+        self._noise_buf = np.zeros((0, 5, n), dtype=np.float32)
         self._n = 0
 
     @property
@@ -162,17 +166,16 @@ class EmgSynthesizer:
         fat, self._fat_zi = signal.lfilter(self._fat_b, self._fat_a, a, axis=0, zi=self._fat_zi)
         self._fat_state = fat[-1].copy()
         phi = np.minimum(fat * (1.0 / FATIGUE_FULL), 1.0).astype(np.float32)
+        noise = self._take_noise(n)  # (n, 5, 11): 3 shaped bases, floor, artefacts
         carrier = np.zeros((n, N_CHANNELS), dtype=np.float32)
-        for k, sos in enumerate(self._sos):
-            noise = self._rng_bases[k].standard_normal((n, N_CHANNELS), dtype=np.float32)
-            shaped, self._zi[k] = signal.sosfilt(sos, noise, axis=0, zi=self._zi[k])
+        for k in range(len(self._sos)):
             fresh = self._shares[:, k].astype(np.float32)
             share = fresh + phi * (np.float32(FATIGUED_SHARES[k]) - fresh)
-            carrier += np.sqrt(share) * shaped
+            carrier += np.sqrt(share) * noise[:, k]
         amp = subj.mvc_rms * emg_amplitude(a, subj.shape) * (1.0 + subj.fatigue_gain * fat)
         muscles = amp * carrier
         emg = (muscles @ self.mixing.T) * sess.gain
-        emg += self._rng_floor.standard_normal((n, N_CHANNELS), dtype=np.float32) * sess.noise_rms
+        emg += noise[:, 3] * sess.noise_rms
         t = (self._n + np.arange(n)) / self.fs
         w = 2 * np.pi * self.mains_hz * t
         p1, p3 = sess.mains_phase, 3 * sess.mains_phase
@@ -181,9 +184,35 @@ class EmgSynthesizer:
         emg += np.outer(np.cos(w), sess.mains_amp * np.sin(p1))
         emg += np.outer(np.sin(3 * w), 0.3 * sess.mains_amp * np.cos(p3))
         emg += np.outer(np.cos(3 * w), 0.3 * sess.mains_amp * np.sin(p3))
-        emg += self._artefacts(n)
+        emg += noise[:, 4]
         self._n += n
         return emg.astype(np.float32)
+
+    def _take_noise(self, n: int) -> npt.NDArray[np.float32]:
+        """The next n rows (n, 5, 11) of the activation-independent noise streams.
+
+        They are produced in blocks of at least ``NOISE_BLOCK`` samples (fewer, larger calls
+        for small live chunks); random draws and filter states run in sequence, so the
+        stream does not depend on how it is cut into chunks.
+        """
+        if self._noise_buf.shape[0] < n:
+            m = max(n - self._noise_buf.shape[0], NOISE_BLOCK)
+            parts = []
+            for k, sos in enumerate(self._sos):
+                white = self._rng_bases[k].standard_normal((m, N_CHANNELS), dtype=np.float32)
+                shaped, self._zi[k] = signal.sosfilt(sos, white, axis=0, zi=self._zi[k])
+                parts.append(shaped.astype(np.float32, copy=False))
+            parts.append(self._rng_floor.standard_normal((m, N_CHANNELS), dtype=np.float32))
+            parts.append(self._artefacts(m).astype(np.float32))
+            block = np.stack(parts, axis=1)
+            if self._noise_buf.shape[0] == 0:
+                if m == n:  # exactly what is asked (large offline chunks): no copy
+                    return block
+                self._noise_buf = block
+            else:
+                self._noise_buf = np.concatenate([self._noise_buf, block])
+        out, self._noise_buf = self._noise_buf[:n], self._noise_buf[n:]
+        return out
 
     def _artefacts(self, n: int) -> FloatArray:
         """Motion artefacts (n, 11) [V]: impulses at Poisson times, low-pass filtered."""
