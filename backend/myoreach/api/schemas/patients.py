@@ -11,7 +11,6 @@ from myoreach.api.schemas.common import InModel, OutModel, UtcDatetime
 
 Sex = Literal["female", "male", "other", "unknown"]
 Side = Literal["left", "right", "both", "none"]
-PatientCode = str
 
 
 class ScoreIn(InModel):
