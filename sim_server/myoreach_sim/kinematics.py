@@ -61,11 +61,11 @@ def solve_joint_speeds(
     """
     if jacobian.shape != (6, 6) or twist.shape != (6,):
         raise ValueError(f"expected J (6, 6) and xi (6,), got {jacobian.shape}, {twist.shape}")
-    if not (math.isfinite(float(jacobian.sum())) and math.isfinite(float(twist.sum()))):
-        raise ValueError("non-finite Jacobian or twist")
-    # LAPACK directly (getrf / gecon / getrs): this runs at 500 Hz, wrappers cost more than
-    # the factorisation of a 6x6 matrix.
-    anorm = float(abs(jacobian).sum(axis=0).max())
+    # LAPACK directly (lange / getrf / gecon / getrs): this runs at 500 Hz, and wrappers cost
+    # more than the factorisation of a 6x6 matrix.
+    anorm = lapack.dlange("1", jacobian)
+    if not math.isfinite(anorm):
+        raise ValueError("non-finite Jacobian")
     lu, piv, info = lapack.dgetrf(jacobian)
     if info == 0:
         rcond, _ = lapack.dgecon(lu, anorm, norm="1")
@@ -74,10 +74,15 @@ def solve_joint_speeds(
         cond = float("inf")
     if cond <= cond_threshold:
         q_dot, _ = lapack.dgetrs(lu, piv, twist)
-        return JointSpeedSolution(q_dot, cond, False)
-    jjt = jacobian @ jacobian.T + damping**2 * np.eye(6)
-    q_dot = jacobian.T @ scipy.linalg.solve(jjt, twist, assume_a="pos", check_finite=False)
-    return JointSpeedSolution(q_dot, cond, True)
+        damped = False
+    else:
+        jjt = jacobian @ jacobian.T + damping**2 * np.eye(6)
+        q_dot = jacobian.T @ scipy.linalg.solve(jjt, twist, assume_a="pos", check_finite=False)
+        damped = True
+    # One check on the result covers a non-finite twist (NaN/inf propagate).
+    if not math.isfinite(float(q_dot.sum())):
+        raise ValueError("non-finite twist")
+    return JointSpeedSolution(q_dot, cond, damped)
 
 
 class HandleKinematics:

@@ -123,6 +123,14 @@ def test_inverse_rejects_bad_input(kin):
     jac = kin.jacobian(np.zeros(6))
     with pytest.raises(ValueError, match="non-finite"):
         solve_joint_speeds(jac, np.array([np.nan, 0, 0, 0, 0, 0.0]))
+    bad = jac.copy()
+    bad[2, 3] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        solve_joint_speeds(bad, np.zeros(6))
+    singular = jac.copy()
+    singular[:, 4] = singular[:, 3]
+    with pytest.raises(ValueError, match="non-finite"):
+        solve_joint_speeds(singular, np.array([0.0, 0.0, np.inf, 0.0, 0.0, 0.0]))
     with pytest.raises(ValueError, match="expected"):
         solve_joint_speeds(jac, np.zeros(3))
 
