@@ -22,6 +22,8 @@ from myoreach.storage.emg_chunks import (
     make_emg_chunk,
 )
 from myoreach.storage.people import SEXES, SIDES, USER_ROLES, ClinicalScore, Patient, User
+from myoreach.storage.recordings import load_stored_recording, store_recording
+from myoreach.storage.registry import activate_classifier, active_classifier
 from myoreach.storage.sessions import (
     SESSION_MODES,
     SESSION_STATUSES,
@@ -60,15 +62,19 @@ __all__ = [
     "Trial",
     "TrialMetrics",
     "User",
+    "activate_classifier",
+    "active_classifier",
     "alembic_config",
     "current_revision",
     "decode_chunk",
     "downgrade_database",
     "encode_chunk",
     "iter_emg_chunks",
+    "load_stored_recording",
     "make_emg_chunk",
     "make_engine",
     "make_session_factory",
+    "store_recording",
     "upgrade_database",
     "utcnow",
 ]

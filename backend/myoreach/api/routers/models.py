@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Query
-from sqlalchemy import select, update
+from sqlalchemy import select
 
 from myoreach.api.audit_log import record_audit
 from myoreach.api.deps import DbSession, ReadPrincipal, WritePrincipal
@@ -13,7 +13,7 @@ from myoreach.api.errors import AUTH_ERRORS
 from myoreach.api.routers._common import MAX_ID, Limit, Offset, get_or_404, paginate
 from myoreach.api.schemas.common import Page
 from myoreach.api.schemas.models import ClassifierModelOut
-from myoreach.storage import ClassifierModel
+from myoreach.storage import ClassifierModel, activate_classifier
 
 router = APIRouter(prefix="/models", tags=["models"], responses=AUTH_ERRORS)
 
@@ -64,20 +64,7 @@ def activate_model(
 ) -> ClassifierModelOut:
     """Make a model the active one of its patient and region (the previous one is
     deactivated)."""
-    model = get_or_404(db, ClassifierModel, model_id, "model")
-    same_patient = (
-        ClassifierModel.patient_id.is_(None)
-        if model.patient_id is None
-        else ClassifierModel.patient_id == model.patient_id
-    )
-    same_region = (
-        ClassifierModel.region.is_(None)
-        if model.region is None
-        else ClassifierModel.region == model.region
-    )
-    db.execute(update(ClassifierModel).where(same_patient, same_region).values(active=False))
-    model.active = True
-    db.commit()
-    db.refresh(model)
+    get_or_404(db, ClassifierModel, model_id, "model")
+    model = activate_classifier(db, model_id)
     record_audit(db, who.username, "model_activate", f"model/{model.id}")
     return ClassifierModelOut.model_validate(model)
