@@ -44,6 +44,10 @@ def _fail(message: str, code: int = 1) -> None:
     raise typer.Exit(code=code)
 
 
+def _num(value: float | None, digits: int) -> str:
+    return "n/a" if value is None else f"{value:.{digits}f}"
+
+
 def _progress() -> Progress:
     return Progress(
         TextColumn("{task.description}"),
@@ -91,8 +95,8 @@ def simulate(
     ] = None,
 ) -> None:
     """Run the robot station headless with ideal intents; print the metrics as JSON."""
-    if not (math.isfinite(duration) and 0.0 < duration <= 3600.0):
-        _fail(f"--duration must be in (0, 3600] s, got {duration}")
+    if not (math.isfinite(duration) and 0.1 <= duration <= 3600.0):
+        _fail(f"--duration must be in [0.1, 3600] s, got {duration}")
     if stop_intents_at is not None and not (
         math.isfinite(stop_intents_at) and stop_intents_at >= 0.0
     ):
@@ -124,8 +128,8 @@ def simulate_report(
     write_csvs: Annotated[bool, typer.Option("--csv/--no-csv", help="Also write CSVs.")] = False,
 ) -> None:
     """Every path in both modes: trajectory plots, metrics.json, a Markdown table (+ CSVs)."""
-    if not (math.isfinite(duration) and 0.0 < duration <= 3600.0):
-        _fail(f"--duration must be in (0, 3600] s, got {duration}")
+    if not (math.isfinite(duration) and 0.1 <= duration <= 3600.0):
+        _fail(f"--duration must be in [0.1, 3600] s, got {duration}")
     from myoreach.tasks import get_path
     from myoreach_sim.plotting import plot_run
     from myoreach_sim.simulate import write_csv
@@ -149,10 +153,10 @@ def simulate_report(
     for key, s in results.items():
         mode_name, path_name = key.split("/")
         lines.append(
-            f"| {mode_name} | {path_name} | {s['smoothness']:.3f} | {s['range_deviation']:.4f} "
-            f"| {s['normalized_path_length']:.3f} | {s['max_tcp_speed']:.3f} "
-            f"| {1e3 * s['rms_distance']:.1f} | {s['workspace_violations']} "
-            f"| {s['protective_stops']} |"
+            f"| {mode_name} | {path_name} | {_num(s['smoothness'], 3)} "
+            f"| {_num(s['range_deviation'], 4)} | {_num(s['normalized_path_length'], 3)} "
+            f"| {s['max_tcp_speed']:.3f} | {1e3 * s['rms_distance']:.1f} "
+            f"| {s['workspace_violations']} | {s['protective_stops']} |"
         )
     table = "\n".join(lines)
     (out_dir / "metrics.md").write_text(table + "\n")

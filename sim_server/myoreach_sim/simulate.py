@@ -26,6 +26,8 @@ from myoreach_sim.station import CONTROL_DT, RobotStation, StationConfig
 STATE_PERIOD = 1.0 / STATE_HZ
 """Logging period [s] (125 Hz, the state publication rate; 4 control steps)."""
 CSV_HEADER = ("t", "x", "y", "vx", "vy", "fx", "fy", "intent")
+MIN_DURATION = 0.1
+"""Shortest simulation [s] (the metrics need a few samples)."""
 
 
 @dataclass(frozen=True)
@@ -80,10 +82,11 @@ def run_simulation(
         progress: called with the simulated time [s] about every 0.5 s.
 
     Raises:
-        ValueError: non-positive or non-finite duration, or a bad ``stop_intents_at``.
+        ValueError: duration below :data:`MIN_DURATION` or non-finite, or a bad
+            ``stop_intents_at``.
     """
-    if not (math.isfinite(duration) and duration > 0.0):
-        raise ValueError(f"duration must be a positive number of seconds, got {duration}")
+    if not (math.isfinite(duration) and duration >= MIN_DURATION):
+        raise ValueError(f"duration must be at least {MIN_DURATION} s, got {duration}")
     if stop_intents_at is not None and not (
         math.isfinite(stop_intents_at) and stop_intents_at >= 0.0
     ):

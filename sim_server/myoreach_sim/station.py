@@ -41,6 +41,8 @@ CONTROL_DT = 0.002
 """Control period [s] (500 Hz); the MuJoCo step has the same length."""
 HOME_SEED_Q = np.array([-np.pi / 2, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
 """Elbow-up, wrist-down seed of the inverse kinematics [rad]."""
+SETTLE_STEPS = 250
+"""Physics steps (0.5 s) run at construction so the arm starts settled under the handle load."""
 FUTURE_STAMP_TOLERANCE = 1.0
 """Intent stamps up to this far after the station clock are accepted (as "now") [s]."""
 HANDLE_ROTATION = np.diag([-1.0, 1.0, -1.0])
@@ -118,6 +120,9 @@ class RobotStation:
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = self.home_q
         self.data.act[:] = self.home_q
+        # Let the servos take the handle's weight before t = 0, so the arm starts at rest.
+        for _ in range(SETTLE_STEPS):
+            mujoco.mj_step(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)
         self.t = 0.0
         self._n_steps = 0
@@ -131,7 +136,7 @@ class RobotStation:
         self._external_force = np.zeros(3)
         self._external_until = -math.inf
         self.force = np.zeros(3)
-        self.position, self.rotation, self.jacobian = self.kin.pose_and_jacobian(self.home_q)
+        self.position, self.rotation, self.jacobian = self.kin.pose_and_jacobian(self.data.qpos)
         self.velocity = np.zeros(3)
         self.controller.reset()
         self.limiter.reset()

@@ -21,6 +21,11 @@ register(app)
 runner = CliRunner()
 
 
+def test_run_simulation_rejects_a_too_short_duration():
+    with pytest.raises(ValueError, match="at least"):
+        run_simulation(Mode.OPEN_LOOP, get_path("circle"), 0.01)
+
+
 def test_ideal_source_points_along_the_circle():
     path = get_path("circle")
     source = IdealIntentSource(path)
@@ -121,6 +126,7 @@ def test_cli_stop_intents_at_brings_the_handle_to_rest(tmp_path, mode):
     [
         ["--duration", "-1"],
         ["--duration", "nan"],
+        ["--duration", "0.01"],
         ["--stop-intents-at", "-2"],
         ["--path", "square"],
         ["--mode", "fast"],
