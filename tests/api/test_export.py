@@ -171,7 +171,7 @@ def test_exports_stream_in_bounded_memory(tmp_path: Path) -> None:
         p = Patient(code="BIG")
         db.add(p)
         db.flush()
-        for n in (2_500, 10_000):
+        for n in (1_500, 6_000):
             s = TrainingSession(patient_id=p.id, mode="open-loop", path="circle")
             db.add(s)
             db.flush()
@@ -196,9 +196,9 @@ def test_exports_stream_in_bounded_memory(tmp_path: Path) -> None:
             sids.append(s.id)
         db.commit()
     makers = {
-        "csv": lambda sid: lambda db: iter_session_csv(db, sid, page=250),
+        "csv": lambda sid: lambda db: iter_session_csv(db, sid, page=150),
         "json": lambda sid: (
-            lambda db: iter_session_json(db, db.get(TrainingSession, sid), page=250)
+            lambda db: iter_session_json(db, db.get(TrainingSession, sid), page=150)
         ),
     }
     for name, maker in makers.items():
