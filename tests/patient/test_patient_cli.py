@@ -52,7 +52,13 @@ def test_synth_protocol_writes_the_requested_recordings(app: typer.Typer, tmp_pa
 
 @pytest.mark.parametrize(
     "extra",
-    [["--regions", "X"], ["--levels", "5,abc"], ["--dates", "0"], ["--levels", "100"]],
+    [
+        ["--regions", "X"],
+        ["--levels", "5,abc"],
+        ["--dates", "0"],
+        ["--levels", "100"],
+        ["--side", "middle"],
+    ],
 )
 def test_synth_protocol_bad_options_exit_nonzero(
     app: typer.Typer, tmp_path: Path, extra: list[str]

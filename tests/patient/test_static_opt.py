@@ -11,7 +11,7 @@ from scipy.optimize import minimize
 from myoreach.channels import CHANNEL_NAMES
 from myoreach.patient.activation_grid import ActivationGrid, GridSpec
 from myoreach.patient.arm_model import ArmModel, ArmModelError
-from myoreach.patient.ik import solve_hand_posture
+from myoreach.patient.ik import ArmPlacement, solve_hand_posture
 from myoreach.patient.movements import MOVEMENTS, simulate_movement
 from myoreach.patient.static_opt import (
     activations_for_torque,
@@ -160,3 +160,20 @@ def test_single_position_fast_path_equals_general_interpolation(grid: Activation
         np.vstack([np.tile([0.07, -0.49], (50, 1)), [[0.2, -0.6]]]), np.vstack([f, [[1.0, 1.0]]])
     )
     np.testing.assert_allclose(same, mixed[:50], atol=1e-12)
+
+
+def test_left_arm_is_the_mirror_image_of_the_right(grid: ActivationGrid) -> None:
+    left = grid.for_side("left")
+    xy, f = np.array([0.12, -0.5]), np.array([6.0, 9.0])
+    flip = np.array([-1.0, 1.0])
+    np.testing.assert_allclose(
+        left.activations([xy], [f]), grid.activations([xy * flip], [f * flip]), atol=1e-12
+    )
+    # pushing right (toward the midline) with the left arm is adduction work, like pushing
+    # left with the right arm (pectoralis major, anterior deltoid)
+    push_right = left.activations([[0.0, -0.525]], [[15.0, 0.0]])[0]
+    push_left = grid.activations([[0.0, -0.525]], [[-15.0, 0.0]])[0]
+    np.testing.assert_allclose(push_right, push_left, atol=1e-12)
+    assert push_right[M["pectoralis_major"]] > 0.03
+    with pytest.raises(ArmModelError):
+        ArmPlacement(side="middle")  # type: ignore[arg-type]

@@ -142,6 +142,7 @@ def synth_protocol_cmd(
     mains_hz: Annotated[
         float | None, typer.Option(help="Power-line frequency [Hz] (default: settings).")
     ] = None,
+    side: Annotated[str, typer.Option(help="Affected (working) arm: right or left.")] = "right",
 ) -> None:
     """Synthesise the paper's isometric protocol for one subject: one .npz per 85 s sequence
     (S<subject>_D<date>_<region>_<level>N.npz) and one per muscle MVC trial (mvc/)."""
@@ -167,6 +168,8 @@ def synth_protocol_cmd(
         _fail(f"--dates are numbered from 1, got {dates}")
     if subject < 0:
         _fail(f"--subject must be >= 0, got {subject}")
+    if side not in ("right", "left"):
+        _fail(f"--side must be right or left, got {side!r}")
     hz = mains_hz if mains_hz is not None else Settings().mains_hz
     total = len(d) * (len(lv) * len(rg) + (11 if mvc else 0))
     with Progress(
@@ -176,7 +179,7 @@ def synth_protocol_cmd(
         TimeElapsedColumn(),
     ) as progress:
         task = progress.add_task("activation grid", total=total)
-        grid = ActivationGrid.build()
+        grid = ActivationGrid.build().for_side("left" if side == "left" else "right")
 
         def _done(path: Path) -> None:
             progress.update(task, advance=1, description=path.name)

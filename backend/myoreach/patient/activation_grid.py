@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -65,15 +66,20 @@ class ActivationGrid:
         spec: GridSpec | None = None,
         placement: ArmPlacement | None = None,
     ) -> ActivationGrid:
-        """Solve the static optimisation at every node (about 1 s for the default grid)."""
+        """Solve the static optimisation at every node (about 1 s for the default grid).
+
+        The table is always solved for the right arm (nodes in right-arm coordinates); a
+        left-side placement mirrors positions and forces in :meth:`activations`.
+        """
         arm = arm or load_arm_model()
         spec = spec or GridSpec()
         placement = placement or ArmPlacement()
+        right = replace(placement, side="right")
         angles = np.arange(spec.n_angles) * 2 * np.pi / spec.n_angles
         table = np.zeros((len(spec.xs), len(spec.ys), spec.n_angles, len(spec.magnitudes), 11))
         for i, x in enumerate(spec.xs):
             for j, y in enumerate(spec.ys):
-                q = solve_hand_posture(arm, (x, y), placement).q
+                q = solve_hand_posture(arm, (x, y), right).q
                 for k, th in enumerate(angles):
                     u = np.array([np.sin(th), np.cos(th)])
                     for m, mag in enumerate(spec.magnitudes):
@@ -89,6 +95,12 @@ class ActivationGrid:
             pad = np.concatenate([zero, self.table], axis=3)
             self._pad = pad
         return pad
+
+    def for_side(self, side: Literal["right", "left"]) -> ActivationGrid:
+        """The same table for the ``"right"`` or ``"left"`` arm (no re-solving: mirror image)."""
+        return ActivationGrid(
+            spec=self.spec, table=self.table, placement=replace(self.placement, side=side)
+        )
 
     def fingerprint(self) -> str:
         """Hash of what the table depends on: the arm model file, the grid and the placement."""
@@ -132,7 +144,8 @@ class ActivationGrid:
         """Activations (n, 11) for hand positions (n, 2) [m] and hand forces (n, 2) [N].
 
         Positions outside the grid are clamped to its edge; forces above the largest grid
-        magnitude are extrapolated linearly and activations clipped to [0, 1].
+        magnitude are extrapolated linearly and activations clipped to [0, 1]. Positions and
+        forces are in the robot frame whichever arm works (see ``ArmPlacement.side``).
         """
         p = np.atleast_2d(np.asarray(hand_xy, dtype=np.float64))
         f = np.atleast_2d(np.asarray(force_xy, dtype=np.float64))
@@ -141,6 +154,9 @@ class ActivationGrid:
         p, f = np.broadcast_arrays(p, f)
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(f))):
             raise ArmModelError("hand_xy and force_xy must be finite")
+        if self.placement.side == "left":  # mirror image of the right arm about x = 0
+            flip = np.array([-1.0, 1.0])
+            p, f = p * flip, f * flip
         s = self.spec
         na = s.n_angles
         ang = direction_angle(f) * na / (2 * np.pi)

@@ -9,6 +9,7 @@ workspace plane, ``hand_drop`` below the shoulder, by damped least squares (scip
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -30,26 +31,45 @@ NOMINAL_WEIGHT = 0.07
 
 @dataclass(frozen=True)
 class ArmPlacement:
-    """Where the patient's right shoulder is relative to the robot.
+    """Where the patient's working shoulder is relative to the robot.
 
     Attributes:
-        shoulder_xy: Glenohumeral joint centre in the robot base frame (x, y) [m]. The default
-            puts the trunk about 0.3 m in front of the workspace centre (0, -0.525), the
-            shoulder 0.15 m right of the midline.
+        shoulder_xy: Right glenohumeral joint centre in the robot base frame (x, y) [m]. The
+            default puts the trunk about 0.3 m in front of the workspace centre (0, -0.525),
+            the shoulder 0.10 m right of the midline.
         hand_drop: Height of the shoulder above the handle [m].
         forearm_weight: Weight of the "forearm on the support plate" (horizontal) term.
+        side: The affected (working) arm. The model is a right arm; a left arm is its mirror
+            image about the patient's midline x = 0 (shoulder at (-shoulder_xy[0],
+            shoulder_xy[1])), handled by mirroring x of positions and forces.
     """
 
     shoulder_xy: tuple[float, float] = (0.10, -0.85)
     hand_drop: float = 0.22
     forearm_weight: float = 0.05
+    side: Literal["right", "left"] = "right"
+
+    def __post_init__(self) -> None:
+        if self.side not in ("right", "left"):
+            raise ArmModelError(f"side must be 'right' or 'left', got {self.side!r}")
+
+    @property
+    def mirror(self) -> float:
+        """+1 for the right arm, -1 for the left (sign applied to robot-frame x)."""
+        return 1.0 if self.side == "right" else -1.0
 
     def to_model(self, xy: npt.ArrayLike) -> FloatArray:
         """Robot-frame handle point ``xy`` (2,) [m] -> model-frame grip target (3,) [m]."""
         p = np.asarray(xy, dtype=np.float64)
         if p.shape != (2,) or not np.all(np.isfinite(p)):
             raise ArmModelError(f"hand position must be a finite (x, y), got {xy!r}")
-        return np.array([p[0] - self.shoulder_xy[0], p[1] - self.shoulder_xy[1], -self.hand_drop])
+        return np.array(
+            [
+                self.mirror * p[0] - self.shoulder_xy[0],
+                p[1] - self.shoulder_xy[1],
+                -self.hand_drop,
+            ]
+        )
 
 
 @dataclass(frozen=True)
