@@ -2,9 +2,10 @@
 
 Builds a synthetic session of the given length in a temporary SQLite file (2 kHz × 11
 channels EMG in 0.1-s chunks, robot state at 60 Hz, intents at 20 Hz, 10 trials), then runs
-each export (the code the API endpoint runs) twice: once timed, once under ``tracemalloc``
-while a thread samples the process RSS. The baseline is loading the session's EMG into one
-array, which is what a non-streaming export would hold at least.
+each export twice, directly (the code the endpoint runs) and through the API over a
+loopback socket (server and client in this process): once timed, once under
+``tracemalloc`` while a thread samples the process RSS. The baseline is loading the
+session's EMG into one array, which is what a non-streaming export would hold at least.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import threading
 import time
 import tracemalloc
 from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Annotated, Any
@@ -189,8 +191,52 @@ def _measure(run: Callable[[], int]) -> tuple[float, int, int, int]:
     return wall, out, peak, rss.peak - rss.base
 
 
+@contextmanager
+def _serve(url: str, data_dir: Path) -> Iterator[tuple[str, str]]:
+    """Run the API on a free loopback port in a thread; yield (base URL, export token)."""
+    import secrets
+    import socket
+
+    import uvicorn
+
+    from myoreach.api import ApiSettings, create_app
+    from myoreach.api.security import Passwords, create_access_token
+    from myoreach.storage import User, make_engine, make_session_factory
+
+    settings = ApiSettings(
+        data_dir=data_dir, database_url=url, jwt_secret=secrets.token_urlsafe(32)
+    )
+    app = create_app(settings)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    thread.start()
+    while not server.started:
+        if not thread.is_alive():
+            raise RuntimeError("API server did not start")
+        time.sleep(0.02)
+    engine = make_engine(url)
+    with make_session_factory(engine)() as db:
+        db.add(
+            User(username="bench", password_hash=Passwords(1, 1024, 1).hash("x"), role="clinician")
+        )
+        db.commit()
+    engine.dispose()
+    token = create_access_token("bench", ["read", "export"], app.state.jwt_secret, 3600)
+    try:
+        yield f"http://127.0.0.1:{port}", token
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
+
+
 def bench_export(
     minutes: Annotated[float, typer.Option(help="Session length [min]", min=0.1)] = 10.0,
+    http: Annotated[
+        bool, typer.Option(help="Also export through the API over a loopback socket")
+    ] = True,
 ) -> None:
     """Export throughput (samples/s) and peak memory of CSV, JSON and EDF+ for one session."""
     from myoreach.api.export import edf_temp_file, iter_session_csv, iter_session_json
@@ -225,6 +271,25 @@ def bench_export(
             path.unlink()
             return size
 
+        def over_http(base: str, token: str, fmt: str) -> Callable[[], int]:
+            import httpx
+
+            def run() -> int:
+                n = 0
+                with httpx.stream(
+                    "GET",
+                    f"{base}/api/v1/sessions/{sid}/export",
+                    params={"format": fmt},
+                    timeout=600.0,
+                    headers={"Authorization": f"Bearer {token}"},
+                ) as r:
+                    r.raise_for_status()
+                    for piece in r.iter_bytes():
+                        n += len(piece)
+                return n
+
+            return run
+
         def load_all() -> int:
             with factory() as db:
                 arr = np.concatenate([b.data for b in iter_emg_chunks(db, session_id=sid)])
@@ -256,12 +321,23 @@ def bench_export(
             "RSS growth [MB]",
         ):
             table.add_column(col, justify="right")
-        with Progress(console=_console, transient=True) as progress:
-            task = progress.add_task("exporting", total=len(cases))
-            results = []
-            for name, run, n, kind in cases:
-                results.append((name, *_measure(run), n, kind))
-                progress.advance(task)
+        with ExitStack() as stack:
+            if http:
+                base, token = stack.enter_context(_serve(url, Path(tmp)))
+                cases[-1:-1] = [
+                    (f"http {fmt}", over_http(base, token, fmt), n, kind)
+                    for fmt, n, kind in (
+                        ("csv", n_robot, "robot"),
+                        ("json", n_robot, "robot"),
+                        ("edf", n_emg, "EMG"),
+                    )
+                ]
+            with Progress(console=_console, transient=True) as progress:
+                task = progress.add_task("exporting", total=len(cases))
+                results = []
+                for name, run, n, kind in cases:
+                    results.append((name, *_measure(run), n, kind))
+                    progress.advance(task)
         base_peak = results[-1][3]
         for name, wall, out, peak, rss, n, kind in results:
             table.add_row(
