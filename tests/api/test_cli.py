@@ -92,3 +92,11 @@ def test_api_settings_defaults(tmp_path: Path) -> None:
     assert s.api_host == "127.0.0.1"
     assert s.token_lifetime_s == 900.0
     assert s.cors_origins == []
+
+
+def test_bench_export_runs() -> None:
+    r = CliRunner().invoke(app, ["bench", "export", "--minutes", "0.1", "--no-http"])
+    assert r.exit_code == 0, r.output
+    for name in ("csv", "json", "edf", "baseline: load all EMG", "× baseline"):
+        assert name in r.output
+    assert "12000 EMG samples" in r.output  # 6 s at 2 kHz
