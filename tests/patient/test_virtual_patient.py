@@ -126,3 +126,25 @@ def test_bad_robot_state_is_refused(grid: ActivationGrid) -> None:
         vp.set_robot_state([np.nan, 0.0], [0.0, 0.0], 0.0)
     with pytest.raises(PatientInputError):
         vp.generate(-1)
+
+
+def test_live_emg_matches_the_protocol_recordings_of_the_same_person(
+    grid: ActivationGrid,
+) -> None:
+    """A classifier trained on synth-protocol data must see the same signals live."""
+    from myoreach.patient.protocol import ProtocolSynthesizer
+
+    rec = ProtocolSynthesizer(subject=2, seed=9, grid=grid).isometric(
+        15.0, "M", 1, classes=(0, 3), phase_duration=3.0
+    )
+    protocol = np.sqrt(np.mean(rec.emg[int(4.5 * 2000) :].astype(np.float64) ** 2, axis=0))
+    manual = ManualInput()
+    vp = VirtualPatient(seed=9, subject=2, date_group=1, grid=grid, manual=manual)
+    vp.set_robot_state(CENTRE, np.zeros(2), 0.0)
+    manual.set(3, 15.0 / 25.0)
+    vp.generate(2000)
+    live = np.sqrt(np.mean(vp.generate(3000).astype(np.float64) ** 2, axis=0))
+    active = protocol > 3 * np.median(protocol)
+    assert active.sum() >= 2
+    ratio = live[active] / protocol[active]
+    assert np.all((ratio > 0.6) & (ratio < 1.6))

@@ -13,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import signal
 
+from myoreach.channels import N_CHANNELS
 from myoreach.tasks import DIRECTIONS
 
 FloatArray = npt.NDArray[np.float64]
@@ -58,6 +59,26 @@ class EffortStyle:
     angle_sd: float = np.deg2rad(7.0)
     angle_wobble: float = np.deg2rad(5.0)
     wrong_direction_p: float = 0.04
+
+
+#: Tonic activation of every muscle at rest.
+TONIC_ACTIVATION = 0.004
+
+#: Co-contraction added to every muscle at 25 N, times its weight in [0.3, 1].
+COCONTRACTION_AT_25N = 0.03
+
+
+def cocontraction_weights(rng: np.random.Generator) -> FloatArray:
+    """Per-muscle co-contraction weights (11,) in [0.3, 1]."""
+    return rng.uniform(0.3, 1.0, N_CHANNELS)
+
+
+def cocontraction(force_mag: npt.ArrayLike, weights: npt.ArrayLike) -> FloatArray:
+    """Stabilising co-contraction (n, 11) for hand force magnitudes (n,) [N]: a tonic floor
+    plus a part growing with effort, beyond the static optimisation's minimal solution."""
+    m = np.asarray(force_mag, dtype=np.float64)[:, None]
+    w = np.asarray(weights, dtype=np.float64)[None, :]
+    return np.asarray(TONIC_ACTIVATION + COCONTRACTION_AT_25N * (m / 25.0) * w, dtype=np.float64)
 
 
 def _rotate(v: FloatArray, ang: FloatArray) -> FloatArray:

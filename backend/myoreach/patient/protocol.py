@@ -20,7 +20,14 @@ import numpy.typing as npt
 
 from myoreach.channels import CHANNEL_NAMES, EMG_FS, N_CHANNELS
 from myoreach.patient.activation_grid import ActivationGrid
-from myoreach.patient.effort import EffortStyle, cued_force, ou_noise, smoothstep
+from myoreach.patient.effort import (
+    EffortStyle,
+    cocontraction,
+    cocontraction_weights,
+    cued_force,
+    ou_noise,
+    smoothstep,
+)
 from myoreach.patient.emg_synth import EmgSynthesizer, SynthesisError
 from myoreach.patient.profiles import SessionProfile, SubjectProfile, neighbour_matrix
 from myoreach.recording import Recording, save_recording
@@ -54,14 +61,6 @@ def _upsample(x: FloatArray, fs_in: float, n_out: int, fs_out: float) -> FloatAr
     t_in = np.arange(x.shape[0]) / fs_in
     t_out = np.arange(n_out) / fs_out
     return np.column_stack([np.interp(t_out, t_in, x[:, j]) for j in range(x.shape[1])])
-
-
-def cocontraction(
-    force_mag: FloatArray, rng: np.random.Generator, base: float = 0.004
-) -> FloatArray:
-    """Stabilising co-contraction (n, 11): a tonic floor plus a part growing with effort."""
-    w = rng.uniform(0.3, 1.0, N_CHANNELS)
-    return base + 0.03 * (force_mag[:, None] / 25.0) * w[None, :]
 
 
 @dataclass
@@ -116,7 +115,7 @@ class ProtocolSynthesizer:
         f = cued_force(classes, phase_duration, level, rng, self.style, CONTROL_FS)
         hand = np.asarray(REGION_HAND_XY[region]) + rng.normal(0.0, 0.01, 2)
         act = self.grid.activations(np.tile(hand, (f.shape[0], 1)), f)
-        act += cocontraction(np.hypot(f[:, 0], f[:, 1]), rng)
+        act += cocontraction(np.hypot(f[:, 0], f[:, 1]), cocontraction_weights(rng))
         labels = cue_labels(classes, phase_duration, self.fs)
         act_fs = _upsample(act, CONTROL_FS, labels.size, self.fs)
         emg = self.session(date_group).generate(np.clip(act_fs, 0.0, 1.0))

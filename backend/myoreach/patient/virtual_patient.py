@@ -22,6 +22,7 @@ import numpy.typing as npt
 
 from myoreach.channels import EMG_FS, N_CHANNELS
 from myoreach.patient.activation_grid import ActivationGrid
+from myoreach.patient.effort import cocontraction, cocontraction_weights
 from myoreach.patient.emg_synth import EmgSynthesizer
 from myoreach.patient.manual_input import ManualInput, PatientInputError
 from myoreach.patient.profiles import SessionProfile, SubjectProfile
@@ -95,7 +96,7 @@ class VirtualPatient:
         date_group: Session number (its :class:`SessionProfile`: electrode gains, noise).
         path: Task path to follow (``None``: rest until :meth:`set_path` or manual input).
         grid: Isometric activation grid (built if not given, about 1.5 s).
-        style: Behaviour parameters.
+        style: Behaviour parameters (default: the subject's own reaction time).
         manual: Manual input that, while enabled, overrides the behaviour.
         fs: EMG sampling rate [Hz].
         mains_hz: Power-line frequency [Hz].
@@ -113,18 +114,20 @@ class VirtualPatient:
         fs: float = EMG_FS,
         mains_hz: float = 50.0,
     ) -> None:
-        self.style = style or BehaviourStyle()
+        profile = SubjectProfile.from_seed(subject, seed)
+        self.style = style or BehaviourStyle(reaction_time=profile.onset_rt)
         self.grid = grid or ActivationGrid.build()
         self.manual = manual
         self.fs = float(fs)
         self.synth = EmgSynthesizer(
-            SubjectProfile.from_seed(subject, seed),
+            profile,
             SessionProfile.from_seed(subject, date_group, seed),
             fs=fs,
             mains_hz=mains_hz,
             seed=seed,
         )
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, subject, date_group, 7]))
+        self._cocontraction_w = cocontraction_weights(self._rng)
         self._tracker: PathTracker | None = None
         self._target: FloatArray | None = None
         self._xy = np.array([0.0, -0.525])
@@ -212,7 +215,7 @@ class VirtualPatient:
         # activations at the control steps, linear in between, continuous with the last chunk
         if steps:
             act_steps = self.grid.activations(np.tile(self._xy, (steps, 1)), forces)
-            act_steps += 0.004  # tonic floor
+            act_steps += cocontraction(np.hypot(forces[:, 0], forces[:, 1]), self._cocontraction_w)
         else:
             act_steps = np.zeros((0, N_CHANNELS))
         t_knots = np.concatenate([[self._t - 1.0 / self.fs], t_steps])
