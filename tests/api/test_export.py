@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import tracemalloc
+from datetime import UTC, datetime
 from pathlib import Path
 
 import httpx
@@ -19,7 +20,9 @@ from myoreach.storage import (
     IntentRow,
     Patient,
     RobotSample,
+    SessionEvent,
     TrainingSession,
+    Trial,
     make_emg_chunk,
     make_engine,
     make_session_factory,
@@ -243,3 +246,55 @@ def test_edf_keeps_every_annotation_when_dense(tmp_path: Path) -> None:
     assert len(texts) == 300
     np.testing.assert_allclose(onsets, np.arange(300) * 0.01, atol=1e-4)
     np.testing.assert_allclose(got[:6000], emg[:, 3] * 1e6, atol=lsb)
+
+
+def test_edf_trial_events_on_the_emg_clock(tmp_path: Path) -> None:
+    """With trial_start/trial_end events (as the live recorder writes them, on the EMG's
+    clock, here a raw monotonic time), the boundaries come from the events."""
+    url = f"sqlite:///{tmp_path / 'ev.db'}"
+    upgrade_database(url)
+    engine = make_engine(url)
+    t0 = 5000.0  # raw monotonic clock of the station
+    with make_session_factory(engine)() as db:
+        p = Patient(code="EV")
+        db.add(p)
+        db.flush()
+        s = TrainingSession(
+            patient_id=p.id,
+            mode="open-loop",
+            path="circle",
+            started_at=datetime(2026, 1, 1, tzinfo=UTC),
+        )
+        db.add(s)
+        db.flush()
+        db.add(
+            make_emg_chunk(
+                np.zeros((4000, 11), np.float32), seq=0, t0=t0, fs=2000.0, session_id=s.id
+            )
+        )
+        db.add_all(
+            [
+                SessionEvent(
+                    session_id=s.id, t=t0 + 0.5, kind="trial_start", payload={"detail": "0:circle"}
+                ),
+                SessionEvent(
+                    session_id=s.id, t=t0 + 1.5, kind="trial_end", payload={"detail": "0"}
+                ),
+            ]
+        )
+        db.add(
+            Trial(
+                session_id=s.id,
+                index=0,
+                path="circle",
+                status="completed",
+                started_at=datetime(2026, 1, 1, 0, 0, 1, tzinfo=UTC),
+            )
+        )
+        db.commit()
+        write_session_edf(db, s, tmp_path / "e.edf")
+    engine.dispose()
+    with pyedflib.EdfReader(str(tmp_path / "e.edf")) as f:
+        onsets, _, texts = f.readAnnotations()
+    assert list(texts) == ["event trial_start 0:circle", "event trial_end 0"]
+    np.testing.assert_allclose(onsets, [0.5, 1.5])

@@ -39,6 +39,8 @@ _ABBREVIATIONS = {
 _UV_PER_V = 1e6
 #: Most annotation signals edflib allows.
 _MAX_ANNOTATION_SIGNALS = 64
+#: Longest annotation text written [characters].
+_MAX_ANNOTATION_CHARS = 80
 #: Data record durations tried, longest first [s].
 _RECORD_DURATIONS = (1.0, 0.5, 0.25, 0.2, 0.1, 0.05, 0.02, 0.01)
 INTENT_NAMES: tuple[str, ...] = (
@@ -131,9 +133,15 @@ def _annotations(
             name = INTENT_NAMES[cls] if 0 <= cls < len(INTENT_NAMES) else str(cls)
             out.append((t - t0, f"intent {cls} {name}"))
             last_class = cls
-    for t, kind, _payload in iter_events(db, session.id, page):
-        out.append((t - t0, f"event {kind}"))
-    if session.started_at is not None:
+    trial_events = False
+    for t, kind, payload in iter_events(db, session.id, page):
+        detail = payload.get("detail") if isinstance(payload, dict) else None
+        text = f"event {kind}" + (f" {detail}" if isinstance(detail, str) and detail else "")
+        out.append((t - t0, text[:_MAX_ANNOTATION_CHARS]))
+        trial_events |= kind in ("trial_start", "trial_end")
+    # Trial rows carry wall-clock datetimes; use them only when the event stream (on the
+    # EMG's clock) has no trial boundaries of its own.
+    if session.started_at is not None and not trial_events:
         start = session.started_at
         for trial in session_trials(db, session.id):
             for at, what in ((trial.started_at, "start"), (trial.ended_at, "end")):
