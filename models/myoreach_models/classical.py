@@ -11,6 +11,10 @@ forest, 200 trees). Feature sets come from :data:`myoreach.signal.FEATURE_SETS` 
 - ``"log"``: natural log (a change of force becomes a shift, not a scale).
 - ``"pattern"``: log of each channel's share of the across-channel total of that feature,
   plus the log of the total: the muscle pattern separate from the overall effort.
+
+``gain_augment`` > 1 adds ``augment_copies`` copies of the active-class training windows,
+rescaled by random gains in ``[1/gain_augment, gain_augment]``
+(:mod:`myoreach_models.augment`); name suffix ``-aug``.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
 from myoreach.signal import FEATURES, extract_features, resolve_features
+from myoreach_models.augment import augment_amplitude
 from myoreach_models.classifier import ClassifierError, FitReport, IntentClassifier, Windows
 from myoreach_models.stream_spec import StreamSpec
 
@@ -64,6 +69,9 @@ class FeatureClassifier(IntentClassifier):
         features: str = "HTD",
         amplitude: Amplitude = "raw",
         seed: int = 0,
+        gain_augment: float = 1.0,
+        augment_copies: int = 2,
+        rest_class: int | None = 0,
     ) -> None:
         super().__init__()
         _estimator(model, seed)  # validates the name
@@ -75,11 +83,20 @@ class FeatureClassifier(IntentClassifier):
             raise ClassifierError(
                 f"unknown amplitude mode {amplitude!r}; choose from {', '.join(AMPLITUDE_MODES)}"
             )
+        if gain_augment < 1.0 or augment_copies < 0:
+            raise ClassifierError(
+                f"need gain_augment >= 1 and augment_copies >= 0, got {gain_augment}, "
+                f"{augment_copies}"
+            )
+        self.gain_augment = float(gain_augment)
+        self.augment_copies = int(augment_copies)
+        self.rest_class = rest_class
         self.model = model
         self.features = features
         self.amplitude: Amplitude = amplitude
         self.seed = seed
         suffix = "" if amplitude == "raw" else f"-{amplitude}"
+        suffix += "-aug" if gain_augment > 1.0 else ""
         self.architecture = f"{model}-{features.lower()}{suffix}"
         self.pipeline: Pipeline | None = None
 
@@ -114,7 +131,14 @@ class FeatureClassifier(IntentClassifier):
         w, y = self._check_fit_input(windows, labels)
         self.input_shape = (int(w.shape[1]), int(w.shape[2]))
         pipe = make_pipeline(StandardScaler(), _estimator(self.model, self.seed))
-        pipe.fit(self.transform(w), y)
+        if self.gain_augment > 1.0 and self.augment_copies > 0:
+            rng = np.random.default_rng(self.seed)
+            wa, ya = augment_amplitude(
+                w, y, self.gain_augment, self.augment_copies, rng, self.rest_class
+            )
+            pipe.fit(self.transform(wa), ya)
+        else:
+            pipe.fit(self.transform(w), y)
         self.pipeline = pipe
         self.classes_ = np.asarray(pipe.classes_, dtype=np.int64)
         report = FitReport(train_accuracy=self.score(w, y))
@@ -136,6 +160,9 @@ class FeatureClassifier(IntentClassifier):
             "features": self.features,
             "amplitude": self.amplitude,
             "seed": self.seed,
+            "gain_augment": self.gain_augment,
+            "augment_copies": self.augment_copies,
+            "rest_class": self.rest_class,
         }
 
     def save(self, path: Path) -> None:

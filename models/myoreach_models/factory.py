@@ -5,8 +5,9 @@ Names:
 - ``mlcnn``, ``cnn``: the paper's networks (Fig. 19) on per-channel standardised windows.
 - ``mlcnn-robust``, ``cnn-robust``: the same networks with per-window RMS scaling, a log-RMS
   channel and ×[1/3, 3] amplitude augmentation (for changing force levels).
-- ``{model}-{features}[-{amplitude}]``: classical baselines, e.g. ``lda-htd`` (LibEMG's
-  pipeline), ``svm-td7-log``, ``lda-ls9-pattern``; see :mod:`myoreach_models.classical`.
+- ``{model}-{features}[-{amplitude}][-aug]``: classical baselines, e.g. ``lda-htd``
+  (LibEMG's pipeline), ``svm-td7-log``, ``lda-ls9-log-aug`` (amplitude augmentation); see
+  :mod:`myoreach_models.classical`.
 """
 
 from __future__ import annotations
@@ -27,11 +28,14 @@ ARCHITECTURES: Final[tuple[str, ...]] = (
     *NETWORK_ARCHS,
     "lda-htd",
     "lda-htd-log",
+    "lda-ls9-log-aug",
     "svm-td7-log",
     "knn-htd",
     "rf-td7-log",
 )
 ROBUST_GAIN: Final[float] = 3.0
+#: Gain range of the ``-aug`` classical models (×[1/2.5, 2.5], two copies).
+CLASSICAL_GAIN: Final[float] = 2.5
 
 
 def make_classifier(
@@ -55,15 +59,24 @@ def make_classifier(
         clf.architecture = name
         return clf
     parts = name.split("-")
+    aug = parts[-1] == "aug"
+    if aug:
+        parts = parts[:-1]
     if 2 <= len(parts) <= 3 and parts[0] in MODELS:
         sets = {s.lower(): s for s in FEATURE_SETS}
         amplitude = parts[2] if len(parts) == 3 else "raw"
         if parts[1] in sets and amplitude in AMPLITUDE_MODES:
-            return FeatureClassifier(parts[0], sets[parts[1]], cast(Amplitude, amplitude), seed)
+            return FeatureClassifier(
+                parts[0],
+                sets[parts[1]],
+                cast(Amplitude, amplitude),
+                seed,
+                gain_augment=CLASSICAL_GAIN if aug else 1.0,
+            )
     raise ClassifierError(
         f"unknown architecture {arch!r}; networks: {', '.join(NETWORK_ARCHS)}; classical: "
         f"{{{','.join(MODELS)}}}-{{{','.join(s.lower() for s in FEATURE_SETS)}}}"
-        f"[-{{{','.join(AMPLITUDE_MODES[1:])}}}]"
+        f"[-{{{','.join(AMPLITUDE_MODES[1:])}}}][-aug]"
     )
 
 

@@ -6,8 +6,9 @@ Input conditioning (fitted on the training windows, stored with the model):
   ``log(RMS)`` as one extra constant channel. The channel *pattern* then carries the class and
   one scalar carries the effort, which keeps the model stable when force levels change.
 - per-channel standardisation (mean and standard deviation of the training windows).
-- ``gain_augment``: during training each window is multiplied by a random gain, log-uniform
-  in ``[1/gain_augment, gain_augment]`` (1 = off): amplitude augmentation.
+- ``gain_augment``: during training each active-class window is multiplied by a random gain,
+  log-uniform in ``[1/gain_augment, gain_augment]`` (1 = off): amplitude augmentation
+  (:mod:`myoreach_models.augment`; rest windows keep their amplitude).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from rich.console import Console
 from rich.progress import Progress
 from torch import nn
 
+from myoreach_models.augment import random_gains
 from myoreach_models.classifier import ClassifierError, FitReport, IntentClassifier, Windows
 from myoreach_models.hyperparameters import Hyperparameters
 from myoreach_models.networks import NETWORKS
@@ -46,6 +48,7 @@ class TrainingOptions:
         patience: Stop after this many epochs without a better validation accuracy (0 = never).
         window_norm: Per-window RMS scaling plus a log-RMS channel (see module docstring).
         gain_augment: Upper gain of the amplitude augmentation (1.0 = off).
+        rest_class: Label whose windows the augmentation never scales (None: scale all).
         seed: Seed of weight initialisation, shuffling and augmentation.
         threads: torch CPU threads (process-wide setting, applied at fit and predict time).
     """
@@ -54,6 +57,7 @@ class TrainingOptions:
     patience: int = 8
     window_norm: bool = False
     gain_augment: float = 1.0
+    rest_class: int | None = 0
     seed: int = 0
     threads: int = 2
 
@@ -175,8 +179,8 @@ class NeuralClassifier(IntentClassifier):
                         continue  # batch norm needs two windows
                     xb = w[idx]
                     if opts.gain_augment > 1.0:
-                        g = np.exp(rng.uniform(-1, 1, len(idx)) * np.log(opts.gain_augment))
-                        xb = (xb * g[:, None, None]).astype(np.float32)
+                        g = random_gains(y[idx], opts.gain_augment, rng, opts.rest_class)
+                        xb = xb * g[:, None, None]
                     xt = torch.from_numpy(self._condition(xb))
                     logits = net(xt)
                     loss = loss_fn(logits, yt[idx])

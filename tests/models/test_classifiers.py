@@ -28,6 +28,7 @@ ARCHS = [
     "knn-htd",
     "rf-htd",
     "lda-ls9-pattern",
+    "lda-htd-log-aug",
 ]
 
 
