@@ -96,9 +96,6 @@ class RobotStation:
         self._grip_site = self.model.site(HANDLE_FRAME).id
         self._adr_force = int(self.model.sensor_adr[self.model.sensor("ft_force").id])
         self._adr_torque = int(self.model.sensor_adr[self.model.sensor("ft_torque").id])
-        self._rng = np.random.default_rng(cfg.seed)
-        self._noise = np.zeros((0, 3))
-        self._noise_index = 0
         b, a = scipy.signal.butter(1, cfg.ft_cutoff, fs=1.0 / CONTROL_DT)
         self._ft_b = b
         self._ft_a = a
@@ -116,7 +113,26 @@ class RobotStation:
 
     # -- setup -----------------------------------------------------------------------------
 
+    def reset(self, start_xy: tuple[float, float] | None = None) -> None:
+        """Start over (a new trial): arm at rest at ``start_xy`` [m] (default: the configured
+        start), clock 0, no intent, stops cleared, noise re-seeded, as a new station would be.
+
+        Raises:
+            ValueError: ``start_xy`` outside the workspace; nothing is changed then.
+        """
+        if start_xy is not None:
+            start = np.asarray(start_xy, dtype=float)
+            if start.shape != (2,) or not self.config.safety.workspace.contains(start):
+                raise ValueError(f"start_xy {start_xy} must be a point inside the workspace")
+            self.home_q = self.kin.inverse(
+                np.array([start[0], start[1], HANDLE_HEIGHT]), HANDLE_ROTATION, self.home_q
+            )
+        self._reset_arm()
+
     def _reset_arm(self) -> None:
+        self._rng = np.random.default_rng(self.config.seed)
+        self._noise = np.zeros((0, 3))
+        self._noise_index = 0
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = self.home_q
         self.data.act[:] = self.home_q
@@ -140,6 +156,7 @@ class RobotStation:
         self.velocity = np.zeros(3)
         self.controller.reset()
         self.limiter.reset()
+        self.hand.set_direction(np.zeros(2))
         if self.config.mode is Mode.CLOSED_LOOP:
             self.hand.grip(self.position[:2])
         else:

@@ -293,3 +293,20 @@ def test_proportional_control_follows_the_reported_intensity():
     assert speeds[(False, 0.25)] == pytest.approx(0.075, rel=0.02)  # off: intensity ignored
     assert speeds[(True, 0.25)] == pytest.approx(0.0375, rel=0.02)  # half the reference
     assert speeds[(True, 0.5)] == pytest.approx(0.075, rel=0.02)
+
+
+def test_reset_starts_over_like_a_new_station():
+    fresh = RobotStation(StationConfig(mode=Mode.CLOSED_LOOP, seed=4))
+    drive(fresh, 3, 0.3, direction=(1.0, 0.0))
+    reused = RobotStation(StationConfig(mode=Mode.CLOSED_LOOP, seed=4))
+    drive(reused, 7, 0.5, direction=(-1.0, 0.0))
+    reused.estop()
+    reused.reset()
+    assert reused.t == 0.0
+    assert not reused.estopped
+    drive(reused, 3, 0.3, direction=(1.0, 0.0))
+    assert reused.state() == fresh.state()
+    reused.reset(start_xy=(0.1, -0.6))
+    np.testing.assert_allclose(reused.state().position[:2], (0.1, -0.6), atol=1e-3)
+    with pytest.raises(ValueError, match="inside the workspace"):
+        reused.reset(start_xy=(1.0, 0.0))
