@@ -49,6 +49,7 @@ class ClientContext:
     view: PatientViewScene | None = None
     arm: Ur5Scene | None = None
     path_name: str | None = None
+    refreshed_session: int | None = None
     lock: threading.Lock = field(default_factory=threading.Lock)
 
 
@@ -184,7 +185,9 @@ class DashboardApp:
                 ctx.patient_code = self.records.detail(pid).patient.code
 
             with tabs.add_tab("Patients"):
-                ctx.patients = PatientsPanel(client, self.records, opened, ctx.login.touch)
+                ctx.patients = PatientsPanel(
+                    client, self.records, opened, ctx.login.touch, actor=clinician.username
+                )
             with tabs.add_tab("Session"):
                 ctx.session = SessionPanel(
                     client,
@@ -193,13 +196,14 @@ class DashboardApp:
                     lambda: ctx.patient_id,
                     clinician.id,
                     ctx.login.touch,
+                    actor=clinician.username,
                 )
             client.scene.set_up_direction("+z")
             client.scene.add_grid("/floor", width=2.0, height=2.0, cell_size=0.1)
             ctx.arm = Ur5Scene(client.scene, "/ur5")
             ctx.view = PatientViewScene(client.scene, "/patient_view", z=HANDLE_HEIGHT)
-            client.camera.position = (0.75, -1.25, 0.75)
-            client.camera.look_at = (0.0, -0.42, 0.1)
+            client.camera.position = (0.45, -1.1, 0.55)
+            client.camera.look_at = (0.0, -0.45, 0.1)
 
     def _logout(self, ctx: ClientContext, notice: str) -> None:
         ctx.login.log_out()
@@ -253,6 +257,17 @@ class DashboardApp:
                     if ctx.arm is not None:
                         ctx.arm.update(state.q)
                     ctx.session.update(state, emg, ctx.patient_code)
+                finished = self.runner.session_id if self.runner.status != "running" else None
+                plan = self.runner.plan
+                if (
+                    finished is not None
+                    and finished != ctx.refreshed_session
+                    and plan is not None
+                    and plan.patient_id == ctx.patient_id
+                    and ctx.patients is not None
+                ):
+                    ctx.refreshed_session = finished
+                    ctx.patients.show(plan.patient_id)
         if self.patient_screen is not None:
             message = {
                 "running": "Follow the blue path",

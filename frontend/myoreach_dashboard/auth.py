@@ -77,10 +77,10 @@ class ClinicianAuthenticator:
             scopes = grant_scopes(user.role, []) if user is not None else ()
             if not ok or user is None or not user.active or not set(REQUIRED_SCOPES) <= set(scopes):
                 self.throttle.record_failure(*keys)
-                record_audit(db, username[:64], "login_failed", "dashboard")
+                record_audit(db, username[:64], "login_failed", "auth", {"via": "dashboard"})
                 return None
             self.throttle.reset(*keys)
-            record_audit(db, user.username, "login", "dashboard")
+            record_audit(db, user.username, "login", "auth", {"via": "dashboard"})
             return Clinician(id=user.id, username=user.username, role=user.role, scopes=scopes)
 
 

@@ -36,10 +36,14 @@ class DemoEmg:
         tuning = np.maximum(0.0, np.cos(DIRECTION_ANGLES[intent - 1] - self._preferred))
         return REST_AMPLITUDE + ACTIVE_AMPLITUDE * tuning
 
-    def chunk(self, intent: int, n_samples: int) -> NDArray[np.float32]:
-        """The next ``n_samples`` samples during ``intent``, shape (n_samples, 11) [V]."""
+    def chunk(self, intent: int, n_samples: int, gain: float = 1.0) -> NDArray[np.float32]:
+        """The next ``n_samples`` samples during ``intent``, shape (n_samples, 11) [V].
+
+        ``gain`` scales the active part of the amplitude (e.g. force level / 25 N).
+        """
         white = self._rng.standard_normal((n_samples, N_CHANNELS))
         band, self._zi = sosfilt(self._sos, white, axis=0, zi=self._zi)
         # Band-pass filtering of unit white noise leaves std ≈ sqrt(bandwidth fraction).
         band /= np.sqrt((450.0 - 20.0) / (EMG_FS / 2))
-        return (band * self.amplitudes(intent)).astype(np.float32)
+        amp = REST_AMPLITUDE + gain * (self.amplitudes(intent) - REST_AMPLITUDE)
+        return (band * amp).astype(np.float32)

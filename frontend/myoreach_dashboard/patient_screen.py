@@ -24,9 +24,8 @@ class PatientScreen:
 
     def __init__(self, host: str, port: int) -> None:
         self.server = viser.ViserServer(host=host, port=port, label="MyoReach", verbose=False)
-        self.server.gui.configure_theme(
-            control_layout="collapsible", show_logo=False, show_share_button=False
-        )
+        self.server.gui.configure_theme(show_logo=False, show_share_button=False)
+        self.server.gui.main_panel.minimize()  # no controls on the patient's monitor
         self.server.scene.set_up_direction("+z")
         self.view = PatientViewScene(self.server.scene, root="/patient_view", z=0.0, size=0.01)
         cx, cy = (float(v) for v in WORKSPACE_CENTER)

@@ -85,6 +85,7 @@ class PatientViewScene:
                 font_scene_height=size * 2.5,
                 anchor="bottom-center",
             )
+        self._last: tuple[float, float, int, float, float] | None = None
         self.path_node: viser.LineSegmentsHandle | None = None
         self.trail_node: viser.LineSegmentsHandle | None = None
         self.cursor = scene.add_icosphere(
@@ -105,7 +106,15 @@ class PatientViewScene:
             )
 
     def update(self, cursor_xy: NDArray[np.float64], trail: Sequence[NDArray[np.float64]]) -> None:
-        """Move the cursor to ``cursor_xy`` (2,) [m] and redraw the trail (points (2,) [m])."""
+        """Move the cursor to ``cursor_xy`` (2,) [m] and redraw the trail (points (2,) [m]).
+
+        Nothing is sent when neither the cursor nor the trail changed since the last call.
+        """
+        tail = trail[-1] if len(trail) else (0.0, 0.0)
+        key = (float(cursor_xy[0]), float(cursor_xy[1]), len(trail), float(tail[0]), float(tail[1]))
+        if key == self._last:
+            return
+        self._last = key
         self.cursor.position = (float(cursor_xy[0]), float(cursor_xy[1]), self.z)
         if self.trail_node is not None:
             self.trail_node.remove()

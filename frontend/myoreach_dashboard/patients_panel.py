@@ -6,9 +6,16 @@ from collections.abc import Callable
 
 import viser
 
+from myoreach.api.schemas.progress import ProgressOut
 from myoreach.storage.people import SEXES, SIDES
 from myoreach_dashboard.formatting import patient_page, patients_table
-from myoreach_dashboard.records import PatientInput, PatientRecords, RecordError
+from myoreach_dashboard.progress_chart import progress_figure
+from myoreach_dashboard.records import (
+    EXPORT_FORMATS,
+    PatientInput,
+    PatientRecords,
+    RecordError,
+)
 
 NO_PATIENT = "(none)"
 
@@ -21,6 +28,10 @@ def _optional_number(text: str, name: str, kind: type[float] | type[int]) -> flo
         return kind(text)
     except ValueError as e:
         raise RecordError(f"{name} must be a number, got {text!r}") from e
+
+
+def _empty_progress() -> ProgressOut:
+    return ProgressOut(patient_id=0, series=[])
 
 
 class PatientsPanel:
@@ -39,7 +50,10 @@ class PatientsPanel:
         records: PatientRecords,
         on_open: Callable[[int], None],
         touch: Callable[[], None],
+        actor: str = "dashboard",
     ) -> None:
+        self.client = client
+        self.actor = actor
         self.records = records
         self._on_open = on_open
         self._touch = touch
@@ -60,6 +74,13 @@ class PatientsPanel:
             self.create_button = gui.add_button("Create patient")
         self.message = gui.add_markdown("")
         self.detail = gui.add_markdown("_Open a patient to see demographics and sessions._")
+        with gui.add_folder("Progress and export", expand_by_default=False):
+            self.progress = gui.add_plotly(progress_figure(_empty_progress()), aspect=0.6)
+            self.export_session = gui.add_dropdown("Session", options=(NO_PATIENT,))
+            self.export_format = gui.add_dropdown("Format", options=EXPORT_FORMATS)
+            self.export_button = gui.add_button("Download session")
+        self._open_id: int | None = None
+        self.export_button.on_click(lambda _: self._interact(self._export))
 
         self.search.on_update(lambda _: self._interact(self.refresh))
         self.open_button.on_click(lambda _: self._interact(self._open))
@@ -90,8 +111,25 @@ class PatientsPanel:
         self._on_open(pid)
 
     def show(self, patient_id: int) -> None:
-        """Show the page of ``patient_id``."""
+        """Show the page, progress chart and exportable sessions of ``patient_id``."""
+        self._open_id = patient_id
         self.detail.content = patient_page(self.records.detail(patient_id))
+        self.progress.figure = progress_figure(self.records.progress(patient_id))
+        ids = tuple(str(i) for i in reversed(self.records.session_ids(patient_id)))
+        self.export_session.options = ids or (NO_PATIENT,)
+
+    def _export(self) -> None:
+        if self._open_id is None or self.export_session.value == NO_PATIENT:
+            self.message.content = "**Open a patient with a session first.**"
+            return
+        sid, fmt = int(self.export_session.value), self.export_format.value
+        try:
+            data = self.records.export_session(sid, fmt, self.actor)
+        except RecordError as e:
+            self.message.content = f"**Export failed:** {e}"
+            return
+        self.client.send_file_download(f"myoreach_session_{sid}.{fmt}", data, save_immediately=True)
+        self.message.content = f"Exported session {sid} ({fmt}, {len(data)} bytes)."
 
     def _create(self) -> None:
         try:
@@ -105,7 +143,7 @@ class PatientsPanel:
                 affected_side=self.side.value,
                 diagnosis=self.diagnosis.value,
             )
-            created = self.records.create_patient(new)
+            created = self.records.create_patient(new, self.actor)
         except RecordError as e:
             self.message.content = f"**Not created:** {e}"
             return

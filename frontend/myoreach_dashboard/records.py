@@ -6,15 +6,23 @@ a database session. Bad input raises :class:`RecordError` and writes nothing.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, date, datetime
+from typing import Literal
 
-from sqlalchemy import func, or_, select
+from sqlalchemy import func, insert, or_, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, selectinload, sessionmaker
 
+from myoreach.api.audit_log import record_audit
+from myoreach.api.export.csv_export import iter_session_csv
+from myoreach.api.export.json_export import iter_session_json
+from myoreach.api.progress import patient_progress
+from myoreach.api.schemas.progress import ProgressOut
 from myoreach.storage.people import SEXES, SIDES, ClinicalScore, Patient
 from myoreach.storage.sessions import TrainingSession, Trial, TrialMetrics
+from myoreach.storage.timeseries import RobotSample
 
 #: Metric columns shown at the end of a trial and across sessions, in display order.
 METRIC_NAMES: tuple[str, ...] = (
@@ -23,6 +31,21 @@ METRIC_NAMES: tuple[str, ...] = (
     "normalized_path_length",
     "sparc",
 )
+
+
+ExportFormat = Literal["csv", "json"]
+EXPORT_FORMATS: tuple[ExportFormat, ...] = ("csv", "json")
+
+
+@dataclass(frozen=True)
+class RobotSampleRow:
+    """One recorded handle sample: time [s], position (x, y) [m], intent 0..8, safety state."""
+
+    t: float
+    x: float
+    y: float
+    intent: int
+    safety_state: str
 
 
 class RecordError(ValueError):
@@ -145,8 +168,9 @@ class PatientRecords:
         with self._factory() as db:
             return [_summary(p, int(n)) for p, n in db.execute(stmt).all()]
 
-    def create_patient(self, new: PatientInput) -> PatientSummary:
-        """Insert a patient; raises :class:`RecordError` on invalid fields or a taken code."""
+    def create_patient(self, new: PatientInput, actor: str = "dashboard") -> PatientSummary:
+        """Insert a patient (audited as ``actor``); :class:`RecordError` on invalid fields or a
+        taken code."""
         v = _validate(new)
         with self._factory() as db:
             patient = Patient(
@@ -164,6 +188,7 @@ class PatientRecords:
             except IntegrityError as e:
                 db.rollback()
                 raise RecordError(f"a patient with code {v.code!r} already exists") from e
+            record_audit(db, actor[:64], "patient_create", f"patient/{patient.id}")
             return _summary(patient, 0)
 
     def add_score(self, patient_id: int, instrument: str, value: float, on: date) -> None:
@@ -218,8 +243,15 @@ class PatientRecords:
                 trials=trials,
             )
 
-    def start_session(self, patient_id: int, clinician_id: int | None, mode: str, path: str) -> int:
-        """Create a running session and return its id."""
+    def start_session(
+        self,
+        patient_id: int,
+        clinician_id: int | None,
+        mode: str,
+        path: str,
+        actor: str = "dashboard",
+    ) -> int:
+        """Create a running session and return its id (audited as created and started)."""
         with self._factory() as db:
             if db.get(Patient, patient_id) is None:
                 raise RecordError(f"no patient with id {patient_id}")
@@ -238,6 +270,8 @@ class PatientRecords:
             except IntegrityError as e:
                 db.rollback()
                 raise RecordError(f"invalid session: {e.orig}") from e
+            record_audit(db, actor[:64], "session_create", f"session/{s.id}")
+            record_audit(db, actor[:64], "session_start", f"session/{s.id}")
             return s.id
 
     def add_trial(
@@ -273,8 +307,63 @@ class PatientRecords:
             db.add(trial)
             db.commit()
 
-    def finish_session(self, session_id: int, status: str) -> None:
-        """Set the final status (``completed``, ``stopped``, ``emergency_stopped``, ...)."""
+    def add_robot_samples(self, session_id: int, samples: Sequence[RobotSampleRow]) -> None:
+        """Store handle samples of a session (``robot_samples`` table) in one insert."""
+        if not samples:
+            return
+        with self._factory() as db:
+            db.execute(
+                insert(RobotSample),
+                [
+                    {
+                        "session_id": session_id,
+                        "t": r.t,
+                        "x": r.x,
+                        "y": r.y,
+                        "intent": r.intent,
+                        "safety_state": r.safety_state,
+                    }
+                    for r in samples
+                ],
+            )
+            db.commit()
+
+    def session_ids(self, patient_id: int) -> list[int]:
+        """Ids of the patient's sessions, oldest first."""
+        with self._factory() as db:
+            return list(
+                db.scalars(
+                    select(TrainingSession.id)
+                    .where(TrainingSession.patient_id == patient_id)
+                    .order_by(TrainingSession.id)
+                )
+            )
+
+    def progress(self, patient_id: int) -> ProgressOut:
+        """The API's progress of a patient: session means and trends per (path, mode)."""
+        with self._factory() as db:
+            if db.get(Patient, patient_id) is None:
+                raise RecordError(f"no patient with id {patient_id}")
+            return patient_progress(db, patient_id)
+
+    def export_session(self, session_id: int, fmt: ExportFormat, actor: str) -> bytes:
+        """The session in the API's CSV or JSON export format (same writers); audited."""
+        if fmt not in EXPORT_FORMATS:
+            raise RecordError(f"format must be one of {', '.join(EXPORT_FORMATS)}")
+        with self._factory() as db:
+            session = db.get(TrainingSession, session_id)
+            if session is None:
+                raise RecordError(f"no session with id {session_id}")
+            if fmt == "csv":
+                text = "".join(iter_session_csv(db, session_id))
+            else:
+                text = "".join(iter_session_json(db, session))
+            record_audit(db, actor[:64], "export", f"session/{session_id}", {"format": fmt})
+            return text.encode()
+
+    def finish_session(self, session_id: int, status: str, actor: str = "dashboard") -> None:
+        """Set the final status (``completed``, ``stopped``, ``emergency_stopped``, ...); a
+        stop or emergency stop is audited as ``actor``."""
         with self._factory() as db:
             s = db.get(TrainingSession, session_id)
             if s is None:
@@ -282,3 +371,6 @@ class PatientRecords:
             s.status = status
             s.ended_at = datetime.now(UTC)
             db.commit()
+            action = {"stopped": "session_stop", "emergency_stopped": "session_emergency_stop"}
+            if status in action:
+                record_audit(db, actor[:64], action[status], f"session/{session_id}")

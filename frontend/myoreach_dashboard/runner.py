@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from myoreach.metrics import compute_metrics
 from myoreach.tasks import PATH_NAMES, PathTracker, TaskPath, direction_class, get_path
-from myoreach_dashboard.records import PatientRecords
+from myoreach_dashboard.records import PatientRecords, RobotSampleRow
 from myoreach_dashboard.station import LocalStation, StationState
 
 Mode = Literal["open-loop", "closed-loop"]
@@ -66,7 +66,8 @@ class RunnerError(RuntimeError):
 
 @dataclass(frozen=True)
 class SessionPlan:
-    """What to run: patient, clinician, mode, path name, number of passes, intent source."""
+    """What to run: patient, clinician (id and user name for the audit log), mode, path name,
+    number of passes, intent source."""
 
     patient_id: int
     clinician_id: int | None
@@ -74,6 +75,7 @@ class SessionPlan:
     path: str
     n_trials: int = 1
     source: IntentSource = "virtual"
+    actor: str = "dashboard"
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -124,6 +126,7 @@ class SessionRunner:
         self._trial_started: datetime = datetime.now(UTC)
         self._t: list[float] = []
         self._xy: list[NDArray[np.float64]] = []
+        self._samples: list[RobotSampleRow] = []
 
     # --- commands -------------------------------------------------------------------------
     def start(self, plan: SessionPlan) -> int:
@@ -134,7 +137,7 @@ class SessionRunner:
             if self.status == "emergency_stop":
                 raise RunnerError("emergency stop is latched; reset the station first")
             self.session_id = self.records.start_session(
-                plan.patient_id, plan.clinician_id, plan.mode, plan.path
+                plan.patient_id, plan.clinician_id, plan.mode, plan.path, plan.actor
             )
             self.plan = plan
             self.path = get_path(plan.path)
@@ -214,6 +217,8 @@ class SessionRunner:
                 self.trail.append(state.handle_xy)
                 self._t.append(state.t)
                 self._xy.append(state.handle_xy)
+                x, y = (float(v) for v in state.handle_xy)
+                self._samples.append(RobotSampleRow(state.t, x, y, state.intent, state.safety))
                 assert self._tracker is not None
                 done = self._tracker.update(state.handle_xy).done
                 timed_out = self._t[-1] - self._t[0] > self.trial_timeout
@@ -228,13 +233,15 @@ class SessionRunner:
         self.station.reset(self.path.start)
         self._tracker = PathTracker(self.path)
         self._trial_started = datetime.now(UTC)
-        self._t, self._xy = [], []
+        self._t, self._xy, self._samples = [], [], []
         self.trail.clear()
         self.progress = 0.0
 
     def _end_trial(self, status: str) -> None:
         assert self.path is not None and self.session_id is not None and self.plan is not None
         metrics = trial_metrics(np.array(self._t), np.array(self._xy), self.path)
+        self.records.add_robot_samples(self.session_id, self._samples)
+        self._samples = []
         self.records.add_trial(
             self.session_id,
             self._trial_index,
@@ -255,7 +262,7 @@ class SessionRunner:
             self._finish("completed")
 
     def _finish(self, status: str) -> None:
-        assert self.session_id is not None
-        self.records.finish_session(self.session_id, status)
+        assert self.session_id is not None and self.plan is not None
+        self.records.finish_session(self.session_id, status, self.plan.actor)
         self.status = "finished"
         self._tracker = None

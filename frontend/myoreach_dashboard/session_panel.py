@@ -83,11 +83,13 @@ class SessionPanel:
         patient_id: Callable[[], int | None],
         clinician_id: int,
         touch: Callable[[], None],
+        actor: str = "dashboard",
     ) -> None:
         self.runner = runner
         self.records = records
         self._patient_id = patient_id
         self._clinician_id = clinician_id
+        self._actor = actor
         self._touch = touch
         self._shown_results = -1
         gui = client.gui
@@ -103,6 +105,7 @@ class SessionPanel:
         self.steer = gui.add_button_group("Steer", options=STEER_OPTIONS)
         self.message = gui.add_markdown("")
         self.status = gui.add_markdown("")
+        self.metrics = gui.add_markdown("")
         self.probabilities = gui.add_markdown("")
         self.emg_plot = gui.add_uplot(
             EmgEnvelopeBuffer().uplot_data(),
@@ -116,7 +119,6 @@ class SessionPanel:
             title="EMG RMS envelope [mV]",
             aspect=1.6,
         )
-        self.metrics = gui.add_markdown("")
 
         self.start_button.on_click(lambda _: self._command(self._start))
         self.pause_button.on_click(lambda _: self._command(self._pause_resume))
@@ -144,6 +146,7 @@ class SessionPanel:
             path=self.path.value,
             n_trials=int(self.n_trials.value),
             source=SOURCE_LABELS[self.source.value],  # type: ignore[arg-type]
+            actor=self._actor,
         )
         self._shown_results = 0
         self.metrics.content = ""

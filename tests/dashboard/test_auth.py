@@ -51,7 +51,7 @@ def test_correct_password_logs_in_with_the_role_scopes(auth, session_factory) ->
     )
     with session_factory() as db:
         actions = [(e.actor, e.action, e.target) for e in db.query(AuditEntry).all()]
-    assert actions == [(CLINICIAN[0], "login", "dashboard")]
+    assert actions == [(CLINICIAN[0], "login", "auth")]
 
 
 def test_wrong_unknown_inactive_and_empty_are_refused(auth, session_factory) -> None:

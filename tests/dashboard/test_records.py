@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from datetime import UTC, date, datetime
 
 import pytest
 
-from myoreach.storage import Patient, TrainingSession
-from myoreach_dashboard.records import PatientInput, PatientRecords, RecordError
+from myoreach.api.export.csv_export import csv_header
+from myoreach.storage import AuditEntry, Patient, RobotSample, TrainingSession
+from myoreach_dashboard.records import PatientInput, PatientRecords, RecordError, RobotSampleRow
 
 METRICS = {
     "smoothness": 0.8,
@@ -91,3 +93,62 @@ def test_unknown_ids_raise(session_factory) -> None:
         r.start_session(12345, None, "open-loop", "circle")
     with pytest.raises(RecordError):
         r.finish_session(999, "completed")
+
+
+def _session_with_samples(r: PatientRecords) -> tuple[int, int]:
+    pid = r.create_patient(PatientInput(code="P-X"), actor="dr_ada").id
+    sid = r.start_session(pid, None, "closed-loop", "sine1", actor="dr_ada")
+    r.add_robot_samples(
+        sid,
+        [
+            RobotSampleRow(t=0.1 * k, x=0.01 * k, y=-0.5, intent=3, safety_state="ok")
+            for k in range(5)
+        ],
+    )
+    r.add_trial(sid, 0, "sine1", datetime.now(UTC), "completed", METRICS)
+    r.finish_session(sid, "emergency_stopped", actor="dr_ada")
+    return pid, sid
+
+
+def test_samples_are_stored_and_exported_in_the_api_formats(session_factory) -> None:
+    r = PatientRecords(session_factory)
+    _, sid = _session_with_samples(r)
+    with session_factory() as db:
+        rows = db.query(RobotSample).filter_by(session_id=sid).order_by(RobotSample.t).all()
+    assert [(s.x, s.intent) for s in rows] == [(0.01 * k, 3) for k in range(5)]
+    doc = json.loads(r.export_session(sid, "json", "dr_ada"))
+    assert doc["session"]["id"] == sid and doc["session"]["mode"] == "closed-loop"
+    assert doc["trials"][0]["metrics"]["smoothness"] == METRICS["smoothness"]
+    text = r.export_session(sid, "csv", "dr_ada").decode()
+    assert text.splitlines()[0].split(",") == csv_header()
+    assert len(text.splitlines()) > 5
+    with pytest.raises(RecordError, match="format"):
+        r.export_session(sid, "xml", "dr_ada")  # type: ignore[arg-type]
+    with pytest.raises(RecordError, match="no session"):
+        r.export_session(sid + 1, "csv", "dr_ada")
+
+
+def test_actions_are_audited_like_the_api(session_factory) -> None:
+    r = PatientRecords(session_factory)
+    pid, sid = _session_with_samples(r)
+    r.export_session(sid, "csv", "dr_ada")
+    with session_factory() as db:
+        log = [(e.actor, e.action, e.target) for e in db.query(AuditEntry).order_by(AuditEntry.id)]
+    assert log == [
+        ("dr_ada", "patient_create", f"patient/{pid}"),
+        ("dr_ada", "session_create", f"session/{sid}"),
+        ("dr_ada", "session_start", f"session/{sid}"),
+        ("dr_ada", "session_emergency_stop", f"session/{sid}"),
+        ("dr_ada", "export", f"session/{sid}"),
+    ]
+
+
+def test_progress_is_the_apis(session_factory) -> None:
+    r = PatientRecords(session_factory)
+    pid, _ = _session_with_samples(r)
+    p = r.progress(pid)
+    assert [(s.path, s.mode) for s in p.series] == [("sine1", "closed-loop")]
+    assert p.series[0].points[0].smoothness == METRICS["smoothness"]
+    assert r.session_ids(pid) == [p.series[0].points[0].session_id]
+    with pytest.raises(RecordError):
+        r.progress(pid + 100)

@@ -1,0 +1,147 @@
+"""Calibration and training for one patient: the isometric protocol, recorded, then L/M/R models.
+
+:class:`ProtocolRun` plays the paper's 85 s protocol for one region and force level, gives the
+cue of each moment, records the EMG of the in-process station's :class:`DemoEmg` (the
+"patient" follows the cue; its amplitude scales with the force level) and checks its quality
+live. :func:`train_region_models` then fits one classifier per region with the models
+package (:mod:`myoreach_models`) and reports validation accuracy and the confusion matrix.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.metrics import confusion_matrix
+
+from myoreach.channels import EMG_FS, N_CHANNELS, N_CLASSES
+from myoreach.recording import Recording
+from myoreach_dashboard.demo_emg import DemoEmg
+from myoreach_dashboard.emg_quality import ChannelQuality, check_quality
+from myoreach_dashboard.protocol_cues import PROTOCOL_DURATION, Cue, check_protocol, cue_at
+from myoreach_models.datasets.synthetic import recordings_windows
+from myoreach_models.evaluation import split_validation, train_and_test
+from myoreach_models.factory import make_classifier
+
+#: Classifier fitted per region by the wizard (fast, classical: LDA on the TD7 features).
+WIZARD_ARCH = "lda-td7"
+#: Length of the window the live quality check looks at [samples] (0.5 s).
+QUALITY_WINDOW = 1000
+#: Largest force level of the protocol [N] (DemoEmg gain 1).
+MAX_FORCE = 25.0
+
+
+class ProtocolRun:
+    """One protocol recording in progress.
+
+    Args:
+        region: ``"L"``, ``"M"`` or ``"R"``.
+        force_level: 5, 10, 15, 20 or 25 [N].
+        mains_hz: mains frequency of the site, for the quality check [Hz].
+        seed: seed of the demo EMG.
+    """
+
+    def __init__(self, region: str, force_level: float, mains_hz: float, seed: int = 0) -> None:
+        check_protocol(force_level, region)
+        self.region = region
+        self.force_level = force_level
+        self.mains_hz = mains_hz
+        self.t = 0.0
+        self._emg = DemoEmg(seed=seed)
+        self._chunks: list[NDArray[np.float32]] = []
+        self._labels: list[NDArray[np.int8]] = []
+        self._n = 0
+
+    @property
+    def done(self) -> bool:
+        """The 85 s are over."""
+        return self.t >= PROTOCOL_DURATION
+
+    @property
+    def fraction(self) -> float:
+        """Progress in [0, 1]."""
+        return min(1.0, self.t / PROTOCOL_DURATION)
+
+    def cue(self) -> Cue:
+        """The cue now."""
+        return cue_at(self.t, self.force_level)
+
+    def step(self, dt: float) -> Cue:
+        """Advance by ``dt`` [s] of protocol time: record the EMG of the cued class."""
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0 s, got {dt}")
+        if self.done:
+            return self.cue()
+        n_end = round(min(self.t + dt, PROTOCOL_DURATION) * EMG_FS)
+        # Sample by sample cue labels, so a step may straddle a phase change.
+        idx = np.arange(self._n, n_end)
+        labels = np.array([cue_at(i / EMG_FS, self.force_level).cls for i in idx], dtype=np.int8)
+        gain = self.force_level / MAX_FORCE
+        for cls in np.unique(labels):
+            mask = labels == cls
+            chunk = self._emg.chunk(int(cls), int(mask.sum()), gain=gain)
+            self._chunks.append(chunk)
+            self._labels.append(labels[mask])
+        self._n = n_end
+        self.t = n_end / EMG_FS
+        return self.cue()
+
+    def quality(self) -> list[ChannelQuality] | None:
+        """Quality of the last 0.5 s, or None before 0.5 s are recorded."""
+        if self._n < QUALITY_WINDOW:
+            return None
+        tail = np.concatenate(self._chunks[-50:])[-QUALITY_WINDOW:]
+        return check_quality(tail, EMG_FS, self.mains_hz)
+
+    def recording(self) -> Recording:
+        """What was recorded so far, as a :class:`Recording` (label = cue of each sample)."""
+        emg = np.concatenate(self._chunks) if self._chunks else np.zeros((0, N_CHANNELS))
+        label = np.concatenate(self._labels) if self._labels else np.zeros(0, np.int8)
+        return Recording(
+            emg=emg.astype(np.float32),
+            label=label,
+            fs=EMG_FS,
+            force_level=self.force_level,
+            region=self.region,
+        )
+
+
+@dataclass(frozen=True)
+class RegionModel:
+    """Result of training one region's classifier."""
+
+    region: str
+    n_windows: int
+    accuracy: float
+    confusion: NDArray[np.int64]
+
+
+def train_region_models(
+    recordings: dict[str, list[Recording]],
+    progress: Callable[[float, str], None] | None = None,
+    seed: int = 0,
+) -> list[RegionModel]:
+    """Fit :data:`WIZARD_ARCH` per region; accuracy and (9, 9) confusion on a 20 % hold-out.
+
+    Raises:
+        ValueError: no recordings, or a region without any labelled window.
+    """
+    regions = [r for r in ("L", "M", "R") if recordings.get(r)]
+    if not regions:
+        raise ValueError("record the protocol in at least one region first")
+    out = []
+    for i, region in enumerate(regions):
+        if progress:
+            progress(i / len(regions), f"training region {region}")
+        windows = recordings_windows(recordings[region])
+        if len(windows) < 10:
+            raise ValueError(f"region {region}: too few windows ({len(windows)}) to train")
+        train, test = split_validation(windows, 0.2, seed)
+        _, result = train_and_test(lambda: make_classifier(WIZARD_ARCH, seed=seed), train, test)
+        cm = confusion_matrix(result.y_true, result.y_pred, labels=list(range(N_CLASSES)))
+        out.append(RegionModel(region, len(windows), result.accuracy, cm.astype(np.int64)))
+    if progress:
+        progress(1.0, "done")
+    return out

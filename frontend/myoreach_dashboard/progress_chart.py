@@ -1,0 +1,97 @@
+"""Progress over time: a plotly chart of each metric per (path, mode) across sessions.
+
+The numbers are the API's (:func:`myoreach.api.progress.patient_progress`: session means of
+the trial metrics, least-squares trend per day). The trend is drawn as the least-squares line,
+which passes through the mean point with the API's slope.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime, timedelta
+
+import numpy as np
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
+
+from myoreach.api.progress import PROGRESS_METRICS
+from myoreach.api.schemas.progress import ProgressOut, ProgressSeries
+
+_DAY_S = 86_400.0
+
+
+def _utc(d: datetime) -> datetime:
+    return d.replace(tzinfo=UTC) if d.tzinfo is None else d
+
+
+def trend_line(series: ProgressSeries, metric: str) -> tuple[list[datetime], list[float]] | None:
+    """End points of the least-squares line of ``metric`` over the series' session dates.
+
+    None with fewer than two sessions holding the metric, or when all share one instant (the
+    API then fits over the session order, which has no date axis to draw on).
+    """
+    trend = series.trend[metric]
+    pts = [(_utc(p.date), getattr(p, metric)) for p in series.points]
+    pts = [(d, v) for d, v in pts if v is not None]
+    if trend.slope_per_day is None or len(pts) < 2:
+        return None
+    t0 = pts[0][0]
+    days = np.array([(d - t0).total_seconds() / _DAY_S for d, _ in pts])
+    if np.ptp(days) == 0.0:
+        return None
+    y_mean = float(np.mean([v for _, v in pts]))
+    ends = [float(days.min()), float(days.max())]
+    ys = [y_mean + trend.slope_per_day * (x - float(days.mean())) for x in ends]
+    return [t0 + timedelta(days=x) for x in ends], ys
+
+
+def progress_figure(progress: ProgressOut) -> go.Figure:
+    """One panel per metric; per (path, mode) the session means (markers) and the trend."""
+    fig = make_subplots(
+        rows=len(PROGRESS_METRICS),
+        cols=1,
+        shared_xaxes=True,
+        subplot_titles=[m.replace("_", " ") for m in PROGRESS_METRICS],
+        vertical_spacing=0.05,
+    )
+    palette = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
+    for i, s in enumerate(progress.series):
+        color = palette[i % len(palette)]
+        name = f"{s.path} / {s.mode}"
+        for row, metric in enumerate(PROGRESS_METRICS, start=1):
+            pts = [(p.date, getattr(p, metric)) for p in s.points if getattr(p, metric) is not None]
+            if not pts:
+                continue
+            fig.add_trace(
+                go.Scatter(
+                    x=[d for d, _ in pts],
+                    y=[v for _, v in pts],
+                    mode="markers+lines",
+                    name=name,
+                    legendgroup=name,
+                    showlegend=row == 1,
+                    line={"color": color, "width": 1},
+                ),
+                row=row,
+                col=1,
+            )
+            line = trend_line(s, metric)
+            if line is not None:
+                fig.add_trace(
+                    go.Scatter(
+                        x=line[0],
+                        y=line[1],
+                        mode="lines",
+                        name=f"{name} trend",
+                        legendgroup=name,
+                        showlegend=False,
+                        line={"color": color, "dash": "dash", "width": 2},
+                    ),
+                    row=row,
+                    col=1,
+                )
+    fig.update_layout(
+        height=200 * len(PROGRESS_METRICS),
+        margin={"l": 40, "r": 10, "t": 30, "b": 30},
+        legend={"orientation": "h", "y": -0.05},
+    )
+    return fig

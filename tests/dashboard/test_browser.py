@@ -1,0 +1,215 @@
+"""The dashboard in headless Chromium (Playwright, Debian's /usr/bin/chromium).
+
+Each test starts the dashboard and the patient screen on free ports over a fresh migrated
+SQLite file, and drives them as a clinician would. Screenshots go to
+``test-artifacts/dashboard/``.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from myoreach_dashboard.app import DashboardApp
+from myoreach_dashboard.records import PatientInput
+from myoreach_dashboard.settings import DashboardSettings
+
+from .conftest import CLINICIAN, free_port
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+VIEWPORT = {"width": 1280, "height": 800}
+CURSOR = re.compile(r"Cursor x = ([+-]\d\.\d+) m, y = ([+-]\d\.\d+) m")
+
+
+def _app(db_url: str, tmp_path: Path, **kw: object) -> DashboardApp:
+    settings = DashboardSettings(
+        data_dir=tmp_path,
+        database_url=db_url,
+        dashboard_port=free_port(),
+        patient_screen_port=free_port(),
+        follower_speed=0.1,
+        **kw,  # type: ignore[arg-type]
+    )
+    app = DashboardApp(settings)
+    app.start()
+    return app
+
+
+@pytest.fixture
+def app(db_url: str, tmp_path: Path) -> Iterator[DashboardApp]:
+    a = _app(db_url, tmp_path)
+    yield a
+    a.stop()
+    assert not a.loop_errors, list(a.loop_errors)
+
+
+@pytest.fixture
+def new_page(chromium) -> Iterator:
+    """Opens pages in a fresh browser context; closes them (and their 3D views) afterwards."""
+    context = chromium.new_context(viewport=VIEWPORT)
+    context.set_default_timeout(60_000)
+    yield context.new_page
+    context.close()
+
+
+def field(page, label: str):
+    """The input right after the GUI label ``label``."""
+    return page.locator(f"xpath=//label[normalize-space()='{label}']/following::input[1]").first
+
+
+def choose(page, label: str, option: str) -> None:
+    field(page, label).click()
+    page.get_by_role("option", name=option).click()
+
+
+def dismiss_notifications(page) -> None:
+    for button in page.locator(".mantine-Notification-closeButton").all():
+        button.click()
+
+
+def log_in(page, url: str, password: str = CLINICIAN[1]) -> None:
+    page.goto(url)
+    field(page, "Username").fill(CLINICIAN[0])
+    field(page, "Password").fill(password)
+    page.get_by_role("button", name="Log in").click()
+
+
+def cursor(page) -> tuple[float, float]:
+    m = CURSOR.search(page.get_by_text("Cursor x =").inner_text())
+    assert m is not None
+    return float(m.group(1)), float(m.group(2))
+
+
+def wait_until_moved(page, start: tuple[float, float], timeout: float = 10.0) -> None:
+    """Poll the cursor read-out until it differs from ``start``."""
+    deadline = time.monotonic() + timeout
+    while cursor(page) == start:
+        assert time.monotonic() < deadline, f"the cursor does not move from {start}"
+        time.sleep(0.2)
+
+
+def joints(page) -> str:
+    return page.get_by_text("Joints q [rad]").inner_text()
+
+
+def test_login_session_metrics_patient_screen_and_emergency_stop(
+    app: DashboardApp, new_page, artifacts_dir: Path
+) -> None:
+    app.records.create_patient(PatientInput(code="HIDDEN-007"))
+    page = new_page()
+    page.goto(app.url)
+    page.get_by_role("button", name="Log in").wait_for()
+    dismiss_notifications(page)
+    # Before log-in: the form and the emergency stop, nothing of a patient.
+    assert page.get_by_role("button", name="EMERGENCY STOP", exact=True).is_visible()
+    assert "HIDDEN-007" not in page.content()
+    assert page.get_by_role("tab", name="Patients").count() == 0
+    page.screenshot(path=artifacts_dir / "01_login.png")
+
+    log_in(page, app.url, password="wrong")
+    page.get_by_text("Invalid username or password.").wait_for()
+    assert page.get_by_role("tab", name="Patients").count() == 0
+
+    log_in(page, app.url)
+    page.get_by_role("button", name="Log out").wait_for()
+    dismiss_notifications(page)
+    page.get_by_text("HIDDEN-007").first.wait_for()  # the list shows after log-in
+
+    field(page, "Code").fill("P-100")
+    field(page, "Age [years]").fill("57")
+    field(page, "Diagnosis").fill("stroke")
+    page.get_by_role("button", name="Create patient").click()
+    page.get_by_text("Created patient").wait_for()
+    page.get_by_text("Patient P-100").first.wait_for()
+    page.screenshot(path=artifacts_dir / "02_patients.png")
+
+    page.get_by_role("tab", name="Session").click()
+    page.get_by_role("button", name="Start session").click()
+    page.get_by_text("Session: running").wait_for()
+    wait_until_moved(page, cursor(page))
+    page.screenshot(path=artifacts_dir / "03_session_running.png")
+
+    screen = new_page()
+    screen.goto(app.patient_screen_url)
+    screen.wait_for_timeout(1500)
+    dismiss_notifications(screen)
+    assert "P-100" not in screen.content()
+    screen.screenshot(path=artifacts_dir / "04_patient_screen.png")
+    screen.close()
+
+    page.get_by_text("Trial metrics").wait_for(timeout=90_000)
+    for label in ("Smoothness λs", "Range deviation λd", "Norm. path length λl", "SPARC"):
+        assert page.get_by_role("cell", name=label).count() == 1
+    page.screenshot(path=artifacts_dir / "05_trial_metrics.png")
+
+    # Patients tab: the finished session is listed; progress chart; one-click export.
+    page.get_by_role("tab", name="Patients").click()
+    page.get_by_text("Progress and export").click()
+    page.get_by_role("cell", name="completed").first.wait_for()
+    with page.expect_download() as download:
+        page.get_by_role("button", name="Download session").click()
+    saved = artifacts_dir / download.value.suggested_filename
+    download.value.save_as(saved)
+    assert saved.name.endswith(".csv") and saved.read_text().startswith("record,t,x")
+    page.screenshot(path=artifacts_dir / "06_progress_export.png")
+    page.get_by_role("tab", name="Session").click()
+
+    page.get_by_role("button", name="Start session").click()
+    page.get_by_text("Session: running").wait_for()
+    time.sleep(0.5)
+    page.get_by_role("button", name="EMERGENCY STOP", exact=True).click()
+    page.get_by_text("EMERGENCY STOP", exact=True).last.wait_for()
+    page.get_by_text("safety: EMERGENCY STOP").wait_for()
+    q_stopped, xy_stopped = joints(page), cursor(page)
+    time.sleep(1.0)
+    assert joints(page) == q_stopped and cursor(page) == xy_stopped, "the arm did not stop"
+    page.screenshot(path=artifacts_dir / "07_emergency_stop.png")
+    assert app.runner.status == "emergency_stop"
+    assert app.station.state().safety == "emergency_stop"
+
+
+def test_be_the_patient_with_on_screen_arrows(
+    app: DashboardApp, new_page, artifacts_dir: Path
+) -> None:
+    app.records.create_patient(PatientInput(code="P-200"))
+    page = new_page()
+    log_in(page, app.url)
+    page.get_by_role("button", name="Log out").wait_for()
+    dismiss_notifications(page)
+    choose(page, "Patient", "P-200")
+    page.get_by_role("button", name="Open patient").click()
+    page.get_by_text("Patient P-200").first.wait_for()
+    page.get_by_role("tab", name="Session").click()
+    choose(page, "Intent source", "manual (be the patient)")
+    choose(page, "Path", "sine2")
+    page.get_by_role("button", name="Start session").click()
+    page.get_by_text("Session: running").wait_for()
+    time.sleep(0.5)
+    start = cursor(page)
+    page.get_by_role("button", name="3 →").click()
+    time.sleep(1.0)
+    page.get_by_role("button", name="0 rest").click()
+    time.sleep(0.3)
+    moved = cursor(page)
+    assert moved[0] > start[0] + 0.05 and moved[1] == pytest.approx(start[1], abs=1e-3)
+    page.screenshot(path=artifacts_dir / "08_be_the_patient.png")
+    page.get_by_role("button", name="Stop session").click()
+    page.get_by_text("Session: finished").wait_for()
+
+
+def test_idle_tab_is_logged_out(db_url: str, tmp_path: Path, new_page) -> None:
+    app = _app(db_url, tmp_path, idle_timeout_s=2.0)
+    try:
+        page = new_page()
+        log_in(page, app.url)
+        page.get_by_role("button", name="Log out").wait_for()
+        page.get_by_text("Logged out after inactivity.").wait_for()
+        assert page.get_by_role("tab", name="Patients").count() == 0
+        assert page.get_by_role("button", name="Log in").is_visible()
+    finally:
+        app.stop()

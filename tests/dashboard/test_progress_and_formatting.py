@@ -1,0 +1,94 @@
+"""Progress chart (trend line vs. hand-computed least squares) and the markdown renderings."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime, timedelta
+
+import numpy as np
+import pytest
+
+from myoreach.api.progress import metric_trend
+from myoreach.api.schemas.progress import ProgressOut, ProgressPoint, ProgressSeries
+from myoreach_dashboard.formatting import (
+    metrics_comparison,
+    patients_table,
+    probabilities_bar,
+)
+from myoreach_dashboard.progress_chart import progress_figure, trend_line
+from myoreach_dashboard.records import PatientSummary, TrialRow
+
+T0 = datetime(2026, 3, 1, tzinfo=UTC)
+DAYS = [0.0, 2.0, 7.0]
+SMOOTH = [0.50, 0.58, 0.71]
+
+
+def _series() -> ProgressSeries:
+    dates = [T0 + timedelta(days=d) for d in DAYS]
+    points = [
+        ProgressPoint(
+            session_id=i + 1,
+            date=d,
+            n_trials=1,
+            smoothness=v,
+            range_deviation=None,
+            normalized_path_length=None,
+            sparc=None,
+            classifier_accuracy=None,
+        )
+        for i, (d, v) in enumerate(zip(dates, SMOOTH, strict=True))
+    ]
+    names = ("smoothness", "range_deviation", "normalized_path_length", "sparc")
+    trend = {
+        m: metric_trend(m, dates, [getattr(p, m) for p in points])
+        for m in (*names, "classifier_accuracy")
+    }
+    return ProgressSeries(path="circle", mode="open-loop", points=points, trend=trend)
+
+
+def test_trend_line_is_the_least_squares_line() -> None:
+    slope, intercept = np.polyfit(DAYS, SMOOTH, 1)  # independent fit
+    line = trend_line(_series(), "smoothness")
+    assert line is not None
+    dates, ys = line
+    assert dates == [T0, T0 + timedelta(days=7)]
+    assert ys == pytest.approx([intercept, intercept + 7 * slope], abs=1e-12)
+    assert trend_line(_series(), "sparc") is None  # no values
+
+
+def test_progress_figure_has_points_and_trend_per_series() -> None:
+    fig = progress_figure(ProgressOut(patient_id=1, series=[_series()]))
+    names = [t.name for t in fig.data]
+    assert names == ["circle / open-loop", "circle / open-loop trend"]
+    assert list(fig.data[0].y) == SMOOTH
+    empty = progress_figure(ProgressOut(patient_id=1, series=[]))
+    assert len(empty.data) == 0
+
+
+def test_patients_table_and_probabilities() -> None:
+    rows = [PatientSummary(1, "P-1", 60, "female", "left", "stroke", 2)]
+    table = patients_table(rows)
+    assert "| P-1 | 60 | female | left | stroke | 2 |" in table
+    assert patients_table([]) == "_No patients match._"
+    bars = probabilities_bar(np.array([0.1, 0.0, 0.0, 0.9, 0, 0, 0, 0, 0]), intent=3)
+    assert "| **3 right** | 0.90 | █████████ |" in bars
+    assert "| 0 rest | 0.10 | █ |" in bars
+
+
+def test_metrics_comparison_uses_same_path_and_mode_only() -> None:
+    def row(path: str, mode: str, s: float) -> TrialRow:
+        m = {"smoothness": s, "range_deviation": 0.9, "normalized_path_length": 1.0, "sparc": -2}
+        return TrialRow(1, 0, path, mode, None, "completed", m)
+
+    prev = [
+        row("circle", "open-loop", 0.4),
+        row("circle", "open-loop", 0.6),
+        row("sine1", "open-loop", 0.0),
+    ]
+    text = metrics_comparison(
+        {"smoothness": 0.7, "range_deviation": 0.95, "normalized_path_length": 1.1, "sparc": -1.5},
+        prev,
+        "circle",
+        "open-loop",
+    )
+    assert "Previous mean (n=2)" in text
+    assert "| Smoothness λs | 0.700 | 0.500 |" in text
