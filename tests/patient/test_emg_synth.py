@@ -18,7 +18,8 @@ M = {n: i for i, n in enumerate(CHANNEL_NAMES)}
 
 def _quiet_session(date_group: int = 1, **changes: object) -> SessionProfile:
     sess = SessionProfile.from_seed(1, date_group, seed=3)
-    return dataclasses.replace(sess, artefact_rate=0.0, **changes)
+    quiet: dict[str, object] = {"artefact_rate": 0.0, "ecg_amp": np.zeros(11)}
+    return dataclasses.replace(sess, **{**quiet, **changes})  # type: ignore[arg-type]
 
 
 def _synth(sess: SessionProfile | None = None, mains_hz: float = 50.0) -> EmgSynthesizer:
@@ -118,6 +119,20 @@ def test_motion_artefacts_are_occasional_low_frequency_transients() -> None:
     assert np.max(np.abs(signal.sosfilt(low, x, axis=0))) > 5 * np.max(
         np.abs(signal.sosfilt(low, quiet, axis=0))
     )
+
+
+def test_ecg_crosstalk_beats_at_the_heart_rate_mostly_on_the_chest() -> None:
+    subject = SubjectProfile.from_seed(1, seed=3)
+    sess = _quiet_session(ecg_amp=SessionProfile.from_seed(1, 1, seed=3).ecg_amp)
+    with_ecg = _synth(sess).generate(np.zeros((int(20 * FS), 11))).astype(np.float64)
+    without = _synth().generate(np.zeros((int(20 * FS), 11))).astype(np.float64)
+    qrs = with_ecg - without  # same seeds: the difference is the ECG alone
+    pec = qrs[:, M["pectoralis_major"]]
+    peaks, _ = signal.find_peaks(np.abs(pec), height=0.5 * np.abs(pec).max(), distance=0.4 * FS)
+    rr = np.diff(peaks) / FS
+    assert np.median(rr) == pytest.approx(60.0 / subject.heart_rate, rel=0.05)
+    rms = np.sqrt(np.mean(qrs**2, axis=0))
+    assert int(np.argmax(rms)) in (M["pectoralis_major"], M["latissimus_dorsi"])
 
 
 def test_subjects_are_reproducible_and_differ() -> None:

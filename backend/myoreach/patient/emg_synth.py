@@ -14,8 +14,9 @@ its median frequency set by the subject's ``spectral_centre``. F is the fatigue 
 amplitude (gain g) and moves power toward the low basis (spectral compression: lower
 conduction velocity, lower median frequency). The channels then get crosstalk from
 neighbouring muscles, the session's electrode gains, a white noise floor, power-line
-interference (fundamental and 3rd harmonic, frequency configurable) and occasional motion
-artefacts (low-frequency transients on a few channels).
+interference (fundamental and 3rd harmonic, frequency configurable), ECG crosstalk (QRS
+transients at the subject's heart rate, largest on pectoralis major and latissimus dorsi) and
+occasional motion artefacts (low-frequency transients on a few channels).
 
 Every random stream has its own generator and every filter keeps its state, so
 ``generate(a[:k]); generate(a[k:])`` equals ``generate(a)`` sample for sample.
@@ -60,6 +61,12 @@ FATIGUE_FULL: Final[float] = 0.5
 
 #: Minimum block of noise generated at once [samples] (amortises per-call overhead).
 NOISE_BLOCK: Final[int] = 2000
+
+#: Band of the QRS-like ECG transients [Hz].
+ECG_BAND_HZ: Final[tuple[float, float]] = (8.0, 35.0)
+
+#: Beat-to-beat variability of the RR interval (relative standard deviation).
+ECG_RR_SD: Final[float] = 0.04
 
 #: Low-pass corner of motion artefacts [Hz].
 ARTEFACT_CORNER_HZ: Final[float] = 6.0
@@ -134,8 +141,17 @@ class EmgSynthesizer:
         self._fat_zi = np.zeros((1, n))
         self._art_sos = signal.butter(2, ARTEFACT_CORNER_HZ, fs=fs, output="sos")
         self._art_zi = np.zeros((self._art_sos.shape[0], 2, n))
+        self._ecg_sos = signal.butter(2, ECG_BAND_HZ, btype="bandpass", fs=fs, output="sos")
+        self._ecg_zi = np.zeros((self._ecg_sos.shape[0], 2))
+        # scale a unit impulse to a transient of unit peak
+        imp = np.zeros(int(fs))
+        imp[0] = 1.0
+        self._ecg_scale = 1.0 / np.max(np.abs(signal.sosfilt(self._ecg_sos, imp)))
+        self._rng_ecg = np.random.default_rng(ss.spawn(1)[0])
+        self._next_beat = int(self._rng_ecg.uniform(0.0, 60.0 / subject.heart_rate) * fs)
         self._fat_state = np.zeros(n)
         self._noise_buf = np.zeros((0, 5, n), dtype=np.float32)
+        self._noise_n = 0  # samples of noise stream produced so far
         self._n = 0
 
     @property
@@ -203,7 +219,7 @@ class EmgSynthesizer:
                 shaped, self._zi[k] = signal.sosfilt(sos, white, axis=0, zi=self._zi[k])
                 parts.append(shaped.astype(np.float32, copy=False))
             parts.append(self._rng_floor.standard_normal((m, N_CHANNELS), dtype=np.float32))
-            parts.append(self._artefacts(m).astype(np.float32))
+            parts.append((self._artefacts(m) + self._ecg(m)).astype(np.float32))
             block = np.stack(parts, axis=1)
             if self._noise_buf.shape[0] == 0:
                 if m == n:  # exactly what is asked (large offline chunks): no copy
@@ -213,6 +229,20 @@ class EmgSynthesizer:
                 self._noise_buf = np.concatenate([self._noise_buf, block])
         out, self._noise_buf = self._noise_buf[:n], self._noise_buf[n:]
         return out
+
+    def _ecg(self, n: int) -> FloatArray:
+        """ECG crosstalk (n, 11) [V] for the next n samples of the noise stream."""
+        start = self._noise_n
+        self._noise_n += n
+        imp = np.zeros(n)
+        rr = 60.0 / self.subject.heart_rate * self.fs
+        while self._next_beat < start + n:
+            imp[self._next_beat - start] = self._ecg_scale
+            self._next_beat += max(
+                1, round(rr * (1.0 + ECG_RR_SD * self._rng_ecg.standard_normal()))
+            )
+        qrs, self._ecg_zi = signal.sosfilt(self._ecg_sos, imp, zi=self._ecg_zi)
+        return np.outer(qrs, self.session.ecg_amp)
 
     def _artefacts(self, n: int) -> FloatArray:
         """Motion artefacts (n, 11) [V]: impulses at Poisson times, low-pass filtered."""

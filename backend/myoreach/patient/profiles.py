@@ -45,6 +45,22 @@ def neighbour_matrix() -> FloatArray:
     return m
 
 
+#: Typical peak ECG pick-up by channel [V] (trunk muscles near the heart pick up the most).
+_ECG_TYPICAL: Final[dict[str, float]] = {
+    "pectoralis_major": 20e-6,
+    "latissimus_dorsi": 10e-6,
+    "anterior_deltoid": 3e-6,
+    "infraspinatus": 3e-6,
+    "supraspinatus": 2e-6,
+}
+
+
+def _ecg_pickup(rng: np.random.Generator) -> FloatArray:
+    """Peak ECG amplitude of each channel (11,) [V] for one sensor placement."""
+    typical = np.array([_ECG_TYPICAL.get(n, 0.5e-6) for n in CHANNEL_NAMES])
+    return np.asarray(typical * np.exp(rng.normal(0.0, 0.4, N_CHANNELS)), dtype=np.float64)
+
+
 @dataclass(frozen=True)
 class SubjectProfile:
     """What is fixed for a person.
@@ -62,6 +78,7 @@ class SubjectProfile:
         fatigue_tau: Time constant of fatigue build-up and recovery [s].
         fatigue_gain: Amplitude rise per unit fatigue state (11,).
         onset_rt: Mean reaction time to a cue [s].
+        heart_rate: Resting heart rate [beats/min] (ECG crosstalk).
     """
 
     subject: int
@@ -73,6 +90,7 @@ class SubjectProfile:
     fatigue_tau: float
     fatigue_gain: FloatArray
     onset_rt: float
+    heart_rate: float
 
     @classmethod
     def from_seed(cls, subject: int, seed: int = 0) -> SubjectProfile:
@@ -89,6 +107,7 @@ class SubjectProfile:
             fatigue_tau=float(rng.uniform(40.0, 90.0)),
             fatigue_gain=rng.uniform(1.0, 3.0, n),
             onset_rt=float(rng.uniform(0.25, 0.42)),
+            heart_rate=float(rng.uniform(60.0, 85.0)),
         )
 
 
@@ -105,6 +124,8 @@ class SessionProfile:
         mains_phase: Its phase (11,) [rad].
         artefact_rate: Motion artefacts per second (whole array).
         artefact_amp: Typical motion-artefact amplitude [V].
+        ecg_amp: Peak ECG (QRS) pick-up of each channel (11,) [V]: largest on pectoralis
+            major and latissimus dorsi (nearest the heart), small elsewhere.
     """
 
     date_group: int
@@ -115,6 +136,7 @@ class SessionProfile:
     mains_phase: FloatArray
     artefact_rate: float
     artefact_amp: float
+    ecg_amp: FloatArray
 
     @classmethod
     def from_seed(cls, subject: int, date_group: int, seed: int = 0) -> SessionProfile:
@@ -130,4 +152,5 @@ class SessionProfile:
             mains_phase=rng.uniform(0.0, 2 * np.pi, n),
             artefact_rate=float(rng.uniform(0.02, 0.1)),
             artefact_amp=float(rng.uniform(30e-6, 120e-6)),
+            ecg_amp=_ecg_pickup(rng),
         )
