@@ -97,8 +97,8 @@ class RobotStation:
         self._adr_force = int(self.model.sensor_adr[self.model.sensor("ft_force").id])
         self._adr_torque = int(self.model.sensor_adr[self.model.sensor("ft_torque").id])
         b, a = scipy.signal.butter(1, cfg.ft_cutoff, fs=1.0 / CONTROL_DT)
-        self._ft_b = b
-        self._ft_a = a
+        self._ft_b0 = float(b[0] / a[0])
+        self._ft_a1 = float(a[1] / a[0])
         self.controller = ForceVelocityController(
             cfg.controller, cfg.mode, HANDLE_ROTATION, HANDLE_HEIGHT
         )
@@ -231,18 +231,21 @@ class RobotStation:
         """Gravity-compensated, low-pass-filtered F/T force in the base frame."""
         d = self.data
         r_site = d.site_xmat[self._ft_site].reshape(3, 3)
-        # MuJoCo's force sensor: force of the flange on the handle, site frame. The hand's
-        # force is minus that, minus the handle's weight (gravity compensation).
-        f_flange = r_site @ d.sensordata[self._adr_force : self._adr_force + 3]
-        f_hand = -f_flange - np.array([0.0, 0.0, -HANDLE_MASS * GRAVITY])
         if self._noise_index >= self._noise.shape[0]:
+            # Noise rows, with the handle's weight added: gravity compensation in the same op.
             self._noise = self._rng.normal(0.0, self.config.ft_noise, (4096, 3))
+            self._noise[:, 2] += HANDLE_MASS * GRAVITY
             self._noise_index = 0
-        f_hand = f_hand + self._noise[self._noise_index]
+        # MuJoCo's force sensor: force of the flange on the handle, site frame. The hand's
+        # force is minus that, minus the handle's weight (-m g, i.e. + m g along z).
+        x = (
+            self._noise[self._noise_index]
+            - r_site @ d.sensordata[self._adr_force : self._adr_force + 3]
+        )
         self._noise_index += 1
-        b, a = self._ft_b, self._ft_a
-        y = (b[0] * f_hand + b[1] * self._ft_x_prev - a[1] * self._ft_y_prev) / a[0]
-        self._ft_x_prev = f_hand
+        # First-order Butterworth (b0 == b1, a0 == 1): y = b0 (x + x_prev) - a1 y_prev.
+        y = self._ft_b0 * (x + self._ft_x_prev) - self._ft_a1 * self._ft_y_prev
+        self._ft_x_prev = x
         self._ft_y_prev = y
         self.force = y
 

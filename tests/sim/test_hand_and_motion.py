@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+import scipy.signal
 
 from myoreach_sim.controller import Mode
 from myoreach_sim.hand import HandConfig, SimulatedHand
@@ -67,3 +68,18 @@ def test_handle_stays_upright_and_level_while_moving_in_closed_loop():
     assert station.state().speed > 0.05
     assert worst_angle < np.deg2rad(0.5)
     assert worst_dz < 1e-3
+
+
+def test_ft_filter_follows_scipys_butterworth_step_response():
+    station = RobotStation(StationConfig(ft_noise=0.0))
+    station.estop()  # arm held still: the raw reading is (nearly) a clean 3 N step
+    station.step_until(0.2)
+    station.apply_external_force(np.array([3.0, 0.0, 0.0]), 1.0)
+    fx = []
+    for _ in range(40):
+        station.step()
+        fx.append(station.force[0])
+    b, a = scipy.signal.butter(1, 30.0, fs=500.0)
+    expected = scipy.signal.lfilter(b, a, 3.0 * np.r_[0.0, np.ones(39)])
+    np.testing.assert_allclose(fx, expected, atol=0.15)
+    assert fx[-1] == pytest.approx(3.0, abs=0.02)
