@@ -20,7 +20,6 @@ _COMMAND_MODULES = (
     "myoreach.cli.signal_cmd",
     "myoreach.cli.metrics_cmd",
     "myoreach.cli.db_cmd",
-    "myoreach.cli.up_cmd",
     "myoreach.cli.patient_cmd",
     "myoreach.cli.live_cmd",
     "myoreach_sim.cli",

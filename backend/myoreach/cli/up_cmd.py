@@ -1,9 +1,0 @@
-"""Placeholder: filled in by the module's owner."""
-
-from __future__ import annotations
-
-import typer
-
-
-def register(app: typer.Typer) -> None:
-    """Add this module's commands to ``app``."""
