@@ -9,11 +9,14 @@ import signal
 import subprocess
 import sys
 
+import msgspec
 import psutil
 import pytest
 from sqlalchemy import create_engine, select
+from websockets.asyncio.client import connect
 
-from myoreach.live.session_runner import SessionRequest, run_session
+from myoreach.live import protocol as p
+from myoreach.live.session_runner import SessionRequest, free_port, run_session
 from myoreach.storage import TrainingSession
 
 #: A loaded CI machine (2 cores, every engineer's suite) can stall a process's event loop past
@@ -79,13 +82,45 @@ def test_session_json_contract(data_dir):
     assert status == "completed"
 
 
+async def rogue(url: str, token: str) -> list[str]:
+    """Bad frames while the session runs: a wrong token, then garbage, oversized, version."""
+    codes = []
+    async with connect(url) as ws:
+        await ws.send(p.encode(p.Hello(role="host", token="guessed")))
+        codes.append(p.decode(await ws.recv()).code)
+    async with connect(url, max_size=None) as ws:
+        await ws.send(p.encode(p.Hello(role="dashboard", token=token)))
+        assert isinstance(p.decode(await ws.recv()), p.Welcome)
+        bad = (
+            b"\xc1\xc1",
+            b"\x00" * (2 << 20),
+            msgspec.msgpack.encode({"type": "heartbeat", "v": 7}),
+        )
+        for frame in bad:
+            await ws.send(frame)
+        while len(codes) < 4:
+            m = p.decode(await ws.recv())
+            if isinstance(m, p.ErrorReply):
+                codes.append(m.code)
+    return codes
+
+
 @pytest.mark.slow
-def test_crashed_host_leaves_data_and_marks_interrupted(data_dir):
-    """SIGKILL the host process mid-trial: the session ends interrupted, data kept."""
+def test_bad_frames_and_crashed_host_during_a_session(data_dir):
+    """Bad frames are refused while the session runs; then SIGKILL the host mid-trial: the
+    session ends interrupted and everything recorded before stays."""
     db = f"sqlite:///{data_dir / 'crash.db'}"
+    port = free_port()
     req = SessionRequest(
-        mode="open-loop", path="circle", duration=4.0, database_url=db, data_dir=data_dir
+        mode="open-loop",
+        path="circle",
+        duration=4.0,
+        database_url=db,
+        data_dir=data_dir,
+        relay_port=port,
+        token="t0ken-for-test",
     )
+    codes: list[str] = []
     started = asyncio.Event()
 
     def say(msg: str) -> None:
@@ -94,7 +129,8 @@ def test_crashed_host_leaves_data_and_marks_interrupted(data_dir):
 
     async def killer() -> None:
         await started.wait()
-        await asyncio.sleep(1.5)
+        codes.extend(await rogue(f"ws://127.0.0.1:{port}", "t0ken-for-test"))
+        await asyncio.sleep(1.0)
         me = psutil.Process()
         for child in me.children(recursive=True):
             if "host-process" in child.cmdline():
@@ -113,6 +149,8 @@ def test_crashed_host_leaves_data_and_marks_interrupted(data_dir):
     finally:
         for k in LENIENT:
             os.environ.pop(k, None)
+    assert codes == ["unauthenticated", "malformed", "oversized", "version"]
+    assert report["frames_rejected"] == 4
     assert report["status"] == "interrupted"
     assert "host" in report["lost_processes"]
     assert 0 < report["intents_recorded"] < (8000 - 450) // 50 + 1

@@ -14,6 +14,9 @@ from collections.abc import Coroutine
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from myoreach.channels import N_CHANNELS
 from myoreach.live import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.live.settings import LiveSettings
@@ -73,6 +76,9 @@ async def host_main(settings: LiveSettings, patient_id: int) -> None:
     models = await asyncio.to_thread(
         load_patient_models, engine, settings.data_dir / "models", patient_id, config
     )
+    # warm-up off the loop: the first prediction loads lazy imports (seconds under load)
+    warm = IntentPipeline(models, config)
+    await asyncio.to_thread(warm.process, np.zeros((config.window, N_CHANNELS), np.float32), 0.0)
     pipeline = IntentPipeline(models, config)
     peer = make_peer(settings, "host", SUBSCRIPTIONS, name=f"host-patient-{patient_id}")
     service = HostService(peer, pipeline)
@@ -96,7 +102,8 @@ async def virtual_sensor_main(
     """The virtual patient's EMG, reacting to the robot state, streamed to the relay.
 
     With ``wait_for_trial`` it starts at the first ``trial_start`` event and stops after
-    ``duration`` [s] (else it streams at once).
+    ``duration`` [s] (else it streams at once); then it publishes an ``emg_done`` event
+    with the number of samples sent.
     """
     from myoreach.live.sensor import stream_source
     from myoreach.live.virtual_source import VirtualPatientSource, load_or_build_grid
@@ -108,22 +115,26 @@ async def virtual_sensor_main(
     source = VirtualPatientSource(patient, duration=duration)
     peer = make_peer(settings, "sensor", ("robot.state", "session.event"), name="virtual")
     started = asyncio.Event()
+    session_id = -1
     if not wait_for_trial:
         started.set()
 
     async def follow() -> None:
+        nonlocal session_id
         while True:
             msg = await peer.recv()
             if isinstance(msg, p.RobotState):
                 source.set_robot_state((msg.x, msg.y), (msg.vx, msg.vy), msg.t_sim)
             elif isinstance(msg, p.SessionEvent) and msg.kind == "trial_start":
+                session_id = msg.session_id
                 started.set()
 
     async with asyncio.TaskGroup() as tg:
         tg.create_task(peer.run())
         follower = tg.create_task(follow())
         await started.wait()
-        await stream_source(source, peer, chunk_samples=50, realtime=True)
+        sent = await stream_source(source, peer, chunk_samples=50, realtime=True)
+        peer.publish(p.SessionEvent(session_id=session_id, kind="emg_done", detail=str(sent)))
         await peer.drain()
         follower.cancel()
         await asyncio.Future()  # stay connected until stopped

@@ -31,7 +31,7 @@ from myoreach.live.settings import LiveSettings
 
 #: Topics each role may publish on.
 PUBLISH_RIGHTS: Final[dict[str, frozenset[str]]] = {
-    "sensor": frozenset({"emg"}),
+    "sensor": frozenset({"emg", "session.event"}),
     "host": frozenset({"intent", "session.event"}),
     "robot": frozenset({"robot.state", "session.event"}),
     "dashboard": frozenset({"estop", "session.event"}),
@@ -57,6 +57,7 @@ class _Peer:
     queue: OutboundQueue
     topics: set[str]
     last_rx: float
+    forwarding: bool = False
 
 
 @dataclass
@@ -267,7 +268,12 @@ class Relay:
                 if isinstance(msg, p.ErrorReply):
                     await self._reject(peer, msg)
                     continue
-                await self._dispatch(peer, msg, frame)
+                peer.forwarding = True  # may wait on a lossless subscriber: not silence
+                try:
+                    await self._dispatch(peer, msg, frame)
+                finally:
+                    peer.forwarding = False
+                    peer.last_rx = loop.time()
         except ConnectionClosed:
             return
 
@@ -334,7 +340,7 @@ class Relay:
         loop = asyncio.get_running_loop()
         while True:
             await asyncio.sleep(s.heartbeat_s)
-            if loop.time() - peer.last_rx > s.heartbeat_timeout_s:
+            if not peer.forwarding and loop.time() - peer.last_rx > s.heartbeat_timeout_s:
                 await peer.queue.close()
                 await peer.ws.close(4000, "heartbeat timeout")
                 return

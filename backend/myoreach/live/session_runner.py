@@ -46,6 +46,8 @@ class SessionRequest:
         duration: trial duration [s].
         database_url: SQLAlchemy URL of the database.
         data_dir: directory of models, caches and logs.
+        relay_port: port of the session's relay (``None``: a free one).
+        token: station token of the session (``None``: a random one).
     """
 
     mode: str
@@ -53,6 +55,8 @@ class SessionRequest:
     duration: float
     database_url: str
     data_dir: Path
+    relay_port: int | None = None
+    token: str | None = None
 
 
 def free_port() -> int:
@@ -116,8 +120,8 @@ def prepare(req: SessionRequest, say: Callable[[str], None]) -> tuple[int, int]:
 async def run_session(req: SessionRequest, say: Callable[[str], None]) -> dict[str, Any]:
     """Run the session; return the report (see ``myoreach session --help``)."""
     session_id, patient_id = await asyncio.to_thread(prepare, req, say)
-    port = free_port()
-    token = secrets.token_urlsafe(16)
+    port = req.relay_port or free_port()
+    token = req.token or secrets.token_urlsafe(16)
     env = {
         "MYOREACH_DATA_DIR": str(req.data_dir),
         "MYOREACH_DATABASE_URL": req.database_url,
@@ -173,8 +177,13 @@ async def _drive(
             peer.publish(p.SessionEvent(session_id=session_id, kind="trial_start",
                                         detail=f"0:{req.path}"))  # fmt: skip
             watch = asyncio.ensure_future(sup.watch())
-            done, _ = await asyncio.wait({watch}, timeout=req.duration + 0.5)
-            interrupted = bool(done)
+            done, _ = await asyncio.wait({watch}, timeout=req.duration)
+            with _ignore_timeout():  # the sensor may lag behind the wall clock under load
+                async with asyncio.timeout(15):
+                    while not done and seen.emg_done is None and peer.alive("sensor"):
+                        done, _ = await asyncio.wait({watch}, timeout=0.05)
+            await asyncio.sleep(0.3)  # the last windows reach the robot
+            interrupted = bool(done) or watch.done()
             if not interrupted:
                 watch.cancel()
             peer.publish(p.SessionEvent(session_id=session_id, kind="trial_end",
@@ -219,6 +228,7 @@ class _Seen:
         self.intents = 0
         self.stage_ms: dict[str, list[float]] = {}
         self.lost: list[str] = []
+        self.emg_done: int | None = None
         self.reconnects = 0
         self.started = False
 
@@ -231,6 +241,8 @@ class _Seen:
                 self.result = m
             elif isinstance(m, p.RelayStats):
                 self.relay = m
+            elif isinstance(m, p.SessionEvent) and m.kind == "emg_done":
+                self.emg_done = int(m.detail)
             elif isinstance(m, p.SessionEvent) and m.kind.endswith("_stats"):
                 self.stats[m.kind] = json.loads(m.detail)
             elif isinstance(m, p.Intent):
