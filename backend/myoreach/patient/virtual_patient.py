@@ -131,6 +131,8 @@ class VirtualPatient:
         self._tracker: PathTracker | None = None
         self._target: FloatArray | None = None
         self._xy = np.array([0.0, -0.525])
+        self._v = np.zeros(2)
+        self._robot_t = 0.0
         self._wanted = 0
         if path is not None:
             self.set_path(path)
@@ -175,6 +177,7 @@ class VirtualPatient:
         if p.shape != (2,) or vel.shape != (2,) or not np.all(np.isfinite(np.r_[p, vel, t])):
             raise PatientInputError(f"robot state must be finite (x, y), (vx, vy), t; got {xy!r}")
         self._xy = p
+        self._v = vel
         self._robot_t = float(t)
         if self._tracker is not None:
             st = self._tracker.update(p)
@@ -192,6 +195,11 @@ class VirtualPatient:
             effort=min(1.0, mag / self.style.max_force),
             force_xy=self._force.copy(),
         )
+
+    @property
+    def robot_state(self) -> tuple[FloatArray, FloatArray, float]:
+        """The last robot state seen: position (2,) [m], velocity (2,) [m/s], time [s]."""
+        return self._xy.copy(), self._v.copy(), self._robot_t
 
     @property
     def time(self) -> float:
