@@ -1,0 +1,1 @@
+"""Tests of the robot side (myoreach_sim)."""
