@@ -96,7 +96,7 @@ def test_sensor_replacement_changes_gains_between_date_groups() -> None:
 def test_fatigue_raises_amplitude_and_compresses_the_spectrum() -> None:
     s = _synth()
     fresh = s.generate(np.full((10000, 11), 0.6)).astype(np.float64)
-    s.generate(np.full((int(100 * FS), 11), 0.6))
+    s.generate(np.full((int(60 * FS), 11), 0.6))
     tired = s.generate(np.full((10000, 11), 0.6)).astype(np.float64)
     assert np.all(_rms(tired) > 1.1 * _rms(fresh))
 
