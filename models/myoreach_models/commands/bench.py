@@ -22,7 +22,8 @@ def bench_models_cmd(
     epochs: Annotated[int, typer.Option(help="Network training epochs.")] = 2,
     repeats: Annotated[int, typer.Option(help="Timed single-window predictions.")] = 500,
 ) -> None:
-    """Print p50/p99 latency of ``predict_proba`` on one window and training time per arch."""
+    """Print p50/p99 latency of ``predict_proba`` on one window (wall clock and CPU time of
+    the thread) and the training time of each architecture."""
     import numpy as np
     import torch
     from rich.console import Console
@@ -45,7 +46,16 @@ def bench_models_cmd(
         title=f"models: {channels} ch × {window} samples, {classes} classes; "
         f"latency = predict_proba of 1 window, 1 thread"
     )
-    for col in ("architecture", "p50 [ms]", "p99 [ms]", "train [s]", "train / lda-htd"):
+    cols = (
+        "architecture",
+        "p50 (ms)",
+        "p99 (ms)",
+        "CPU p50 (ms)",
+        "CPU p99 (ms)",
+        "train (s)",
+        "train / lda-htd",
+    )
+    for col in cols:
         table.add_column(col, justify="right" if col != "architecture" else "left")
     baseline: float | None = None
     rows = []
@@ -61,17 +71,26 @@ def bench_models_cmd(
         for _ in range(20):
             clf.predict_proba(one)
         lat = np.empty(repeats)
+        cpu = np.empty(repeats)
         for i in track(range(repeats), description=f"timing {arch}", transient=True):
-            t = time.perf_counter()
+            c, t = time.thread_time(), time.perf_counter()
             clf.predict_proba(one)
             lat[i] = time.perf_counter() - t
+            cpu[i] = time.thread_time() - c
         if arch == "lda-htd":
             baseline = train_s
-        rows.append((arch, np.percentile(lat, 50) * 1e3, np.percentile(lat, 99) * 1e3, train_s))
-    for arch, p50, p99, train_s in rows:
+        q = [float(np.percentile(a, p) * 1e3) for a in (lat, cpu) for p in (50, 99)]
+        rows.append((arch, q, train_s))
+    for arch, q, train_s in rows:
         ratio = f"{train_s / baseline:.1f}×" if baseline else "–"
-        table.add_row(arch, f"{p50:.3f}", f"{p99:.3f}", f"{train_s:.2f}", ratio)
-    Console().print(table)
+        table.add_row(arch, *(f"{v:.3f}" for v in q), f"{train_s:.2f}", ratio)
+    console = Console()
+    console.print(table)
+    console.print(
+        "wall = perf_counter (includes waiting for a core on a loaded machine); "
+        "CPU = thread_time of the calling thread",
+        highlight=False,
+    )
 
 
 def register(bench_app: typer.Typer) -> None:
