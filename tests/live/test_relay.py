@@ -222,3 +222,18 @@ def test_peer_reconnects_and_resumes(live_settings):
     assert (first.cls, second.cls, third.cls) == (1, 5, 7)
     assert first.seq < second.seq < third.seq  # numbering continues across reconnections
     assert nh == 2 and nr == 2
+
+
+def test_peer_may_ask_for_a_longer_timeout_within_bounds(live_settings):
+    s = live_settings.model_copy(update={"heartbeat_timeout_s": 0.15})
+
+    async def welcome(relay, asked):
+        async with connect(relay.url) as ws:
+            await ws.send(p.encode(p.Hello(role="recorder", token=TOKEN, timeout_s=asked)))
+            return p.decode(await ws.recv()).timeout_s
+
+    async def go():
+        async with Relay(s).running() as relay:
+            return [await welcome(relay, t) for t in (0.0, 0.05, 0.5, 100.0)]
+
+    assert run(go()) == [0.15, 0.15, 0.5, 10.0]

@@ -180,7 +180,13 @@ class Peer:
             backoff = min(2 * backoff, _BACKOFF_MAX_S)
 
     async def _handshake(self, ws: ClientConnection) -> None:
-        hello = p.Hello(role=self.role, token=self._token, name=self.name, subscribe=self.topics)
+        hello = p.Hello(
+            role=self.role,
+            token=self._token,
+            name=self.name,
+            subscribe=self.topics,
+            timeout_s=self.timeout_s,
+        )
         await ws.send(p.encode(self.stamp(hello)))
         async with asyncio.timeout(max(2.0, 10 * self.timeout_s)):
             frame = await ws.recv()

@@ -21,6 +21,9 @@ from myoreach.live import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.live.settings import LiveSettings
 
+#: Silence timeout the recorder asks the relay for [s] (it is not safety-critical).
+RECORDER_TIMEOUT_S = 2.0
+
 
 def run_until_signal(main: Coroutine[Any, Any, None]) -> None:
     """Run ``main``; SIGTERM / SIGINT cancel it (clean shutdown, exit code 0)."""
@@ -153,6 +156,8 @@ async def recorder_main(settings: LiveSettings, session_id: int) -> None:
     engine = make_engine(settings.database_url)
     factory = make_session_factory(engine)
     peer = make_peer(settings, "recorder", SUBSCRIPTIONS, name="recorder", lossless=True)
+    # a link loss drops what the relay had queued for the recorder: ride out load spikes
+    peer.timeout_s = max(peer.timeout_s, RECORDER_TIMEOUT_S)
     recorder = Recorder(peer, factory, session_id)
     try:
         async with asyncio.TaskGroup() as tg:

@@ -57,12 +57,18 @@ class _Base(msgspec.Struct, tag_field="type", kw_only=True, forbid_unknown_field
 
 
 class Hello(_Base, tag="hello"):
-    """First frame of a peer: its role, the station token and the topics it subscribes to."""
+    """First frame of a peer: its role, the station token and the topics it subscribes to.
+
+    ``timeout_s`` > 0 asks the relay for a longer silence timeout than the station's default
+    for this peer (peers that are not safety-critical, e.g. the recorder or a session
+    runner, ride out load spikes); the relay never goes below its default nor above 10 s.
+    """
 
     role: Role
     token: str
     name: str = ""
     subscribe: list[str] = msgspec.field(default_factory=list)
+    timeout_s: float = 0.0
 
 
 class Welcome(_Base, tag="welcome"):

@@ -43,6 +43,9 @@ PUBLISH_RIGHTS: Final[dict[str, frozenset[str]]] = {
 #: larger ones make the WebSocket layer close the connection (code 1009).
 _READ_LIMIT_FACTOR: Final[int] = 4
 
+#: Longest silence timeout a peer may ask for [s].
+_MAX_TIMEOUT_S: Final[float] = 10.0
+
 
 class RelayConfigError(ValueError):
     """The relay cannot start with these settings."""
@@ -57,6 +60,7 @@ class _Peer:
     queue: OutboundQueue
     topics: set[str]
     last_rx: float
+    timeout_s: float
     forwarding: bool = False
 
 
@@ -211,11 +215,12 @@ class Relay:
             queue=OutboundQueue(ROLE_POLICY[msg.role], s.queue_size, TOPIC_POLICY.get(msg.role)),
             topics=set(msg.subscribe),
             last_rx=asyncio.get_running_loop().time(),
+            timeout_s=min(max(msg.timeout_s, s.heartbeat_timeout_s), _MAX_TIMEOUT_S),
         )
         welcome = p.Welcome(
             peer_id=peer.peer_id,
             heartbeat_s=s.heartbeat_s,
-            timeout_s=s.heartbeat_timeout_s,
+            timeout_s=peer.timeout_s,
             max_frame_bytes=s.max_frame_bytes,
             t_mono=p.now(),
             seq=next(self._seq),
@@ -340,7 +345,7 @@ class Relay:
         loop = asyncio.get_running_loop()
         while True:
             await asyncio.sleep(s.heartbeat_s)
-            if not peer.forwarding and loop.time() - peer.last_rx > s.heartbeat_timeout_s:
+            if not peer.forwarding and loop.time() - peer.last_rx > peer.timeout_s:
                 await peer.queue.close()
                 await peer.ws.close(4000, "heartbeat timeout")
                 return

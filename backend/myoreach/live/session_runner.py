@@ -138,7 +138,15 @@ async def run_session(req: SessionRequest, say: Callable[[str], None]) -> dict[s
         await sup.start("recorder", ["recorder-process", "--session-id", str(session_id)])
         await sup.start("sensor", ["virtual-patient", "--path", req.path, "--duration",
                                    str(req.duration), "--wait-for-trial"])  # fmt: skip
-        report, status = await _drive(req, session_id, sup, f"ws://127.0.0.1:{port}", token, say)
+        try:
+            url = f"ws://127.0.0.1:{port}"
+            report, status = await _drive(req, session_id, sup, url, token, say)
+        except BaseExceptionGroup as group:  # from the task group: report the first reason
+            match, _ = group.split((SessionError, TimeoutError))
+            if match is None:
+                raise
+            first = match.exceptions[0]
+            raise SessionError(str(first) or type(first).__name__) from first
     except ChildStartError as exc:
         raise SessionError(str(exc)) from exc
     finally:
@@ -159,7 +167,8 @@ async def _drive(
     say: Callable[[str], None],
 ) -> tuple[dict[str, Any], str]:
     topics = ["presence", "relay.stats", "trial.result", "session.event", "intent"]
-    peer = Peer(url, "api", token, name="session-runner", subscribe=topics, timeout_s=0.5)
+    # the runner is not safety-critical: a lenient timeout keeps its view through load spikes
+    peer = Peer(url, "api", token, name="session-runner", subscribe=topics, timeout_s=2.0)
     seen = _Seen()
     async with asyncio.TaskGroup() as tg:
         link = tg.create_task(peer.run())
@@ -170,7 +179,11 @@ async def _drive(
             async with asyncio.timeout(120):
                 while not all(peer.alive(r) for r in STATION_ROLES):
                     if sup.died():
-                        raise SessionError(f"{sup.died()[0].name} exited during start-up")
+                        child = sup.died()[0]
+                        raise SessionError(
+                            f"{child.name} exited during start-up: {child.last_line()}"
+                            f" (log: {child.log_path})"
+                        )
                     await asyncio.sleep(0.05)
             say(f"trial: {req.path}, {req.mode}, {req.duration:g} s")
             seen.started = True

@@ -32,6 +32,14 @@ class Child:
     expected_exit: bool = False
     ready: str = ""
 
+    def last_line(self) -> str:
+        """Last non-empty line of the child's log (its error, usually)."""
+        try:
+            lines = self.log_path.read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return lines[-1] if lines else ""
+
     @property
     def returncode(self) -> int | None:
         """Exit code, ``None`` while running."""

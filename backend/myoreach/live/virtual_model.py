@@ -46,8 +46,8 @@ def ensure_virtual_model(
 
     registry = ModelRegistry(engine, artifact_dir)
     row = registry.active_row(patient_id, None)
-    if row is not None:
-        return int(row.id)
+    if row is not None and Path(row.artifact_path).is_file():
+        return int(row.id)  # else (artifact gone) train a new one; it becomes the active one
     from myoreach.patient.protocol import ProtocolSynthesizer
 
     synth = ProtocolSynthesizer(subject=subject, seed=seed, grid=grid)
