@@ -214,9 +214,11 @@ def host(
 
 
 def recorder(
-    session_id: Annotated[int, typer.Option(help="Session row to record under.")],
+    session_id: Annotated[
+        int | None, typer.Option(help="Session row to record under (default: every session).")
+    ] = None,
 ) -> None:
-    """Run the recorder of one session."""
+    """Run the recorder of one session, or of every session started through the API."""
     from myoreach.live.processes import recorder_main, run_until_signal
 
     run_until_signal(recorder_main(_settings_or_exit(), session_id))

@@ -148,9 +148,9 @@ def grid_cache(settings: LiveSettings) -> Path:
     return settings.data_dir / "cache" / "activation_grid.npy"
 
 
-async def recorder_main(settings: LiveSettings, session_id: int) -> None:
-    """The recorder of one session."""
-    from myoreach.live.recorder import SUBSCRIPTIONS, Recorder
+async def recorder_main(settings: LiveSettings, session_id: int | None) -> None:
+    """The recorder of one session, or (``None``) of every session the API starts."""
+    from myoreach.live.recorder import SUBSCRIPTIONS, Recorder, StationRecorder
     from myoreach.storage import make_engine, make_session_factory
 
     engine = make_engine(settings.database_url)
@@ -158,7 +158,11 @@ async def recorder_main(settings: LiveSettings, session_id: int) -> None:
     peer = make_peer(settings, "recorder", SUBSCRIPTIONS, name="recorder", lossless=True)
     # a link loss drops what the relay had queued for the recorder: ride out load spikes
     peer.timeout_s = max(peer.timeout_s, RECORDER_TIMEOUT_S)
-    recorder = Recorder(peer, factory, session_id)
+    recorder: Recorder | StationRecorder = (
+        StationRecorder(peer, factory)
+        if session_id is None
+        else Recorder(peer, factory, session_id)
+    )
     try:
         async with asyncio.TaskGroup() as tg:
             tg.create_task(peer.run())

@@ -264,3 +264,58 @@ def _default_path_lookup(name: str) -> Any:
     from myoreach.tasks import get_path
 
     return get_path(name)
+
+
+class StationRecorder:
+    """The recorder of a station that runs many sessions (``myoreach up``).
+
+    Records nothing until a ``session_start`` event names a session; from then on every
+    message goes to that session's :class:`Recorder`, until ``session_end`` (or the next
+    ``session_start``).
+    """
+
+    def __init__(self, peer: Peer, factory: sessionmaker[Session], batch_s: float = 0.2) -> None:
+        self.peer = peer
+        self.factory = factory
+        self.batch_s = batch_s
+        self.current: Recorder | None = None
+        self.sessions: list[int] = []
+
+    async def run(self) -> None:
+        """Record until cancelled."""
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(self._inbox())
+                tg.create_task(self._periodic())
+        finally:
+            if self.current is not None:
+                await asyncio.shield(self.current.flush())
+
+    async def _periodic(self) -> None:
+        while True:
+            await asyncio.sleep(self.batch_s)
+            if self.current is not None:
+                await self.current.flush()
+
+    async def _inbox(self) -> None:
+        while True:
+            msg = await self.peer.recv()
+            if isinstance(msg, p.SessionEvent) and msg.kind == "session_start":
+                if self.current is not None:
+                    await self.current.flush()
+                self.current = Recorder(
+                    self.peer, self.factory, msg.session_id, batch_s=self.batch_s
+                )
+                self.sessions.append(msg.session_id)
+            if self.current is None:
+                continue
+            await self.current.handle(msg)
+            if len(self.current._rows) >= self.current.batch_rows:
+                await self.current.flush()
+            if (
+                isinstance(msg, p.SessionEvent)
+                and msg.kind == "session_end"
+                and msg.session_id == self.current.session_id
+            ):
+                await self.current.flush()
+                self.current = None

@@ -1,6 +1,7 @@
 """``myoreach up``: the whole station, each piece its own supervised process.
 
-Relay, robot, host, virtual patient, API and dashboard are started in that order; the
+Relay, robot, host, virtual patient, station recorder, API and dashboard are started in that
+order; the
 supervisor prints where to open the dashboard and how to log in, then waits. Ctrl-C (or a
 child that dies) stops every child cleanly, the station's peers first.
 """
@@ -81,6 +82,7 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
         await sup.start("robot", ["robot-process", "--mode", plan.mode])
         await sup.start("host", ["host-process", "--patient-id", str(patient_id)])
         await sup.start("sensor", ["virtual-patient", "--path", plan.path, "--wait-for-trial"])
+        await sup.start("recorder", ["recorder-process"])
         say("starting API and dashboard")
         await sup.start("api", ["api"], command=root)
         dash = await sup.start(
@@ -97,5 +99,7 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
         died = await sup.watch()
         reason = f"{died.name} exited (code {died.returncode}); see {died.log_path}"
     finally:
-        await sup.stop_all(order=("sensor", "host", "robot", "dashboard", "api", "relay"))
+        await sup.stop_all(
+            order=("sensor", "host", "robot", "recorder", "dashboard", "api", "relay")
+        )
     return reason
