@@ -109,6 +109,8 @@ def results_table_cmd(
         runs += [("synthetic", synthetic_data, "paper", r) for r in region_list]
     if real_data is not None:
         runs += [("contraction-intensity", real_data, p, None) for p in ("within", "level50")]
+    from myoreach_models.factory import is_network
+
     console = err_console()
     cache.mkdir(parents=True, exist_ok=True)
     results = []
@@ -116,7 +118,8 @@ def results_table_cmd(
         subj = parse_subjects(subjects)
         for arch in arch_list:
             for dataset, data, protocol, region in runs:
-                tag = f"{dataset}_{protocol}_{region or 'subjects'}_{arch}_e{epochs or 'default'}"
+                ep = epochs if is_network(arch) and epochs else "default"
+                tag = f"{dataset}_{protocol}_{region or 'subjects'}_{arch}_e{ep}"
                 path = cache / f"{tag}.json"
                 if path.exists():
                     results.append(json.loads(path.read_text()))

@@ -4,6 +4,7 @@ and register it (database row + artifact file)."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
@@ -72,8 +73,7 @@ def train_cmd(
             fit_set.windows, fit_set.labels, (val_set.windows, val_set.labels), progress=True
         )
         assert clf.classes_ is not None
-        spec = spec_of(ws, clf.classes_)
-        clf.spec = type(spec)(**{**spec.__dict__, "increment": live_increment})
+        clf.spec = replace(spec_of(ws, clf.classes_), increment=live_increment)
         if settings.database_url.startswith("sqlite"):
             settings.ensure_data_dir()
         upgrade_database(settings.database_url)
