@@ -24,6 +24,18 @@ def _fail(message: str, code: int = 1) -> None:
     raise typer.Exit(code=code)
 
 
+def _first(exc: BaseException, kind: type[BaseException]) -> BaseException | None:
+    """``exc`` itself or the first ``kind`` inside an exception group, else ``None``."""
+    if isinstance(exc, kind):
+        return exc
+    if isinstance(exc, BaseExceptionGroup):
+        for sub in exc.exceptions:
+            found = _first(sub, kind)
+            if found is not None:
+                return found
+    return None
+
+
 def relay(
     host: Annotated[str | None, typer.Option(help="Bind address (default 127.0.0.1).")] = None,
     port: Annotated[int | None, typer.Option(help="TCP port (0 = any free port).")] = None,
@@ -50,10 +62,13 @@ def relay(
 
     try:
         asyncio.run(main())
-    except OSError as exc:
-        _fail(f"cannot listen on {settings.relay_host}:{settings.relay_port}: {exc}")
     except KeyboardInterrupt:
         _err.print("relay stopped")
+    except (OSError, BaseExceptionGroup) as exc:
+        err = _first(exc, OSError)
+        if err is None:
+            raise
+        _fail(f"cannot listen on {settings.relay_host}:{settings.relay_port}: {err}")
 
 
 def replay(
