@@ -19,6 +19,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.storage import make_engine, make_session_factory
 from myoreach_dashboard.auth import ClientLogin, ClinicianAuthenticator
+from myoreach_dashboard.calibration_panel import CalibrationPanel
 from myoreach_dashboard.patient_screen import PatientScreen
 from myoreach_dashboard.patient_view import PatientViewScene
 from myoreach_dashboard.patients_panel import PatientsPanel
@@ -46,6 +47,7 @@ class ClientContext:
     patient_code: str | None = None
     patients: PatientsPanel | None = None
     session: SessionPanel | None = None
+    calibration: CalibrationPanel | None = None
     view: PatientViewScene | None = None
     arm: Ur5Scene | None = None
     path_name: str | None = None
@@ -144,7 +146,7 @@ class DashboardApp:
         with ctx.lock:
             gui.reset()
             ctx.client.scene.reset()
-            ctx.patients = ctx.session = None
+            ctx.patients = ctx.session = ctx.calibration = None
             ctx.view = ctx.arm = None
             ctx.patient_id = ctx.patient_code = ctx.path_name = None
             gui.set_panel_label("MyoReach — clinician log-in")
@@ -198,6 +200,16 @@ class DashboardApp:
                     ctx.login.touch,
                     actor=clinician.username,
                 )
+            with tabs.add_tab("Calibration"):
+                ctx.calibration = CalibrationPanel(
+                    client,
+                    self.records,
+                    lambda: ctx.patient_id,
+                    self.settings.data_dir / "recordings",
+                    self.settings.mains_hz,
+                    self.settings.calibration_speedup,
+                    ctx.login.touch,
+                )
             client.scene.set_up_direction("+z")
             client.scene.add_grid("/floor", width=2.0, height=2.0, cell_size=0.1)
             ctx.arm = Ur5Scene(client.scene, "/ur5")
@@ -241,6 +253,7 @@ class DashboardApp:
             emg = self.emg.uplot_data()
         with self._contexts_lock:
             contexts = list(self._contexts.values())
+        cue_text: str | None = None
         for ctx in contexts:
             if ctx.login.expired():
                 self._logout(ctx, "Logged out after inactivity.")
@@ -257,6 +270,11 @@ class DashboardApp:
                     if ctx.arm is not None:
                         ctx.arm.update(state.q)
                     ctx.session.update(state, emg, ctx.patient_code)
+                if ctx.calibration is not None:
+                    ctx.calibration.update()
+                    cue = ctx.calibration.cue_text()
+                    if cue is not None:
+                        cue_text = cue
                 finished = self.runner.session_id if self.runner.status != "running" else None
                 plan = self.runner.plan
                 if (
@@ -275,4 +293,6 @@ class DashboardApp:
                 "emergency_stop": "Stopped",
                 "finished": "Well done!",
             }.get(self.runner.status, "Please wait")
+            if cue_text is not None and self.runner.status not in ("running", "paused"):
+                message = cue_text
             self.patient_screen.update(path, state.handle_xy, trail, message)

@@ -37,10 +37,21 @@ def serve(
         overrides["patient_screen_port"] = patient_port
     if host is not None:
         overrides["dashboard_host"] = host
+    from pydantic import ValidationError
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from myoreach.storage import current_revision
+
     try:
         settings = DashboardSettings(**overrides)
-    except ValueError as e:
-        _fail(str(e))
+    except ValidationError as e:
+        _fail("; ".join(f"{'.'.join(map(str, x['loc']))}: {x['msg']}" for x in e.errors()))
+    try:
+        migrated = current_revision(settings.database_url) is not None
+    except SQLAlchemyError as e:
+        _fail(f"cannot open the database {settings.database_url}: {e}")
+    if not migrated:
+        _fail(f"database {settings.database_url} is not migrated: run `myoreach db upgrade`")
     app = DashboardApp(settings)
     try:
         app.start()

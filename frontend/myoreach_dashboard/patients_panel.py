@@ -75,7 +75,7 @@ class PatientsPanel:
         self.message = gui.add_markdown("")
         self.detail = gui.add_markdown("_Open a patient to see demographics and sessions._")
         with gui.add_folder("Progress and export", expand_by_default=False):
-            self.progress = gui.add_plotly(progress_figure(_empty_progress()), aspect=0.6)
+            self.progress = gui.add_plotly(progress_figure(_empty_progress()), aspect=1.8)
             self.export_session = gui.add_dropdown("Session", options=(NO_PATIENT,))
             self.export_format = gui.add_dropdown("Format", options=EXPORT_FORMATS)
             self.export_button = gui.add_button("Download session")

@@ -90,7 +90,6 @@ def progress_figure(progress: ProgressOut) -> go.Figure:
                     col=1,
                 )
     fig.update_layout(
-        height=200 * len(PROGRESS_METRICS),
         margin={"l": 40, "r": 10, "t": 30, "b": 30},
         legend={"orientation": "h", "y": -0.05},
     )

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, date, datetime
+from pathlib import Path
 from typing import Literal
 
 from sqlalchemy import func, insert, or_, select
@@ -20,6 +21,8 @@ from myoreach.api.export.csv_export import iter_session_csv
 from myoreach.api.export.json_export import iter_session_json
 from myoreach.api.progress import patient_progress
 from myoreach.api.schemas.progress import ProgressOut
+from myoreach.recording import Recording, save_recording
+from myoreach.storage.assets import RecordingRow
 from myoreach.storage.people import SEXES, SIDES, ClinicalScore, Patient
 from myoreach.storage.sessions import TrainingSession, Trial, TrialMetrics
 from myoreach.storage.timeseries import RobotSample
@@ -338,6 +341,36 @@ class PatientRecords:
                     .order_by(TrainingSession.id)
                 )
             )
+
+    def save_protocol_recording(self, patient_id: int, rec: Recording, directory: Path) -> Path:
+        """Write ``rec`` (.npz, the project's format) under ``directory`` and register it in
+        the ``recordings`` table (kind ``protocol``); returns the file path."""
+        with self._factory() as db:
+            if db.get(Patient, patient_id) is None:
+                raise RecordError(f"no patient with id {patient_id}")
+            stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S%f")
+            path = (
+                directory
+                / f"patient_{patient_id}"
+                / (f"protocol_{rec.region}_{rec.force_level:g}N_{stamp}.npz")
+            )
+            path.parent.mkdir(parents=True, exist_ok=True)
+            save_recording(path, rec)
+            db.add(
+                RecordingRow(
+                    patient_id=patient_id,
+                    kind="protocol",
+                    region=rec.region,
+                    force_level=rec.force_level,
+                    recorded_on=datetime.now(UTC).date(),
+                    fs=rec.fs,
+                    channel_names=list(rec.channel_names),
+                    n_samples=rec.n_samples,
+                    file_path=str(path),
+                )
+            )
+            db.commit()
+            return path
 
     def progress(self, patient_id: int) -> ProgressOut:
         """The API's progress of a patient: session means and trends per (path, mode)."""

@@ -128,6 +128,11 @@ class SessionRunner:
         self._xy: list[NDArray[np.float64]] = []
         self._samples: list[RobotSampleRow] = []
 
+    def snapshot(self) -> tuple[RunStatus, int, float]:
+        """(status, number of finished passes, progress of the current pass) read together."""
+        with self._lock:
+            return self.status, len(self.results), self.progress
+
     # --- commands -------------------------------------------------------------------------
     def start(self, plan: SessionPlan) -> int:
         """Start a session (from idle or finished); returns the session id."""

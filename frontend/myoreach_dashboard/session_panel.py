@@ -172,11 +172,12 @@ class SessionPanel:
         self.patient_label.content = (
             f"Patient **{patient_code}**" if patient_code else "_No patient opened (Patients tab)._"
         )
+        status, n_done, progress = r.snapshot()
         x, y = state.handle_xy
         safety = "**EMERGENCY STOP**" if state.safety == "emergency_stop" else state.safety
         self.status.content = (
-            f"Session: **{r.status}** · trial {len(r.results) + (r.status == 'running')}"
-            f" · progress {100 * r.progress:.0f} %  \n"
+            f"Session: **{status}** · trial {n_done + (status == 'running')}"
+            f" · progress {100 * progress:.0f} %  \n"
             f"Cursor x = {x:+.3f} m, y = {y:+.3f} m  \n"
             f"Intent: **{state.intent} {DIRECTION_NAMES[state.intent]}** · safety: {safety}  \n"
             f"Joints q [rad]: {' '.join(f'{v:+.2f}' for v in state.q)}"

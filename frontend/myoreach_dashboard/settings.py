@@ -21,6 +21,8 @@ class DashboardSettings(ApiSettings):
         trial_timeout_s: A trial that has not reached the end of its path after this long is
             stopped [s].
         follower_speed: Handle speed of the in-process station when an intent is active [m/s].
+        calibration_speedup: Protocol time per wall-clock time in the calibration wizard (1 in
+            clinic; larger for demonstrations and tests).
     """
 
     dashboard_host: str = "127.0.0.1"
@@ -29,3 +31,4 @@ class DashboardSettings(ApiSettings):
     idle_timeout_s: float = Field(default=900.0, gt=0.0)
     trial_timeout_s: float = Field(default=120.0, gt=0.0)
     follower_speed: float = Field(default=0.08, gt=0.0, le=0.5)
+    calibration_speedup: float = Field(default=1.0, gt=0.0, le=100.0)

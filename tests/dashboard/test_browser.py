@@ -213,3 +213,33 @@ def test_idle_tab_is_logged_out(db_url: str, tmp_path: Path, new_page) -> None:
         assert page.get_by_role("button", name="Log in").is_visible()
     finally:
         app.stop()
+
+
+def test_calibration_wizard_records_and_trains(
+    db_url: str, tmp_path: Path, new_page, artifacts_dir: Path
+) -> None:
+    app = _app(db_url, tmp_path, calibration_speedup=20.0)
+    try:
+        app.records.create_patient(PatientInput(code="P-300"))
+        page = new_page()
+        log_in(page, app.url)
+        page.get_by_role("button", name="Log out").wait_for()
+        dismiss_notifications(page)
+        choose(page, "Patient", "P-300")
+        page.get_by_role("button", name="Open patient").click()
+        page.get_by_text("Patient P-300").first.wait_for()
+        page.get_by_role("tab", name="Calibration").click()
+        page.get_by_role("button", name="Start protocol").click()
+        page.get_by_text(re.compile(r"push 10 N — \d s")).wait_for()
+        page.get_by_text("EMG quality: all 11 channels OK").wait_for()
+        page.screenshot(path=artifacts_dir / "09_calibration_cue.png")
+        page.get_by_text(re.compile(r"Saved protocol_M_10N_.*\.npz")).wait_for()
+        page.get_by_role("button", name="Train models (L/M/R)").click()
+        page.get_by_text(re.compile(r"Region M: accuracy \d+\.\d %")).wait_for()
+        assert page.get_by_role("cell", name="8 forward-left").count() == 1
+        page.screenshot(path=artifacts_dir / "10_calibration_trained.png")
+        files = list((tmp_path / "recordings").rglob("protocol_M_10N_*.npz"))
+        assert len(files) == 1
+        assert not app.loop_errors, list(app.loop_errors)
+    finally:
+        app.stop()

@@ -152,3 +152,33 @@ def test_progress_is_the_apis(session_factory) -> None:
     assert r.session_ids(pid) == [p.series[0].points[0].session_id]
     with pytest.raises(RecordError):
         r.progress(pid + 100)
+
+
+def test_protocol_recording_is_saved_and_registered(session_factory, tmp_path) -> None:
+    import numpy as np
+
+    from myoreach.recording import Recording, load_recording
+    from myoreach.storage import RecordingRow
+
+    r = PatientRecords(session_factory)
+    pid = r.create_patient(PatientInput(code="P-R")).id
+    rec = Recording(
+        emg=np.ones((100, 11), np.float32),
+        label=np.zeros(100, np.int8),
+        region="L",
+        force_level=5.0,
+    )
+    path = r.save_protocol_recording(pid, rec, tmp_path)
+    back = load_recording(path)
+    np.testing.assert_array_equal(back.emg, rec.emg)
+    assert (back.region, back.force_level) == ("L", 5.0)
+    with session_factory() as db:
+        row = db.query(RecordingRow).one()
+        assert (row.patient_id, row.kind, row.n_samples, row.file_path) == (
+            pid,
+            "protocol",
+            100,
+            str(path),
+        )
+    with pytest.raises(RecordError):
+        r.save_protocol_recording(pid + 1, rec, tmp_path)

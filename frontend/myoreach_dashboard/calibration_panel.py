@@ -1,0 +1,173 @@
+"""Calibration tab: the isometric protocol with on-screen cues, live EMG quality, L/M/R training.
+
+The protocol runs in the UI thread's refresh (``update``), at ``speedup`` × real time (1 in
+clinic; more for demonstrations). Training runs in its own thread so the GUI stays live.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import viser
+
+from myoreach.patient.protocol import FORCE_LEVELS, REGION_NAMES
+from myoreach.recording import Recording
+from myoreach.tasks import DIRECTION_NAMES
+from myoreach_dashboard.calibration import ProtocolRun, RegionModel, train_region_models
+from myoreach_dashboard.emg_quality import quality_summary
+from myoreach_dashboard.records import PatientRecords, RecordError
+
+
+def confusion_markdown(model: RegionModel) -> str:
+    """Accuracy and the 9 × 9 confusion matrix (rows true class, columns predicted)."""
+    head = "| true \\ pred | " + " | ".join(str(k) for k in range(9)) + " |"
+    lines = [
+        f"**Region {model.region}**: accuracy {100 * model.accuracy:.1f} % "
+        f"({model.n_windows} windows, 20 % held out)",
+        "",
+        head,
+        "|" + "---|" * 10,
+    ]
+    for k, row in enumerate(model.confusion):
+        lines.append(f"| {k} {DIRECTION_NAMES[k]} | " + " | ".join(str(v) for v in row) + " |")
+    return "\n".join(lines)
+
+
+class CalibrationPanel:
+    """Builds the calibration widgets in ``client``'s GUI (call inside a tab context).
+
+    Args:
+        client: the logged-in browser tab.
+        records: patient store (recordings are registered there).
+        patient_id: returns the patient opened on this tab, or None.
+        recordings_dir: where protocol recordings are written.
+        mains_hz: mains frequency for the quality check [Hz].
+        speedup: protocol time per wall-clock time.
+        touch: called on every interaction (resets the idle timer).
+    """
+
+    def __init__(
+        self,
+        client: viser.ClientHandle,
+        records: PatientRecords,
+        patient_id: Callable[[], int | None],
+        recordings_dir: Path,
+        mains_hz: float,
+        speedup: float,
+        touch: Callable[[], None],
+    ) -> None:
+        self.records = records
+        self._patient_id = patient_id
+        self._dir = recordings_dir
+        self._mains = mains_hz
+        self._speedup = speedup
+        self._touch = touch
+        self._lock = threading.Lock()
+        self.run: ProtocolRun | None = None
+        self._run_patient: int | None = None
+        self._last_wall = 0.0
+        self.recordings: dict[int, dict[str, list[Recording]]] = {}
+        self.models: list[RegionModel] = []
+        self._training: threading.Thread | None = None
+        gui = client.gui
+        gui.add_markdown(
+            "Isometric protocol (paper 3.2): 17 phases of 5 s, cues 0,1,0,2,…,0,8,0, "
+            "hand at the centre of one region, one force level."
+        )
+        self.region = gui.add_dropdown("Region", options=REGION_NAMES, initial_value="M")
+        self.force = gui.add_dropdown(
+            "Force [N]", options=tuple(f"{f:g}" for f in FORCE_LEVELS), initial_value="10"
+        )
+        self.start_button = gui.add_button("Start protocol")
+        self.stop_button = gui.add_button("Stop protocol")
+        self.cue = gui.add_markdown("")
+        self.progress = gui.add_progress_bar(0.0)
+        self.quality = gui.add_markdown("")
+        self.recorded = gui.add_markdown("")
+        self.train_button = gui.add_button("Train models (L/M/R)")
+        self.train_progress = gui.add_progress_bar(0.0, animated=False)
+        self.results = gui.add_markdown("")
+        self.start_button.on_click(lambda _: self._act(self._start))
+        self.stop_button.on_click(lambda _: self._act(self._stop))
+        self.train_button.on_click(lambda _: self._act(self._train))
+
+    def _act(self, action: Callable[[], None]) -> None:
+        self._touch()
+        action()
+
+    def _start(self) -> None:
+        pid = self._patient_id()
+        if pid is None:
+            self.cue.content = "**Open a patient first (Patients tab).**"
+            return
+        with self._lock:
+            self.run = ProtocolRun(self.region.value, float(self.force.value), self._mains)
+            self._run_patient = pid
+            self._last_wall = time.monotonic()
+
+    def _stop(self) -> None:
+        with self._lock:
+            self.run = None
+        self.cue.content = "Protocol stopped; nothing saved."
+
+    def _train(self) -> None:
+        pid = self._patient_id()
+        recs = self.recordings.get(pid, {}) if pid is not None else {}
+        if not recs:
+            self.results.content = "**Record the protocol in at least one region first.**"
+            return
+        if self._training is not None and self._training.is_alive():
+            return
+
+        def work() -> None:
+            def report(fraction: float, message: str) -> None:
+                self.train_progress.value = 100.0 * fraction  # type: ignore[misc]
+                self.results.content = f"_{message} …_"
+
+            try:
+                self.models = train_region_models(recs, progress=report)
+            except ValueError as e:
+                self.results.content = f"**Training failed:** {e}"
+                return
+            self.results.content = "\n\n".join(confusion_markdown(m) for m in self.models)
+
+        self._training = threading.Thread(target=work, name="dashboard-train", daemon=True)
+        self._training.start()
+
+    def cue_text(self) -> str | None:
+        """The current cue line for the patient screen, or None when no protocol runs."""
+        with self._lock:
+            return None if self.run is None else self.run.cue().text()
+
+    def update(self) -> None:
+        """Advance a running protocol by the wall time since the last call; refresh widgets."""
+        with self._lock:
+            run = self.run
+            if run is None:
+                return
+            now = time.monotonic()
+            run.step(max(1e-3, (now - self._last_wall) * self._speedup))
+            self._last_wall = now
+            cue = run.cue()
+            self.cue.content = f"## {cue.text()}"
+            self.progress.value = 100.0 * run.fraction  # type: ignore[misc]
+            report = run.quality()
+            if report is not None:
+                self.quality.content = quality_summary(report)
+            if not run.done:
+                return
+            self.run = None
+            pid = self._run_patient
+        assert pid is not None
+        rec = run.recording()
+        try:
+            path = self.records.save_protocol_recording(pid, rec, self._dir)
+        except RecordError as e:
+            self.recorded.content = f"**Not saved:** {e}"
+            return
+        self.recordings.setdefault(pid, {}).setdefault(rec.region, []).append(rec)
+        done = ", ".join(f"{r} ({len(v)})" for r, v in sorted(self.recordings[pid].items()))
+        self.recorded.content = f"Saved `{path.name}`. Recorded regions: {done}"
