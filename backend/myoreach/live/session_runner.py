@@ -213,6 +213,14 @@ async def _drive(
                         for role in ("host", "robot")
                     ):
                         await asyncio.sleep(0.05)
+            # the recorder may lag behind (backpressure after a crash): let it catch up
+            with _ignore_timeout():
+                async with asyncio.timeout(15):
+                    while seen.emg_done is not None and peer.alive("recorder"):
+                        counts = await asyncio.to_thread(_db_counts, req.database_url, session_id)
+                        if counts["emg_samples_recorded"] >= seen.emg_done:
+                            break
+                        await asyncio.sleep(0.2)
             await asyncio.sleep(1.1)  # one more relay stats period
         finally:
             collector.cancel()
