@@ -1,0 +1,89 @@
+# The station as containers: one image, one command per service, one volume for the data
+# (SQLite database, model artifacts, logs). Set MYOREACH_STATION_TOKEN and
+# MYOREACH_JWT_SECRET in a .env file next to this one before `docker compose up`.
+# Inside the compose network the relay binds all interfaces; ports are published on the
+# host's loopback only, as the processes do when run directly.
+x-myoreach: &myoreach
+  build: .
+  image: myoreach:latest
+  restart: unless-stopped
+  volumes:
+    - myoreach-data:/data
+  environment: &env
+    MYOREACH_DATA_DIR: /data
+    MYOREACH_DATABASE_URL: sqlite:////data/myoreach.db
+    MYOREACH_RELAY_HOST: relay
+    MYOREACH_RELAY_PORT: "8765"
+    MYOREACH_STATION_TOKEN: ${MYOREACH_STATION_TOKEN:?set MYOREACH_STATION_TOKEN in .env}
+    MYOREACH_JWT_SECRET: ${MYOREACH_JWT_SECRET:?set MYOREACH_JWT_SECRET in .env}
+    MYOREACH_MAINS_HZ: ${MYOREACH_MAINS_HZ:-50}
+
+services:
+  migrate:
+    <<: *myoreach
+    restart: "no"
+    command: ["db", "upgrade"]
+
+  relay:
+    <<: *myoreach
+    command: ["relay"]
+    environment:
+      <<: *env
+      MYOREACH_RELAY_HOST: 0.0.0.0
+
+  robot:
+    <<: *myoreach
+    command: ["robot-process", "--mode", "open-loop"]
+    depends_on: [relay]
+
+  host:
+    <<: *myoreach
+    # The patient whose registered L/M/R models classify the EMG stream.
+    command: ["host-process", "--patient-id", "${MYOREACH_PATIENT_ID:-1}"]
+    depends_on:
+      relay:
+        condition: service_started
+      migrate:
+        condition: service_completed_successfully
+
+  virtual-patient:
+    <<: *myoreach
+    command: ["virtual-patient", "--path", "circle", "--wait-for-trial"]
+    depends_on: [relay]
+
+  recorder:
+    <<: *myoreach
+    command: ["recorder-process"]
+    depends_on:
+      relay:
+        condition: service_started
+      migrate:
+        condition: service_completed_successfully
+
+  api:
+    <<: *myoreach
+    command: ["api"]
+    environment:
+      <<: *env
+      MYOREACH_API_HOST: 0.0.0.0
+    ports:
+      - "127.0.0.1:8000:8000"
+    depends_on:
+      migrate:
+        condition: service_completed_successfully
+
+  dashboard:
+    <<: *myoreach
+    command: ["dashboard", "serve"]
+    environment:
+      <<: *env
+      MYOREACH_DASHBOARD_HOST: 0.0.0.0
+    ports:
+      - "127.0.0.1:8090:8090"
+      - "127.0.0.1:8091:8091"
+    depends_on:
+      migrate:
+        condition: service_completed_successfully
+
+volumes:
+  myoreach-data:
