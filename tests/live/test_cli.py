@@ -71,3 +71,22 @@ def test_replay_to_absent_relay(tmp_path):
     )
     assert r.returncode == 1
     assert "not reachable" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_host_without_registered_model(tmp_path):
+    from myoreach.storage import upgrade_database
+
+    url = f"sqlite:///{tmp_path / 'm.db'}"
+    upgrade_database(url)
+    r = live(
+        "host-process",
+        "--patient-id",
+        "5",
+        env={
+            "MYOREACH_STATION_TOKEN": "x",
+            "MYOREACH_DATABASE_URL": url,
+            "MYOREACH_DATA_DIR": str(tmp_path),
+        },
+    )
+    assert r.returncode == 1
+    assert "no active model for patient 5" in r.stderr and "Traceback" not in r.stderr

@@ -224,8 +224,13 @@ def host(
 ) -> None:
     """Run the host intent service for a patient's registered models."""
     from myoreach.live.processes import host_main, run_until_signal
+    from myoreach_models.registry import RegistryError
+    from myoreach_models.stream_spec import StreamMismatchError
 
-    run_until_signal(host_main(_settings_or_exit(), patient_id))
+    try:
+        run_until_signal(host_main(_settings_or_exit(), patient_id))
+    except (RegistryError, StreamMismatchError) as exc:
+        _fail(f"patient {patient_id}: {exc}")
 
 
 def recorder(
