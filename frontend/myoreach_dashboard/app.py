@@ -27,7 +27,8 @@ from myoreach_dashboard.records import PatientRecords
 from myoreach_dashboard.runner import SessionRunner
 from myoreach_dashboard.session_panel import EmgEnvelopeBuffer, SessionPanel
 from myoreach_dashboard.settings import DashboardSettings
-from myoreach_dashboard.station import LocalStation
+from myoreach_dashboard.sim_station import SimStation
+from myoreach_dashboard.station import LocalStation, StationView
 from myoreach_dashboard.ur5_scene import Ur5Scene
 from myoreach_sim.ur5_model import HANDLE_HEIGHT
 
@@ -61,14 +62,14 @@ class DashboardApp:
     Args:
         settings: host, ports, idle timeout, database URL.
         session_factory: database sessions (default: from ``settings.database_url``).
-        station: the station to drive (default: an in-process :class:`LocalStation`).
+        station: the station to drive (default: ``settings.station``, in-process).
     """
 
     def __init__(
         self,
         settings: DashboardSettings,
         session_factory: sessionmaker[Session] | None = None,
-        station: LocalStation | None = None,
+        station: StationView | None = None,
     ) -> None:
         self.settings = settings
         self.session_factory = session_factory or make_session_factory(
@@ -76,7 +77,11 @@ class DashboardApp:
         )
         self.records = PatientRecords(self.session_factory)
         self.authenticator = ClinicianAuthenticator(self.session_factory, settings)
-        self.station = station or LocalStation(speed=settings.follower_speed)
+        self.station: StationView = station or (
+            SimStation()
+            if settings.station == "sim"
+            else LocalStation(speed=settings.follower_speed)
+        )
         self.runner = SessionRunner(self.station, self.records, settings.trial_timeout_s)
         self.emg = EmgEnvelopeBuffer()
         self._emg_lock = threading.Lock()

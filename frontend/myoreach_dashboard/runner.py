@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from myoreach.metrics import compute_metrics
 from myoreach.tasks import PATH_NAMES, PathTracker, TaskPath, direction_class, get_path
 from myoreach_dashboard.records import PatientRecords, RobotSampleRow
-from myoreach_dashboard.station import LocalStation, StationState
+from myoreach_dashboard.station import StationState, StationView
 
 Mode = Literal["open-loop", "closed-loop"]
 IntentSource = Literal["virtual", "manual"]
@@ -101,13 +101,13 @@ class SessionRunner:
     """Runs sessions on ``station`` and stores them through ``records``.
 
     Args:
-        station: the in-process station (or anything with its methods).
+        station: the station (in-process kinematic or MuJoCo, see :class:`StationView`).
         records: where sessions and trial metrics are written.
         trial_timeout: a pass that has not reached the path's end after this long stops [s].
     """
 
     def __init__(
-        self, station: LocalStation, records: PatientRecords, trial_timeout: float = 120.0
+        self, station: StationView, records: PatientRecords, trial_timeout: float = 120.0
     ) -> None:
         self.station = station
         self.records = records
@@ -141,6 +141,7 @@ class SessionRunner:
                 raise RunnerError("a session is already running; stop it first")
             if self.status == "emergency_stop":
                 raise RunnerError("emergency stop is latched; reset the station first")
+            self.station.set_mode(plan.mode)
             self.session_id = self.records.start_session(
                 plan.patient_id, plan.clinician_id, plan.mode, plan.path, plan.actor
             )

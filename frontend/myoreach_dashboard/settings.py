@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from myoreach.api.settings import ApiSettings
@@ -20,7 +22,10 @@ class DashboardSettings(ApiSettings):
             out [s].
         trial_timeout_s: A trial that has not reached the end of its path after this long is
             stopped [s].
-        follower_speed: Handle speed of the in-process station when an intent is active [m/s].
+        station: Station behind the dashboard: ``sim`` = the sim server's ``RobotStation``
+            in-process (force controller, safety limits, MuJoCo UR5); ``kinematic`` = the
+            light kinematic stand-in (:class:`LocalStation`).
+        follower_speed: Handle speed of the kinematic station when an intent is active [m/s].
         calibration_speedup: Protocol time per wall-clock time in the calibration wizard (1 in
             clinic; larger for demonstrations and tests).
     """
@@ -30,5 +35,6 @@ class DashboardSettings(ApiSettings):
     patient_screen_port: int = Field(default=8091, ge=1, le=65535)
     idle_timeout_s: float = Field(default=900.0, gt=0.0)
     trial_timeout_s: float = Field(default=120.0, gt=0.0)
+    station: Literal["sim", "kinematic"] = "sim"
     follower_speed: float = Field(default=0.08, gt=0.0, le=0.5)
     calibration_speedup: float = Field(default=1.0, gt=0.0, le=100.0)

@@ -71,6 +71,14 @@ class StationView(Protocol):
         """Advance the station by ``dt`` [s] and return the new state."""
         ...
 
+    def pause(self, paused: bool) -> None:
+        """Hold still (``True``) or follow intents again."""
+        ...
+
+    def set_mode(self, mode: str) -> None:
+        """Training mode for the next session: ``open-loop`` or ``closed-loop``."""
+        ...
+
     def emergency_stop(self) -> None:
         """Latch the emergency stop: the arm stops and ignores intents until reset."""
         ...
@@ -150,6 +158,11 @@ class LocalStation:
         with self._lock:
             self._intent = 0 if self._estop else intent
             self._proba = p.astype(np.float64)
+
+    def set_mode(self, mode: str) -> None:
+        """No effect: the kinematic station moves the same way in both modes."""
+        if mode not in ("open-loop", "closed-loop"):
+            raise ValueError(f"mode must be open-loop or closed-loop, got {mode!r}")
 
     def pause(self, paused: bool) -> None:
         """Hold the handle still (``True``) or let intents move it again."""

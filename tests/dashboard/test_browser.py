@@ -196,7 +196,7 @@ def test_be_the_patient_with_on_screen_arrows(
     page.get_by_role("button", name="0 rest").click()
     time.sleep(0.3)
     moved = cursor(page)
-    assert moved[0] > start[0] + 0.05 and moved[1] == pytest.approx(start[1], abs=1e-3)
+    assert moved[0] > start[0] + 0.04 and moved[1] == pytest.approx(start[1], abs=5e-3)
     page.screenshot(path=artifacts_dir / "08_be_the_patient.png")
     page.get_by_role("button", name="Stop session").click()
     page.get_by_text("Session: finished").wait_for()
