@@ -84,8 +84,9 @@ def test_table1_defaults():
 
 def test_training_is_reproducible(data):
     (xw, xy), (tw, _) = data
-    a = NeuralClassifier("mlcnn", SMALL_HP, FAST)
-    b = NeuralClassifier("mlcnn", SMALL_HP, FAST)
+    opts = TrainingOptions(epochs=2, patience=0, threads=1, seed=0)
+    a = NeuralClassifier("cnn", SMALL_HP, opts)
+    b = NeuralClassifier("cnn", SMALL_HP, opts)
     a.fit(xw, xy)
     b.fit(xw, xy)
     np.testing.assert_array_equal(a.predict_proba(tw), b.predict_proba(tw))

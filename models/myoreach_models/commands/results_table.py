@@ -96,6 +96,9 @@ def results_table_cmd(
         "docs/classifiers.md"
     ),
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
+    only_cached: Annotated[
+        bool, typer.Option(help="Render the cached runs only; skip (do not run) missing ones.")
+    ] = False,
 ) -> None:
     """Run (or reuse cached) evaluations and write the results table into OUT."""
     if real_data is None and synthetic_data is None:
@@ -124,6 +127,9 @@ def results_table_cmd(
                 if path.exists():
                     results.append(json.loads(path.read_text()))
                     console.print(f"reusing {path}", highlight=False)
+                    continue
+                if only_cached:
+                    console.print(f"skipping {tag} (not cached)", highlight=False)
                     continue
                 console.print(f"running {tag}", highlight=False)
                 res = run_evaluation(
