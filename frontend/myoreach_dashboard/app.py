@@ -19,7 +19,9 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.storage import make_engine, make_session_factory
 from myoreach_dashboard.auth import ClientLogin, ClinicianAuthenticator
+from myoreach_dashboard.calibration import RegionModel
 from myoreach_dashboard.calibration_panel import CalibrationPanel
+from myoreach_dashboard.emg_decoder import EmgIntentDecoder
 from myoreach_dashboard.patient_screen import PatientScreen
 from myoreach_dashboard.patient_view import PatientViewScene
 from myoreach_dashboard.patients_panel import PatientsPanel
@@ -214,6 +216,7 @@ class DashboardApp:
                     self.settings.mains_hz,
                     self.settings.calibration_speedup,
                     ctx.login.touch,
+                    on_trained=self._use_models,
                 )
             client.scene.set_up_direction("+z")
             client.scene.add_grid("/floor", width=2.0, height=2.0, cell_size=0.1)
@@ -221,6 +224,12 @@ class DashboardApp:
             ctx.view = PatientViewScene(client.scene, "/patient_view", z=HANDLE_HEIGHT)
             client.camera.position = (0.45, -1.1, 0.55)
             client.camera.look_at = (0.0, -0.45, 0.1)
+
+    def _use_models(self, models: list[RegionModel]) -> None:
+        """Trained L/M/R models drive the ``chain`` intent source from now on."""
+        fitted = {m.region: m.classifier for m in models if m.classifier is not None}
+        if fitted:
+            self.runner.set_decoder(EmgIntentDecoder(fitted))
 
     def _logout(self, ctx: ClientContext, notice: str) -> None:
         ctx.login.log_out()

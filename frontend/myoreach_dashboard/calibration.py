@@ -10,7 +10,7 @@ package (:mod:`myoreach_models`) and reports validation accuracy and the confusi
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +21,7 @@ from myoreach.recording import Recording
 from myoreach_dashboard.demo_emg import DemoEmg
 from myoreach_dashboard.emg_quality import ChannelQuality, check_quality
 from myoreach_dashboard.protocol_cues import PROTOCOL_DURATION, Cue, check_protocol, cue_at
+from myoreach_models.classifier import IntentClassifier
 from myoreach_models.datasets.synthetic import recordings_windows
 from myoreach_models.evaluation import split_validation, train_and_test
 from myoreach_models.factory import make_classifier
@@ -116,6 +117,7 @@ class RegionModel:
     n_windows: int
     accuracy: float
     confusion: NDArray[np.int64]
+    classifier: IntentClassifier | None = field(default=None, compare=False, repr=False)
 
 
 def train_region_models(
@@ -139,9 +141,9 @@ def train_region_models(
         if len(windows) < 10:
             raise ValueError(f"region {region}: too few windows ({len(windows)}) to train")
         train, test = split_validation(windows, 0.2, seed)
-        _, result = train_and_test(lambda: make_classifier(WIZARD_ARCH, seed=seed), train, test)
+        clf, result = train_and_test(lambda: make_classifier(WIZARD_ARCH, seed=seed), train, test)
         cm = confusion_matrix(result.y_true, result.y_pred, labels=list(range(N_CLASSES)))
-        out.append(RegionModel(region, len(windows), result.accuracy, cm.astype(np.int64)))
+        out.append(RegionModel(region, len(windows), result.accuracy, cm.astype(np.int64), clf))
     if progress:
         progress(1.0, "done")
     return out

@@ -58,6 +58,7 @@ class CalibrationPanel:
         mains_hz: float,
         speedup: float,
         touch: Callable[[], None],
+        on_trained: Callable[[list[RegionModel]], None] | None = None,
     ) -> None:
         self.records = records
         self._patient_id = patient_id
@@ -65,6 +66,7 @@ class CalibrationPanel:
         self._mains = mains_hz
         self._speedup = speedup
         self._touch = touch
+        self._on_trained = on_trained
         self._lock = threading.Lock()
         self.run: ProtocolRun | None = None
         self._run_patient: int | None = None
@@ -133,6 +135,8 @@ class CalibrationPanel:
                 self.results.content = f"**Training failed:** {e}"
                 return
             self.results.content = "\n\n".join(confusion_markdown(m) for m in self.models)
+            if self._on_trained is not None:
+                self._on_trained(self.models)
 
         self._training = threading.Thread(target=work, name="dashboard-train", daemon=True)
         self._training.start()

@@ -68,7 +68,10 @@ def serve(
 
 
 @bench_app.command("dashboard-tick")
-def bench_tick(steps: int = 600) -> None:
+def bench_tick(
+    steps: int = 600,
+    station: Annotated[str, typer.Option(help="sim or kinematic")] = "sim",
+) -> None:
     """Time the session runner's 60 Hz tick against the bare station step (same process)."""
     import tempfile
     from pathlib import Path
@@ -76,28 +79,32 @@ def bench_tick(steps: int = 600) -> None:
     from myoreach.storage import make_engine, make_session_factory, upgrade_database
     from myoreach_dashboard.records import PatientInput, PatientRecords
     from myoreach_dashboard.runner import SessionPlan, SessionRunner
-    from myoreach_dashboard.station import LocalStation
+    from myoreach_dashboard.sim_station import SimStation
+    from myoreach_dashboard.station import LocalStation, StationView
+
+    if station not in ("sim", "kinematic"):
+        _fail("station must be sim or kinematic")
 
     with tempfile.TemporaryDirectory() as d:
         url = f"sqlite:///{Path(d) / 'bench.db'}"
         upgrade_database(url)
         records = PatientRecords(make_session_factory(make_engine(url)))
         pid = records.create_patient(PatientInput(code="BENCH")).id
-        station = LocalStation(speed=0.08)
-        station.set_intent(3)
+        st: StationView = SimStation() if station == "sim" else LocalStation(speed=0.08)
+        st.set_intent(3)
         t0 = time.perf_counter()
         for _ in track(range(steps), description="station.step"):
-            station.step(1 / 60)
+            st.step(1 / 60)
         bare = (time.perf_counter() - t0) / steps
-        station.reset()
-        runner = SessionRunner(station, records, trial_timeout=1e9)
+        st.reset()
+        runner = SessionRunner(st, records, trial_timeout=1e9)
         runner.start(SessionPlan(pid, None, "open-loop", "circle", n_trials=20))
         t0 = time.perf_counter()
         for _ in track(range(steps), description="runner.tick"):
             runner.tick(1 / 60)
         full = (time.perf_counter() - t0) / steps
     _console.print(
-        f"station.step {1e3 * bare:.3f} ms, runner.tick {1e3 * full:.3f} ms "
+        f"({station}) station.step {1e3 * bare:.3f} ms, runner.tick {1e3 * full:.3f} ms "
         f"(ratio {full / bare:.2f}); budget at 60 Hz 16.7 ms -> {16.667e-3 / full:.0f}x headroom"
     )
 

@@ -18,17 +18,21 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from myoreach.channels import EMG_FS
 from myoreach.metrics import compute_metrics
 from myoreach.tasks import PATH_NAMES, PathTracker, TaskPath, direction_class, get_path
+from myoreach_dashboard.calibration import MAX_FORCE
+from myoreach_dashboard.demo_emg import DemoEmg
+from myoreach_dashboard.emg_decoder import EmgIntentDecoder
 from myoreach_dashboard.records import PatientRecords, RobotSampleRow
 from myoreach_dashboard.station import StationState, StationView
 
 Mode = Literal["open-loop", "closed-loop"]
-IntentSource = Literal["virtual", "manual"]
+IntentSource = Literal["virtual", "manual", "chain"]
 RunStatus = Literal["idle", "running", "paused", "finished", "emergency_stop"]
 
 MODES: tuple[Mode, ...] = ("open-loop", "closed-loop")
-INTENT_SOURCES: tuple[IntentSource, ...] = ("virtual", "manual")
+INTENT_SOURCES: tuple[IntentSource, ...] = ("virtual", "manual", "chain")
 #: Columns of the storage's ``trial_metrics`` table filled from :func:`compute_metrics`.
 TRIAL_METRIC_COLUMNS: tuple[str, ...] = (
     "smoothness",
@@ -40,6 +44,8 @@ TRIAL_METRIC_COLUMNS: tuple[str, ...] = (
     "mean_speed",
     "max_speed",
 )
+#: Effort of the person steering through the EMG chain [N]: the wizard's default level.
+CHAIN_FORCE: float = 10.0
 #: Length of the cursor trail kept for display [samples].
 TRAIL_SAMPLES: int = 600
 
@@ -127,6 +133,8 @@ class SessionRunner:
         self._t: list[float] = []
         self._xy: list[NDArray[np.float64]] = []
         self._samples: list[RobotSampleRow] = []
+        self.decoder: EmgIntentDecoder | None = None
+        self._chain_emg = DemoEmg(seed=1)
 
     def snapshot(self) -> tuple[RunStatus, int, float]:
         """(status, number of finished passes, progress of the current pass) read together."""
@@ -141,6 +149,8 @@ class SessionRunner:
                 raise RunnerError("a session is already running; stop it first")
             if self.status == "emergency_stop":
                 raise RunnerError("emergency stop is latched; reset the station first")
+            if plan.source == "chain" and self.decoder is None:
+                raise RunnerError("the EMG chain needs trained models (Calibration tab)")
             self.station.set_mode(plan.mode)
             self.session_id = self.records.start_session(
                 plan.patient_id, plan.clinician_id, plan.mode, plan.path, plan.actor
@@ -213,11 +223,15 @@ class SessionRunner:
                 xy = self.station.state().handle_xy
                 track = self._tracker.update(xy)
                 self.progress = track.fraction
-                if self.plan is not None and self.plan.source == "manual":
+                source = self.plan.source if self.plan is not None else "virtual"
+                proba: NDArray[np.float64] | None = None
+                if source == "manual":
                     intent = self.manual_intent
+                elif source == "chain" and self.decoder is not None:
+                    intent, proba = self._decode(dt, xy)
                 else:
                     intent = direction_class(track.target_xy - xy)
-                self.station.set_intent(intent)
+                self.station.set_intent(intent, proba)
             state = self.station.step(dt)
             if self.status == "running":
                 self.trail.append(state.handle_xy)
@@ -233,7 +247,23 @@ class SessionRunner:
                     self._next_or_finish()
             return state
 
+    def set_decoder(self, decoder: EmgIntentDecoder | None) -> None:
+        """Classifier chain for the ``chain`` source (from the calibration wizard)."""
+        with self._lock:
+            self.decoder = decoder
+
     # --- internals ------------------------------------------------------------------------
+    def _decode(self, dt: float, xy: NDArray[np.float64]) -> tuple[int, NDArray[np.float64]]:
+        """EMG of the person's held direction → region classifier → (intent, probabilities)."""
+        assert self.decoder is not None
+        n = max(1, round(dt * EMG_FS))
+        gain = CHAIN_FORCE / MAX_FORCE
+        self.decoder.push(self._chain_emg.chunk(self.manual_intent, n, gain=gain))
+        proba = self.decoder.decode(xy)
+        if proba is None:
+            return 0, np.eye(9)[0]
+        return int(np.argmax(proba)), proba
+
     def _begin_trial(self) -> None:
         assert self.path is not None
         self.station.reset(self.path.start)

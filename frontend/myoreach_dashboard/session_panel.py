@@ -23,6 +23,7 @@ MODE_LABELS: dict[str, str] = {
 SOURCE_LABELS: dict[str, str] = {
     "virtual patient": "virtual",
     "manual (be the patient)": "manual",
+    "be the patient via EMG classifier": "chain",
 }
 ARROWS = ("rest", "↑", "↗", "→", "↘", "↓", "↙", "←", "↖")
 #: Labels of the manual steering buttons, class 0..8.

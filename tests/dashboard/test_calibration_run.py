@@ -60,3 +60,52 @@ def test_region_models_are_trained_with_accuracy_and_confusion(recordings) -> No
     assert seen[0] == (0.0, "training region L") and seen[-1] == (1.0, "done")
     with pytest.raises(ValueError, match="at least one region"):
         train_region_models({})
+
+
+@pytest.fixture(scope="module")
+def trained(recordings) -> dict:
+    return {m.region: m.classifier for m in train_region_models(recordings)}
+
+
+@pytest.mark.slow
+def test_decoder_recovers_the_held_direction(trained) -> None:
+    from myoreach.tasks import WORKSPACE_CENTER
+    from myoreach_dashboard.demo_emg import DemoEmg
+    from myoreach_dashboard.emg_decoder import EmgIntentDecoder
+
+    decoder = EmgIntentDecoder(trained)
+    assert decoder.decode(WORKSPACE_CENTER) is None  # no window yet
+    assert decoder.region_for(np.array([0.25, -0.525])) == "M"  # R untrained: nearest is M
+    emg = DemoEmg(seed=7)
+    for cls in (3, 6, 0):
+        for _ in range(30):
+            decoder.push(emg.chunk(cls, 33, gain=10.0 / 25.0))
+        p = decoder.decode(WORKSPACE_CENTER)
+        assert p is not None and p.shape == (9,) and p.sum() == pytest.approx(1.0)
+        assert int(np.argmax(p)) == cls
+    with pytest.raises(ValueError, match="shape"):
+        decoder.push(np.zeros((10, 3)))
+
+
+@pytest.mark.slow
+def test_runner_chain_moves_the_arm_by_the_classified_intent(trained, session_factory) -> None:
+    from myoreach_dashboard.emg_decoder import EmgIntentDecoder
+    from myoreach_dashboard.records import PatientInput, PatientRecords
+    from myoreach_dashboard.runner import RunnerError, SessionPlan, SessionRunner
+    from myoreach_dashboard.station import LocalStation
+
+    records = PatientRecords(session_factory)
+    pid = records.create_patient(PatientInput(code="P-CHAIN")).id
+    runner = SessionRunner(LocalStation(speed=0.1), records)
+    plan = SessionPlan(pid, None, "open-loop", "sine2", source="chain")
+    with pytest.raises(RunnerError, match="trained models"):
+        runner.start(plan)
+    runner.set_decoder(EmgIntentDecoder(trained))
+    runner.start(plan)
+    start = runner.station.state().handle_xy
+    runner.set_manual_intent(3)  # the person wants to go right
+    for _ in range(60):
+        s = runner.tick(1 / 60)
+    assert s.intent == 3 and s.probabilities.argmax() == 3
+    assert s.handle_xy[0] - start[0] > 0.07  # ~1 s at 0.1 m/s after the first window
+    runner.stop()

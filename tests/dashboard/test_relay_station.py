@@ -1,0 +1,314 @@
+"""RelayStation: the dashboard's StationView over the live relay (real sockets, real robot)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydantic import SecretStr
+
+from myoreach.live import protocol as p
+from myoreach.live.peer import Peer
+from myoreach.live.processes import apply_manual_input
+from myoreach.live.relay import Relay
+from myoreach.live.robot_service import SUBSCRIPTIONS, RobotService
+from myoreach.live.session_runner import free_port, prepare_station
+from myoreach.live.settings import LiveSettings
+from myoreach.patient.manual_input import ManualInput, PatientInputError
+from myoreach_dashboard.relay_station import RelayStation, RelayStationError
+
+TOKEN = "station-secret"
+LENIENT = {"MYOREACH_HEARTBEAT_TIMEOUT_S": "1.0"}
+
+
+def _settings(tmp: Path) -> LiveSettings:
+    return LiveSettings(
+        data_dir=tmp, relay_port=0, station_token=SecretStr(TOKEN), heartbeat_timeout_s=0.6
+    )
+
+
+def _until(cond, timeout: float = 5.0) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < deadline, "condition not met in time"
+        time.sleep(0.01)
+
+
+async def _next(peer: Peer, kind: type, timeout: float = 5.0):  # type: ignore[no-untyped-def]
+    async with asyncio.timeout(timeout):
+        while not isinstance(m := await peer.recv(), kind):
+            pass
+    return m
+
+
+def test_from_settings_needs_a_token(tmp_path):
+    with pytest.raises(RelayStationError, match="station token"):
+        RelayStation.from_settings(LiveSettings(data_dir=tmp_path, station_token=SecretStr("")))
+
+
+def test_round_trip_state_and_commands(tmp_path):
+    """Robot state, intent and EMG reach the view; manual input, pause, reset, e-stop leave it."""
+    q = [0.1, -1.2, 1.3, -1.4, -1.5, 0.2]
+    proba = [0.02] * 9
+    proba[3] = 0.84
+    emg = np.arange(50 * 11, dtype=np.float32).reshape(50, 11) * 1e-6
+
+    async def go() -> dict[str, object]:
+        out: dict[str, object] = {}
+        async with Relay(_settings(tmp_path)).running() as relay, asyncio.TaskGroup() as tg:
+            robot = Peer(relay.url, "robot", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=0.6)
+            host = Peer(relay.url, "host", TOKEN, timeout_s=0.6)
+            sensor = Peer(relay.url, "sensor", TOKEN, subscribe=["patient.manual"], timeout_s=0.6)
+            links = [tg.create_task(x.run()) for x in (robot, host, sensor)]
+            for x in (robot, host, sensor):
+                await x.wait_connected()
+            st = await asyncio.to_thread(RelayStation, relay.url, TOKEN, effort=0.5)
+            try:
+                await asyncio.to_thread(st.wait_connected)
+                await asyncio.sleep(0.1)
+                robot.publish(p.RobotState(x=0.05, y=-0.5, q=q, intent_cls=3, t_sim=1.25,
+                                           mode="open-loop"))  # fmt: skip
+                host.publish(p.Intent(cls=3, probabilities=proba, intensity=0.4))
+                sensor.publish(p.EmgChunk.from_array(emg, source="t", fs=2000.0,
+                                                     first_index=0, t_first=0.0))  # fmt: skip
+                await asyncio.to_thread(
+                    _until, lambda: st.state().t == 1.25 and st.state().emg.shape == (50, 11)
+                )
+                out["state"] = st.state()
+                out["classified"] = st.classified
+                st.set_manual(3, 0.4)
+                out["manual"] = await _next(sensor, p.ManualInput)
+                st.set_intent(7)  # the runner's intent: the default effort
+                out["manual2"] = await _next(sensor, p.ManualInput)
+                st.release_manual()
+                out["release"] = await _next(sensor, p.ManualInput)
+                st.pause(True)
+                out["pause"] = await _next(robot, p.SessionEvent)
+                out["paused_view"] = st.state().safety
+                st.pause(False)
+                out["resume"] = await _next(robot, p.SessionEvent)
+                st.emergency_stop()
+                out["estop_view"] = st.state().safety
+                out["estop"] = await _next(robot, p.Estop)
+                st.reset(np.array([0.1, -0.5]))
+                out["reset"] = await _next(robot, p.SessionEvent)
+                out["reset_view"] = st.state().safety
+                with pytest.raises(RelayStationError, match="restart it with --mode"):
+                    st.set_mode("closed-loop")
+                st.set_mode("open-loop")
+            finally:
+                st.close()
+            for t in links:
+                t.cancel()
+        return out
+
+    out = asyncio.run(go())
+    s = out["state"]
+    np.testing.assert_allclose(s.handle_xy, [0.05, -0.5])
+    np.testing.assert_allclose(s.q, q)
+    assert s.intent == 3 and s.safety == "ok"
+    np.testing.assert_allclose(s.probabilities, proba)
+    np.testing.assert_array_equal(s.emg, emg)
+    assert out["classified"] == 3
+    m = out["manual"]
+    assert (m.direction, m.effort, m.enabled) == (3, pytest.approx(0.4), True)
+    m2 = out["manual2"]
+    assert (m2.direction, m2.effort) == (7, pytest.approx(0.5))
+    assert out["release"].enabled is False
+    assert out["pause"].kind == "pause" and out["resume"].kind == "resume"
+    assert out["paused_view"] == "paused"
+    assert out["estop_view"] == "emergency_stop"  # shown before the robot confirms
+    assert out["estop"].reason == "dashboard emergency stop"
+    assert out["reset"].kind == "reset"
+    assert json.loads(out["reset"].detail) == {"x": 0.1, "y": -0.5}
+    assert out["reset_view"] == "ok"
+
+
+def test_bad_commands_are_refused(tmp_path):
+    st = RelayStation("ws://127.0.0.1:9", TOKEN)  # nothing listens: commands still validated
+    try:
+        with pytest.raises(ValueError, match="direction"):
+            st.set_manual(9)
+        with pytest.raises(ValueError, match="effort"):
+            st.set_manual(1, 1.5)
+        with pytest.raises(ValueError, match="workspace"):
+            st.reset(np.array([5.0, 0.0]))
+        with pytest.raises(ValueError, match="mode"):
+            st.set_mode("fast")
+        with pytest.raises(ValueError, match="dt"):
+            st.step(0.0)
+        assert st.state().safety == "ok" and not st.connected
+        with pytest.raises(RelayStationError, match="not reachable"):
+            st.wait_connected(0.3)
+    finally:
+        st.close()
+    with pytest.raises(RelayStationError, match="closed"):
+        st.emergency_stop()
+
+
+def test_manual_input_message_applies_to_the_patient():
+    manual = ManualInput(enabled=False)
+    apply_manual_input(manual, p.ManualInput(direction=5, effort=0.3))
+    assert manual.enabled and manual.command.direction == 5 and manual.command.effort == 0.3
+    with pytest.raises(PatientInputError):
+        apply_manual_input(manual, p.ManualInput(direction=12, effort=0.3))
+    assert manual.command.direction == 5  # unchanged
+    apply_manual_input(manual, p.ManualInput(enabled=False))
+    assert not manual.enabled and manual.command.direction == 0
+    frame = p.encode(p.ManualInput(direction=2, effort=0.25))
+    assert p.decode(frame) == p.ManualInput(direction=2, effort=0.25)
+
+
+@pytest.mark.slow
+def test_pause_estop_and_reset_on_the_real_robot(tmp_path):
+    """The robot process holds still while paused, latches the e-stop, re-homes on reset."""
+    from myoreach_sim.kinematics import HandleKinematics
+    from myoreach_sim.station import RobotStation
+
+    station = RobotStation()
+
+    async def go() -> dict[str, object]:
+        out: dict[str, object] = {}
+        async with Relay(_settings(tmp_path)).running() as relay, asyncio.TaskGroup() as tg:
+            robot = Peer(relay.url, "robot", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=0.6)
+            host = Peer(relay.url, "host", TOKEN, timeout_s=0.6)
+            links = [tg.create_task(x.run()) for x in (robot, host)]
+            for x in (robot, host):
+                await x.wait_connected()
+            serving = tg.create_task(RobotService(robot, station).run())
+            st = await asyncio.to_thread(RelayStation, relay.url, TOKEN)
+            try:
+                await asyncio.to_thread(st.wait_connected)
+
+                async def push(seconds: float) -> None:
+                    for _ in range(round(seconds / 0.025)):
+                        host.publish(p.Intent(cls=3, probabilities=[], intensity=0.6))
+                        await asyncio.sleep(0.025)
+
+                await asyncio.sleep(0.3)
+                out["start"] = st.state()
+                st.pause(True)
+                await asyncio.sleep(0.1)
+                await push(0.6)
+                out["paused"] = st.state()
+                st.pause(False)
+                await push(0.8)
+                await asyncio.sleep(0.1)
+                out["moved"] = st.state()
+                st.emergency_stop()
+                await asyncio.to_thread(_until, lambda: station.estopped)
+                await push(0.5)
+                await asyncio.sleep(0.2)
+                out["stopped"] = st.state()
+                st.reset(np.array([-0.1, -0.5]))
+                await asyncio.to_thread(_until, lambda: not station.estopped)
+                await asyncio.sleep(0.3)
+                out["reset"] = st.state()
+            finally:
+                st.close()
+            for t in [*links, serving]:
+                t.cancel()
+        return out
+
+    out = asyncio.run(go())
+    start, paused, moved, stopped, reset = (
+        out[k] for k in ("start", "paused", "moved", "stopped", "reset")
+    )
+    assert paused.safety == "paused"
+    assert abs(paused.handle_xy[0] - start.handle_xy[0]) < 2e-3  # held still while paused
+    assert moved.handle_xy[0] - start.handle_xy[0] > 0.01  # intent 3 = +x once resumed
+    assert stopped.safety == "emergency_stop" and stopped.intent == 0
+    np.testing.assert_allclose(reset.handle_xy, [-0.1, -0.5], atol=3e-3)
+    assert reset.safety == "ok"
+    # the joints the robot reports put the handle where it says it is
+    position, _rotation = HandleKinematics().pose(reset.q)
+    np.testing.assert_allclose(position[:2], reset.handle_xy, atol=3e-3)
+
+
+# ---------------------------------------------------------------- end to end
+
+
+@pytest.fixture(scope="module")
+def station_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, int]:
+    """Data dir with the virtual patient's grid and registered model (built once, ~15 s)."""
+    d = tmp_path_factory.mktemp("relay_station")
+    db = f"sqlite:///{d / 'myoreach.db'}"
+    pid = prepare_station(d, db, lambda _m: None)
+    return d, db, pid
+
+
+@pytest.fixture
+def live_station(station_dir: tuple[Path, str, int]) -> Iterator[str]:
+    """Relay, robot, host and virtual patient as real processes; yields the relay URL."""
+    d, db, pid = station_dir
+    port = free_port()
+    env = {
+        **os.environ,
+        **LENIENT,
+        "MYOREACH_DATA_DIR": str(d),
+        "MYOREACH_DATABASE_URL": db,
+        "MYOREACH_RELAY_PORT": str(port),
+        "MYOREACH_STATION_TOKEN": TOKEN,
+    }
+    base = [sys.executable, "-m", "myoreach.live"]
+    procs: list[subprocess.Popen[bytes]] = []
+    try:
+        relay = subprocess.Popen([*base, "relay"], env=env, stdout=subprocess.PIPE)
+        procs.append(relay)
+        assert relay.stdout is not None
+        assert b"relay listening" in relay.stdout.readline()
+        for args in (
+            ["robot-process", "--mode", "open-loop"],
+            ["host-process", "--patient-id", str(pid)],
+            ["virtual-patient", "--path", "circle", "--wait-for-trial"],
+        ):
+            procs.append(subprocess.Popen([*base, *args], env=env))
+        yield f"ws://127.0.0.1:{port}"
+    finally:
+        for proc in reversed(procs):
+            proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+@pytest.mark.slow
+def test_be_the_patient_end_to_end(live_station: str):
+    """Manual direction → virtual patient's EMG → host classifier → robot: the handle moves
+    the way the person steers."""
+    with RelayStation(live_station, TOKEN, effort=0.7, timeout_s=1.0) as st:
+        st.wait_connected(10)
+        _until(lambda: st.state().t > 0.2, 60)  # the robot publishes its state
+        start = st.state()
+        st.set_manual(3)  # right: +x
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and st.state().handle_xy[0] - start.handle_xy[0] < 0.03:
+            st.set_manual(3)
+            time.sleep(0.05)
+        right = st.state()
+        assert st.state().emg.shape[1] == 11  # the patient's EMG reaches the dashboard
+        st.set_manual(7)  # left: -x
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and right.handle_xy[0] - st.state().handle_xy[0] < 0.03:
+            st.set_manual(7)
+            time.sleep(0.05)
+        left = st.state()
+        st.emergency_stop()
+        _until(lambda: st.state().intent == 0, 5)
+    dx_right = right.handle_xy[0] - start.handle_xy[0]
+    dx_left = left.handle_xy[0] - right.handle_xy[0]
+    print(f"right: {dx_right * 100:.1f} cm, left: {dx_left * 100:.1f} cm")
+    assert dx_right >= 0.03, dx_right
+    assert dx_left <= -0.03, dx_left
+    # it went sideways, not mostly forward/back
+    assert abs(right.handle_xy[1] - start.handle_xy[1]) < abs(dx_right)
