@@ -55,8 +55,9 @@ def bench_models_cmd(
         "train (s)",
         "train / lda-htd",
     )
-    for col in cols:
-        table.add_column(col, justify="right" if col != "architecture" else "left")
+    table.add_column(cols[0], no_wrap=True)
+    for col in cols[1:]:
+        table.add_column(col, justify="right")
     baseline: float | None = None
     rows = []
     for arch in [a.strip() for a in archs.split(",") if a.strip()]:
