@@ -25,6 +25,7 @@ from sqlalchemy.orm import Session
 from myoreach.api.export.rows import iter_events, iter_intents, session_trials
 from myoreach.channels import CHANNEL_NAMES
 from myoreach.storage import TrainingSession, iter_emg_chunks
+from myoreach.tasks import DIRECTION_NAMES
 
 #: EDF label length limit [characters].
 EDF_LABEL_LEN = 16
@@ -43,17 +44,6 @@ _MAX_ANNOTATION_SIGNALS = 64
 _MAX_ANNOTATION_CHARS = 80
 #: Data record durations tried, longest first [s].
 _RECORD_DURATIONS = (1.0, 0.5, 0.25, 0.2, 0.1, 0.05, 0.02, 0.01)
-INTENT_NAMES: tuple[str, ...] = (
-    "rest",
-    "forward",
-    "forward-right",
-    "right",
-    "back-right",
-    "back",
-    "back-left",
-    "left",
-    "forward-left",
-)
 
 
 class ExportError(ValueError):
@@ -130,7 +120,7 @@ def _annotations(
     last_class: int | None = None
     for t, cls, *_ in iter_intents(db, session.id, page):
         if cls != last_class:
-            name = INTENT_NAMES[cls] if 0 <= cls < len(INTENT_NAMES) else str(cls)
+            name = DIRECTION_NAMES[cls] if 0 <= cls < len(DIRECTION_NAMES) else str(cls)
             out.append((t - t0, f"intent {cls} {name}"))
             last_class = cls
     trial_events = False
