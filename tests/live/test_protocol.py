@@ -34,6 +34,7 @@ EXAMPLES: list[p.Message] = [
     p.RobotState(x=0.1, y=-0.525, vx=0.01, fx=2.0, mode="open-loop", intent_cls=3, intent_seq=5),
     p.SessionEvent(session_id=1, kind="trial_start", detail="circle"),
     p.TrialResult(session_id=1, trial=0, metrics={"smoothness": 0.7, "path_length": 1.1}),
+    p.ManualInput(direction=3, effort=0.5),
     p.Estop(reason="clinician"),
 ]
 

@@ -104,19 +104,25 @@ async def virtual_sensor_main(
 ) -> None:
     """The virtual patient's EMG, reacting to the robot state, streamed to the relay.
 
-    With ``wait_for_trial`` it starts at the first ``trial_start`` event and stops after
-    ``duration`` [s] (else it streams at once); then it publishes an ``emg_done`` event
-    with the number of samples sent.
+    With ``wait_for_trial`` it starts at the first ``trial_start`` event (or the first
+    ``manual_input``) and stops after ``duration`` [s] (else it streams at once); then it
+    publishes an ``emg_done`` event with the number of samples sent. A ``manual_input``
+    message (a person steering from the dashboard) overrides the patient's behaviour until
+    one with ``enabled=False`` arrives.
     """
     from myoreach.live.sensor import stream_source
     from myoreach.live.virtual_source import VirtualPatientSource, load_or_build_grid
+    from myoreach.patient.manual_input import ManualInput, PatientInputError
     from myoreach.patient.virtual_patient import VirtualPatient
     from myoreach.tasks import get_path
 
     grid = await asyncio.to_thread(load_or_build_grid, grid_cache(settings))
-    patient = VirtualPatient(path=get_path(path), grid=grid, mains_hz=settings.mains_hz)
+    manual = ManualInput(enabled=False)
+    patient = VirtualPatient(
+        path=get_path(path), grid=grid, mains_hz=settings.mains_hz, manual=manual
+    )
     source = VirtualPatientSource(patient, duration=duration)
-    peer = make_peer(settings, "sensor", ("robot.state", "session.event"), name="virtual")
+    peer = make_peer(settings, "sensor", SENSOR_SUBSCRIPTIONS, name="virtual")
     started = asyncio.Event()
     session_id = -1
     if not wait_for_trial:
@@ -131,6 +137,14 @@ async def virtual_sensor_main(
             elif isinstance(msg, p.SessionEvent) and msg.kind == "trial_start":
                 session_id = msg.session_id
                 started.set()
+            elif isinstance(msg, p.ManualInput):
+                try:
+                    apply_manual_input(manual, msg)
+                except PatientInputError as exc:
+                    peer.publish(p.SessionEvent(session_id=session_id, kind="manual_refused",
+                                                detail=str(exc)))  # fmt: skip
+                    continue
+                started.set()
 
     async with asyncio.TaskGroup() as tg:
         tg.create_task(peer.run())
@@ -141,6 +155,24 @@ async def virtual_sensor_main(
         await peer.drain()
         follower.cancel()
         await asyncio.Future()  # stay connected until stopped
+
+
+#: Topics of the virtual-patient sensor.
+SENSOR_SUBSCRIPTIONS: tuple[str, ...] = ("robot.state", "session.event", "patient.manual")
+
+
+def apply_manual_input(manual: Any, msg: p.ManualInput) -> None:
+    """Apply a ``manual_input`` message to a :class:`myoreach.patient.ManualInput`.
+
+    Raises:
+        PatientInputError: direction not 0..8 or effort outside [0, 1]; nothing changes.
+    """
+    if msg.enabled:
+        manual.set(msg.direction, msg.effort)
+        manual.enabled = True
+    else:
+        manual.release()
+        manual.enabled = False
 
 
 def grid_cache(settings: LiveSettings) -> Path:

@@ -238,6 +238,8 @@ class RobotState(_Base, tag="robot_state"):
         intent_cls: class the controller is acting on.
         intent_seq: ``seq`` of the intent applied last (-1 if none).
         t_sim: simulation time [s].
+        q: UR5 joint positions [rad], 6 values (empty if the robot does not report them).
+        paused: the robot holds still on a ``pause`` session event until ``resume``.
     """
 
     TOPIC: ClassVar[str] = "robot.state"
@@ -252,6 +254,8 @@ class RobotState(_Base, tag="robot_state"):
     intent_cls: int = 0
     intent_seq: int = -1
     t_sim: float = 0.0
+    q: list[float] = msgspec.field(default_factory=list)
+    paused: bool = False
 
 
 class SessionEvent(_Base, tag="session_event"):
@@ -270,6 +274,25 @@ class TrialResult(_Base, tag="trial_result"):
     session_id: int
     trial: int
     metrics: dict[str, float]
+
+
+class ManualInput(_Base, tag="manual_input"):
+    """A person steering the virtual patient ("be the patient", e.g. arrow keys).
+
+    The virtual-patient sensor applies it through :class:`myoreach.patient.ManualInput`: the
+    patient's muscles push in ``direction`` with ``effort``, and their EMG goes through the
+    host's classifiers to the robot as usual.
+
+    Attributes:
+        direction: intended class, 0 rest or 1..8 (1 forward, clockwise).
+        effort: fraction of the patient's maximum hand force, in [0, 1].
+        enabled: ``False`` hands the patient back to its own behaviour (path following).
+    """
+
+    TOPIC: ClassVar[str] = "patient.manual"
+    direction: int = 0
+    effort: float = 0.0
+    enabled: bool = True
 
 
 class Estop(_Base, tag="estop"):
@@ -292,6 +315,7 @@ Message = (
     | RobotState
     | SessionEvent
     | TrialResult
+    | ManualInput
     | Estop
 )
 
@@ -304,6 +328,7 @@ DATA_TYPES: Final[tuple[type[_Base], ...]] = (
     RobotState,
     SessionEvent,
     TrialResult,
+    ManualInput,
     Estop,
 )
 TOPICS: Final[tuple[str, ...]] = tuple(t.TOPIC for t in DATA_TYPES)  # type: ignore[attr-defined]

@@ -37,7 +37,7 @@ TOPIC_POLICY: Final[dict[str, dict[str, QueuePolicy]]] = {
     "dashboard": dict.fromkeys(DISPLAY_TOPICS, "latest"),
     "api": dict.fromkeys(DISPLAY_TOPICS, "latest"),
     "host": {"emg": "lossless", "robot.state": "latest"},
-    "sensor": {"robot.state": "latest"},
+    "sensor": {"robot.state": "latest", "patient.manual": "latest"},
 }
 
 _CONTROL_MAX: Final[int] = 64

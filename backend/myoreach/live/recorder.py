@@ -179,7 +179,7 @@ class Recorder:
                 self._trial = (int(msg.detail.split(":")[0] or 0), _path_of(msg.detail), [])
             elif msg.kind == "trial_end" and self._trial is not None:
                 await self.flush()
-                await self._finish_trial()
+                await self._finish_trial(interrupted=msg.detail == "interrupted")
         elif isinstance(msg, p.PeerStatus) and not msg.alive and msg.role in STATION_ROLES:
             c.lost_peers.append(f"{msg.role}:{msg.name}")
             self.interrupted = True
@@ -204,17 +204,22 @@ class Recorder:
         with self.factory.begin() as db:
             db.add_all(rows)
 
-    async def _finish_trial(self) -> None:
+    async def _finish_trial(self, interrupted: bool = False) -> None:
         assert self._trial is not None
         index, path_name, samples = self._trial
         self._trial = None
-        result = await asyncio.to_thread(self._store_trial, index, path_name, samples)
+        status = "interrupted" if interrupted else "completed"
+        result = await asyncio.to_thread(self._store_trial, index, path_name, samples, status)
         if result is not None:
             self.results.append(result)
             self.peer.publish(result)
 
     def _store_trial(
-        self, index: int, path_name: str, samples: list[tuple[float, float, float]]
+        self,
+        index: int,
+        path_name: str,
+        samples: list[tuple[float, float, float]],
+        status: str = "completed",
     ) -> p.TrialResult | None:
         from myoreach.metrics import compute_metrics
 
@@ -224,7 +229,7 @@ class Recorder:
             arr = arr[np.concatenate([[True], np.diff(arr[:, 0]) > 0])]
         with self.factory.begin() as db:
             trial = Trial(session_id=self.session_id, index=index, path=path_name,
-                          status="completed", ended_at=utcnow())  # fmt: skip
+                          status=status, ended_at=utcnow())  # fmt: skip
             db.add(trial)
             db.flush()
             if arr.shape[0] < 3:

@@ -34,7 +34,7 @@ PUBLISH_RIGHTS: Final[dict[str, frozenset[str]]] = {
     "sensor": frozenset({"emg", "session.event"}),
     "host": frozenset({"intent", "session.event"}),
     "robot": frozenset({"robot.state", "session.event"}),
-    "dashboard": frozenset({"estop", "session.event"}),
+    "dashboard": frozenset({"estop", "session.event", "patient.manual"}),
     "recorder": frozenset({"session.event", "trial.result"}),
     "api": frozenset({"estop", "session.event"}),
 }

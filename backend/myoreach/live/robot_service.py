@@ -7,6 +7,10 @@ the host produced it) becomes its station stamp, so the station's own deadline t
 intent that arrives late into rest. A lost host (its ``presence`` notice, or the relay link
 itself going down) is treated as rest at once; an ``estop`` message latches the station's
 emergency stop. The state is published on ``robot.state`` at ``state_hz``.
+
+Session events from the dashboard: ``pause`` holds the arm at rest (intents ignored) until
+``resume``; ``reset`` (detail ``{"x": .., "y": ..}`` [m], optional) puts the arm at rest at
+that point and clears a latched emergency stop.
 """
 
 from __future__ import annotations
@@ -76,6 +80,9 @@ class RobotService:
         self._hand: PathTracker | None = None
         self._rest_now = False
         self._estop = False
+        self._paused = False
+        self._reset: tuple[float, float] | None = None
+        self._reset_due = False
         self.last_intent_seq = -1
 
     def station_time(self, t_mono: float) -> float:
@@ -123,6 +130,11 @@ class RobotService:
                 self._hand = None
         elif msg.kind == "trial_end":
             self._hand = None
+        elif msg.kind in ("pause", "resume"):
+            self._paused = msg.kind == "pause"
+        elif msg.kind == "reset":
+            self._reset = _reset_point(msg.detail)
+            self._reset_due = True
         elif msg.kind == "session_end":
             detail = json.dumps(self.counters.summary())
             self.peer.publish(p.SessionEvent(session_id=msg.session_id, kind="robot_stats",
@@ -134,12 +146,25 @@ class RobotService:
         rest: bool,
         estop: bool,
         t: float,
+        reset: tuple[bool, tuple[float, float] | None] | None = None,
     ) -> None:
         """Worker thread: apply commands, then step the station to ``t`` [s]."""
         st = self.station
         c = self.counters
+        if reset is not None:
+            try:
+                st.reset(reset[1])
+            except ValueError:
+                st.reset()
+            st.reset_estop()
+            self._t0 = time.monotonic() - st.t
+            t = self.station_time(time.monotonic())
+            pending = []  # stamped on the old clock
         if estop:
             st.estop()
+        if self._paused:
+            pending = []
+            rest = True
         for cls, stamp, intensity, seq, sent in pending:
             try:
                 st.submit_intent(cls, stamp, intensity)
@@ -167,8 +192,12 @@ class RobotService:
             rest = self._rest_now or not self.peer.connected
             self._rest_now = False
             estop, self._estop = self._estop, False
+            reset = (True, self._reset) if self._reset_due else None
+            self._reset_due = False
             now = time.monotonic()
-            await asyncio.to_thread(self._advance, pending, rest, estop, self.station_time(now))
+            await asyncio.to_thread(
+                self._advance, pending, rest, estop, self.station_time(now), reset
+            )
             if now >= next_state:
                 self.publish_state()
                 next_state += period
@@ -192,6 +221,18 @@ class RobotService:
                 intent_cls=s.intent,
                 intent_seq=self.last_intent_seq,
                 t_sim=s.t,
+                q=[float(v) for v in s.q[:6]],
+                paused=self._paused,
             )
         )
         self.counters.states_published += 1
+
+
+def _reset_point(detail: str) -> tuple[float, float] | None:
+    """The ``(x, y)`` [m] of a ``reset`` event's JSON detail, ``None`` if absent or bad."""
+    try:
+        d = json.loads(detail) if detail else {}
+        xy = (float(d["x"]), float(d["y"]))
+    except (ValueError, KeyError, TypeError):
+        return None
+    return xy if all(np.isfinite(xy)) else None

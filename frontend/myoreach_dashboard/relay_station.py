@@ -1,0 +1,291 @@
+"""The dashboard's :class:`~myoreach_dashboard.station.StationView` over the live relay.
+
+:class:`RelayStation` is a relay peer of role ``dashboard`` running in its own thread (an
+asyncio loop holding one :class:`myoreach.live.peer.Peer`). It keeps the latest
+``robot.state`` (handle xy, joints q, mode, emergency stop, pause), the latest ``intent``
+(host classifier probabilities) and the latest ``emg`` chunk, and turns the dashboard's
+commands into messages:
+
+- ``set_intent(k)`` / ``set_manual(k, effort)``: a ``manual_input`` for the virtual patient
+  ("be the patient"): its muscles push toward ``k``, its EMG goes through the host's
+  classifiers to the robot. The dashboard never commands the robot directly;
+  ``release_manual()`` gives the patient its own behaviour back (path following);
+- ``pause`` / ``reset``: ``pause``, ``resume`` and ``reset`` session events (the robot
+  process holds still / re-homes and clears its emergency stop);
+- ``emergency_stop``: an ``estop`` (latched by the robot); shown at once.
+
+The station runs in real time on the robot process: ``step(dt)`` does not advance anything,
+it returns the latest state.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import threading
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from myoreach.channels import N_CHANNELS, N_CLASSES
+from myoreach.live import protocol as p
+from myoreach.live.peer import Peer
+from myoreach.live.settings import LiveSettings
+from myoreach.tasks import DEFAULT_WORKSPACE, WORKSPACE_CENTER, Workspace
+from myoreach_dashboard.station import SafetyState, StationState, one_hot_probabilities
+
+#: Topics the dashboard receives.
+SUBSCRIPTIONS: tuple[str, ...] = ("robot.state", "intent", "emg", "estop", "presence")
+
+#: A held manual direction is re-sent this often, so a restarted sensor picks it up [s].
+MANUAL_REFRESH_S = 0.5
+
+_MODES = ("open-loop", "closed-loop")
+
+
+class RelayStationError(RuntimeError):
+    """The relay station cannot do what was asked (not connected, wrong robot mode)."""
+
+
+class RelayStation:
+    """A :class:`~myoreach_dashboard.station.StationView` backed by the station's relay.
+
+    Args:
+        url: relay URL (``LiveSettings().relay_url``).
+        token: station token.
+        effort: effort of the person's manual input, fraction of the maximum hand force [0, 1].
+        timeout_s: relay silence after which the link counts as lost [s].
+        workspace: reset positions must lie inside it.
+        session_id: session the dashboard's events belong to (-1: none).
+    """
+
+    def __init__(
+        self,
+        url: str,
+        token: str,
+        *,
+        effort: float = 0.6,
+        timeout_s: float = 0.6,
+        workspace: Workspace = DEFAULT_WORKSPACE,
+        session_id: int = -1,
+    ) -> None:
+        if not 0.0 <= effort <= 1.0:
+            raise ValueError(f"effort must be in [0, 1], got {effort}")
+        self.url = url
+        self.effort = effort
+        self.workspace = workspace
+        self.session_id = session_id
+        self._lock = threading.Lock()
+        self._robot: p.RobotState | None = None
+        self._q = np.zeros(6)
+        self._proba = one_hot_probabilities(0)
+        self._classified = 0
+        self._chunk = np.zeros((0, N_CHANNELS), dtype=np.float32)
+        self._estop_latched = False
+        self._paused = False
+        self._manual: tuple[int, float] | None = None
+        self._manual_sent = 0.0
+        self.estops_seen = 0
+        self._peer = Peer(
+            url, "dashboard", token, name="dashboard", subscribe=SUBSCRIPTIONS,
+            timeout_s=timeout_s,
+        )  # fmt: skip
+        self._loop = asyncio.new_event_loop()
+        self._ready = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="relay-station", daemon=True)
+        self._thread.start()
+        self._ready.wait(5.0)
+
+    @classmethod
+    def from_settings(cls, settings: LiveSettings, **kw: float | int) -> RelayStation:
+        """The relay station of ``settings`` (``MYOREACH_RELAY_*``, ``MYOREACH_STATION_TOKEN``).
+
+        Raises:
+            RelayStationError: no station token configured.
+        """
+        token = settings.station_token.get_secret_value()
+        if not token:
+            raise RelayStationError("no station token: set MYOREACH_STATION_TOKEN")
+        return cls(settings.relay_url, token, **kw)  # type: ignore[arg-type]
+
+    # ------------------------------------------------------------ thread and loop
+
+    def _run(self) -> None:
+        asyncio.set_event_loop(self._loop)
+        self._main = self._loop.create_task(self._serve())
+        self._ready.set()
+        with contextlib.suppress(asyncio.CancelledError):
+            self._loop.run_until_complete(self._main)
+        self._loop.close()
+
+    async def _serve(self) -> None:
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(self._peer.run())
+            tg.create_task(self._receive())
+
+    async def _receive(self) -> None:
+        while True:
+            msg = await self._peer.recv()
+            with self._lock:
+                if isinstance(msg, p.RobotState):
+                    self._robot = msg
+                    if len(msg.q) == 6:
+                        self._q = np.asarray(msg.q, dtype=np.float64)
+                elif isinstance(msg, p.Intent) and len(msg.probabilities) == N_CLASSES:
+                    self._proba = np.asarray(msg.probabilities, dtype=np.float64)
+                    self._classified = msg.cls
+                elif isinstance(msg, p.EmgChunk) and msg.n_channels == N_CHANNELS:
+                    with contextlib.suppress(p.ProtocolError):
+                        self._chunk = msg.samples().copy()
+                elif isinstance(msg, p.Estop):
+                    self.estops_seen += 1
+                    self._estop_latched = True
+
+    def _publish(self, msg: p.Message) -> None:
+        if not self._thread.is_alive():
+            raise RelayStationError("the relay station is closed")
+        self._loop.call_soon_threadsafe(self._peer.publish, msg)
+
+    def wait_connected(self, timeout: float = 5.0) -> None:
+        """Block until the link to the relay is up.
+
+        Raises:
+            RelayStationError: not connected within ``timeout`` [s].
+        """
+        fut = asyncio.run_coroutine_threadsafe(self._peer.wait_connected(timeout), self._loop)
+        try:
+            fut.result(timeout + 1.0)
+        except TimeoutError as exc:
+            raise RelayStationError(f"relay at {self.url} not reachable in {timeout} s") from exc
+
+    @property
+    def connected(self) -> bool:
+        """The link to the relay is up."""
+        return self._peer.connected
+
+    def robot_alive(self) -> bool:
+        """A robot peer is connected (from the relay's presence notices)."""
+        return self._peer.alive("robot")
+
+    def close(self) -> None:
+        """Leave the relay and stop the thread (idempotent)."""
+        if self._thread.is_alive():
+            self._loop.call_soon_threadsafe(self._main.cancel)
+            self._thread.join(5.0)
+
+    def __enter__(self) -> RelayStation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------ StationView
+
+    @property
+    def mode(self) -> str | None:
+        """The robot's mode as it reports it (``None`` before its first state)."""
+        with self._lock:
+            return None if self._robot is None else self._robot.mode
+
+    @property
+    def classified(self) -> int:
+        """Class of the host's latest intent (what the classifier decided)."""
+        with self._lock:
+            return self._classified
+
+    def state(self) -> StationState:
+        """The latest state; ``intent`` is the class the robot's controller applies."""
+        with self._lock:
+            r = self._robot
+            estop = self._estop_latched or (r is not None and r.estopped)
+            paused = self._paused or (r is not None and r.paused)
+            safety: SafetyState = "emergency_stop" if estop else "paused" if paused else "ok"
+            xy = np.array(WORKSPACE_CENTER if r is None else (r.x, r.y), dtype=np.float64)
+            return StationState(
+                t=0.0 if r is None else r.t_sim,
+                handle_xy=xy,
+                q=self._q.copy(),
+                intent=0 if r is None else r.intent_cls,
+                probabilities=self._proba.copy(),
+                emg=self._chunk.copy(),
+                safety=safety,
+            )
+
+    def set_manual(self, direction: int, effort: float | None = None) -> None:
+        """The person steering the virtual patient wants ``direction`` 0..8 with ``effort``
+        (default :attr:`effort`, fraction of the maximum hand force)."""
+        if isinstance(direction, bool) or not 0 <= int(direction) < N_CLASSES:
+            raise ValueError(f"direction must be a class 0..{N_CLASSES - 1}, got {direction}")
+        eff = self.effort if effort is None else float(effort)
+        if not 0.0 <= eff <= 1.0:
+            raise ValueError(f"effort must be in [0, 1], got {effort}")
+        cmd = (int(direction), eff)
+        now = time.monotonic()
+        with self._lock:
+            if cmd == self._manual and now - self._manual_sent < MANUAL_REFRESH_S:
+                return
+            self._manual, self._manual_sent = cmd, now
+        self._publish(p.ManualInput(direction=cmd[0], effort=cmd[1]))
+
+    def release_manual(self) -> None:
+        """Give the virtual patient its own behaviour back (it follows its path)."""
+        with self._lock:
+            self._manual = None
+        self._publish(p.ManualInput(enabled=False))
+
+    def set_intent(self, intent: int, probabilities: NDArray[np.float64] | None = None) -> None:
+        """The intended class 0..8 becomes the person's manual input (see :meth:`set_manual`);
+        ``probabilities`` are ignored (the host's classifier provides them)."""
+        if probabilities is not None and np.shape(probabilities) != (N_CLASSES,):
+            raise ValueError(
+                f"probabilities must have shape ({N_CLASSES},), got {np.shape(probabilities)}"
+            )
+        self.set_manual(intent)
+
+    def step(self, dt: float) -> StationState:
+        """The latest state (the robot process runs in real time; nothing is advanced)."""
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0 s, got {dt}")
+        return self.state()
+
+    def pause(self, paused: bool) -> None:
+        """Ask the robot to hold still (``True``) or follow the classifier again."""
+        with self._lock:
+            self._paused = paused
+        kind = "pause" if paused else "resume"
+        self._publish(p.SessionEvent(session_id=self.session_id, kind=kind))
+
+    def set_mode(self, mode: str) -> None:
+        """Check that the robot runs in ``mode`` (the robot process's ``--mode`` decides).
+
+        Raises:
+            ValueError: not a training mode.
+            RelayStationError: the robot runs in the other mode.
+        """
+        if mode not in _MODES:
+            raise ValueError(f"mode must be open-loop or closed-loop, got {mode!r}")
+        current = self.mode
+        if current in _MODES and current != mode:
+            raise RelayStationError(
+                f"the station's robot runs {current}; restart it with --mode {mode}"
+            )
+
+    def emergency_stop(self) -> None:
+        """Publish an ``estop`` (the robot latches it) and show the stop at once."""
+        with self._lock:
+            self._estop_latched = True
+        self._publish(p.Estop(reason="dashboard emergency stop"))
+
+    def reset(self, xy: NDArray[np.float64] | None = None) -> None:
+        """Ask the robot to re-home at ``xy`` [m] (default centre) and clear its stops."""
+        target = np.array(WORKSPACE_CENTER if xy is None else xy, dtype=np.float64)
+        if target.shape != (2,) or not self.workspace.contains(target):
+            raise ValueError(f"reset position must be a point in the workspace, got {xy}")
+        with self._lock:
+            self._estop_latched = False
+            self._paused = False
+            self._manual = None
+        detail = json.dumps({"x": float(target[0]), "y": float(target[1])})
+        self._publish(p.SessionEvent(session_id=self.session_id, kind="reset", detail=detail))

@@ -1,0 +1,184 @@
+"""``myoreach up``: the whole station as real processes, driven through the REST API."""
+
+from __future__ import annotations
+
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import psutil
+import pytest
+from sqlalchemy import func, select
+
+from myoreach.live.session_runner import free_port
+from myoreach.storage import (
+    EmgChunk,
+    RobotSample,
+    TrainingSession,
+    Trial,
+    make_engine,
+    make_session_factory,
+)
+
+PASSWORD = "a-long-password"
+#: Cheap password hashing and a lenient heartbeat timeout on a loaded 2-core CI machine.
+ENV = {
+    "MYOREACH_ARGON2_TIME_COST": "1",
+    "MYOREACH_ARGON2_MEMORY_KIB": "1024",
+    "MYOREACH_ARGON2_PARALLELISM": "1",
+    "MYOREACH_HEARTBEAT_TIMEOUT_S": "1.0",
+}
+
+
+def _lines(stream, out: queue.Queue[str]) -> None:  # type: ignore[no-untyped-def]
+    for raw in iter(stream.readline, b""):
+        out.put(raw.decode(errors="replace").rstrip())
+    out.put("<eof>")
+
+
+def _wait_line(lines: queue.Queue[str], text: str, timeout: float, seen: list[str]) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            line = lines.get(timeout=0.5)
+        except queue.Empty:
+            continue
+        seen.append(line)
+        if line == "<eof>":
+            raise AssertionError("myoreach up exited:\n" + "\n".join(seen))
+        if text in line:
+            return line
+    raise AssertionError(f"no {text!r} within {timeout} s:\n" + "\n".join(seen))
+
+
+def _count(factory, table, sid: int) -> int:  # type: ignore[no-untyped-def]
+    with factory() as db:
+        return int(
+            db.scalar(select(func.count()).select_from(table).where(table.session_id == sid))
+        )
+
+
+def _until(cond, timeout: float) -> bool:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.1)
+    return bool(cond())
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(400)
+def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
+    db = f"sqlite:///{tmp_path / 'myoreach.db'}"
+    api_port, dash_port = free_port(), free_port()
+    env = {
+        **os.environ,
+        **ENV,
+        "MYOREACH_DATA_DIR": str(tmp_path),
+        "MYOREACH_DATABASE_URL": db,
+        "MYOREACH_RELAY_PORT": str(free_port()),
+        "MYOREACH_PATIENT_SCREEN_PORT": str(free_port()),
+        "MYOREACH_STATION_TOKEN": "",
+    }
+    script = str(Path(sys.executable).parent / "myoreach")
+    t0 = time.monotonic()
+    up = subprocess.Popen(
+        [script, "up", "--api-port", str(api_port), "--dashboard-port", str(dash_port)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    lines: queue.Queue[str] = queue.Queue()
+    threading.Thread(target=_lines, args=(up.stderr, lines), daemon=True).start()
+    seen: list[str] = []
+    children: list[psutil.Process] = []
+    try:
+        line = _wait_line(lines, "Clinician dashboard:", 300, seen)
+        startup_s = time.monotonic() - t0
+        print(f"myoreach up ready in {startup_s:.1f} s")
+        assert f"http://127.0.0.1:{dash_port}" in line
+        _wait_line(lines, "Ctrl-C stops everything", 10, seen)
+        children = psutil.Process(up.pid).children(recursive=True)
+        assert len(children) >= 7  # relay, robot, host, sensor, recorder, api, dashboard
+
+        with socket.create_connection(("127.0.0.1", dash_port), timeout=5):
+            pass  # the dashboard answers
+        r = httpx.get(f"http://127.0.0.1:{dash_port}/", timeout=10)
+        assert r.status_code == 200
+        api = httpx.Client(base_url=f"http://127.0.0.1:{api_port}", timeout=20)
+        assert api.get("/api/v1/health").status_code == 200
+
+        made = subprocess.run(
+            [script, "user", "create", "--username", "dr.lee", "--role", "clinician",
+             "--password-stdin"],
+            input=PASSWORD + "\n", text=True, capture_output=True, env=env, timeout=60,
+        )  # fmt: skip
+        assert made.returncode == 0, made.stderr
+        r = api.post("/api/v1/auth/token", data={"username": "dr.lee", "password": PASSWORD})
+        assert r.status_code == 200, r.text
+        api.headers["Authorization"] = f"Bearer {r.json()['access_token']}"
+        r = api.post("/api/v1/patients", json={"code": "P001"})
+        assert r.status_code == 201, r.text
+        body = {"patient_id": r.json()["id"], "mode": "open-loop", "path": "circle"}
+        sid = api.post("/api/v1/sessions", json=body).json()["id"]
+        r = api.post(f"/api/v1/sessions/{sid}/start")
+        assert r.status_code == 200, r.text
+        assert r.json()["status"] == "running"
+
+        engine = make_engine(db)
+        factory = make_session_factory(engine)
+        try:
+
+            def both() -> bool:
+                return (
+                    _count(factory, RobotSample, sid) > 30 and _count(factory, EmgChunk, sid) > 30
+                )
+
+            recorded = _until(both, 20)
+            assert recorded, (_count(factory, RobotSample, sid), _count(factory, EmgChunk, sid))
+
+            r = api.post(f"/api/v1/sessions/{sid}/emergency-stop")
+            assert r.status_code == 200, r.text
+            assert r.json()["status"] == "emergency_stopped"
+
+            def estop_recorded() -> bool:
+                with factory() as s:
+                    q = select(func.count()).where(
+                        RobotSample.session_id == sid, RobotSample.safety_state == "estop"
+                    )
+                    return bool(s.scalar(q))
+
+            assert _until(estop_recorded, 10)  # the robot latched it and says so
+            assert _until(lambda: _count(factory, Trial, sid) == 1, 10)
+            n_after = _count(factory, RobotSample, sid)
+            time.sleep(0.5)
+            assert _count(factory, RobotSample, sid) == n_after  # session closed at the station
+            with factory() as s:
+                trial = s.scalars(select(Trial).where(Trial.session_id == sid)).one()
+                row = s.get(TrainingSession, sid)
+                assert trial.status == "interrupted"
+                assert row is not None and row.status == "emergency_stopped"
+        finally:
+            engine.dispose()
+        api.close()
+
+        up.send_signal(signal.SIGINT)
+        code = up.wait(60)
+        assert code == 0, "\n".join(seen)
+        _, alive = psutil.wait_procs(children, timeout=10)
+        assert not alive, [c.pid for c in alive]
+    finally:
+        if up.poll() is None:
+            up.kill()
+            up.wait(10)
+        for c in children:
+            if c.is_running():
+                c.kill()
