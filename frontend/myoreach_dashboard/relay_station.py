@@ -165,9 +165,10 @@ class RelayStation:
         """The link to the relay is up."""
         return self._peer.connected
 
-    def robot_alive(self) -> bool:
-        """A robot peer is connected (from the relay's presence notices)."""
-        return self._peer.alive("robot")
+    def peer_alive(self, role: str) -> bool:
+        """A peer of ``role`` (``robot``, ``host``, ``sensor``...) is connected, from the
+        relay's presence notices."""
+        return self._peer.alive(role)
 
     def close(self) -> None:
         """Leave the relay and stop the thread (idempotent)."""

@@ -289,25 +289,35 @@ def test_be_the_patient_end_to_end(live_station: str):
     with RelayStation(live_station, TOKEN, effort=0.7, timeout_s=1.0) as st:
         st.wait_connected(10)
         _until(lambda: st.state().t > 0.2, 60)  # the robot publishes its state
+        _until(lambda: all(st.peer_alive(r) for r in ("robot", "host", "sensor")), 60)
+        time.sleep(0.5)
         start = st.state()
+        t0 = time.monotonic()
         st.set_manual(3)  # right: +x
-        deadline = time.monotonic() + 20
+        deadline = t0 + 20
+        t_1cm = None
         while time.monotonic() < deadline and st.state().handle_xy[0] - start.handle_xy[0] < 0.03:
+            if t_1cm is None and st.state().handle_xy[0] - start.handle_xy[0] >= 0.01:
+                t_1cm = time.monotonic() - t0
             st.set_manual(3)
-            time.sleep(0.05)
+            time.sleep(0.02)
+        t_3cm = time.monotonic() - t0
         right = st.state()
         assert st.state().emg.shape[1] == 11  # the patient's EMG reaches the dashboard
+        t1 = time.monotonic()
         st.set_manual(7)  # left: -x
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and right.handle_xy[0] - st.state().handle_xy[0] < 0.03:
             st.set_manual(7)
             time.sleep(0.05)
+        t_back = time.monotonic() - t1
         left = st.state()
         st.emergency_stop()
         _until(lambda: st.state().intent == 0, 5)
     dx_right = right.handle_xy[0] - start.handle_xy[0]
     dx_left = left.handle_xy[0] - right.handle_xy[0]
-    print(f"right: {dx_right * 100:.1f} cm, left: {dx_left * 100:.1f} cm")
+    print(f"right: {dx_right * 100:.1f} cm, left: {dx_left * 100:.1f} cm; key to 1 cm: {t_1cm} s,"
+          f" to 3 cm: {t_3cm:.2f} s; reversal to 3 cm back: {t_back:.2f} s")  # fmt: skip
     assert dx_right >= 0.03, dx_right
     assert dx_left <= -0.03, dx_left
     # it went sideways, not mostly forward/back
