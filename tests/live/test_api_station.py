@@ -136,6 +136,13 @@ def test_api_start_and_estop_reach_the_robot(live_settings, tmp_path):
                     service.publish_state()
                     latched = station.estopped
                     final = station.state()
+                    # a new session started through the API re-arms the robot
+                    r = await c.post("/api/v1/sessions", json=body)
+                    r = await c.post(f"/api/v1/sessions/{r.json()['id']}/start")
+                    assert r.status_code == 200, r.text
+                    async with asyncio.timeout(5):
+                        while station.estopped:
+                            await asyncio.sleep(0.01)
                 for t in [*links, serving]:
                     t.cancel()
             finally:

@@ -10,7 +10,9 @@ emergency stop. The state is published on ``robot.state`` at ``state_hz``.
 
 Session events from the dashboard: ``pause`` holds the arm at rest (intents ignored) until
 ``resume``; ``reset`` (detail ``{"x": .., "y": ..}`` [m], optional) puts the arm at rest at
-that point and clears a latched emergency stop.
+that point and clears a latched emergency stop. A ``session_start`` (a clinician starting a
+new session through the API) also clears a latched emergency stop, without moving the arm
+or its clock.
 """
 
 from __future__ import annotations
@@ -83,6 +85,7 @@ class RobotService:
         self._paused = False
         self._reset: tuple[float, float] | None = None
         self._reset_due = False
+        self._rearm_due = False
         self.last_intent_seq = -1
 
     def station_time(self, t_mono: float) -> float:
@@ -122,7 +125,9 @@ class RobotService:
 
     def _session_event(self, msg: p.SessionEvent) -> None:
         """Closed loop: the simulated hand follows the trial's path; answer stats requests."""
-        if msg.kind == "trial_start" and self.station.config.mode is Mode.CLOSED_LOOP:
+        if msg.kind == "session_start":
+            self._rearm_due = True
+        elif msg.kind == "trial_start" and self.station.config.mode is Mode.CLOSED_LOOP:
             name = msg.detail.split(":", 1)[-1]
             try:
                 self._hand = PathTracker(get_path(name))
@@ -147,10 +152,13 @@ class RobotService:
         estop: bool,
         t: float,
         reset: tuple[bool, tuple[float, float] | None] | None = None,
+        rearm: bool = False,
     ) -> None:
         """Worker thread: apply commands, then step the station to ``t`` [s]."""
         st = self.station
         c = self.counters
+        if rearm:
+            st.reset_estop()
         if reset is not None:
             try:
                 st.reset(reset[1])
@@ -194,9 +202,10 @@ class RobotService:
             estop, self._estop = self._estop, False
             reset = (True, self._reset) if self._reset_due else None
             self._reset_due = False
+            rearm, self._rearm_due = self._rearm_due, False
             now = time.monotonic()
             await asyncio.to_thread(
-                self._advance, pending, rest, estop, self.station_time(now), reset
+                self._advance, pending, rest, estop, self.station_time(now), reset, rearm
             )
             if now >= next_state:
                 self.publish_state()
