@@ -12,7 +12,8 @@ commands into messages:
   ``release_manual()`` gives the patient its own behaviour back (path following);
 - ``pause`` / ``reset``: ``pause``, ``resume`` and ``reset`` session events (the robot
   process holds still / re-homes and clears its emergency stop);
-- ``emergency_stop``: an ``estop`` (latched by the robot); shown at once.
+- ``emergency_stop``: an ``estop`` (latched by the robot); shown at once, and until the robot
+  reports it (then the robot's own flag is shown: a new session re-arms the robot).
 
 The station runs in real time on the robot process: ``step(dt)`` does not advance anything,
 it returns the latest state.
@@ -131,6 +132,8 @@ class RelayStation:
             with self._lock:
                 if isinstance(msg, p.RobotState):
                     self._robot = msg
+                    if msg.estopped:  # confirmed: from now on the robot's own flag tells
+                        self._estop_latched = False
                     if len(msg.q) == 6:
                         self._q = np.asarray(msg.q, dtype=np.float64)
                 elif isinstance(msg, p.Intent) and len(msg.probabilities) == N_CLASSES:

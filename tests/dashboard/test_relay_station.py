@@ -98,6 +98,18 @@ def test_round_trip_state_and_commands(tmp_path):
                 st.emergency_stop()
                 out["estop_view"] = st.state().safety
                 out["estop"] = await _next(robot, p.Estop)
+                # the robot confirms, later re-arms (a new session): the view follows it
+                robot.publish(
+                    p.RobotState(x=0.05, y=-0.5, estopped=True, t_sim=2.0, mode="open-loop")
+                )
+                await asyncio.to_thread(_until, lambda: st.state().t == 2.0)
+                out["confirmed_view"] = st.state().safety
+                robot.publish(
+                    p.RobotState(x=0.05, y=-0.5, estopped=False, t_sim=3.0, mode="open-loop")
+                )
+                await asyncio.to_thread(_until, lambda: st.state().t == 3.0)
+                out["rearmed_view"] = st.state().safety
+                st.emergency_stop()
                 st.reset(np.array([0.1, -0.5]))
                 out["reset"] = await _next(robot, p.SessionEvent)
                 out["reset_view"] = st.state().safety
@@ -127,6 +139,7 @@ def test_round_trip_state_and_commands(tmp_path):
     assert out["paused_view"] == "paused"
     assert out["estop_view"] == "emergency_stop"  # shown before the robot confirms
     assert out["estop"].reason == "dashboard emergency stop"
+    assert out["confirmed_view"] == "emergency_stop" and out["rearmed_view"] == "ok"
     assert out["reset"].kind == "reset"
     assert json.loads(out["reset"].detail) == {"x": 0.1, "y": -0.5}
     assert out["reset_view"] == "ok"
