@@ -43,6 +43,10 @@ SUBSCRIPTIONS: tuple[str, ...] = ("robot.state", "intent", "emg", "estop", "pres
 #: A held manual direction is re-sent this often, so a restarted sensor picks it up [s].
 MANUAL_REFRESH_S = 0.5
 
+#: After :meth:`RelayStation.reset`, robot states older than the reset are ignored (the
+#: view shows the reset point at time 0) until one newer arrives or this long has passed [s].
+RESET_WAIT_S = 1.0
+
 _MODES = ("open-loop", "closed-loop")
 
 
@@ -88,6 +92,8 @@ class RelayStation:
         self._paused = False
         self._manual: tuple[int, float] | None = None
         self._manual_sent = 0.0
+        self._resetting: tuple[float, float] | None = None
+        self._reset_xy = np.array(WORKSPACE_CENTER, dtype=np.float64)
         self.estops_seen = 0
         self._peer = Peer(
             url, "dashboard", token, name="dashboard", subscribe=SUBSCRIPTIONS,
@@ -131,6 +137,11 @@ class RelayStation:
             msg = await self._peer.recv()
             with self._lock:
                 if isinstance(msg, p.RobotState):
+                    if self._resetting is not None:
+                        t_before, deadline = self._resetting
+                        if msg.t_sim >= t_before and time.monotonic() < deadline:
+                            continue  # published before the robot re-homed
+                        self._resetting = None
                     self._robot = msg
                     if msg.estopped:  # confirmed: from now on the robot's own flag tells
                         self._estop_latched = False
@@ -206,9 +217,10 @@ class RelayStation:
             estop = self._estop_latched or (r is not None and r.estopped)
             paused = self._paused or (r is not None and r.paused)
             safety: SafetyState = "emergency_stop" if estop else "paused" if paused else "ok"
-            xy = np.array(WORKSPACE_CENTER if r is None else (r.x, r.y), dtype=np.float64)
+            waiting = r is None or self._resetting is not None
+            xy = self._reset_xy.copy() if waiting or r is None else np.array([r.x, r.y])
             return StationState(
-                t=0.0 if r is None else r.t_sim,
+                t=0.0 if waiting or r is None else r.t_sim,
                 handle_xy=xy,
                 q=self._q.copy(),
                 intent=0 if r is None else r.intent_cls,
@@ -283,7 +295,11 @@ class RelayStation:
         self._publish(p.Estop(reason="dashboard emergency stop"))
 
     def reset(self, xy: NDArray[np.float64] | None = None) -> None:
-        """Ask the robot to re-home at ``xy`` [m] (default centre) and clear its stops."""
+        """Ask the robot to re-home at ``xy`` [m] (default centre) and clear its stops.
+
+        Until the robot reports the reset (its clock restarts), :meth:`state` shows the handle
+        at ``xy`` at time 0, so a runner starting a trial never sees the old position.
+        """
         target = np.array(WORKSPACE_CENTER if xy is None else xy, dtype=np.float64)
         if target.shape != (2,) or not self.workspace.contains(target):
             raise ValueError(f"reset position must be a point in the workspace, got {xy}")
@@ -291,5 +307,8 @@ class RelayStation:
             self._estop_latched = False
             self._paused = False
             self._manual = None
+            self._reset_xy = target
+            t_before = 0.0 if self._robot is None else self._robot.t_sim
+            self._resetting = (t_before, time.monotonic() + RESET_WAIT_S)
         detail = json.dumps({"x": float(target[0]), "y": float(target[1])})
         self._publish(p.SessionEvent(session_id=self.session_id, kind="reset", detail=detail))

@@ -222,6 +222,7 @@ def test_pause_estop_and_reset_on_the_real_robot(tmp_path):
                 await asyncio.sleep(0.2)
                 out["stopped"] = st.state()
                 st.reset(np.array([-0.1, -0.5]))
+                out["just_reset"] = st.state()
                 await asyncio.to_thread(_until, lambda: not station.estopped)
                 await asyncio.sleep(0.3)
                 out["reset"] = st.state()
@@ -239,6 +240,10 @@ def test_pause_estop_and_reset_on_the_real_robot(tmp_path):
     assert abs(paused.handle_xy[0] - start.handle_xy[0]) < 2e-3  # held still while paused
     assert moved.handle_xy[0] - start.handle_xy[0] > 0.01  # intent 3 = +x once resumed
     assert stopped.safety == "emergency_stop" and stopped.intent == 0
+    just = out["just_reset"]
+    assert just.t == 0.0  # the old position is never shown after a reset
+    np.testing.assert_allclose(just.handle_xy, [-0.1, -0.5])
+    assert 0.0 < reset.t < 2.0  # the robot's clock restarted and its states are shown again
     np.testing.assert_allclose(reset.handle_xy, [-0.1, -0.5], atol=3e-3)
     assert reset.safety == "ok"
     # the joints the robot reports put the handle where it says it is
