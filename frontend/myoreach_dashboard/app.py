@@ -17,11 +17,13 @@ from dataclasses import dataclass, field
 import viser
 from sqlalchemy.orm import Session, sessionmaker
 
+from myoreach.patient import ActivationGrid
 from myoreach.storage import make_engine, make_session_factory
 from myoreach_dashboard.auth import ClientLogin, ClinicianAuthenticator
 from myoreach_dashboard.calibration import RegionModel
 from myoreach_dashboard.calibration_panel import CalibrationPanel
-from myoreach_dashboard.emg_decoder import EmgIntentDecoder
+from myoreach_dashboard.emg_chain import EmgChain, chain_config
+from myoreach_dashboard.patient_emg import PatientEmg, load_grid
 from myoreach_dashboard.patient_screen import PatientScreen
 from myoreach_dashboard.patient_view import PatientViewScene
 from myoreach_dashboard.patients_panel import PatientsPanel
@@ -32,6 +34,7 @@ from myoreach_dashboard.settings import DashboardSettings
 from myoreach_dashboard.sim_station import SimStation
 from myoreach_dashboard.station import LocalStation, StationView
 from myoreach_dashboard.ur5_scene import Ur5Scene
+from myoreach_models.registry import ModelRegistry
 from myoreach_sim.ur5_model import HANDLE_HEIGHT
 
 #: Control period of the station loop [s] (the paper's robot log rate, 60 Hz).
@@ -65,6 +68,7 @@ class DashboardApp:
         settings: host, ports, idle timeout, database URL.
         session_factory: database sessions (default: from ``settings.database_url``).
         station: the station to drive (default: ``settings.station``, in-process).
+        grid: the virtual patient's activation grid (default: cached in ``data_dir``).
     """
 
     def __init__(
@@ -72,11 +76,16 @@ class DashboardApp:
         settings: DashboardSettings,
         session_factory: sessionmaker[Session] | None = None,
         station: StationView | None = None,
+        grid: ActivationGrid | None = None,
     ) -> None:
         self.settings = settings
         self.session_factory = session_factory or make_session_factory(
             make_engine(settings.database_url)
         )
+        engine = self.session_factory.kw.get("bind") or make_engine(settings.database_url)
+        self.registry = ModelRegistry(engine, settings.data_dir / "models")
+        self.grid = grid or load_grid(settings.data_dir)
+        self.patient_emg = PatientEmg(self.grid, mains_hz=settings.mains_hz)
         self.records = PatientRecords(self.session_factory)
         self.authenticator = ClinicianAuthenticator(self.session_factory, settings)
         self.station: StationView = station or (
@@ -84,7 +93,13 @@ class DashboardApp:
             if settings.station == "sim"
             else LocalStation(speed=settings.follower_speed)
         )
-        self.runner = SessionRunner(self.station, self.records, settings.trial_timeout_s)
+        self.runner = SessionRunner(
+            self.station,
+            self.records,
+            settings.trial_timeout_s,
+            patient=self.patient_emg,
+            patient_for=self._virtual_patient,
+        )
         self.emg = EmgEnvelopeBuffer()
         self._emg_lock = threading.Lock()
         self._contexts: dict[int, ClientContext] = {}
@@ -94,6 +109,11 @@ class DashboardApp:
         self.server: viser.ViserServer | None = None
         self.patient_screen: PatientScreen | None = None
         self.loop_errors: deque[str] = deque(maxlen=20)
+
+    def _virtual_patient(self, patient_id: int) -> PatientEmg:
+        """The virtual stand-in of patient ``patient_id`` (seed = id, as in the calibration
+        wizard), so the chain classifies the EMG of the person it was calibrated on."""
+        return PatientEmg(self.grid, seed=patient_id, mains_hz=self.settings.mains_hz)
 
     # --- lifecycle --------------------------------------------------------------------------
     def start(self) -> None:
@@ -216,6 +236,8 @@ class DashboardApp:
                     self.settings.mains_hz,
                     self.settings.calibration_speedup,
                     ctx.login.touch,
+                    self.grid,
+                    registry=self.registry,
                     on_trained=self._use_models,
                 )
             client.scene.set_up_direction("+z")
@@ -229,7 +251,7 @@ class DashboardApp:
         """Trained L/M/R models drive the ``chain`` intent source from now on."""
         fitted = {m.region: m.classifier for m in models if m.classifier is not None}
         if fitted:
-            self.runner.set_decoder(EmgIntentDecoder(fitted))
+            self.runner.set_chain(EmgChain(fitted, chain_config(self.settings.mains_hz)))
 
     def _logout(self, ctx: ClientContext, notice: str) -> None:
         ctx.login.log_out()

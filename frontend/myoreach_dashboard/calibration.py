@@ -1,36 +1,42 @@
 """Calibration and training for one patient: the isometric protocol, recorded, then L/M/R models.
 
 :class:`ProtocolRun` plays the paper's 85 s protocol for one region and force level, gives the
-cue of each moment, records the EMG of the in-process station's :class:`DemoEmg` (the
-"patient" follows the cue; its amplitude scales with the force level) and checks its quality
-live. :func:`train_region_models` then fits one classifier per region with the models
-package (:mod:`myoreach_models`) and reports validation accuracy and the confusion matrix.
+cue of each moment, records the EMG of the virtual patient (:class:`PatientEmg`: the
+musculoskeletal model of :mod:`myoreach.patient`, hand at the region's centre, pushing in the
+cued direction with the cued force through its :class:`~myoreach.patient.ManualInput`) and
+checks its quality live. :func:`train_region_models` then fits one classifier per region with
+the models package (:mod:`myoreach_models`), with the live host's preprocessing and stream
+spec (so the models can be registered and served by the host), and reports hold-out accuracy
+and the confusion matrix.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 from sklearn.metrics import confusion_matrix
 
 from myoreach.channels import EMG_FS, N_CHANNELS, N_CLASSES
+from myoreach.patient import ActivationGrid
+from myoreach.patient.protocol import REGION_HAND_XY
 from myoreach.recording import Recording
-from myoreach_dashboard.demo_emg import DemoEmg
+from myoreach.signal import DEFAULT_WINDOW_INCREMENT, PreprocessConfig
 from myoreach_dashboard.emg_quality import ChannelQuality, check_quality
+from myoreach_dashboard.patient_emg import PatientEmg
 from myoreach_dashboard.protocol_cues import PROTOCOL_DURATION, Cue, check_protocol, cue_at
 from myoreach_models.classifier import IntentClassifier
 from myoreach_models.datasets.synthetic import recordings_windows
-from myoreach_models.evaluation import split_validation, train_and_test
+from myoreach_models.evaluation import spec_of, split_validation, train_and_test
 from myoreach_models.factory import make_classifier
 
 #: Classifier fitted per region by the wizard (fast, classical: LDA on the TD7 features).
 WIZARD_ARCH = "lda-td7"
 #: Length of the window the live quality check looks at [samples] (0.5 s).
 QUALITY_WINDOW = 1000
-#: Largest force level of the protocol [N] (DemoEmg gain 1).
+#: Largest force level of the protocol [N] (the virtual patient's effort 1).
 MAX_FORCE = 25.0
 
 
@@ -40,17 +46,28 @@ class ProtocolRun:
     Args:
         region: ``"L"``, ``"M"`` or ``"R"``.
         force_level: 5, 10, 15, 20 or 25 [N].
-        mains_hz: mains frequency of the site, for the quality check [Hz].
-        seed: seed of the demo EMG.
+        mains_hz: mains frequency of the site (quality check and synthesis) [Hz].
+        grid: the virtual patient's activation grid (:func:`~myoreach_dashboard.patient_emg.
+            load_grid`).
+        seed: seed of the virtual patient.
     """
 
-    def __init__(self, region: str, force_level: float, mains_hz: float, seed: int = 0) -> None:
+    def __init__(
+        self,
+        region: str,
+        force_level: float,
+        mains_hz: float,
+        grid: ActivationGrid,
+        seed: int = 0,
+    ) -> None:
         check_protocol(force_level, region)
         self.region = region
         self.force_level = force_level
         self.mains_hz = mains_hz
         self.t = 0.0
-        self._emg = DemoEmg(seed=seed)
+        self._emg = PatientEmg(grid, seed=seed, mains_hz=mains_hz)
+        self._emg.set_hand(REGION_HAND_XY[region])
+        self._effort = min(1.0, force_level / self._emg.max_force)
         self._chunks: list[NDArray[np.float32]] = []
         self._labels: list[NDArray[np.int8]] = []
         self._n = 0
@@ -70,7 +87,7 @@ class ProtocolRun:
         return cue_at(self.t, self.force_level)
 
     def step(self, dt: float) -> Cue:
-        """Advance by ``dt`` [s] of protocol time: record the EMG of the cued class."""
+        """Advance by ``dt`` [s] of protocol time: the patient pushes toward the cued class."""
         if not dt > 0:
             raise ValueError(f"dt must be > 0 s, got {dt}")
         if self.done:
@@ -79,12 +96,14 @@ class ProtocolRun:
         # Sample by sample cue labels, so a step may straddle a phase change.
         idx = np.arange(self._n, n_end)
         labels = np.array([cue_at(i / EMG_FS, self.force_level).cls for i in idx], dtype=np.int8)
-        gain = self.force_level / MAX_FORCE
-        for cls in np.unique(labels):
-            mask = labels == cls
-            chunk = self._emg.chunk(int(cls), int(mask.sum()), gain=gain)
-            self._chunks.append(chunk)
-            self._labels.append(labels[mask])
+        # one chunk per run of constant cue, in time order (the patient's state carries on)
+        cuts = np.flatnonzero(np.diff(labels)) + 1
+        for seg in np.split(labels, cuts):
+            if seg.size:
+                cls = int(seg[0])
+                effort = self._effort if cls else 0.0
+                self._chunks.append(self._emg.chunk(cls, effort, int(seg.size)))
+                self._labels.append(seg)
         self._n = n_end
         self.t = n_end / EMG_FS
         return self.cue()
@@ -124,8 +143,14 @@ def train_region_models(
     recordings: dict[str, list[Recording]],
     progress: Callable[[float, str], None] | None = None,
     seed: int = 0,
+    mains_hz: float = 50.0,
 ) -> list[RegionModel]:
     """Fit :data:`WIZARD_ARCH` per region; accuracy and (9, 9) confusion on a 20 % hold-out.
+
+    The windows are preprocessed like the live host's stream (``PreprocessConfig(notch_hz=
+    mains_hz)``, filtered representation, 450-sample windows), and each classifier's stream
+    spec is set with the live increment (50 samples), so it can be registered in the
+    :class:`~myoreach_models.registry.ModelRegistry` and loaded by the host.
 
     Raises:
         ValueError: no recordings, or a region without any labelled window.
@@ -137,11 +162,13 @@ def train_region_models(
     for i, region in enumerate(regions):
         if progress:
             progress(i / len(regions), f"training region {region}")
-        windows = recordings_windows(recordings[region])
+        windows = recordings_windows(recordings[region], PreprocessConfig(notch_hz=mains_hz))
         if len(windows) < 10:
             raise ValueError(f"region {region}: too few windows ({len(windows)}) to train")
         train, test = split_validation(windows, 0.2, seed)
         clf, result = train_and_test(lambda: make_classifier(WIZARD_ARCH, seed=seed), train, test)
+        assert clf.classes_ is not None
+        clf.spec = replace(spec_of(windows, clf.classes_), increment=DEFAULT_WINDOW_INCREMENT)
         cm = confusion_matrix(result.y_true, result.y_pred, labels=list(range(N_CLASSES)))
         out.append(RegionModel(region, len(windows), result.accuracy, cm.astype(np.int64), clf))
     if progress:

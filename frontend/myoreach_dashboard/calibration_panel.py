@@ -1,7 +1,9 @@
 """Calibration tab: the isometric protocol with on-screen cues, live EMG quality, L/M/R training.
 
 The protocol runs in the UI thread's refresh (``update``), at ``speedup`` × real time (1 in
-clinic; more for demonstrations). Training runs in its own thread so the GUI stays live.
+clinic; more for demonstrations); the EMG is the virtual patient's, pushing as cued. Training
+runs in its own thread so the GUI stays live; each region's model is then registered in the
+models registry as the patient's active model of that region (what the live host loads).
 """
 
 from __future__ import annotations
@@ -13,12 +15,14 @@ from pathlib import Path
 
 import viser
 
+from myoreach.patient import ActivationGrid
 from myoreach.patient.protocol import FORCE_LEVELS, REGION_NAMES
 from myoreach.recording import Recording
 from myoreach.tasks import DIRECTION_NAMES
 from myoreach_dashboard.calibration import ProtocolRun, RegionModel, train_region_models
 from myoreach_dashboard.emg_quality import quality_summary
 from myoreach_dashboard.records import PatientRecords, RecordError
+from myoreach_models.registry import ModelRegistry, RegistryError, hash_files
 
 
 def confusion_markdown(model: RegionModel) -> str:
@@ -47,6 +51,9 @@ class CalibrationPanel:
         mains_hz: mains frequency for the quality check [Hz].
         speedup: protocol time per wall-clock time.
         touch: called on every interaction (resets the idle timer).
+        grid: the virtual patient's activation grid.
+        registry: where trained models are registered (``None``: not registered).
+        on_trained: called with the trained models (after registration).
     """
 
     def __init__(
@@ -58,6 +65,8 @@ class CalibrationPanel:
         mains_hz: float,
         speedup: float,
         touch: Callable[[], None],
+        grid: ActivationGrid,
+        registry: ModelRegistry | None = None,
         on_trained: Callable[[list[RegionModel]], None] | None = None,
     ) -> None:
         self.records = records
@@ -67,6 +76,10 @@ class CalibrationPanel:
         self._speedup = speedup
         self._touch = touch
         self._on_trained = on_trained
+        self._grid = grid
+        self._registry = registry
+        self.registered: dict[str, int] = {}
+        self._paths: dict[int, dict[str, list[Path]]] = {}
         self._lock = threading.Lock()
         self.run: ProtocolRun | None = None
         self._run_patient: int | None = None
@@ -106,7 +119,10 @@ class CalibrationPanel:
             self.cue.content = "**Open a patient first (Patients tab).**"
             return
         with self._lock:
-            self.run = ProtocolRun(self.region.value, float(self.force.value), self._mains)
+            # the patient's own virtual stand-in: same subject profile every time
+            self.run = ProtocolRun(
+                self.region.value, float(self.force.value), self._mains, self._grid, seed=pid
+            )
             self._run_patient = pid
             self._last_wall = time.monotonic()
 
@@ -130,16 +146,41 @@ class CalibrationPanel:
                 self.results.content = f"_{message} …_"
 
             try:
-                self.models = train_region_models(recs, progress=report)
+                self.models = train_region_models(recs, progress=report, mains_hz=self._mains)
             except ValueError as e:
                 self.results.content = f"**Training failed:** {e}"
                 return
-            self.results.content = "\n\n".join(confusion_markdown(m) for m in self.models)
+            text = "\n\n".join(confusion_markdown(m) for m in self.models)
+            assert pid is not None
+            self.results.content = text + "\n\n" + self._register(pid, self.models)
             if self._on_trained is not None:
                 self._on_trained(self.models)
 
         self._training = threading.Thread(target=work, name="dashboard-train", daemon=True)
         self._training.start()
+
+    def _register(self, pid: int, models: list[RegionModel]) -> str:
+        """Register each region's model as the patient's active one; a markdown line."""
+        if self._registry is None:
+            return "_Models not registered (no registry)._"
+        ids: dict[str, int] = {}
+        try:
+            for m in models:
+                if m.classifier is None:
+                    continue
+                paths = self._paths.get(pid, {}).get(m.region, [])
+                ids[m.region] = self._registry.register(
+                    m.classifier,
+                    patient_id=pid,
+                    region=m.region,
+                    training_data_hash=hash_files(paths) if paths else "",
+                    accuracies={"validation": m.accuracy, "n_windows": m.n_windows},
+                )
+        except (RegistryError, OSError, ValueError) as e:
+            return f"**Registering the models failed:** {e}"
+        self.registered = ids
+        listed = ", ".join(f"{r}: model {i}" for r, i in ids.items())
+        return f"Registered for the live host (active): {listed}"
 
     def cue_text(self) -> str | None:
         """The current cue line for the patient screen, or None when no protocol runs."""
@@ -173,5 +214,6 @@ class CalibrationPanel:
             self.recorded.content = f"**Not saved:** {e}"
             return
         self.recordings.setdefault(pid, {}).setdefault(rec.region, []).append(rec)
+        self._paths.setdefault(pid, {}).setdefault(rec.region, []).append(path)
         done = ", ".join(f"{r} ({len(v)})" for r, v in sorted(self.recordings[pid].items()))
         self.recorded.content = f"Saved `{path.name}`. Recorded regions: {done}"

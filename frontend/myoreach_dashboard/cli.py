@@ -72,11 +72,14 @@ def bench_tick(
     steps: int = 600,
     station: Annotated[str, typer.Option(help="sim or kinematic")] = "sim",
 ) -> None:
-    """Time the session runner's 60 Hz tick against the bare station step (same process)."""
+    """Time the session runner's 60 Hz tick (intent, virtual patient's EMG, recording) against
+    the bare station step (same process)."""
     import tempfile
     from pathlib import Path
 
+    from myoreach.settings import Settings
     from myoreach.storage import make_engine, make_session_factory, upgrade_database
+    from myoreach_dashboard.patient_emg import PatientEmg, load_grid
     from myoreach_dashboard.records import PatientInput, PatientRecords
     from myoreach_dashboard.runner import SessionPlan, SessionRunner
     from myoreach_dashboard.sim_station import SimStation
@@ -97,7 +100,8 @@ def bench_tick(
             st.step(1 / 60)
         bare = (time.perf_counter() - t0) / steps
         st.reset()
-        runner = SessionRunner(st, records, trial_timeout=1e9)
+        patient = PatientEmg(load_grid(Settings().data_dir))
+        runner = SessionRunner(st, records, trial_timeout=1e9, patient=patient)
         runner.start(SessionPlan(pid, None, "open-loop", "circle", n_trials=20))
         t0 = time.perf_counter()
         for _ in track(range(steps), description="runner.tick"):

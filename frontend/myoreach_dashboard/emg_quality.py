@@ -5,8 +5,11 @@ Run on the last window of raw EMG (n_samples, 11) [V] during recording. A channe
 - **flat** when its standard deviation is below ``flat_std`` (electrode off, cable broken);
 - **saturated** when at least ``saturated_fraction`` of its samples sit at the amplifier
   limit ``±clip_level`` (within 0.1 %);
-- **noisy** (mains) when the power within ±1 Hz of the mains frequency and its first two
-  harmonics exceeds ``mains_ratio`` of the 20–450 Hz EMG band power (Welch PSD).
+- **noisy** (mains) when the power within ±1 bin of the mains frequency and its first two
+  harmonics exceeds ``mains_ratio`` of the 20–450 Hz EMG band power (Welch PSD) **and** that
+  hum is larger than ``mains_rms`` (5 µV rms). The absolute floor matters at rest: a relaxed
+  muscle gives only the amplifier's few µV of noise, so a hum of 2–3 µV rms, harmless once
+  the muscle contracts, is a large fraction of the band power.
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ from myoreach.channels import CHANNEL_NAMES
 
 @dataclass(frozen=True)
 class ChannelQuality:
-    """Quality of one channel: standard deviation [V], mains power ratio, and the flags."""
+    """Quality of one channel: standard deviation [V], mains power ratio, the flags, and the
+    rms of the mains hum [V]."""
 
     channel: str
     std: float
@@ -30,6 +34,7 @@ class ChannelQuality:
     flat: bool
     saturated: bool
     mains: bool
+    mains_rms: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -45,6 +50,7 @@ def check_quality(
     flat_std: float = 1e-6,
     saturated_fraction: float = 0.01,
     mains_ratio: float = 0.3,
+    mains_rms: float = 5e-6,
 ) -> list[ChannelQuality]:
     """Check a window ``emg`` (n_samples, n_channels) [V] sampled at ``fs`` [Hz].
 
@@ -64,6 +70,7 @@ def check_quality(
         near_mains |= np.abs(f - k * mains_hz) <= max(1.0, fs / nperseg)
     p_band = pxx[band].sum(axis=0)
     p_mains = pxx[near_mains & band].sum(axis=0)
+    hum_rms = np.sqrt(p_mains * (f[1] - f[0]))  # PSD summed over its bins x bin width
     std = x.std(axis=0)
     at_limit = np.mean(np.abs(x) >= 0.999 * clip_level, axis=0)
     names = (
@@ -80,7 +87,8 @@ def check_quality(
                 mains_ratio=ratio,
                 flat=flat,
                 saturated=bool(at_limit[c] >= saturated_fraction),
-                mains=bool(not flat and ratio > mains_ratio),
+                mains=bool(not flat and ratio > mains_ratio and hum_rms[c] > mains_rms),
+                mains_rms=float(hum_rms[c]),
             )
         )
     return out

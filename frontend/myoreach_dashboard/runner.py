@@ -1,29 +1,33 @@
 """Session runner: start, pause, stop and emergency-stop a training session on a station.
 
 One session = ``n_trials`` passes over one path in one mode. Each :meth:`SessionRunner.tick`
-picks the intent (the ideal virtual patient following the path, or the clinician/patient's
-manual direction), steps the station, records the handle, and at the end of a pass computes
-the trial metrics and stores them. The caller owns the timing (the dashboard calls ``tick``
-from one loop thread at 60 Hz); the runner itself never sleeps, so tests drive it directly.
+picks the intent (the ideal virtual patient following the path, the clinician/patient's
+manual direction, or that direction through the EMG chain: the virtual patient's sEMG →
+the host's pipeline → post-processed class), steps the station, records the handle, and at
+the end of a pass computes the trial metrics and stores them. The EMG of every tick is the
+virtual patient's (:class:`PatientEmg`) pushing in the direction it is steered (rest when no
+session runs); it replaces the station's (empty) EMG in the returned state. The caller owns
+the timing (the dashboard calls ``tick`` from one loop thread at 60 Hz); the runner itself
+never sleeps, so tests drive it directly.
 """
 
 from __future__ import annotations
 
 import threading
 from collections import deque
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from myoreach.channels import EMG_FS
 from myoreach.metrics import compute_metrics
 from myoreach.tasks import PATH_NAMES, PathTracker, TaskPath, direction_class, get_path
 from myoreach_dashboard.calibration import MAX_FORCE
-from myoreach_dashboard.demo_emg import DemoEmg
-from myoreach_dashboard.emg_decoder import EmgIntentDecoder
+from myoreach_dashboard.emg_chain import EmgChain
+from myoreach_dashboard.patient_emg import PatientEmg
 from myoreach_dashboard.records import PatientRecords, RobotSampleRow
 from myoreach_dashboard.station import StationState, StationView
 
@@ -110,10 +114,19 @@ class SessionRunner:
         station: the station (in-process kinematic or MuJoCo, see :class:`StationView`).
         records: where sessions and trial metrics are written.
         trial_timeout: a pass that has not reached the path's end after this long stops [s].
+        patient: the virtual patient whose EMG the dashboard shows and the chain classifies
+            (``None``: no EMG is synthesised here and the ``chain`` source is refused).
+        patient_for: the virtual stand-in of a patient id, made at each session start (the
+            same person the calibration wizard recorded); ``None`` keeps ``patient``.
     """
 
     def __init__(
-        self, station: StationView, records: PatientRecords, trial_timeout: float = 120.0
+        self,
+        station: StationView,
+        records: PatientRecords,
+        trial_timeout: float = 120.0,
+        patient: PatientEmg | None = None,
+        patient_for: Callable[[int], PatientEmg] | None = None,
     ) -> None:
         self.station = station
         self.records = records
@@ -133,8 +146,9 @@ class SessionRunner:
         self._t: list[float] = []
         self._xy: list[NDArray[np.float64]] = []
         self._samples: list[RobotSampleRow] = []
-        self.decoder: EmgIntentDecoder | None = None
-        self._chain_emg = DemoEmg(seed=1)
+        self.patient = patient
+        self.patient_for = patient_for
+        self.chain: EmgChain | None = None
 
     def snapshot(self) -> tuple[RunStatus, int, float]:
         """(status, number of finished passes, progress of the current pass) read together."""
@@ -149,9 +163,11 @@ class SessionRunner:
                 raise RunnerError("a session is already running; stop it first")
             if self.status == "emergency_stop":
                 raise RunnerError("emergency stop is latched; reset the station first")
-            if plan.source == "chain" and self.decoder is None:
+            if plan.source == "chain" and (self.chain is None or self.patient is None):
                 raise RunnerError("the EMG chain needs trained models (Calibration tab)")
             self.station.set_mode(plan.mode)
+            if self.patient_for is not None:
+                self.patient = self.patient_for(plan.patient_id)
             self.session_id = self.records.start_session(
                 plan.patient_id, plan.clinician_id, plan.mode, plan.path, plan.actor
             )
@@ -219,20 +235,30 @@ class SessionRunner:
     def tick(self, dt: float) -> StationState:
         """One control period of ``dt`` [s]: intent, station step, recording, trial end."""
         with self._lock:
+            chunk: NDArray[np.float32] | None = None
             if self.status == "running" and self.path is not None and self._tracker:
                 xy = self.station.state().handle_xy
                 track = self._tracker.update(xy)
                 self.progress = track.fraction
                 source = self.plan.source if self.plan is not None else "virtual"
                 proba: NDArray[np.float64] | None = None
-                if source == "manual":
+                if source == "chain" and self.chain is not None:
+                    chunk = self._patient_chunk(self.manual_intent, xy, dt)
+                    if chunk is not None:
+                        self.chain.push(chunk, xy)
+                    intent, proba = self.chain.intent()
+                elif source in ("manual", "chain"):
                     intent = self.manual_intent
-                elif source == "chain" and self.decoder is not None:
-                    intent, proba = self._decode(dt, xy)
                 else:
                     intent = direction_class(track.target_xy - xy)
+                if chunk is None:
+                    chunk = self._patient_chunk(intent, xy, dt)
                 self.station.set_intent(intent, proba)
+            elif self.patient is not None:
+                chunk = self._patient_chunk(0, self.station.state().handle_xy, dt)
             state = self.station.step(dt)
+            if chunk is not None:
+                state = replace(state, emg=chunk)
             if self.status == "running":
                 self.trail.append(state.handle_xy)
                 self._t.append(state.t)
@@ -247,22 +273,22 @@ class SessionRunner:
                     self._next_or_finish()
             return state
 
-    def set_decoder(self, decoder: EmgIntentDecoder | None) -> None:
+    def set_chain(self, chain: EmgChain | None) -> None:
         """Classifier chain for the ``chain`` source (from the calibration wizard)."""
         with self._lock:
-            self.decoder = decoder
+            self.chain = chain
 
     # --- internals ------------------------------------------------------------------------
-    def _decode(self, dt: float, xy: NDArray[np.float64]) -> tuple[int, NDArray[np.float64]]:
-        """EMG of the person's held direction → region classifier → (intent, probabilities)."""
-        assert self.decoder is not None
-        n = max(1, round(dt * EMG_FS))
-        gain = CHAIN_FORCE / MAX_FORCE
-        self.decoder.push(self._chain_emg.chunk(self.manual_intent, n, gain=gain))
-        proba = self.decoder.decode(xy)
-        if proba is None:
-            return 0, np.eye(9)[0]
-        return int(np.argmax(proba)), proba
+    def _patient_chunk(
+        self, direction: int, xy: NDArray[np.float64], dt: float
+    ) -> NDArray[np.float32] | None:
+        """The virtual patient's EMG of the next ``dt`` [s], pushing toward ``direction`` at
+        :data:`CHAIN_FORCE` with the hand at ``xy`` [m] (None without a patient)."""
+        if self.patient is None:
+            return None
+        self.patient.set_hand(xy)
+        effort = CHAIN_FORCE / MAX_FORCE if direction else 0.0
+        return self.patient.chunk_for(direction, effort, dt)
 
     def _begin_trial(self) -> None:
         assert self.path is not None

@@ -5,7 +5,8 @@ the sim server's station (the paper's force controller at 500 Hz, safety limits,
 run in-process: ``step(dt)`` advances it by ``dt`` in 2 ms control periods; every applied
 intent is submitted with the current station time as its stamp, so the station's own
 staleness rule stops the arm when the dashboard stops sending. In closed loop the simulated
-hand pushes in the intent's direction. The EMG shown is the stand-in :class:`DemoEmg`.
+hand pushes in the intent's direction. The station has no EMG of its own (an empty chunk):
+the session runner fills in the virtual patient's.
 """
 
 from __future__ import annotations
@@ -15,9 +16,8 @@ import threading
 import numpy as np
 from numpy.typing import NDArray
 
-from myoreach.channels import EMG_FS, N_CHANNELS, N_CLASSES
+from myoreach.channels import N_CHANNELS, N_CLASSES
 from myoreach.tasks import DIRECTIONS, WORKSPACE_CENTER
-from myoreach_dashboard.demo_emg import DemoEmg
 from myoreach_dashboard.station import SafetyState, StationState, one_hot_probabilities
 from myoreach_sim.controller import Mode
 from myoreach_sim.station import RobotStation, StationConfig
@@ -28,14 +28,13 @@ class SimStation:
 
     Args:
         mode: ``"open-loop"`` or ``"closed-loop"`` (changeable with :meth:`set_mode`).
-        seed: seed of the F/T noise and of the demo EMG.
+        seed: seed of the F/T noise.
     """
 
     def __init__(self, mode: str = "open-loop", seed: int = 0) -> None:
         self._seed = seed
         self._lock = threading.Lock()
         self._robot = RobotStation(StationConfig(mode=Mode(mode), seed=seed))
-        self._emg = DemoEmg(seed=seed)
         self._intent = 0
         self._proba = one_hot_probabilities(0)
         self._chunk = np.zeros((0, N_CHANNELS), dtype=np.float32)
@@ -102,7 +101,6 @@ class SimStation:
             r.set_patient_direction(DIRECTIONS[intent])
             self._target_t += dt
             r.step_until(self._target_t)
-            self._chunk = self._emg.chunk(intent, max(1, round(dt * EMG_FS)))
         return self.state()
 
     def emergency_stop(self) -> None:

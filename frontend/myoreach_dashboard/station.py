@@ -5,8 +5,8 @@
 chunk, safety state) plus the commands the dashboard may send (intent, emergency stop, reset).
 :class:`LocalStation` implements it in-process: the handle moves at a constant speed in the
 direction of the intent, clipped to the workspace, and the UR5 joints follow by inverse
-kinematics of :mod:`myoreach_sim`. It stands in for the relay-connected robot until the live
-relay is wired to the dashboard.
+kinematics of :mod:`myoreach_sim`. In-process stations report no EMG of their own (an empty
+chunk): the session runner fills in the virtual patient's.
 """
 
 from __future__ import annotations
@@ -18,9 +18,8 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from myoreach.channels import EMG_FS, N_CHANNELS, N_CLASSES
+from myoreach.channels import N_CHANNELS, N_CLASSES
 from myoreach.tasks import DEFAULT_WORKSPACE, DIRECTIONS, WORKSPACE_CENTER, Workspace
-from myoreach_dashboard.demo_emg import DemoEmg
 from myoreach_sim.kinematics import HandleKinematics, IKError
 from myoreach_sim.ur5_model import HANDLE_HEIGHT
 
@@ -103,18 +102,14 @@ class LocalStation:
     Args:
         speed: handle speed while an intent 1..8 is applied [m/s].
         workspace: the handle is kept inside this rectangle.
-        seed: seed of the demo EMG generator.
     """
 
-    def __init__(
-        self, speed: float = 0.08, workspace: Workspace = DEFAULT_WORKSPACE, seed: int = 0
-    ) -> None:
+    def __init__(self, speed: float = 0.08, workspace: Workspace = DEFAULT_WORKSPACE) -> None:
         if not speed > 0:
             raise ValueError(f"speed must be > 0 m/s, got {speed}")
         self.speed = speed
         self.workspace = workspace
         self._kin = HandleKinematics()
-        self._emg = DemoEmg(seed=seed)
         self._lock = threading.Lock()
         self._t = 0.0
         self._xy = np.array(WORKSPACE_CENTER, dtype=np.float64)
@@ -170,7 +165,7 @@ class LocalStation:
             self._paused = paused
 
     def step(self, dt: float) -> StationState:
-        """Advance by ``dt`` [s]: move the handle, solve the joints, synthesise EMG."""
+        """Advance by ``dt`` [s]: move the handle and solve the joints."""
         if not dt > 0:
             raise ValueError(f"dt must be > 0 s, got {dt}")
         with self._lock:
@@ -182,8 +177,6 @@ class LocalStation:
                 self._q = self._ik(xy, self._q)
                 self._xy = xy
             self._t += dt
-            n = max(1, round(dt * EMG_FS))
-            self._chunk = self._emg.chunk(intent, n)
         return self.state()
 
     def emergency_stop(self) -> None:

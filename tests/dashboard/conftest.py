@@ -64,6 +64,14 @@ def session_factory(db_url: str) -> sessionmaker[Session]:
 
 
 @pytest.fixture(scope="session")
+def grid(tmp_path_factory: pytest.TempPathFactory) -> object:
+    """The virtual patient's activation grid, built once per run (cached like the app does)."""
+    from myoreach_dashboard.patient_emg import load_grid
+
+    return load_grid(tmp_path_factory.mktemp("dashboard_data"))
+
+
+@pytest.fixture(scope="session")
 def artifacts_dir() -> Path:
     """``test-artifacts/dashboard/`` (gitignored): screenshots of the browser tests."""
     d = Path(__file__).resolve().parents[2] / "test-artifacts" / "dashboard"

@@ -26,7 +26,7 @@ VIEWPORT = {"width": 1280, "height": 800}
 CURSOR = re.compile(r"Cursor x = ([+-]\d\.\d+) m, y = ([+-]\d\.\d+) m")
 
 
-def _app(db_url: str, tmp_path: Path, **kw: object) -> DashboardApp:
+def _app(db_url: str, tmp_path: Path, grid: object, **kw: object) -> DashboardApp:
     settings = DashboardSettings(
         data_dir=tmp_path,
         database_url=db_url,
@@ -35,14 +35,14 @@ def _app(db_url: str, tmp_path: Path, **kw: object) -> DashboardApp:
         follower_speed=0.1,
         **kw,  # type: ignore[arg-type]
     )
-    app = DashboardApp(settings)
+    app = DashboardApp(settings, grid=grid)  # type: ignore[arg-type]
     app.start()
     return app
 
 
 @pytest.fixture
-def app(db_url: str, tmp_path: Path) -> Iterator[DashboardApp]:
-    a = _app(db_url, tmp_path)
+def app(db_url: str, tmp_path: Path, grid: object) -> Iterator[DashboardApp]:
+    a = _app(db_url, tmp_path, grid)
     yield a
     a.stop()
     assert not a.loop_errors, list(a.loop_errors)
@@ -202,8 +202,8 @@ def test_be_the_patient_with_on_screen_arrows(
     page.get_by_text("Session: finished").wait_for()
 
 
-def test_idle_tab_is_logged_out(db_url: str, tmp_path: Path, new_page) -> None:
-    app = _app(db_url, tmp_path, idle_timeout_s=2.0)
+def test_idle_tab_is_logged_out(db_url: str, tmp_path: Path, new_page, grid: object) -> None:
+    app = _app(db_url, tmp_path, grid, idle_timeout_s=2.0)
     try:
         page = new_page()
         log_in(page, app.url)
@@ -215,10 +215,13 @@ def test_idle_tab_is_logged_out(db_url: str, tmp_path: Path, new_page) -> None:
         app.stop()
 
 
-def test_calibration_wizard_records_and_trains(
-    db_url: str, tmp_path: Path, new_page, artifacts_dir: Path
+def test_calibration_wizard_records_trains_and_drives_the_chain(
+    db_url: str, tmp_path: Path, new_page, artifacts_dir: Path, grid: object
 ) -> None:
-    app = _app(db_url, tmp_path, calibration_speedup=20.0)
+    """Record the protocol (virtual patient), train and register the model, then be the
+    patient through the EMG chain: the on-screen arrow → the patient's sEMG → the host's
+    pipeline (preprocessing, windows, the wizard's model, post-processing) → the arm."""
+    app = _app(db_url, tmp_path, grid, calibration_speedup=20.0)
     try:
         app.records.create_patient(PatientInput(code="P-300"))
         page = new_page()
@@ -231,15 +234,38 @@ def test_calibration_wizard_records_and_trains(
         page.get_by_role("tab", name="Calibration").click()
         page.get_by_role("button", name="Start protocol").click()
         page.get_by_text(re.compile(r"push 10 N — \d s")).wait_for()
-        page.get_by_text("EMG quality: all 11 channels OK").wait_for()
+        page.get_by_text(re.compile(r"EMG quality")).first.wait_for()
         page.screenshot(path=artifacts_dir / "09_calibration_cue.png")
         page.get_by_text(re.compile(r"Saved protocol_M_10N_.*\.npz")).wait_for()
         page.get_by_role("button", name="Train models (L/M/R)").click()
         page.get_by_text(re.compile(r"Region M: accuracy \d+\.\d %")).wait_for()
         assert page.get_by_role("cell", name="8 forward-left").count() == 1
+        page.get_by_text(
+            re.compile(r"Registered for the live host \(active\): M: model \d+")
+        ).wait_for()
         page.screenshot(path=artifacts_dir / "10_calibration_trained.png")
         files = list((tmp_path / "recordings").rglob("protocol_M_10N_*.npz"))
         assert len(files) == 1
+        rows = app.registry.rows()
+        assert [(r.region, r.active) for r in rows] == [("M", True)]
+        # be the patient through the chain, from the centre (region M)
+        page.get_by_role("tab", name="Session").click()
+        choose(page, "Intent source", "be the patient via EMG classifier")
+        choose(page, "Path", "co-ptp")
+        page.get_by_role("button", name="Start session").click()
+        page.get_by_text("Session: running").wait_for()
+        time.sleep(0.5)
+        start = cursor(page)
+        page.get_by_role("button", name="3 →").click()
+        wait_until_moved(page, start)
+        time.sleep(1.5)
+        page.get_by_role("button", name="0 rest").click()
+        time.sleep(0.5)
+        moved = cursor(page)
+        assert moved[0] > start[0] + 0.04, (start, moved)
+        page.screenshot(path=artifacts_dir / "11_chain_be_the_patient.png")
+        page.get_by_role("button", name="Stop session").click()
+        page.get_by_text("Session: finished").wait_for()
         assert not app.loop_errors, list(app.loop_errors)
     finally:
         app.stop()

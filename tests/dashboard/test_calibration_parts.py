@@ -82,3 +82,17 @@ def test_bad_windows_raise() -> None:
     bad[3, 3] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
         check_quality(bad, EMG_FS, 50.0)
+
+
+def test_small_hum_on_a_resting_channel_is_not_flagged() -> None:
+    """At rest (2 µV noise) a 3 µV-amplitude hum is most of the band power but below the
+    5 µV rms floor; the same hum at 20 µV amplitude (14 µV rms) is flagged."""
+    rng = np.random.default_rng(3)
+    t = np.arange(2000) / EMG_FS
+    x = 2e-6 * rng.standard_normal((2000, N_CHANNELS))
+    x[:, 0] += 3e-6 * np.sin(2 * np.pi * 50.0 * t)
+    x[:, 1] += 20e-6 * np.sin(2 * np.pi * 50.0 * t)
+    report = check_quality(x, EMG_FS, mains_hz=50.0)
+    assert report[0].mains_ratio > 0.3 and not report[0].mains
+    assert report[0].mains_rms == pytest.approx(3e-6 / np.sqrt(2), rel=0.15)
+    assert report[1].mains and report[1].mains_rms == pytest.approx(20e-6 / np.sqrt(2), rel=0.1)

@@ -1,4 +1,6 @@
-"""The calibration wizard's logic: a full 85 s protocol recording and L/M/R model training."""
+"""The calibration wizard's logic on the virtual patient: an 85 s protocol recording, L/M/R
+training with the host's stream spec, registration, and the chain (EMG → host pipeline →
+post-processed intent) steering the arm."""
 
 from __future__ import annotations
 
@@ -10,10 +12,10 @@ from myoreach_dashboard.calibration import ProtocolRun, train_region_models
 
 
 @pytest.fixture(scope="module")
-def recordings() -> dict:
+def recordings(grid) -> dict:
     out = {}
-    for i, region in enumerate(("L", "M")):
-        run = ProtocolRun(region, 10.0, mains_hz=50.0, seed=i)
+    for region in ("L", "M"):  # one patient (seed 1), two regions
+        run = ProtocolRun(region, 10.0, mains_hz=50.0, grid=grid, seed=1)
         while not run.done:
             run.step(0.25)
         out[region] = [run.recording()]
@@ -27,14 +29,19 @@ def test_protocol_recording_has_the_cued_labels(recordings) -> None:
     phases = rec.label.reshape(17, -1)
     assert np.all(phases == phases[:, :1])  # one class per 5 s phase
     assert phases[:, 0].tolist() == [0, 1, 0, 2, 0, 3, 0, 4, 0, 5, 0, 6, 0, 7, 0, 8, 0]
-    # Active phases are louder than rest (demo EMG: rest 5 µV, active up to 5 + 60 µV).
-    rms = np.sqrt(np.mean(rec.emg.astype(np.float64) ** 2, axis=0))
-    rest = np.sqrt(np.mean(rec.emg[rec.label == 0].astype(np.float64) ** 2))
-    assert rms.max() > 3 * rest
+    # The musculoskeletal patient: the middle of a contraction is louder than the middle of
+    # rest on its busiest channel, and the channel differs between pushing right (3) and
+    # pulling back (6) (lateral work vs adduction, docs/virtual_patient.md).
+    x = rec.emg.astype(np.float64).reshape(17, 10000, 11)[:, 3000:8000]
+    rms = np.sqrt(np.mean(x**2, axis=1))  # (17 phases, 11)
+    rest = rms[0::2].mean(axis=0)
+    for phase in (5, 11):  # classes 3 and 6
+        assert (rms[phase] / rest).max() > 3
+    assert np.argmax(rms[5] / rest) != np.argmax(rms[11] / rest)
 
 
-def test_step_straddling_a_phase_change_and_quality() -> None:
-    run = ProtocolRun("R", 25.0, mains_hz=50.0)
+def test_step_straddling_a_phase_change_and_quality(grid) -> None:
+    run = ProtocolRun("R", 25.0, mains_hz=50.0, grid=grid, seed=1)  # a session of clean sensors
     assert run.quality() is None
     cue = run.step(5.2)  # crosses the 5 s boundary into class 1
     assert (cue.phase, cue.cls, cue.force_level) == (1, 1, 25.0)
@@ -45,67 +52,114 @@ def test_step_straddling_a_phase_change_and_quality() -> None:
     with pytest.raises(ValueError):
         run.step(0.0)
     with pytest.raises(ValueError, match="force"):
-        ProtocolRun("M", 7.0, 50.0)
+        ProtocolRun("M", 7.0, 50.0, grid)
+
+
+@pytest.fixture(scope="module")
+def models(recordings) -> list:
+    seen: list[tuple[float, str]] = []
+    out = train_region_models(recordings, progress=lambda f, m: seen.append((f, m)))
+    assert seen[0] == (0.0, "training region L") and seen[-1] == (1.0, "done")
+    return out
 
 
 @pytest.mark.slow
-def test_region_models_are_trained_with_accuracy_and_confusion(recordings) -> None:
-    seen: list[tuple[float, str]] = []
-    models = train_region_models(recordings, progress=lambda f, m: seen.append((f, m)))
+def test_region_models_are_trained_with_accuracy_and_confusion(models) -> None:
     assert [m.region for m in models] == ["L", "M"]
     for m in models:
         assert m.confusion.shape == (9, 9)
         assert m.accuracy == pytest.approx(np.trace(m.confusion) / m.confusion.sum())
-        assert m.accuracy > 0.8  # the demo EMG's cosine tuning separates the 9 classes
-    assert seen[0] == (0.0, "training region L") and seen[-1] == (1.0, "done")
+        assert m.accuracy > 0.8  # the virtual patient's 9 classes are separable at 10 N
+        spec = m.classifier.spec  # what the host checks when it loads the model
+        assert (spec.window, spec.increment, spec.fs) == (450, 50, EMG_FS)
+        assert spec.preprocessing["notch_hz"] == 50.0
+        assert spec.preprocessing["signal"] == "filtered"
     with pytest.raises(ValueError, match="at least one region"):
         train_region_models({})
 
 
+@pytest.mark.slow
+def test_registered_models_are_what_the_live_host_loads(models, db_url, tmp_path) -> None:
+    """The live host's own loader (``load_patient_models``) serves the wizard's models."""
+    from myoreach.live.host_pipeline import HostConfig
+    from myoreach.live.virtual_model import load_patient_models
+    from myoreach.signal import PreprocessConfig
+    from myoreach.storage import make_engine, make_session_factory
+    from myoreach_dashboard.records import PatientInput, PatientRecords
+    from myoreach_models.registry import ModelRegistry
+
+    engine = make_engine(db_url)
+    pid = PatientRecords(make_session_factory(engine)).create_patient(PatientInput(code="P-R")).id
+    registry = ModelRegistry(engine, tmp_path / "models")
+    ids = {
+        m.region: registry.register(m.classifier, patient_id=pid, region=m.region) for m in models
+    }
+    registry.register(models[1].classifier, patient_id=pid, region="R")  # the host needs L/M/R
+    config = HostConfig(preprocess=PreprocessConfig(notch_hz=50.0))
+    loaded = load_patient_models(engine, tmp_path / "models", pid, config)
+    assert set(loaded) == {"L", "M", "R"}
+    assert registry.active_row(pid, "L").id == ids["L"]
+    w = np.random.default_rng(0).standard_normal((4, 11, 450)).astype(np.float32) * 1e-5
+    np.testing.assert_allclose(
+        loaded["M"].predict_proba(w), models[1].classifier.predict_proba(w), rtol=1e-6
+    )
+    engine.dispose()
+
+
 @pytest.fixture(scope="module")
-def trained(recordings) -> dict:
-    return {m.region: m.classifier for m in train_region_models(recordings)}
+def trained(models) -> dict:
+    return {m.region: m.classifier for m in models}
 
 
 @pytest.mark.slow
-def test_decoder_recovers_the_held_direction(trained) -> None:
+def test_chain_recovers_the_held_direction(trained, grid) -> None:
     from myoreach.tasks import WORKSPACE_CENTER
-    from myoreach_dashboard.demo_emg import DemoEmg
-    from myoreach_dashboard.emg_decoder import EmgIntentDecoder
+    from myoreach_dashboard.emg_chain import EmgChain, fill_regions
+    from myoreach_dashboard.patient_emg import PatientEmg
 
-    decoder = EmgIntentDecoder(trained)
-    assert decoder.decode(WORKSPACE_CENTER) is None  # no window yet
-    assert decoder.region_for(np.array([0.25, -0.525])) == "M"  # R untrained: nearest is M
-    emg = DemoEmg(seed=7)
+    assert fill_regions(trained)["R"] is trained["M"]  # R untrained: nearest is M
+    with pytest.raises(ValueError, match="at least one"):
+        fill_regions({})
+    chain = EmgChain(trained)
+    assert (
+        chain.intent()[0] == 0
+        and chain.push(np.zeros((100, 11), np.float32), WORKSPACE_CENTER) is None
+    )
+    patient = PatientEmg(grid, seed=1)  # the patient calibrated in region M
+    patient.set_hand(WORKSPACE_CENTER)
     for cls in (3, 6, 0):
-        for _ in range(30):
-            decoder.push(emg.chunk(cls, 33, gain=10.0 / 25.0))
-        p = decoder.decode(WORKSPACE_CENTER)
-        assert p is not None and p.shape == (9,) and p.sum() == pytest.approx(1.0)
-        assert int(np.argmax(p)) == cls
+        for _ in range(60):  # 1 s at 60 Hz
+            chain.push(patient.chunk_for(cls, 0.4 if cls else 0.0, 1 / 60), WORKSPACE_CENTER)
+        k, p = chain.intent()
+        assert p.shape == (9,) and p.sum() == pytest.approx(1.0)
+        assert k == cls and chain.last is not None and chain.last.region == "M"
     with pytest.raises(ValueError, match="shape"):
-        decoder.push(np.zeros((10, 3)))
+        chain.push(np.zeros((10, 3), np.float32), WORKSPACE_CENTER)
 
 
 @pytest.mark.slow
-def test_runner_chain_moves_the_arm_by_the_classified_intent(trained, session_factory) -> None:
-    from myoreach_dashboard.emg_decoder import EmgIntentDecoder
+def test_runner_chain_moves_the_arm_by_the_classified_intent(
+    trained, grid, session_factory
+) -> None:
+    from myoreach_dashboard.emg_chain import EmgChain
+    from myoreach_dashboard.patient_emg import PatientEmg
     from myoreach_dashboard.records import PatientInput, PatientRecords
     from myoreach_dashboard.runner import RunnerError, SessionPlan, SessionRunner
     from myoreach_dashboard.station import LocalStation
 
     records = PatientRecords(session_factory)
     pid = records.create_patient(PatientInput(code="P-CHAIN")).id
-    runner = SessionRunner(LocalStation(speed=0.1), records)
+    runner = SessionRunner(LocalStation(speed=0.1), records, patient=PatientEmg(grid, seed=1))
     plan = SessionPlan(pid, None, "open-loop", "sine2", source="chain")
     with pytest.raises(RunnerError, match="trained models"):
         runner.start(plan)
-    runner.set_decoder(EmgIntentDecoder(trained))
+    runner.set_chain(EmgChain(trained))
     runner.start(plan)
     start = runner.station.state().handle_xy
     runner.set_manual_intent(3)  # the person wants to go right
-    for _ in range(60):
+    for _ in range(90):
         s = runner.tick(1 / 60)
+        assert s.emg.shape[1] == 11 and 33 <= s.emg.shape[0] <= 34  # the patient's EMG
     assert s.intent == 3 and s.probabilities.argmax() == 3
-    assert s.handle_xy[0] - start[0] > 0.07  # ~1 s at 0.1 m/s after the first window
+    assert s.handle_xy[0] - start[0] > 0.07  # ~1.5 s at 0.1 m/s after reaction and windows
     runner.stop()

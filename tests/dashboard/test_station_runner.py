@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from myoreach.channels import CHANNEL_NAMES
 from myoreach.storage import TrainingSession, Trial
 from myoreach.tasks import DEFAULT_WORKSPACE, WORKSPACE_CENTER, get_path
 from myoreach_dashboard.records import PatientInput, PatientRecords
@@ -22,9 +23,13 @@ def station() -> LocalStation:
 
 
 @pytest.fixture
-def runner(station: LocalStation, session_factory) -> SessionRunner:
+def runner(station: LocalStation, session_factory, grid) -> SessionRunner:
+    from myoreach_dashboard.patient_emg import PatientEmg
+
     station.reset()
-    return SessionRunner(station, PatientRecords(session_factory), trial_timeout=30.0)
+    return SessionRunner(
+        station, PatientRecords(session_factory), trial_timeout=30.0, patient=PatientEmg(grid)
+    )
 
 
 @pytest.fixture
@@ -43,7 +48,7 @@ def test_intent_moves_handle_and_joints_follow_by_ik(station: LocalStation) -> N
     p, r = HandleKinematics().pose(s.q)
     assert p == pytest.approx([*s.handle_xy, HANDLE_HEIGHT], abs=1e-5)
     assert r[:, 2] == pytest.approx([0.0, 0.0, -1.0], abs=1e-5)  # handle hangs down
-    assert s.emg.shape == (33, 11) and s.emg.dtype == np.float32
+    assert s.emg.shape == (0, 11) and s.emg.dtype == np.float32  # EMG is the runner's patient
 
 
 def test_handle_stays_in_workspace(station: LocalStation) -> None:
@@ -203,3 +208,22 @@ def test_commands_in_the_wrong_state_raise(runner: SessionRunner) -> None:
         with pytest.raises(RunnerError):
             command()
     assert runner.status == "idle"
+
+
+def test_runner_emg_is_the_virtual_patient_pushing_the_applied_intent(
+    runner: SessionRunner, patient_id: int
+) -> None:
+    """60 ticks of 1/60 s give exactly 2000 samples (the fractions carry over); pushing right
+    (manual intent 3) is louder than the idle rest, on the patient's lateral muscles."""
+    idle = np.vstack([runner.tick(DT).emg for _ in range(60)])
+    assert idle.shape == (2000, 11) and idle.dtype == np.float32
+    runner.start(SessionPlan(patient_id, None, "open-loop", "sine2", source="manual"))
+    runner.set_manual_intent(3)
+    push = np.vstack([runner.tick(DT).emg for _ in range(60)])[1000:]  # after the force onset
+    runner.stop()
+    rms_idle = np.sqrt(np.mean(idle.astype(np.float64) ** 2, axis=0))
+    rms_push = np.sqrt(np.mean(push.astype(np.float64) ** 2, axis=0))
+    names = dict(zip(CHANNEL_NAMES, rms_push / rms_idle, strict=True))
+    assert max(names.values()) > 3
+    # class 3 (right) is abductor / external-rotator work (docs/virtual_patient.md)
+    assert names["middle_deltoid"] > names["pectoralis_major"]
