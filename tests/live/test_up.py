@@ -158,9 +158,13 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
 
             assert _until(estop_recorded, 10)  # the robot latched it and says so
             assert _until(lambda: _count(factory, Trial, sid) == 1, 10)
-            n_after = _count(factory, RobotSample, sid)
-            time.sleep(0.5)
-            assert _count(factory, RobotSample, sid) == n_after  # session closed at the station
+            # the station closed the session: no more rows (60 Hz robot states would keep coming)
+            counts = [_count(factory, RobotSample, sid)]
+            while len(counts) < 20 and (len(counts) < 2 or counts[-1] != counts[-2]):
+                time.sleep(0.5)
+                counts.append(_count(factory, RobotSample, sid))
+            time.sleep(1.0)
+            assert counts[-1] == counts[-2] == _count(factory, RobotSample, sid), counts
             with factory() as s:
                 trial = s.scalars(select(Trial).where(Trial.session_id == sid)).one()
                 row = s.get(TrainingSession, sid)
