@@ -93,6 +93,8 @@ class RelayStation:
         self._manual: tuple[int, float] | None = None
         self._manual_sent = 0.0
         self._resetting: tuple[float, float] | None = None
+        self.failure = ""
+        """Why the link ended for good (the relay refused the hello), else empty."""
         self._reset_xy = np.array(WORKSPACE_CENTER, dtype=np.float64)
         self.estops_seen = 0
         self._peer = Peer(
@@ -123,9 +125,15 @@ class RelayStation:
         asyncio.set_event_loop(self._loop)
         self._main = self._loop.create_task(self._serve())
         self._ready.set()
-        with contextlib.suppress(asyncio.CancelledError):
+        try:
             self._loop.run_until_complete(self._main)
-        self._loop.close()
+        except asyncio.CancelledError:
+            pass
+        except BaseException as exc:  # the relay refused us (bad token): keep the reason
+            auth = exc.exceptions[0] if isinstance(exc, BaseExceptionGroup) else exc
+            self.failure = str(auth)
+        finally:
+            self._loop.close()
 
     async def _serve(self) -> None:
         async with asyncio.TaskGroup() as tg:
@@ -168,11 +176,14 @@ class RelayStation:
         Raises:
             RelayStationError: not connected within ``timeout`` [s].
         """
-        fut = asyncio.run_coroutine_threadsafe(self._peer.wait_connected(timeout), self._loop)
-        try:
-            fut.result(timeout + 1.0)
-        except TimeoutError as exc:
-            raise RelayStationError(f"relay at {self.url} not reachable in {timeout} s") from exc
+        deadline = time.monotonic() + timeout
+        while not self._peer.connected:
+            if not self._thread.is_alive():
+                why = self.failure or "the relay station is closed"
+                raise RelayStationError(f"relay at {self.url}: {why}")
+            if time.monotonic() > deadline:
+                raise RelayStationError(f"relay at {self.url} not reachable in {timeout} s")
+            time.sleep(0.01)
 
     @property
     def connected(self) -> bool:

@@ -167,6 +167,20 @@ def test_bad_commands_are_refused(tmp_path):
         st.emergency_stop()
 
 
+def test_refused_token_is_reported(tmp_path):
+    async def go() -> str:
+        async with Relay(_settings(tmp_path)).running() as relay:
+            st = await asyncio.to_thread(RelayStation, relay.url, "wrong-token")
+            try:
+                with pytest.raises(RelayStationError, match="unauthenticated") as info:
+                    await asyncio.to_thread(st.wait_connected, 5.0)
+            finally:
+                st.close()
+            return str(info.value)
+
+    assert "refused dashboard peer" in asyncio.run(go())
+
+
 def test_manual_input_message_applies_to_the_patient():
     manual = ManualInput(enabled=False)
     apply_manual_input(manual, p.ManualInput(direction=5, effort=0.3))
