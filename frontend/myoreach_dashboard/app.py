@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import viser
 from sqlalchemy.orm import Session, sessionmaker
 
+from myoreach.live.settings import LiveSettings
 from myoreach.patient import ActivationGrid
 from myoreach.storage import make_engine, make_session_factory
 from myoreach_dashboard.auth import ClientLogin, ClinicianAuthenticator
@@ -28,6 +29,8 @@ from myoreach_dashboard.patient_screen import PatientScreen
 from myoreach_dashboard.patient_view import PatientViewScene
 from myoreach_dashboard.patients_panel import PatientsPanel
 from myoreach_dashboard.records import PatientRecords
+from myoreach_dashboard.relay_link import RelayLink
+from myoreach_dashboard.relay_station import RelayStation
 from myoreach_dashboard.runner import SessionRunner
 from myoreach_dashboard.session_panel import EmgEnvelopeBuffer, SessionPanel
 from myoreach_dashboard.settings import DashboardSettings
@@ -69,6 +72,11 @@ class DashboardApp:
         session_factory: database sessions (default: from ``settings.database_url``).
         station: the station to drive (default: ``settings.station``, in-process).
         grid: the virtual patient's activation grid (default: cached in ``data_dir``).
+        relay: the session-event link of relay mode (default: built from ``LiveSettings``
+            when ``settings.station == "relay"`` and no ``station`` is given).
+
+    Raises:
+        RelayStationError, StationUnavailableError: relay mode without a station token.
     """
 
     def __init__(
@@ -77,6 +85,7 @@ class DashboardApp:
         session_factory: sessionmaker[Session] | None = None,
         station: StationView | None = None,
         grid: ActivationGrid | None = None,
+        relay: RelayLink | None = None,
     ) -> None:
         self.settings = settings
         self.session_factory = session_factory or make_session_factory(
@@ -84,21 +93,30 @@ class DashboardApp:
         )
         engine = self.session_factory.kw.get("bind") or make_engine(settings.database_url)
         self.registry = ModelRegistry(engine, settings.data_dir / "models")
-        self.grid = grid or load_grid(settings.data_dir)
-        self.patient_emg = PatientEmg(self.grid, mains_hz=settings.mains_hz)
         self.records = PatientRecords(self.session_factory)
         self.authenticator = ClinicianAuthenticator(self.session_factory, settings)
+        if station is None and settings.station == "relay":
+            live = LiveSettings()
+            relay = relay or RelayLink.from_settings(live)
+            station = RelayStation.from_settings(live)
+        self.relay = relay
         self.station: StationView = station or (
             SimStation()
             if settings.station == "sim"
             else LocalStation(speed=settings.follower_speed)
+        )
+        self.grid = grid or load_grid(settings.data_dir)
+        # relay mode: the EMG, the classifier and the patient are the station's processes
+        self.patient_emg = (
+            None if relay is not None else PatientEmg(self.grid, mains_hz=settings.mains_hz)
         )
         self.runner = SessionRunner(
             self.station,
             self.records,
             settings.trial_timeout_s,
             patient=self.patient_emg,
-            patient_for=self._virtual_patient,
+            patient_for=None if relay is not None else self._virtual_patient,
+            relay=relay,
         )
         self.emg = EmgEnvelopeBuffer()
         self._emg_lock = threading.Lock()
@@ -140,6 +158,9 @@ class DashboardApp:
             self.server.stop()
         if self.patient_screen is not None:
             self.patient_screen.stop()
+        close = getattr(self.station, "close", None)
+        if callable(close):
+            close()
 
     @property
     def url(self) -> str:

@@ -52,7 +52,15 @@ def serve(
         _fail(f"cannot open the database {settings.database_url}: {e}")
     if not migrated:
         _fail(f"database {settings.database_url} is not migrated: run `myoreach db upgrade`")
-    app = DashboardApp(settings)
+    from myoreach_dashboard.relay_link import StationUnavailableError
+    from myoreach_dashboard.relay_station import RelayStation, RelayStationError
+
+    try:
+        app = DashboardApp(settings)
+        if isinstance(app.station, RelayStation):
+            app.station.wait_connected(5.0)
+    except (RelayStationError, StationUnavailableError) as e:
+        _fail(f"relay mode: {e}")
     try:
         app.start()
     except OSError as e:

@@ -29,6 +29,7 @@ from myoreach_dashboard.calibration import MAX_FORCE
 from myoreach_dashboard.emg_chain import EmgChain
 from myoreach_dashboard.patient_emg import PatientEmg
 from myoreach_dashboard.records import PatientRecords, RobotSampleRow
+from myoreach_dashboard.relay_link import RelayLink, StationUnavailableError
 from myoreach_dashboard.station import StationState, StationView
 
 Mode = Literal["open-loop", "closed-loop"]
@@ -118,6 +119,12 @@ class SessionRunner:
             (``None``: no EMG is synthesised here and the ``chain`` source is refused).
         patient_for: the virtual stand-in of a patient id, made at each session start (the
             same person the calibration wizard recorded); ``None`` keeps ``patient``.
+        relay: in relay mode, the link that announces sessions and trials to the station's
+            processes. Then the runner generates no intent (the host's classifier drives the
+            robot; ``manual``/``chain`` send the held direction as the virtual patient's
+            manual input, ``virtual`` leaves the patient its own behaviour) and stores no
+            trials or robot samples (the station recorder does); it still shows the metrics
+            of each pass computed from the robot states it saw.
     """
 
     def __init__(
@@ -127,6 +134,7 @@ class SessionRunner:
         trial_timeout: float = 120.0,
         patient: PatientEmg | None = None,
         patient_for: Callable[[int], PatientEmg] | None = None,
+        relay: RelayLink | None = None,
     ) -> None:
         self.station = station
         self.records = records
@@ -148,7 +156,9 @@ class SessionRunner:
         self._samples: list[RobotSampleRow] = []
         self.patient = patient
         self.patient_for = patient_for
+        self.relay = relay
         self.chain: EmgChain | None = None
+        self.relay_errors: deque[str] = deque(maxlen=20)
 
     def snapshot(self) -> tuple[RunStatus, int, float]:
         """(status, number of finished passes, progress of the current pass) read together."""
@@ -163,7 +173,8 @@ class SessionRunner:
                 raise RunnerError("a session is already running; stop it first")
             if self.status == "emergency_stop":
                 raise RunnerError("emergency stop is latched; reset the station first")
-            if plan.source == "chain" and (self.chain is None or self.patient is None):
+            local_chain = self.chain is not None and self.patient is not None
+            if plan.source == "chain" and self.relay is None and not local_chain:
                 raise RunnerError("the EMG chain needs trained models (Calibration tab)")
             self.station.set_mode(plan.mode)
             if self.patient_for is not None:
@@ -176,7 +187,11 @@ class SessionRunner:
             self.results = []
             self._trial_index = 0
             self.manual_intent = 0
+            if self.relay is not None and hasattr(self.station, "session_id"):
+                self.station.session_id = self.session_id  # its pause/reset events name it
             self._begin_trial()
+            if self.relay is not None:
+                self._start_on_relay(plan, self.session_id)
             self.status = "running"
             return self.session_id
 
@@ -208,12 +223,23 @@ class SessionRunner:
             self._finish("stopped")
 
     def emergency_stop(self) -> None:
-        """Latch the station's emergency stop; a running session ends ``emergency_stopped``."""
+        """Latch the station's emergency stop; a running session ends ``emergency_stopped``.
+
+        In relay mode the station's e-stop is published at once; the interrupted trial end
+        and the session end follow from a background thread (after the robot confirms)."""
         with self._lock:
             self.station.emergency_stop()
             if self.status in ("running", "paused"):
-                self._end_trial("interrupted")
-                self._finish("emergency_stopped")
+                self._end_trial("interrupted", announce=False)
+                self._finish("emergency_stopped", announce=False)
+                if self.relay is not None and self.session_id is not None:
+                    relay, sid = self.relay, self.session_id
+                    threading.Thread(
+                        target=self._relay_call,
+                        args=(lambda: relay.emergency_stop(sid),),
+                        name="dashboard-relay-estop",
+                        daemon=True,
+                    ).start()
             self.status = "emergency_stop"
 
     def reset(self) -> None:
@@ -242,7 +268,10 @@ class SessionRunner:
                 self.progress = track.fraction
                 source = self.plan.source if self.plan is not None else "virtual"
                 proba: NDArray[np.float64] | None = None
-                if source == "chain" and self.chain is not None:
+                if self.relay is not None:
+                    if source != "virtual":  # the person steers the station's patient
+                        self.station.set_intent(self.manual_intent)
+                elif source == "chain" and self.chain is not None:
                     chunk = self._patient_chunk(self.manual_intent, xy, dt)
                     if chunk is not None:
                         self.chain.push(chunk, xy)
@@ -251,15 +280,16 @@ class SessionRunner:
                     intent = self.manual_intent
                 else:
                     intent = direction_class(track.target_xy - xy)
-                if chunk is None:
-                    chunk = self._patient_chunk(intent, xy, dt)
-                self.station.set_intent(intent, proba)
+                if self.relay is None:
+                    if chunk is None:
+                        chunk = self._patient_chunk(intent, xy, dt)
+                    self.station.set_intent(intent, proba)
             elif self.patient is not None:
                 chunk = self._patient_chunk(0, self.station.state().handle_xy, dt)
             state = self.station.step(dt)
             if chunk is not None:
                 state = replace(state, emg=chunk)
-            if self.status == "running":
+            if self.status == "running" and (not self._t or state.t > self._t[-1]):
                 self.trail.append(state.handle_xy)
                 self._t.append(state.t)
                 self._xy.append(state.handle_xy)
@@ -279,6 +309,26 @@ class SessionRunner:
             self.chain = chain
 
     # --- internals ------------------------------------------------------------------------
+    def _start_on_relay(self, plan: SessionPlan, sid: int) -> None:
+        """Announce the session to the station; on failure close it and raise RunnerError."""
+        assert self.relay is not None
+        if plan.source == "virtual" and hasattr(self.station, "release_manual"):
+            self.station.release_manual()  # the station's patient follows its own path
+        try:
+            self.relay.start_session(sid, plan.patient_id, plan.mode, plan.path)
+        except StationUnavailableError as e:
+            self.records.finish_session(sid, "interrupted", plan.actor)
+            self.status = "idle"
+            raise RunnerError(f"the station did not get the session: {e}") from e
+
+    def _relay_call(self, call: Callable[[], None]) -> None:
+        """Run a relay command; a failure is kept in :attr:`relay_errors` (the station's
+        own rules stop the arm when the dashboard goes quiet)."""
+        try:
+            call()
+        except StationUnavailableError as e:
+            self.relay_errors.append(str(e))
+
     def _patient_chunk(
         self, direction: int, xy: NDArray[np.float64], dt: float
     ) -> NDArray[np.float32] | None:
@@ -291,17 +341,27 @@ class SessionRunner:
         return self.patient.chunk_for(direction, effort, dt)
 
     def _begin_trial(self) -> None:
-        assert self.path is not None
+        assert self.path is not None and self.plan is not None
         self.station.reset(self.path.start)
+        if self.relay is not None and self.session_id is not None and self._trial_index > 0:
+            relay, sid, i, name = self.relay, self.session_id, self._trial_index, self.plan.path
+            self._relay_call(lambda: relay.trial_start(sid, i, name))
         self._tracker = PathTracker(self.path)
         self._trial_started = datetime.now(UTC)
         self._t, self._xy, self._samples = [], [], []
         self.trail.clear()
         self.progress = 0.0
 
-    def _end_trial(self, status: str) -> None:
+    def _end_trial(self, status: str, announce: bool = True) -> None:
         assert self.path is not None and self.session_id is not None and self.plan is not None
         metrics = trial_metrics(np.array(self._t), np.array(self._xy), self.path)
+        if self.relay is not None:  # the station recorder stores the trial and its samples
+            self._samples = []
+            if announce:
+                relay, sid = self.relay, self.session_id
+                self._relay_call(lambda: relay.trial_end(sid, status))
+            self.results.append(TrialResult(self._trial_index, status, metrics))
+            return
         self.records.add_robot_samples(self.session_id, self._samples)
         self._samples = []
         self.records.add_trial(
@@ -323,8 +383,11 @@ class SessionRunner:
             self.station.set_intent(0)
             self._finish("completed")
 
-    def _finish(self, status: str) -> None:
+    def _finish(self, status: str, announce: bool = True) -> None:
         assert self.session_id is not None and self.plan is not None
+        if self.relay is not None and announce:
+            relay, sid = self.relay, self.session_id
+            self._relay_call(lambda: relay.session_end(sid, status))
         self.records.finish_session(self.session_id, status, self.plan.actor)
         self.status = "finished"
         self._tracker = None

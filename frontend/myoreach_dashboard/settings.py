@@ -24,7 +24,10 @@ class DashboardSettings(ApiSettings):
             stopped [s].
         station: Station behind the dashboard: ``sim`` = the sim server's ``RobotStation``
             in-process (force controller, safety limits, MuJoCo UR5); ``kinematic`` = the
-            light kinematic stand-in (:class:`LocalStation`).
+            light kinematic stand-in (:class:`LocalStation`); ``relay`` = the live station
+            behind its relay (``RelayStation``; relay URL and station token from
+            ``myoreach.live.settings.LiveSettings``, i.e. ``MYOREACH_RELAY_*`` and
+            ``MYOREACH_STATION_TOKEN``).
         follower_speed: Handle speed of the kinematic station when an intent is active [m/s].
         calibration_speedup: Protocol time per wall-clock time in the calibration wizard (1 in
             clinic; larger for demonstrations and tests).
@@ -35,6 +38,6 @@ class DashboardSettings(ApiSettings):
     patient_screen_port: int = Field(default=8091, ge=1, le=65535)
     idle_timeout_s: float = Field(default=900.0, gt=0.0)
     trial_timeout_s: float = Field(default=120.0, gt=0.0)
-    station: Literal["sim", "kinematic"] = "sim"
+    station: Literal["sim", "kinematic", "relay"] = "sim"
     follower_speed: float = Field(default=0.08, gt=0.0, le=0.5)
     calibration_speedup: float = Field(default=1.0, gt=0.0, le=100.0)

@@ -20,3 +20,41 @@ def test_unmigrated_database_exits_1_with_a_message(tmp_path, monkeypatch) -> No
     result = CliRunner().invoke(app, ["dashboard", "serve"])
     assert result.exit_code == 1
     assert "myoreach db upgrade" in result.output.replace("\n", " ")
+
+
+def test_relay_mode_without_a_station_token_exits_1_with_a_message(
+    tmp_path, monkeypatch, db_url
+) -> None:
+    monkeypatch.setenv("MYOREACH_DATABASE_URL", db_url)
+    monkeypatch.setenv("MYOREACH_DATA_DIR", str(tmp_path))
+    monkeypatch.setenv("MYOREACH_STATION", "relay")
+    monkeypatch.delenv("MYOREACH_STATION_TOKEN", raising=False)
+    result = CliRunner().invoke(app, ["dashboard", "serve"])
+    assert result.exit_code == 1
+    out = result.output.replace("\n", " ")
+    assert "relay mode: no station token" in out and "Traceback" not in out
+
+
+def test_relay_mode_app_drives_the_relay_station(tmp_path, db_url, monkeypatch) -> None:
+    """``station = "relay"``: the app builds the RelayStation and the RelayLink from
+    LiveSettings and the runner synthesises no EMG of its own."""
+    from pydantic import SecretStr
+
+    from myoreach.live.settings import LiveSettings
+    from myoreach_dashboard.app import DashboardApp
+    from myoreach_dashboard.relay_link import RelayLink
+    from myoreach_dashboard.relay_station import RelayStation
+    from myoreach_dashboard.settings import DashboardSettings
+
+    from .conftest import free_port
+
+    monkeypatch.setenv("MYOREACH_RELAY_PORT", str(free_port()))
+    monkeypatch.setenv("MYOREACH_STATION_TOKEN", "tok")
+    settings = DashboardSettings(data_dir=tmp_path, database_url=db_url, station="relay")
+    app = DashboardApp(settings, grid=object())  # type: ignore[arg-type]
+    try:
+        assert isinstance(app.station, RelayStation) and isinstance(app.relay, RelayLink)
+        assert app.station.url == LiveSettings(station_token=SecretStr("tok")).relay_url
+        assert app.runner.relay is app.relay and app.runner.patient is None
+    finally:
+        app.station.close()
