@@ -4,6 +4,7 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$root/scripts/bootstrap.sh"
 bash "$root/scripts/ensure_chromium.sh"
+bash "$root/scripts/ensure_postgres.sh"
 cd "$root"
 echo "[test] ruff"
 .venv/bin/ruff check .
