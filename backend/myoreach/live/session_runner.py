@@ -191,10 +191,12 @@ async def _drive(
                                         detail=f"0:{req.path}"))  # fmt: skip
             watch = asyncio.ensure_future(sup.watch())
             done, _ = await asyncio.wait({watch}, timeout=req.duration)
-            with _ignore_timeout():  # the sensor may lag behind the wall clock under load
+            # the sensor may lag behind the wall clock under load; wait for its last sample
+            # even when another child died (what it streams is still recorded)
+            with _ignore_timeout():
                 async with asyncio.timeout(15):
-                    while not done and seen.emg_done is None and peer.alive("sensor"):
-                        done, _ = await asyncio.wait({watch}, timeout=0.05)
+                    while seen.emg_done is None and peer.alive("sensor"):
+                        await asyncio.sleep(0.05)
             await asyncio.sleep(0.3)  # the last windows reach the robot
             interrupted = bool(done) or watch.done()
             if not interrupted:
