@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -30,7 +30,7 @@ def serve(
     from myoreach_dashboard.app import DashboardApp
     from myoreach_dashboard.settings import DashboardSettings
 
-    overrides: dict[str, object] = {}
+    overrides: dict[str, Any] = {}
     if port is not None:
         overrides["dashboard_port"] = port
     if patient_port is not None:
