@@ -79,9 +79,13 @@ def serve(
 def bench_tick(
     steps: int = 600,
     station: Annotated[str, typer.Option(help="sim or kinematic")] = "sim",
+    chain: Annotated[
+        bool, typer.Option(help="also time the EMG chain (records and trains region M first)")
+    ] = False,
 ) -> None:
     """Time the session runner's 60 Hz tick (intent, virtual patient's EMG, recording) against
-    the bare station step (same process)."""
+    the bare station step (same process); with ``--chain`` also the be-the-patient chain
+    (EMG → host pipeline → wizard model → post-processing)."""
     import tempfile
     from pathlib import Path
 
@@ -115,10 +119,37 @@ def bench_tick(
         for _ in track(range(steps), description="runner.tick"):
             runner.tick(1 / 60)
         full = (time.perf_counter() - t0) / steps
+        runner.stop()
+        chained = _bench_chain(runner, pid, steps) if chain else None
     _console.print(
         f"({station}) station.step {1e3 * bare:.3f} ms, runner.tick {1e3 * full:.3f} ms "
         f"(ratio {full / bare:.2f}); budget at 60 Hz 16.7 ms -> {16.667e-3 / full:.0f}x headroom"
     )
+    if chained is not None:
+        _console.print(
+            f"({station}) runner.tick with the EMG chain {1e3 * chained:.3f} ms "
+            f"(ratio {chained / bare:.2f} vs station.step, {chained / full:.2f} vs virtual)"
+        )
+
+
+def _bench_chain(runner: object, pid: int, steps: int) -> float:
+    """Mean runner tick [s] with the ``chain`` source, after recording and training region M."""
+    from myoreach_dashboard.calibration import ProtocolRun, train_region_models
+    from myoreach_dashboard.emg_chain import EmgChain
+    from myoreach_dashboard.runner import SessionPlan, SessionRunner
+
+    assert isinstance(runner, SessionRunner) and runner.patient is not None
+    run = ProtocolRun("M", 10.0, 50.0, runner.patient.patient.grid, seed=0)
+    while not run.done:
+        run.step(1.0)
+    models = train_region_models({"M": [run.recording()]})
+    runner.set_chain(EmgChain({m.region: m.classifier for m in models if m.classifier}))
+    runner.start(SessionPlan(pid, None, "open-loop", "co-ptp", n_trials=20, source="chain"))
+    runner.set_manual_intent(3)
+    t0 = time.perf_counter()
+    for _ in track(range(steps), description="runner.tick (chain)"):
+        runner.tick(1 / 60)
+    return (time.perf_counter() - t0) / steps
 
 
 def register(app: typer.Typer) -> None:
