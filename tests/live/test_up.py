@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import os
 import queue
 import signal
@@ -17,6 +19,7 @@ import psutil
 import pytest
 from sqlalchemy import func, select
 
+from myoreach.live.peer import Peer
 from myoreach.live.session_runner import free_port
 from myoreach.storage import (
     EmgChunk,
@@ -28,6 +31,7 @@ from myoreach.storage import (
 )
 
 PASSWORD = "a-long-password"
+TOKEN = "up-test-token"
 #: Cheap password hashing and a lenient heartbeat timeout on a loaded 2-core CI machine.
 ENV = {
     "MYOREACH_ARGON2_TIME_COST": "1",
@@ -65,6 +69,25 @@ def _count(factory, table, sid: int) -> int:  # type: ignore[no-untyped-def]
         )
 
 
+async def _peers(url: str) -> set[str]:
+    """Roles connected to the relay at ``url`` (from its presence roster)."""
+    peer = Peer(url, "api", TOKEN, subscribe=["presence"], timeout_s=2.0)
+    task = asyncio.ensure_future(peer.run())
+    try:
+        await peer.wait_connected(10)
+        wanted = ("robot", "host", "sensor", "recorder", "dashboard")
+        async with asyncio.timeout(10):
+            while not all(peer.alive(r) for r in wanted):
+                await asyncio.sleep(0.05)
+        return {s.role for s in peer.presence.values() if s.alive}
+    except TimeoutError:
+        return {s.role for s in peer.presence.values() if s.alive}
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+
+
 def _until(cond, timeout: float) -> bool:  # type: ignore[no-untyped-def]
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -86,7 +109,7 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
         "MYOREACH_DATABASE_URL": db,
         "MYOREACH_RELAY_PORT": str(free_port()),
         "MYOREACH_PATIENT_SCREEN_PORT": str(free_port()),
-        "MYOREACH_STATION_TOKEN": "",
+        "MYOREACH_STATION_TOKEN": TOKEN,
     }
     script = str(Path(sys.executable).parent / "myoreach")
     t0 = time.monotonic()
@@ -109,6 +132,9 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
         children = psutil.Process(up.pid).children(recursive=True)
         assert len(children) >= 7  # relay, robot, host, sensor, recorder, api, dashboard
 
+        roles = asyncio.run(_peers(f"ws://127.0.0.1:{env['MYOREACH_RELAY_PORT']}"))
+        # every station process is on the relay, the dashboard too (relay mode)
+        assert {"robot", "host", "sensor", "recorder", "dashboard"} <= roles, roles
         with socket.create_connection(("127.0.0.1", dash_port), timeout=5):
             pass  # the dashboard answers
         r = httpx.get(f"http://127.0.0.1:{dash_port}/", timeout=10)

@@ -71,6 +71,7 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
         "MYOREACH_STATION_TOKEN": token,
         "MYOREACH_API_PORT": str(plan.api_port),
         "MYOREACH_DASHBOARD_PORT": str(plan.dashboard_port),
+        "MYOREACH_STATION": "relay",  # the dashboard drives this station, not one in-process
     }
     sup = Supervisor(s.data_dir / "logs" / "station", env)
     root = myoreach_command()
