@@ -63,8 +63,15 @@ class EmgChain:
 
     def __init__(self, models: Mapping[str, IntentModel], config: HostConfig | None = None) -> None:
         self.trained = tuple(r for r in REGIONS if r in models)
-        self.pipeline = IntentPipeline(fill_regions(models), config or chain_config())
+        self._models = dict(models)
+        self.config = config or chain_config()
+        self.pipeline = IntentPipeline(fill_regions(models), self.config)
         self.last: Decision | None = None
+
+    def fresh(self) -> EmgChain:
+        """The same models and settings with empty filter, window and vote states (a new
+        session must not start from the previous one's EMG)."""
+        return EmgChain(self._models, self.config)
 
     def push(self, chunk: NDArray[np.float32], xy: NDArray[np.float64]) -> Decision | None:
         """Process raw EMG ``chunk`` (n_samples, 11) [V] with the cursor at ``xy`` (2,) [m];

@@ -179,6 +179,8 @@ class SessionRunner:
             self.station.set_mode(plan.mode)
             if self.patient_for is not None:
                 self.patient = self.patient_for(plan.patient_id)
+            if self.chain is not None:
+                self.chain = self.chain.fresh()
             self.session_id = self.records.start_session(
                 plan.patient_id, plan.clinician_id, plan.mode, plan.path, plan.actor
             )

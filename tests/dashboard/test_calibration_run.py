@@ -135,6 +135,9 @@ def test_chain_recovers_the_held_direction(trained, grid) -> None:
         assert k == cls and chain.last is not None and chain.last.region == "M"
     with pytest.raises(ValueError, match="shape"):
         chain.push(np.zeros((10, 3), np.float32), WORKSPACE_CENTER)
+    again = chain.fresh()  # same models, no state: rest until its first window
+    assert again.last is None and again.intent()[0] == 0
+    assert again.pipeline is not chain.pipeline and again.config == chain.config
 
 
 @pytest.mark.slow
