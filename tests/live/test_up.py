@@ -129,6 +129,11 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
         print(f"myoreach up ready in {startup_s:.1f} s")
         assert f"http://127.0.0.1:{dash_port}" in line
         _wait_line(lines, "Ctrl-C stops everything", 10, seen)
+        # first start: an admin account whose password is shown once and kept 0600
+        admin_file = tmp_path / "initial_admin_password"
+        admin_password = admin_file.read_text().strip()
+        assert oct(admin_file.stat().st_mode & 0o777) == "0o600"
+        assert any(f"password {admin_password}" in x for x in seen), seen
         children = psutil.Process(up.pid).children(recursive=True)
         assert len(children) >= 7  # relay, robot, host, sensor, recorder, api, dashboard
 
@@ -141,6 +146,9 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
         assert r.status_code == 200
         api = httpx.Client(base_url=f"http://127.0.0.1:{api_port}", timeout=20)
         assert api.get("/api/v1/health").status_code == 200
+        r = api.post("/api/v1/auth/token", data={"username": "admin", "password": admin_password})
+        assert r.status_code == 200, r.text
+        assert "admin" in r.json()["scope"].split()
 
         made = subprocess.run(
             [script, "user", "create", "--username", "dr.lee", "--role", "clinician",

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from myoreach.api.accounts import FIRST_ADMIN_PASSWORD_FILE
 from myoreach.live.settings import LiveSettings
 from myoreach.live.supervisor import Supervisor
 
@@ -52,6 +53,23 @@ def myoreach_command() -> list[str]:
     return [found]
 
 
+def _first_admin(s: LiveSettings) -> str | None:
+    """Create the first admin account on a station without accounts (see
+    :func:`myoreach.api.accounts.ensure_first_admin`); its password, or ``None``."""
+    from myoreach.api.accounts import ensure_first_admin
+    from myoreach.api.settings import ApiSettings
+    from myoreach.storage import make_engine, make_session_factory
+
+    engine = make_engine(s.database_url)
+    try:
+        with make_session_factory(engine)() as db:
+            return ensure_first_admin(
+                db, ApiSettings(data_dir=s.data_dir, database_url=s.database_url)
+            )
+    finally:
+        engine.dispose()
+
+
 async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
     """Bring the station up and supervise it until cancelled or a child dies.
 
@@ -63,6 +81,7 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
     s = plan.settings
     s.ensure_data_dir()
     patient_id = await asyncio.to_thread(prepare_station, s.data_dir, s.database_url, say)
+    first_password = await asyncio.to_thread(_first_admin, s)
     token = s.station_token.get_secret_value() or secrets.token_urlsafe(16)
     env = {
         "MYOREACH_DATA_DIR": str(s.data_dir),
@@ -92,6 +111,11 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
         )  # fmt: skip
         say(dash.ready)
         say(f"REST API: http://127.0.0.1:{plan.api_port}/docs")
+        if first_password is not None:
+            say(
+                f"first start: created the account 'admin' with password {first_password}\n"
+                f"  (shown once; also in {s.data_dir / FIRST_ADMIN_PASSWORD_FILE}, mode 0600)"
+            )
         say(
             "log in with a clinician account; create one with\n"
             "  myoreach user create --username NAME --role clinician --password-stdin"
