@@ -285,19 +285,14 @@ class RelayStation:
         self._publish(p.SessionEvent(session_id=self.session_id, kind=kind))
 
     def set_mode(self, mode: str) -> None:
-        """Check that the robot runs in ``mode`` (the robot process's ``--mode`` decides).
+        """Check ``mode``; the robot switches to it at the session's ``session_start`` (whose
+        detail names the mode), provided the arm is at rest then.
 
         Raises:
             ValueError: not a training mode.
-            RelayStationError: the robot runs in the other mode.
         """
         if mode not in _MODES:
             raise ValueError(f"mode must be open-loop or closed-loop, got {mode!r}")
-        current = self.mode
-        if current in _MODES and current != mode:
-            raise RelayStationError(
-                f"the station's robot runs {current}; restart it with --mode {mode}"
-            )
 
     def emergency_stop(self) -> None:
         """Publish an ``estop`` (the robot latches it) and show the stop at once."""

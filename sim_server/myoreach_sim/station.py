@@ -9,7 +9,7 @@ Given the same seed and the same command sequence the run is bit-for-bit determi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
@@ -47,6 +47,10 @@ FUTURE_STAMP_TOLERANCE = 1.0
 """Intent stamps up to this far after the station clock are accepted (as "now") [s]."""
 HANDLE_ROTATION = np.diag([-1.0, 1.0, -1.0])
 """Upright handle: tool z axis pointing down, tool x along -x of the base."""
+
+
+#: Handle speed below which the arm counts as at rest [m/s].
+REST_SPEED = 1e-3
 
 
 class InvalidCommandError(ValueError):
@@ -158,6 +162,38 @@ class RobotStation:
         self.limiter.reset()
         self.hand.set_direction(np.zeros(2))
         if self.config.mode is Mode.CLOSED_LOOP:
+            self.hand.grip(self.position[:2])
+        else:
+            self.hand.release()
+
+    def set_mode(self, mode: Mode | str) -> None:
+        """Switch the training mode between sessions (open loop: fixed grip, 4 N; closed loop:
+        the hand on the handle, 6.5 N plus the measured force).
+
+        Only with the arm at rest: no active intent and handle speed below 1 mm/s.
+
+        Raises:
+            InvalidCommandError: not a mode, or the arm is not at rest; nothing is changed.
+        """
+        try:
+            new = Mode(mode)
+        except ValueError:
+            raise InvalidCommandError(
+                f"mode must be one of {', '.join(m.value for m in Mode)}, got {mode!r}"
+            ) from None
+        if new is self.config.mode:
+            return
+        speed = float(np.linalg.norm(self.velocity[:2]))
+        if self.controller.intent != 0 or speed > REST_SPEED:
+            raise InvalidCommandError(
+                f"mode change refused: the arm is not at rest (intent {self.controller.intent}, "
+                f"speed {speed * 1000:.1f} mm/s)"
+            )
+        self.config = replace(self.config, mode=new)
+        self.controller.mode = new
+        self.controller.reset()
+        self.hand.set_direction(np.zeros(2))
+        if new is Mode.CLOSED_LOOP:
             self.hand.grip(self.position[:2])
         else:
             self.hand.release()

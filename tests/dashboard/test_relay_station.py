@@ -113,8 +113,7 @@ def test_round_trip_state_and_commands(tmp_path):
                 st.reset(np.array([0.1, -0.5]))
                 out["reset"] = await _next(robot, p.SessionEvent)
                 out["reset_view"] = st.state().safety
-                with pytest.raises(RelayStationError, match="restart it with --mode"):
-                    st.set_mode("closed-loop")
+                st.set_mode("closed-loop")  # the robot switches at the session_start
                 st.set_mode("open-loop")
             finally:
                 st.close()

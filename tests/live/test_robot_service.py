@@ -67,3 +67,46 @@ def test_intents_move_the_robot_and_lost_host_is_rest(live_settings):
     assert after.intent_cls == 0  # rest once the host is gone
     assert abs(after.vx) < 0.01
     assert stopped.estopped
+
+
+@pytest.mark.slow
+def test_session_start_switches_the_training_mode_at_rest(live_settings):
+    import json
+
+    from myoreach_sim.station import RobotStation
+
+    station = RobotStation()  # open loop
+
+    async def go():
+        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
+            robot = Peer(relay.url, "robot", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=0.6)
+            api = Peer(relay.url, "api", TOKEN, subscribe=["session.event"], timeout_s=0.6)
+            dash = Peer(relay.url, "dashboard", TOKEN, subscribe=["robot.state"], timeout_s=0.6)
+            links = [tg.create_task(x.run()) for x in (robot, api, dash)]
+            for x in (robot, api, dash):
+                await x.wait_connected()
+            serving = tg.create_task(RobotService(robot, station).run())
+            before = await latest_state(dash)
+            detail = json.dumps({"mode": "closed-loop", "path": "circle", "patient_id": 1})
+            api.publish(p.SessionEvent(session_id=7, kind="session_start", detail=detail))
+            api.publish(p.SessionEvent(session_id=7, kind="trial_start", detail="0:circle"))
+            await asyncio.sleep(0.3)
+            after = await latest_state(dash)
+            bogus = json.dumps({"mode": "sideways"})
+            api.publish(p.SessionEvent(session_id=8, kind="session_start", detail=bogus))
+            refused = None
+            async with asyncio.timeout(5):
+                while refused is None:
+                    m = await api.recv()
+                    if isinstance(m, p.SessionEvent) and m.kind == "mode_refused":
+                        refused = m
+            still = await latest_state(dash)
+            for t in [*links, serving]:
+                t.cancel()
+            return before, after, refused, still
+
+    before, after, refused, still = asyncio.run(go())
+    assert before.mode == "open-loop"
+    assert after.mode == "closed-loop"
+    assert refused.session_id == 8 and "mode must be" in refused.detail
+    assert still.mode == "closed-loop"  # a refused mode changes nothing

@@ -310,3 +310,31 @@ def test_reset_starts_over_like_a_new_station():
     np.testing.assert_allclose(reused.state().position[:2], (0.1, -0.6), atol=1e-3)
     with pytest.raises(ValueError, match="inside the workspace"):
         reused.reset(start_xy=(1.0, 0.0))
+
+
+def test_mode_switches_between_sessions_only_at_rest():
+    station = RobotStation(StationConfig(mode=Mode.OPEN_LOOP, seed=3))
+    station.step_until(0.2)
+    with pytest.raises(InvalidCommandError, match="mode must be"):
+        station.set_mode("fast")
+    # moving: refused, nothing changes
+    for _ in range(40):
+        station.submit_intent(3, station.t)
+        station.step_until(station.t + 0.025)
+    assert station.state().mode == "open-loop"
+    with pytest.raises(InvalidCommandError, match="not at rest"):
+        station.set_mode(Mode.CLOSED_LOOP)
+    assert station.state().mode == "open-loop"
+    assert station.controller.force_magnitude == pytest.approx(4.0)
+    # at rest again: switches, with the closed-loop force and the hand on the handle
+    station.submit_intent(0, station.t)
+    station.step_until(station.t + 1.5)
+    station.set_mode("closed-loop")
+    assert station.state().mode == "closed-loop"
+    assert station.controller.force_magnitude == pytest.approx(6.5)
+    x0 = station.position[0]
+    for _ in range(40):
+        station.submit_intent(3, station.t)
+        station.step_until(station.t + 0.025)
+    assert station.position[0] > x0 + 0.02  # closed loop moves right on the new force
+    station.set_mode(Mode.CLOSED_LOOP)  # same mode: no-op even while moving

@@ -12,7 +12,8 @@ Session events from the dashboard: ``pause`` holds the arm at rest (intents igno
 ``resume``; ``reset`` (detail ``{"x": .., "y": ..}`` [m], optional) puts the arm at rest at
 that point and clears a latched emergency stop. A ``session_start`` (a clinician starting a
 new session through the API) also clears a latched emergency stop, without moving the arm
-or its clock.
+or its clock, and switches the station to the session's training mode (its detail's
+``mode``) if the arm is at rest; otherwise the robot answers ``mode_refused``.
 """
 
 from __future__ import annotations
@@ -86,6 +87,9 @@ class RobotService:
         self._reset: tuple[float, float] | None = None
         self._reset_due = False
         self._rearm_due = False
+        # training mode asked for by the last session_start: (session id, mode)
+        self._mode_due: tuple[int, str] | None = None
+        self._mode_refused: tuple[int, str] | None = None
         self.last_intent_seq = -1
 
     def station_time(self, t_mono: float) -> float:
@@ -127,7 +131,10 @@ class RobotService:
         """Closed loop: the simulated hand follows the trial's path; answer stats requests."""
         if msg.kind == "session_start":
             self._rearm_due = True
-        elif msg.kind == "trial_start" and self.station.config.mode is Mode.CLOSED_LOOP:
+            mode = _session_mode(msg.detail)
+            if mode is not None:
+                self._mode_due = (msg.session_id, mode)
+        elif msg.kind == "trial_start":  # the hand follows the path in closed loop
             name = msg.detail.split(":", 1)[-1]
             try:
                 self._hand = PathTracker(get_path(name))
@@ -153,12 +160,18 @@ class RobotService:
         t: float,
         reset: tuple[bool, tuple[float, float] | None] | None = None,
         rearm: bool = False,
+        mode: tuple[int, str] | None = None,
     ) -> None:
         """Worker thread: apply commands, then step the station to ``t`` [s]."""
         st = self.station
         c = self.counters
         if rearm:
             st.reset_estop()
+        if mode is not None:
+            try:
+                st.set_mode(mode[1])  # the session's mode (only at rest)
+            except InvalidCommandError as exc:
+                self._mode_refused = (mode[0], str(exc))
         if reset is not None:
             try:
                 st.reset(reset[1])
@@ -185,7 +198,7 @@ class RobotService:
                 self.last_intent_seq = seq
         if rest:
             st.submit_intent(0, st.t)
-        if self._hand is not None:
+        if self._hand is not None and st.config.mode is Mode.CLOSED_LOOP:
             xy = np.asarray(st.position[:2], dtype=float)
             target = self._hand.update(xy).target_xy - xy
             norm = float(np.hypot(*target))
@@ -203,10 +216,15 @@ class RobotService:
             reset = (True, self._reset) if self._reset_due else None
             self._reset_due = False
             rearm, self._rearm_due = self._rearm_due, False
+            mode, self._mode_due = self._mode_due, None
             now = time.monotonic()
             await asyncio.to_thread(
-                self._advance, pending, rest, estop, self.station_time(now), reset, rearm
+                self._advance, pending, rest, estop, self.station_time(now), reset, rearm, mode
             )
+            if self._mode_refused is not None:
+                sid, why = self._mode_refused
+                self._mode_refused = None
+                self.peer.publish(p.SessionEvent(session_id=sid, kind="mode_refused", detail=why))
             if now >= next_state:
                 self.publish_state()
                 next_state += period
@@ -245,3 +263,13 @@ def _reset_point(detail: str) -> tuple[float, float] | None:
     except (ValueError, KeyError, TypeError):
         return None
     return xy if all(np.isfinite(xy)) else None
+
+
+def _session_mode(detail: str) -> str | None:
+    """The training mode named in a ``session_start`` detail (JSON with ``mode``), if any."""
+    try:
+        info = json.loads(detail)
+    except ValueError:
+        return None
+    mode = info.get("mode") if isinstance(info, dict) else None
+    return mode if isinstance(mode, str) else None
