@@ -16,9 +16,14 @@ import threading
 import numpy as np
 from numpy.typing import NDArray
 
-from myoreach.channels import N_CHANNELS, N_CLASSES
+from myoreach.channels import N_CHANNELS
 from myoreach.tasks import DIRECTIONS, WORKSPACE_CENTER
-from myoreach_dashboard.station import SafetyState, StationState, one_hot_probabilities
+from myoreach_dashboard.station import (
+    SafetyState,
+    StationState,
+    intent_probabilities,
+    one_hot_probabilities,
+)
 from myoreach_sim.controller import Mode
 from myoreach_sim.station import RobotStation, StationConfig
 
@@ -76,14 +81,10 @@ class SimStation:
 
     def set_intent(self, intent: int, probabilities: NDArray[np.float64] | None = None) -> None:
         """Apply intent class 0..8 from now on (ignored by the station while stopped)."""
-        if not 0 <= intent < N_CLASSES:
-            raise ValueError(f"intent must be a class 0..{N_CLASSES - 1}, got {intent}")
-        p = one_hot_probabilities(intent) if probabilities is None else np.asarray(probabilities)
-        if p.shape != (N_CLASSES,):
-            raise ValueError(f"probabilities must have shape ({N_CLASSES},), got {p.shape}")
+        p = intent_probabilities(intent, probabilities)
         with self._lock:
             self._intent = intent
-            self._proba = p.astype(np.float64)
+            self._proba = p
 
     def pause(self, paused: bool) -> None:
         """Hold still (rest intent) while paused."""

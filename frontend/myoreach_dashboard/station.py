@@ -96,6 +96,23 @@ def one_hot_probabilities(intent: int, confidence: float = 0.9) -> NDArray[np.fl
     return p
 
 
+def intent_probabilities(
+    intent: int, probabilities: NDArray[np.float64] | None
+) -> NDArray[np.float64]:
+    """Validated probabilities (9,) for a ``set_intent`` call: the given ones, or one-hot-ish
+    on ``intent`` when ``None``.
+
+    Raises:
+        ValueError: ``intent`` is not a class 0..8, or the probabilities are not shaped (9,).
+    """
+    if not 0 <= intent < N_CLASSES:
+        raise ValueError(f"intent must be a class 0..{N_CLASSES - 1}, got {intent}")
+    p = one_hot_probabilities(intent) if probabilities is None else np.asarray(probabilities)
+    if p.shape != (N_CLASSES,):
+        raise ValueError(f"probabilities must have shape ({N_CLASSES},), got {p.shape}")
+    return p.astype(np.float64)
+
+
 class LocalStation:
     """In-process kinematic station (see module docstring). Thread-safe.
 
@@ -145,14 +162,10 @@ class LocalStation:
 
     def set_intent(self, intent: int, probabilities: NDArray[np.float64] | None = None) -> None:
         """Apply intent class 0..8 (ignored while the emergency stop is latched)."""
-        if not 0 <= intent < N_CLASSES:
-            raise ValueError(f"intent must be a class 0..{N_CLASSES - 1}, got {intent}")
-        p = one_hot_probabilities(intent) if probabilities is None else np.asarray(probabilities)
-        if p.shape != (N_CLASSES,):
-            raise ValueError(f"probabilities must have shape ({N_CLASSES},), got {p.shape}")
+        p = intent_probabilities(intent, probabilities)
         with self._lock:
             self._intent = 0 if self._estop else intent
-            self._proba = p.astype(np.float64)
+            self._proba = p
 
     def set_mode(self, mode: str) -> None:
         """No effect: the kinematic station moves the same way in both modes."""
