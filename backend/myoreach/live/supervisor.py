@@ -16,6 +16,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+#: Longest wait for a stopped child's remaining output [s].
+DRAIN_TIMEOUT_S = 2.0
+
 
 class ChildStartError(RuntimeError):
     """A child process did not come up."""
@@ -31,6 +34,9 @@ class Child:
     log_path: Path
     expected_exit: bool = False
     ready: str = ""
+    drain: asyncio.Task[None] | None = None
+    """Copies the child's stdout to its log after the ready line (a full pipe would block
+    the child); owned by the supervisor, ended in :meth:`Supervisor.stop`."""
 
     def last_line(self) -> str:
         """Last non-empty line of the child's log (its error, usually)."""
@@ -79,7 +85,9 @@ class Supervisor:
         log_path = self.log_dir / f"{name}.log"
         base = list(command) if command else [sys.executable, "-m", "myoreach.live"]
         argv = [*base, *args]
-        log = log_path.open("wb")
+        log_path.write_bytes(b"")
+        # append mode for the child too, so its stderr and the copied stdout never overwrite
+        log = log_path.open("ab")
         proc = await asyncio.create_subprocess_exec(
             *argv,
             stdout=asyncio.subprocess.PIPE if ready_line else log,
@@ -103,6 +111,7 @@ class Supervisor:
                             break
             except TimeoutError as exc:
                 raise ChildStartError(f"{name} not ready in {timeout} s: see {log_path}") from exc
+            child.drain = asyncio.create_task(_copy_to_log(proc.stdout, log_path))
         return child
 
     def died(self) -> list[Child]:
@@ -143,11 +152,11 @@ class Supervisor:
                 with contextlib.suppress(ProcessLookupError):
                     os.killpg(child.proc.pid, signal.SIGKILL)
                 await child.proc.wait()
-        if child.proc.stdout is not None:
-            with contextlib.suppress(Exception):
-                rest = await child.proc.stdout.read()
-                with child.log_path.open("ab") as log:
-                    log.write(rest)
+        if child.drain is not None:
+            # the pipe reaches EOF once the child's group is gone; never wait long for it
+            with contextlib.suppress(TimeoutError, OSError):
+                await asyncio.wait_for(child.drain, DRAIN_TIMEOUT_S)
+            child.drain.cancel()
         return child.returncode
 
     async def stop_all(self, order: Sequence[str] | None = None) -> dict[str, int | None]:
@@ -155,3 +164,11 @@ class Supervisor:
         names = [n for n in (order or ()) if n in self.children]
         names += [n for n in reversed(list(self.children)) if n not in names]
         return {n: await self.stop(n) for n in names}
+
+
+async def _copy_to_log(stream: asyncio.StreamReader, log_path: Path) -> None:
+    """Append everything the child writes on ``stream`` to ``log_path`` until EOF."""
+    with log_path.open("ab") as log:
+        while chunk := await stream.read(65536):
+            log.write(chunk)
+            log.flush()
