@@ -118,6 +118,9 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
+        # as a background job of a non-interactive shell (and CI) starts it: SIGINT ignored;
+        # up must still stop cleanly on SIGINT
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
     )
     lines: queue.Queue[str] = queue.Queue()
     threading.Thread(target=_lines, args=(up.stderr, lines), daemon=True).start()

@@ -315,7 +315,7 @@ def up(
     dashboard_port: Annotated[int, typer.Option(help="Clinician dashboard port.")] = 8090,
 ) -> None:
     """Start relay, robot, host, virtual patient, API and dashboard; Ctrl-C stops all."""
-    from myoreach.live.station_up import UpError, UpPlan, run_up
+    from myoreach.live.station_up import UpError, UpPlan, run_up_until_signal
     from myoreach.live.supervisor import ChildStartError
     from myoreach.tasks import PATH_NAMES
 
@@ -327,12 +327,14 @@ def up(
 
     plan = UpPlan(LiveSettings(), mode, path, api_port, dashboard_port)
     try:
-        reason = asyncio.run(run_up(plan, lambda m: _err.print(m)))
+        reason = asyncio.run(run_up_until_signal(plan, lambda m: _err.print(m)))
     except KeyboardInterrupt:
-        _err.print("station stopped")
-        return
+        reason = None
     except (UpError, ChildStartError) as exc:
         _fail(str(exc))
+    if reason is None:
+        _err.print("station stopped")
+        return
     _fail(f"station stopped: {reason}")
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import secrets
 import shutil
+import signal
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -128,3 +129,29 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
             order=("sensor", "host", "robot", "recorder", "dashboard", "api", "relay")
         )
     return reason
+
+
+async def run_up_until_signal(plan: UpPlan, say: Callable[[str], None]) -> str | None:
+    """:func:`run_up`, stopped cleanly by SIGINT (Ctrl-C) or SIGTERM (``docker stop``).
+
+    The handlers are installed explicitly: a process started in the background by a
+    non-interactive shell inherits SIGINT *ignored*, and Python then never raises
+    KeyboardInterrupt.
+
+    Returns:
+        Why the station stopped, or ``None`` when a signal stopped it.
+    """
+    loop = asyncio.get_running_loop()
+    task = asyncio.ensure_future(run_up(plan, say))
+    signals = (signal.SIGINT, signal.SIGTERM)
+    for sig in signals:
+        loop.add_signal_handler(sig, task.cancel)
+    try:
+        return await task
+    except asyncio.CancelledError:
+        if task.cancelled():
+            return None  # a signal: run_up has stopped every child on its way out
+        raise
+    finally:
+        for sig in signals:
+            loop.remove_signal_handler(sig)
