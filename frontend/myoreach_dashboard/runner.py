@@ -23,6 +23,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from myoreach.api.export.rows import METRIC_COLUMNS
 from myoreach.metrics import compute_metrics
 from myoreach.tasks import PATH_NAMES, PathTracker, TaskPath, direction_class, get_path
 from myoreach_dashboard.calibration import MAX_FORCE
@@ -38,16 +39,10 @@ RunStatus = Literal["idle", "running", "paused", "finished", "emergency_stop"]
 
 MODES: tuple[Mode, ...] = ("open-loop", "closed-loop")
 INTENT_SOURCES: tuple[IntentSource, ...] = ("virtual", "manual", "chain")
-#: Columns of the storage's ``trial_metrics`` table filled from :func:`compute_metrics`.
-TRIAL_METRIC_COLUMNS: tuple[str, ...] = (
-    "smoothness",
-    "range_deviation",
-    "normalized_path_length",
-    "sparc",
-    "n_speed_peaks",
-    "movement_time",
-    "mean_speed",
-    "max_speed",
+#: Columns of the storage's ``trial_metrics`` table filled from :func:`compute_metrics`
+#: (the export's metric columns but the classifier accuracy, which the trial does not give).
+TRIAL_METRIC_COLUMNS: tuple[str, ...] = tuple(
+    c for c in METRIC_COLUMNS if c != "classifier_accuracy"
 )
 #: Effort of the person steering through the EMG chain [N]: the wizard's default level.
 CHAIN_FORCE: float = 10.0
