@@ -287,12 +287,17 @@ class ManualInput(_Base, tag="manual_input"):
         direction: intended class, 0 rest or 1..8 (1 forward, clockwise).
         effort: fraction of the patient's maximum hand force, in [0, 1].
         enabled: ``False`` hands the patient back to its own behaviour (path following).
+        mvc_muscle: when not empty, the calibration wizard asks for a maximal voluntary
+            contraction of this muscle (a name of :data:`myoreach.channels.CHANNEL_NAMES`);
+            ``direction`` and ``effort`` (1) are then the maximal push that loads it most,
+            which a sensor that cannot synthesise an MVC of one muscle performs instead.
     """
 
     TOPIC: ClassVar[str] = "patient.manual"
     direction: int = 0
     effort: float = 0.0
     enabled: bool = True
+    mvc_muscle: str = ""
 
 
 class Estop(_Base, tag="estop"):
