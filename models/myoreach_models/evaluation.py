@@ -15,7 +15,11 @@ from sklearn.metrics import confusion_matrix
 from myoreach_models.classifier import IntentClassifier
 from myoreach_models.datasets import contraction_intensity as ci
 from myoreach_models.datasets.contraction_intensity import DatasetError
-from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
+from myoreach_models.datasets.synthetic import (
+    PAPER_SETTLE_S,
+    load_recordings,
+    recordings_windows,
+)
 from myoreach_models.datasets.window_set import Representation, WindowSet
 from myoreach_models.factory import make_classifier
 from myoreach_models.hyperparameters import Hyperparameters
@@ -169,16 +173,21 @@ def evaluate_synthetic(
     representation: Representation = "filtered",
     progress: bool = False,
     on_result: Callable[[int, RunResult], None] | None = None,
+    settle: float = PAPER_SETTLE_S,
 ) -> dict[str, Any]:
     """The paper's protocol: for each date group g, train on the others (80 % train, 20 %
     validation, random windows) and test on g (external).
 
     Args:
         region: ``"L"``, ``"M"``, ``"R"``, or None for one model over all regions.
+        settle: windows starting less than this after a cue change are left out of training
+            and test [s] (:func:`~myoreach_models.datasets.synthetic.recordings_windows`).
 
     Returns:
         ``{"per_group": {g: external acc}, "per_group_validation", "mean_accuracy" (external),
-        "mean_validation_accuracy", "confusion_matrix", "classes"}``.
+        "mean_validation_accuracy", "confusion_matrix", "classes", "settle_s",
+        "per_force_level": {"5": acc, ...}, "per_class": {"0": acc, ...}}`` (external
+        accuracies pooled over the held-out groups).
     """
     recs = load_recordings(data_dir)
     if region is not None:
@@ -186,12 +195,14 @@ def evaluate_synthetic(
         if not recs:
             raise DatasetError(f"no recordings of region {region} in {data_dir}")
     kwargs: dict[str, Any] = {"increment": increment} if increment else {}
-    data = recordings_windows(recs, representation=representation, **kwargs)
+    data = recordings_windows(recs, representation=representation, settle=settle, **kwargs)
+    if len(data) == 0:
+        raise DatasetError(f"no windows left in {data_dir} (settle {settle} s too long?)")
     groups = np.unique(data.groups["date_group"])
     if len(groups) < 2:
         raise DatasetError(f"need at least two date groups, found {groups.tolist()}")
     classes = np.unique(data.labels)
-    per, per_val, y_true, y_pred = {}, {}, [], []
+    per, per_val, y_true, y_pred, force = {}, {}, [], [], []
     for g in groups:
         is_g = data.groups["date_group"] == g
         _, res = train_and_test(make, data.subset(~is_g), data.subset(is_g), progress=progress)
@@ -199,10 +210,12 @@ def evaluate_synthetic(
         per_val[str(int(g))] = res.validation_accuracy
         y_true.append(res.y_true)
         y_pred.append(res.y_pred)
+        force.append(data.groups["force_level"][is_g])
         if on_result:
             on_result(int(g), res)
-    yt, yp = np.concatenate(y_true), np.concatenate(y_pred)
+    yt, yp, fl = np.concatenate(y_true), np.concatenate(y_pred), np.concatenate(force)
     vals = [v for v in per_val.values() if v is not None]
+    ok = yt == yp
     return {
         "dataset": "synthetic",
         "protocol": "paper",
@@ -213,4 +226,7 @@ def evaluate_synthetic(
         "mean_validation_accuracy": _mean(vals),
         "classes": [int(c) for c in classes],
         "confusion_matrix": confusion_matrix(yt, yp, labels=classes).tolist(),
+        "settle_s": settle,
+        "per_force_level": {f"{f:g}": float(np.mean(ok[fl == f])) for f in np.unique(fl)},
+        "per_class": {str(int(c)): float(np.mean(ok[yt == c])) for c in classes},
     }

@@ -45,8 +45,10 @@ def write_protocol_recordings(
     fs: float = 1000.0,
     phase_s: float = 1.0,
     seed: int = 0,
+    delay_s: float = 0.0,
 ) -> list[Path]:
-    """One short recording per date group and region: phases 0, 1, 0, 2, ... of ``phase_s``."""
+    """One short recording per date group and region: phases 0, 1, 0, 2, ... of ``phase_s``;
+    the signal follows the cue ``delay_s`` late (a reaction time)."""
     rng = np.random.default_rng(seed)
     pat = class_patterns(n_classes, n_channels)
     names = tuple(f"m{i}" for i in range(n_channels))
@@ -56,7 +58,9 @@ def write_protocol_recordings(
     for g in range(1, n_groups + 1):
         for region in ("L", "M"):
             label = np.repeat(np.array(seq, np.int8), n_phase)
-            emg = rng.standard_normal((len(label), n_channels)) * pat[label]
+            lag = int(delay_s * fs)
+            acted = np.concatenate([np.zeros(lag, np.int8), label[: len(label) - lag]])
+            emg = rng.standard_normal((len(label), n_channels)) * pat[acted]
             rec = Recording(
                 emg=emg.astype(np.float32),
                 label=label,

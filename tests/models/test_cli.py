@@ -23,7 +23,7 @@ def app():
 @pytest.fixture(scope="module")
 def recordings(tmp_path_factory):
     d = tmp_path_factory.mktemp("recs")
-    write_protocol_recordings(d, n_groups=3)
+    write_protocol_recordings(d, n_groups=3, phase_s=3.0)  # 3 s: windows left after 1 s settle
     return d
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from myoreach_models.datasets.contraction_intensity import DatasetError
@@ -22,12 +23,41 @@ def test_windows_drop_cue_changes(tmp_path):
     assert len(mixed) > len(pure)
 
 
+def test_settle_drops_the_transition_after_each_cue(tmp_path):
+    write_protocol_recordings(tmp_path, n_groups=1)
+    recs = load_recordings(tmp_path)
+    data = recordings_windows(recs, window=100, increment=100, settle=0.3)
+    # 1 s phases at 1000 Hz: windows start at 0.0, 0.1, ... 0.9 s; 0.3 s and later are kept
+    assert len(data) == 2 * 7 * 7
+    assert np.allclose(np.unique(data.groups["since_cue"]), np.arange(3, 10) / 10)
+    everything = recordings_windows(recs, window=100, increment=100)
+    assert everything.groups["since_cue"].min() == 0.0
+    with pytest.raises(DatasetError, match="settle"):
+        recordings_windows(recs, settle=-0.1)
+
+
+def test_settle_removes_the_labels_the_reaction_time_makes_wrong(tmp_path):
+    # the signal follows each cue 0.8 s late: with the cue label the first windows of every
+    # phase carry the previous class
+    write_protocol_recordings(tmp_path, n_groups=3, phase_s=3.0, delay_s=0.8)
+    raw = evaluate_synthetic(tmp_path, maker("lda-htd"), settle=0.0)
+    settled = evaluate_synthetic(tmp_path, maker("lda-htd"))
+    assert settled["settle_s"] == 1.0 and raw["settle_s"] == 0.0
+    # 450-sample windows at 1000 Hz: the lag spoils the first two windows of each phase
+    assert raw["mean_accuracy"] < 0.9
+    assert settled["mean_accuracy"] > 0.97
+    assert sum(map(sum, settled["confusion_matrix"])) < sum(map(sum, raw["confusion_matrix"]))
+
+
 def test_paper_protocol_on_small_recordings(tmp_path):
-    write_protocol_recordings(tmp_path, n_groups=3)
+    write_protocol_recordings(tmp_path, n_groups=3, phase_s=3.0)
     res = evaluate_synthetic(tmp_path, maker("lda-htd"), increment=450)
     assert set(res["per_group"]) == {"1", "2", "3"}
     assert res["mean_accuracy"] > 0.8 and res["mean_validation_accuracy"] > 0.8
     assert len(res["confusion_matrix"]) == 4
+    assert set(res["per_force_level"]) == {"10"} and set(res["per_class"]) == {"0", "1", "2", "3"}
+    with pytest.raises(DatasetError, match="no windows"):
+        evaluate_synthetic(tmp_path, maker("lda-htd"), settle=3.0)
     res_l = evaluate_synthetic(tmp_path, maker("lda-htd"), region="L", increment=450)
     assert res_l["region"] == "L"
     with pytest.raises(DatasetError, match="region"):

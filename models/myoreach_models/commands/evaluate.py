@@ -46,8 +46,10 @@ def run_evaluation(
     increment: int | None = None,
     threads: int = 2,
     progress: bool = True,
+    settle: float | None = None,
 ) -> dict[str, Any]:
     """Run one evaluation and return its result dict (see :mod:`myoreach_models.evaluation`)."""
+    from myoreach_models.datasets.synthetic import PAPER_SETTLE_S
     from myoreach_models.evaluation import (
         RunResult,
         evaluate_contraction_intensity,
@@ -73,7 +75,13 @@ def run_evaluation(
         if protocol != ProtocolName.paper.value:
             fail("the synthetic data set has one protocol: --protocol paper")
         result = evaluate_synthetic(
-            data, make, region=region, increment=increment, progress=progress, on_result=report
+            data,
+            make,
+            region=region,
+            increment=increment,
+            progress=progress,
+            on_result=report,
+            settle=PAPER_SETTLE_S if settle is None else settle,
         )
     else:
         if protocol not in (ProtocolName.within.value, ProtocolName.level50.value):
@@ -113,6 +121,13 @@ def evaluate_cmd(
     increment: Annotated[
         int | None, typer.Option(help="Synthetic only: window step [samples] (default 450).")
     ] = None,
+    settle: Annotated[
+        float | None,
+        typer.Option(
+            help="Synthetic only: leave out windows starting less than this after a cue "
+            "change [s] (default 1.0, the paper protocol; 0 keeps the transitions)."
+        ),
+    ] = None,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     plot_dir: Annotated[
@@ -127,6 +142,8 @@ def evaluate_cmd(
         fail(f"--region must be L, M, R or all, got {region!r}")
     if epochs is not None and epochs < 1:
         fail("--epochs must be >= 1")
+    if settle is not None and not settle >= 0:
+        fail("--settle must be >= 0")
     try:
         result = run_evaluation(
             dataset.value,
@@ -139,6 +156,7 @@ def evaluate_cmd(
             increment=increment,
             threads=threads,
             progress=True,
+            settle=settle,
         )
         if plot_dir is not None:
             from myoreach_models.plots import plot_confusion

@@ -95,6 +95,10 @@ def results_table_cmd(
     out: Annotated[Path, typer.Option(help="Markdown file to update.")] = Path(
         "docs/classifiers.md"
     ),
+    settle: Annotated[
+        float | None,
+        typer.Option(help="Synthetic: transition left out after each cue change [s] (1.0)."),
+    ] = None,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     only_cached: Annotated[
         bool, typer.Option(help="Render the cached runs only; skip (do not run) missing ones.")
@@ -112,7 +116,12 @@ def results_table_cmd(
         runs += [("synthetic", synthetic_data, "paper", r) for r in region_list]
     if real_data is not None:
         runs += [("contraction-intensity", real_data, p, None) for p in ("within", "level50")]
+    from myoreach_models.datasets.synthetic import PAPER_SETTLE_S
     from myoreach_models.factory import is_network
+
+    settle_s = PAPER_SETTLE_S if settle is None else settle
+    if not settle_s >= 0:
+        fail("--settle must be >= 0")
 
     console = err_console()
     cache.mkdir(parents=True, exist_ok=True)
@@ -123,6 +132,8 @@ def results_table_cmd(
             for dataset, data, protocol, region in runs:
                 ep = epochs if is_network(arch) and epochs else "default"
                 tag = f"{dataset}_{protocol}_{region or 'subjects'}_{arch}_e{ep}"
+                if dataset == "synthetic":
+                    tag += f"_s{settle_s:g}" + (f"_i{increment}" if increment else "")
                 path = cache / f"{tag}.json"
                 if path.exists():
                     results.append(json.loads(path.read_text()))
@@ -142,6 +153,7 @@ def results_table_cmd(
                     epochs=epochs,
                     increment=increment,
                     threads=threads,
+                    settle=settle_s,
                 )
                 path.write_text(json.dumps(strict_json(res)))
                 results.append(res)

@@ -31,6 +31,10 @@ def train_cmd(
     activate: Annotated[
         bool, typer.Option(help="Make it the active model of (patient, region).")
     ] = True,
+    settle: Annotated[
+        float,
+        typer.Option(help="Leave out windows starting less than this after a cue change [s]."),
+    ] = 1.0,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
@@ -61,7 +65,7 @@ def train_cmd(
             recs = [recs[i] for i in keep]
             paths = [paths[i] for i in keep]
         cfg = PreprocessConfig(fs=recs[0].fs, notch_hz=settings.mains_hz)
-        ws = recordings_windows(recs, cfg, window=window, increment=increment)
+        ws = recordings_windows(recs, cfg, window=window, increment=increment, settle=settle)
         by = "recording" if len(recs) >= 5 else None
         fit_set, val_set = split_validation(ws, 0.2, 0, by)
         console.print(

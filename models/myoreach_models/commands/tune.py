@@ -22,10 +22,15 @@ def _tuning_data(
     subjects: list[int] | None,
     region: str | None,
     increment: int | None,
+    settle: float | None = None,
 ) -> tuple[WindowSet, WindowSet]:
     """(train, validation) window sets; the test part of a protocol is never touched."""
     from myoreach_models.datasets import contraction_intensity as ci
-    from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
+    from myoreach_models.datasets.synthetic import (
+        PAPER_SETTLE_S,
+        load_recordings,
+        recordings_windows,
+    )
     from myoreach_models.evaluation import split_validation
 
     if dataset == DatasetName.synthetic.value:
@@ -35,7 +40,7 @@ def _tuning_data(
             if not recs:
                 fail(f"no recordings of region {region} in {data}")
         kwargs: dict[str, Any] = {"increment": increment} if increment else {}
-        ws = recordings_windows(recs, **kwargs)
+        ws = recordings_windows(recs, settle=PAPER_SETTLE_S if settle is None else settle, **kwargs)
         return split_validation(ws, 0.2, 0, "recording" if len(recs) >= 5 else None)
     if protocol not in ci.PROTOCOLS:
         fail("contraction-intensity protocols are within and level50")
@@ -60,6 +65,10 @@ def tune_cmd(
     ] = None,
     region: Annotated[str, typer.Option(help="synthetic: L, M, R or all.")] = "all",
     increment: Annotated[int | None, typer.Option(help="synthetic: window step.")] = None,
+    settle: Annotated[
+        float | None,
+        typer.Option(help="synthetic: transition left out after each cue change [s] (1.0)."),
+    ] = None,
     study_name: Annotated[
         str | None, typer.Option(help="Study name (default: derived from the arguments).")
     ] = None,
@@ -82,6 +91,8 @@ def tune_cmd(
 
     if trials < 1 or epochs < 1:
         fail("--trials and --epochs must be >= 1")
+    if settle is not None and not settle >= 0:
+        fail("--settle must be >= 0")
     if not is_network(arch):
         fail(f"--arch must be a network (mlcnn, cnn, mlcnn-robust, cnn-robust), got {arch!r}")
     if not data.is_dir():
@@ -102,6 +113,7 @@ def tune_cmd(
             parse_subjects(subjects),
             None if region == "all" else region,
             increment,
+            settle,
         )
         opts = TrainingOptions(epochs=epochs, patience=0, threads=threads)
         study = run_study(make_objective(arch, train, val, opts), trials, name, url, seed)

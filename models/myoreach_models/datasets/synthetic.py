@@ -23,6 +23,13 @@ from myoreach_models.datasets.window_set import (
 #: The paper segments recordings into 450-sample pieces; we step by a whole window.
 DEFAULT_INCREMENT = DEFAULT_WINDOW_LENGTH
 
+#: Seconds after each cue change whose windows the paper's protocol leaves out [s]. The
+#: subject answers a cue after a reaction time and a force ramp (the virtual patient: 0.33 ±
+#: 0.08 s, then 0.25–0.6 s), so the cue label is wrong for up to ~1 s after every change; the
+#: paper's labelled 5 s phases and common practice discard that transition
+#: (``docs/classifiers.md``, "Why the synthetic accuracy was ~80 %").
+PAPER_SETTLE_S = 1.0
+
 
 def load_recordings(data_dir: Path) -> list[Recording]:
     """Every ``*.npz`` recording in ``data_dir`` (sorted by name).
@@ -50,6 +57,14 @@ def load_recordings(data_dir: Path) -> list[Recording]:
     return recs
 
 
+def _latest_change(label: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    """Index of the latest cue change at or before each sample (0 before the first)."""
+    mark = np.zeros(len(label), np.int64)
+    changes = np.flatnonzero(label[1:] != label[:-1]) + 1
+    mark[changes] = changes
+    return np.maximum.accumulate(mark) if len(mark) else mark
+
+
 def recordings_windows(
     recordings: list[Recording],
     cfg: PreprocessConfig | None = None,
@@ -57,15 +72,26 @@ def recordings_windows(
     increment: int = DEFAULT_INCREMENT,
     representation: Representation = "filtered",
     pure_only: bool = True,
+    settle: float = 0.0,
 ) -> WindowSet:
     """Preprocess each recording (causally, from rest) and cut it into labelled windows.
 
     A window's label is the cue at its last sample; with ``pure_only`` windows that straddle
-    a cue change are dropped (their class is ambiguous). Groups: ``date_group``, ``region``,
-    ``force_level`` [N], ``recording`` (index).
+    a cue change are dropped (their class is ambiguous). ``settle`` [s] also drops the windows
+    that start less than ``settle`` after the latest cue change (the recording's start counts
+    as one): the subject's reaction and force ramp, during which the cue label does not yet
+    describe the signal. 0 keeps them (live calibration); the paper's protocol uses
+    :data:`PAPER_SETTLE_S`. Groups: ``date_group``, ``region``, ``force_level`` [N],
+    ``recording`` (index), ``since_cue`` (time from the latest cue change to the window's
+    first sample [s]).
+
+    Raises:
+        DatasetError: no recordings, or a negative ``settle``.
     """
     if not recordings:
         raise DatasetError("no recordings")
+    if not settle >= 0.0:
+        raise DatasetError(f"settle must be >= 0 s, got {settle}")
     fs = recordings[0].fs
     cfg = cfg or PreprocessConfig(fs=fs)
     ws: list[npt.NDArray[np.float32]] = []
@@ -74,17 +100,21 @@ def recordings_windows(
     rg: list[npt.NDArray[Any]] = []
     fl: list[npt.NDArray[Any]] = []
     ri: list[npt.NDArray[Any]] = []
+    sc: list[npt.NDArray[np.float64]] = []
     for i, rec in enumerate(recordings):
         w, ends = windows_of_trial(rec.emg, cfg, window, increment, representation)
         lab = rec.label.astype(np.int64)
         y = lab[ends]
+        starts = ends - window + 1
+        since = (starts - _latest_change(lab)[starts]) / rec.fs
+        keep = since >= settle
         if pure_only and len(ends):
-            starts = ends - window + 1
             cs = np.concatenate([[0], np.cumsum(lab[1:] != lab[:-1])])  # change counter
-            keep = cs[ends] == cs[starts]
-            w, y = w[keep], y[keep]
+            keep &= cs[ends] == cs[starts]
+        w, y = w[keep], y[keep]
         ws.append(w)
         ys.append(y)
+        sc.append(since[keep])
         for lst, v in ((dg, rec.date_group), (rg, rec.region), (fl, rec.force_level), (ri, i)):
             lst.append(np.full(len(y), v))
     return WindowSet(
@@ -95,6 +125,7 @@ def recordings_windows(
             "region": np.concatenate(rg),
             "force_level": np.concatenate(fl).astype(np.float64),
             "recording": np.concatenate(ri).astype(np.int64),
+            "since_cue": np.concatenate(sc).astype(np.float64),
         },
         fs=fs,
         channel_names=recordings[0].channel_names,
