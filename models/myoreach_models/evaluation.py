@@ -21,6 +21,7 @@ from myoreach_models.datasets.synthetic import (
     recordings_windows,
 )
 from myoreach_models.datasets.window_set import Representation, WindowSet
+from myoreach_models.ensemble import EnsembleClassifier
 from myoreach_models.factory import make_classifier
 from myoreach_models.hyperparameters import Hyperparameters
 from myoreach_models.neural import NeuralClassifier, TrainingOptions
@@ -90,7 +91,9 @@ def train_and_test(
     report = clf.fit(
         fit_set.windows, fit_set.labels, (val_set.windows, val_set.labels), progress=progress
     )
-    if not isinstance(clf, NeuralClassifier):
+    if isinstance(clf, EnsembleClassifier):
+        clf.refit_classical(train.windows, train.labels)
+    elif not isinstance(clf, NeuralClassifier):
         # cheap models: validation accuracy from the split, then refit on all training data
         clf.fit(train.windows, train.labels)
     assert clf.classes_ is not None

@@ -8,10 +8,13 @@ Names:
 - ``{model}-{features}[-{amplitude}][-aug]``: classical baselines, e.g. ``lda-htd``
   (LibEMG's pipeline), ``svm-td7-log``, ``lda-ls9-log-aug`` (amplitude augmentation); see
   :mod:`myoreach_models.classical`.
+- ``A+B[+...]``: an ensemble averaging the probabilities of its members, e.g.
+  ``lda-ls9-log-aug+mlcnn-robust`` (:mod:`myoreach_models.ensemble`).
 """
 
 from __future__ import annotations
 
+import pickle
 from dataclasses import replace
 from pathlib import Path
 from typing import Final, cast
@@ -19,6 +22,8 @@ from typing import Final, cast
 from myoreach.signal import FEATURE_SETS
 from myoreach_models.classical import AMPLITUDE_MODES, MODELS, Amplitude, FeatureClassifier
 from myoreach_models.classifier import ClassifierError, IntentClassifier
+from myoreach_models.ensemble import ARTIFACT_FORMAT as ENSEMBLE_FORMAT
+from myoreach_models.ensemble import SEPARATOR, EnsembleClassifier
 from myoreach_models.hyperparameters import Hyperparameters
 from myoreach_models.neural import ARTIFACT_FORMAT, NeuralClassifier, TrainingOptions
 
@@ -50,6 +55,10 @@ def make_classifier(
         ClassifierError: unknown architecture name.
     """
     name = arch.lower()
+    if SEPARATOR in name:
+        return EnsembleClassifier(
+            [make_classifier(part, hp, options, seed) for part in name.split(SEPARATOR)]
+        )
     if name in NETWORK_ARCHS:
         base, _, variant = name.partition("-")
         opts = options or TrainingOptions(seed=seed)
@@ -85,6 +94,11 @@ def is_network(arch: str) -> bool:
     return arch.lower() in NETWORK_ARCHS
 
 
+def uses_network(arch: str) -> bool:
+    """Whether ``arch`` is a network or an ensemble with a network member."""
+    return any(is_network(part) for part in arch.lower().split(SEPARATOR))
+
+
 def artifact_suffix(clf: IntentClassifier) -> str:
     """File suffix of the classifier's artifact: ``.pt`` (torch) or ``.pkl`` (scikit-learn)."""
     return ".pt" if isinstance(clf, NeuralClassifier) else ".pkl"
@@ -103,7 +117,18 @@ def load_classifier(path: Path) -> IntentClassifier:
         clf: IntentClassifier = NeuralClassifier.load(path)
         return clf
     if path.suffix == ".pkl":
+        if _pickle_format(path) == ENSEMBLE_FORMAT:
+            return EnsembleClassifier.load(path)
         return FeatureClassifier.load(path)
     raise ClassifierError(
         f"{path}: unknown artifact suffix (expected .pt for {ARTIFACT_FORMAT} or .pkl)"
     )
+
+
+def _pickle_format(path: Path) -> str | None:
+    """The ``format`` field of a pickled artifact (None if unreadable or absent)."""
+    try:
+        blob = pickle.loads(path.read_bytes())
+    except (OSError, pickle.UnpicklingError, EOFError):
+        return None
+    return blob.get("format") if isinstance(blob, dict) else None

@@ -117,7 +117,7 @@ def results_table_cmd(
     if real_data is not None:
         runs += [("contraction-intensity", real_data, p, None) for p in ("within", "level50")]
     from myoreach_models.datasets.synthetic import PAPER_SETTLE_S
-    from myoreach_models.factory import is_network
+    from myoreach_models.factory import uses_network
 
     settle_s = PAPER_SETTLE_S if settle is None else settle
     if not settle_s >= 0:
@@ -130,7 +130,7 @@ def results_table_cmd(
         subj = parse_subjects(subjects)
         for arch in arch_list:
             for dataset, data, protocol, region in runs:
-                ep = epochs if is_network(arch) and epochs else "default"
+                ep = epochs if uses_network(arch) and epochs else "default"
                 tag = f"{dataset}_{protocol}_{region or 'subjects'}_{arch}_e{ep}"
                 if dataset == "synthetic":
                     tag += f"_s{settle_s:g}" + (f"_i{increment}" if increment else "")
