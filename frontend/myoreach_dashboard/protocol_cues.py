@@ -51,14 +51,17 @@ def check_protocol(force_level: float, region: str) -> None:
         raise ValueError(f"region must be one of {REGION_NAMES}, got {region!r}")
 
 
-def cue_at(t: float, force_level: float) -> Cue:
-    """The cue ``t`` [s] after the protocol start (``t`` ≥ 0)."""
+def cue_at(t: float, force_level: float, phase_duration: float = PHASE_DURATION) -> Cue:
+    """The cue ``t`` [s] after the protocol start (``t`` ≥ 0); ``phase_duration`` [s] is the
+    length of one phase (the paper's 5 s; shorter for demonstrations on the live station)."""
     if t < 0:
         raise ValueError(f"time must be >= 0 s, got {t}")
-    phase = int(t // PHASE_DURATION)
+    if not phase_duration > 0:
+        raise ValueError(f"phase duration must be > 0 s, got {phase_duration}")
+    phase = int(t // phase_duration)
     if phase >= len(PHASE_SEQUENCE):
         return Cue(len(PHASE_SEQUENCE) - 1, 0, 0.0, 0.0, done=True)
     cls = PHASE_SEQUENCE[phase]
     # Countdown shows whole seconds left, rounded up: 5, 4, 3, 2, 1.
-    remaining = float(-(-(PHASE_DURATION * (phase + 1) - t) // 1.0))
+    remaining = float(-(-(phase_duration * (phase + 1) - t) // 1.0))
     return Cue(phase, cls, remaining, force_level if cls else 0.0, done=False)

@@ -12,8 +12,14 @@ commands into messages:
   ``release_manual()`` gives the patient its own behaviour back (path following);
 - ``pause`` / ``reset``: ``pause``, ``resume`` and ``reset`` session events (the robot
   process holds still / re-homes and clears its emergency stop);
+- ``request_mvc(muscle, k)``: a ``manual_input`` asking the patient for the MVC of one muscle
+  (calibration wizard); ``emg_recorder()`` opens a lossless capture of every EMG sample
+  (:class:`~myoreach_dashboard.relay_emg.RelayEmgRecorder`) for the wizard's recordings;
 - ``emergency_stop``: an ``estop`` (latched by the robot); shown at once, and until the robot
   reports it (then the robot's own flag is shown: a new session re-arms the robot).
+
+It also keeps the host's latest status (:meth:`RelayStation.host_status`: the session's
+patient models loading, ready, or the error that keeps the host from classifying).
 
 The station runs in real time on the robot process: ``step(dt)`` does not advance anything,
 it returns the latest state.
@@ -30,15 +36,19 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from myoreach.channels import N_CHANNELS, N_CLASSES
+from myoreach.channels import CHANNEL_NAMES, N_CHANNELS, N_CLASSES
 from myoreach.live import protocol as p
+from myoreach.live.host_status import HOST_STATUS_KIND, HostStatus, decode_status
 from myoreach.live.peer import Peer
 from myoreach.live.settings import LiveSettings
 from myoreach.tasks import DEFAULT_WORKSPACE, WORKSPACE_CENTER, Workspace
+from myoreach_dashboard.relay_emg import RelayEmgRecorder
 from myoreach_dashboard.station import SafetyState, StationState, one_hot_probabilities
 
 #: Topics the dashboard receives.
-SUBSCRIPTIONS: tuple[str, ...] = ("robot.state", "intent", "emg", "estop", "presence")
+SUBSCRIPTIONS: tuple[str, ...] = (
+    "robot.state", "intent", "emg", "estop", "presence", "session.event",
+)  # fmt: skip
 
 #: A held manual direction is re-sent this often, so a restarted sensor picks it up [s].
 MANUAL_REFRESH_S = 0.5
@@ -79,6 +89,7 @@ class RelayStation:
         if not 0.0 <= effort <= 1.0:
             raise ValueError(f"effort must be in [0, 1], got {effort}")
         self.url = url
+        self._token = token
         self.effort = effort
         self.workspace = workspace
         self.session_id = session_id
@@ -97,6 +108,7 @@ class RelayStation:
         """Why the link ended for good (the relay refused the hello), else empty."""
         self._reset_xy = np.array(WORKSPACE_CENTER, dtype=np.float64)
         self.estops_seen = 0
+        self._host_status: tuple[int, HostStatus] | None = None
         self._peer = Peer(
             url, "dashboard", token, name="dashboard", subscribe=SUBSCRIPTIONS,
             timeout_s=timeout_s,
@@ -164,6 +176,10 @@ class RelayStation:
                 elif isinstance(msg, p.Estop):
                     self.estops_seen += 1
                     self._estop_latched = True
+                elif isinstance(msg, p.SessionEvent) and msg.kind == HOST_STATUS_KIND:
+                    status = decode_status(msg.detail)
+                    if status is not None:
+                        self._host_status = (msg.session_id, status)
 
     def _publish(self, msg: p.Message) -> None:
         if not self._thread.is_alive():
@@ -194,6 +210,12 @@ class RelayStation:
         """A peer of ``role`` (``robot``, ``host``, ``sensor``...) is connected, from the
         relay's presence notices."""
         return self._peer.alive(role)
+
+    def host_status(self) -> tuple[int, HostStatus] | None:
+        """(session id, status) of the host's latest status event, ``None`` before the first
+        (see :mod:`myoreach.live.host_status`)."""
+        with self._lock:
+            return self._host_status
 
     def close(self) -> None:
         """Leave the relay and stop the thread (idempotent)."""
@@ -255,6 +277,28 @@ class RelayStation:
                 return
             self._manual, self._manual_sent = cmd, now
         self._publish(p.ManualInput(direction=cmd[0], effort=cmd[1]))
+
+    def request_mvc(self, muscle: str, direction: int) -> None:
+        """The calibration wizard asks the virtual patient for a maximal voluntary contraction
+        of ``muscle``: a ``manual_input`` naming it, with the maximal push (effort 1) toward
+        ``direction`` 1..8 that loads it most (what a sensor without an MVC synthesis of one
+        muscle performs). Re-sent like :meth:`set_manual` when held."""
+        if muscle not in CHANNEL_NAMES:
+            raise ValueError(f"unknown muscle {muscle!r}")
+        if isinstance(direction, bool) or not 1 <= int(direction) < N_CLASSES:
+            raise ValueError(f"direction must be 1..{N_CLASSES - 1}, got {direction}")
+        cmd = (int(direction), 1.0)
+        now = time.monotonic()
+        with self._lock:
+            if cmd == self._manual and now - self._manual_sent < MANUAL_REFRESH_S:
+                return
+            self._manual, self._manual_sent = cmd, now
+        self._publish(p.ManualInput(direction=cmd[0], effort=1.0, mvc_muscle=muscle))
+
+    def emg_recorder(self, name: str = "calibration") -> RelayEmgRecorder:
+        """A lossless EMG capture on this station's relay (:class:`RelayEmgRecorder`; the
+        caller closes it)."""
+        return RelayEmgRecorder(self.url, self._token, name=name)
 
     def release_manual(self) -> None:
         """Give the virtual patient its own behaviour back (it follows its path)."""

@@ -1,0 +1,146 @@
+"""The calibration wizard in relay mode: a real relay and a real virtual-patient sensor process on
+127.0.0.1; the wizard's cues drive the sensor (manual_input), the EMG recorded is what arrived
+over the relay."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from myoreach.channels import CHANNEL_NAMES, EMG_FS
+from myoreach.live import protocol as p
+from myoreach.live.session_runner import free_port
+from myoreach_dashboard.calibration_mvc import MvcCalibration, mvc_push_direction
+from myoreach_dashboard.calibration_relay import RelayMvcTrialRun, RelayProtocolRun
+from myoreach_dashboard.relay_emg import RelayEmgError, RelayEmgRecorder
+from myoreach_dashboard.relay_station import RelayStation
+
+TOKEN = "station-secret"
+PHASE = 0.5  # calibration_speedup 10: 0.5 s phases, an 8.5 s protocol
+
+
+def test_manual_input_mvc_field_round_trips() -> None:
+    msg = p.ManualInput(direction=3, effort=1.0, mvc_muscle="middle_deltoid", seq=4)
+    assert p.decode(p.encode(msg)) == msg
+    assert p.decode(p.encode(p.ManualInput(direction=2))).mvc_muscle == ""  # default: no MVC
+
+
+def test_recorder_without_relay_reports() -> None:
+    with RelayEmgRecorder(f"ws://127.0.0.1:{free_port()}", TOKEN) as rec:
+        with pytest.raises(RelayEmgError, match="not reachable"):
+            rec.wait_connected(0.3)
+        assert rec.take().shape == (0, 11)
+
+
+@pytest.fixture(scope="module")
+def live_sensor(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """Relay and virtual-patient sensor as real processes; yields the relay URL."""
+    d = tmp_path_factory.mktemp("calibration_relay")
+    port = free_port()
+    env = {
+        **os.environ,
+        "MYOREACH_HEARTBEAT_TIMEOUT_S": "1.0",
+        "MYOREACH_DATA_DIR": str(d),
+        "MYOREACH_DATABASE_URL": f"sqlite:///{d / 'myoreach.db'}",
+        "MYOREACH_RELAY_PORT": str(port),
+        "MYOREACH_STATION_TOKEN": TOKEN,
+    }
+    base = [sys.executable, "-m", "myoreach.live"]
+    procs: list[subprocess.Popen[bytes]] = []
+    try:
+        relay = subprocess.Popen([*base, "relay"], env=env, stdout=subprocess.PIPE)
+        procs.append(relay)
+        assert relay.stdout is not None
+        assert b"relay listening" in relay.stdout.readline()
+        sensor = ["virtual-patient", "--path", "circle", "--wait-for-trial"]
+        procs.append(subprocess.Popen([*base, *sensor], env=env))
+        yield f"ws://127.0.0.1:{port}"
+    finally:
+        for proc in reversed(procs):
+            proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+@pytest.fixture(scope="module")
+def relay_station(live_sensor: str) -> Iterator[RelayStation]:
+    with RelayStation(live_sensor, TOKEN, timeout_s=1.0) as st:
+        st.wait_connected(10)
+        deadline = time.monotonic() + 60
+        while not st.peer_alive("sensor"):  # the sensor builds its grid on first start
+            assert time.monotonic() < deadline, "the sensor did not join the relay"
+            time.sleep(0.05)
+        yield st
+
+
+def _run(run: RelayProtocolRun | RelayMvcTrialRun, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while not run.done:
+        assert time.monotonic() < deadline, f"only {run.t:.2f} s of EMG arrived"
+        time.sleep(0.02)
+        run.step(0.02)
+    run.close()
+
+
+@pytest.mark.slow
+def test_protocol_over_the_relay_records_the_sensor_emg_under_the_cues(
+    relay_station: RelayStation,
+) -> None:
+    with relay_station.emg_recorder() as recorder:
+        recorder.wait_connected(5)
+        run = RelayProtocolRun("M", 25.0, 50.0, relay_station, recorder, phase_duration=PHASE)
+        assert run.cue().cls == 0 and run.cue().text().startswith("0 rest")
+        _run(run, 40)
+        rec = run.recording()
+        q = run.quality()
+        sources, lost, first = recorder.sources, recorder.lost, recorder.first_index
+    n_phase = round(PHASE * EMG_FS)
+    assert rec.emg.shape == (17 * n_phase, 11) and rec.emg.dtype == np.float32
+    assert (rec.region, rec.force_level) == ("M", 25.0)
+    # labels follow the cues, phase by phase
+    phases = rec.label.reshape(17, n_phase)
+    assert np.all(phases == phases[:, :1])
+    assert phases[:, 0].tolist() == [0, 1, 0, 2, 0, 3, 0, 4, 0, 5, 0, 6, 0, 7, 0, 8, 0]
+    # the EMG is the sensor process's, received over the relay without a gap
+    assert sources == {"virtual"} and lost == 0 and first is not None
+    assert q is not None and len(q) == 11
+    # ... and the patient followed the cues: the second half of each push is louder than the
+    # second half of the rests on its busiest channel (25 N pushes, the sensor's patient)
+    x = rec.emg.astype(np.float64).reshape(17, n_phase, 11)[:, n_phase // 2 :]
+    rms = np.sqrt(np.mean(x**2, axis=1))
+    rest = rms[0::2].mean(axis=0)
+    ratios = [float((rms[k] / rest).max()) for k in range(1, 17, 2)]
+    assert min(ratios) > 1.5, ratios
+    # after the run the patient rests and the arm is no longer held
+    assert relay_station.state().safety == "ok"
+
+
+@pytest.mark.slow
+def test_mvc_trial_over_the_relay(relay_station: RelayStation, grid) -> None:
+    muscle = "middle_deltoid"
+    cal = MvcCalibration(50.0)
+    with relay_station.emg_recorder() as recorder:
+        recorder.wait_connected(5)
+        run = RelayMvcTrialRun(muscle, grid, 50.0, relay_station, recorder, scale=0.5)
+        assert run.direction == mvc_push_direction(grid, muscle)
+        assert run.cue().phase == "ready"
+        _run(run, 30)
+        rec = run.recording()
+        assert recorder.sources == {"virtual"} and recorder.lost == 0
+    assert rec.emg.shape == (round(3.0 * EMG_FS), 11)
+    assert rec.label.max() == 0 and rec.force_level == 0.0
+    ratio = cal.accept(muscle, rec, scale=0.5)
+    assert ratio > 3.0, ratio  # the maximal push loads the middle deltoid
+    res = cal.result()
+    i = CHANNEL_NAMES.index(muscle)
+    assert res.measured[i] and res.measured.sum() == 1
+    assert res.mvc[i] > 0
