@@ -15,26 +15,10 @@ from __future__ import annotations
 import asyncio
 
 from myoreach.api.station import StartCommand, StationUnavailableError
-from myoreach.live import protocol as p
 from myoreach.live.settings import LiveSettings
 from myoreach.live.station_client import LiveStationClient
 
 __all__ = ["RelayLink", "StationUnavailableError"]
-
-
-class _TrialClient(LiveStationClient):
-    """The API's client plus the trial boundaries of a multi-pass session."""
-
-    async def trial_end(self, session_id: int, status: str) -> None:
-        await self._send([p.SessionEvent(session_id=session_id, kind="trial_end", detail=status)])
-
-    async def trial_start(self, session_id: int, index: int, path: str) -> None:
-        await self._send(
-            [p.SessionEvent(session_id=session_id, kind="trial_start", detail=f"{index}:{path}")]
-        )
-
-    async def session_end(self, session_id: int, status: str) -> None:
-        await self._send([p.SessionEvent(session_id=session_id, kind="session_end", detail=status)])
 
 
 class RelayLink:
@@ -49,7 +33,7 @@ class RelayLink:
     """
 
     def __init__(self, url: str, token: str, timeout_s: float = 2.0) -> None:
-        self.client = _TrialClient(url, token, timeout_s)
+        self.client = LiveStationClient(url, token, timeout_s)
 
     @classmethod
     def from_settings(cls, settings: LiveSettings) -> RelayLink:

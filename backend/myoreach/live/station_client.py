@@ -1,7 +1,8 @@
 """The API's link to a live station: :class:`myoreach.api.station.StationClient` over the relay.
 
 Each command opens a short connection to the relay (role ``api``), publishes the session
-events (``session_start`` + ``trial_start``, ``trial_end`` + ``session_end``) or an
+events (``session_start`` + ``trial_start``, ``trial_end`` + ``session_end``, or one
+``trial_start`` / ``trial_end`` / ``session_end`` of a multi-pass session) or an
 ``estop`` (then, once the robot reports the stop or after :data:`ESTOP_CONFIRM_S`, an
 ``interrupted`` trial end and the session end), and closes; the robot, host, sensor and
 station recorder act on them.
@@ -93,6 +94,20 @@ class LiveStationClient:
             p.SessionEvent(session_id=sid, kind="trial_start", detail=f"0:{command.path}"),
         ])  # fmt: skip
         return {"relay": self.url, **info}
+
+    async def trial_start(self, session_id: int, index: int, path: str) -> None:
+        """Start pass ``index`` (0-based) of a multi-pass session on ``path``."""
+        await self._send([
+            p.SessionEvent(session_id=session_id, kind="trial_start", detail=f"{index}:{path}")
+        ])  # fmt: skip
+
+    async def trial_end(self, session_id: int, status: str = "") -> None:
+        """End the running pass (``interrupted`` makes the recorder store it so)."""
+        await self._send([p.SessionEvent(session_id=session_id, kind="trial_end", detail=status)])
+
+    async def session_end(self, session_id: int, status: str = "") -> None:
+        """End the session (the recorder stops recording into it)."""
+        await self._send([p.SessionEvent(session_id=session_id, kind="session_end", detail=status)])
 
     async def stop_session(self, session_id: int) -> None:
         """End the trial and the session (the robot rests, the recorder finishes)."""
