@@ -8,6 +8,7 @@ import pytest
 from myoreach.channels import CHANNEL_NAMES
 from myoreach.patient.arm_model import MUSCLE_L0, ArmModel, ArmModelError
 from myoreach.patient.ik import ArmPlacement, solve_hand_posture
+from myoreach.tasks.workspace import DEFAULT_WORKSPACE
 
 DEG = np.pi / 180
 
@@ -92,15 +93,55 @@ def test_gravity_torque_at_90_degrees_abduction_matches_hand_computation(arm: Ar
     assert tau[ABD] - no_load[ABD] == pytest.approx(g * 5.0 * 0.62, rel=1e-4)
 
 
-def test_ik_puts_the_grip_on_the_region_centres_with_forearm_on_the_plate(arm: ArmModel) -> None:
+def _workspace_grid(n_x: int = 7, n_y: int = 4) -> list[tuple[float, float]]:
+    ws = DEFAULT_WORKSPACE
+    xs = np.linspace(ws.lower[0], ws.upper[0], n_x)
+    ys = np.linspace(ws.lower[1], ws.upper[1], n_y)
+    return [(float(x), float(y)) for x in xs for y in ys]
+
+
+def test_ik_reaches_every_point_of_the_workspace_with_the_hand_on_target(arm: ArmModel) -> None:
     pl = ArmPlacement()
-    for xy in [(-0.2, -0.525), (0.0, -0.525), (0.2, -0.525), (0.0, -0.4)]:
+    for xy in _workspace_grid():  # corners and edges included
         post = solve_hand_posture(arm, xy, pl)
-        assert post.position_error < 0.025
-        np.testing.assert_allclose(arm.hand_position(post.q), pl.to_model(xy), atol=0.025)
-        assert abs(arm.forearm_direction(post.q)[2]) < 0.25  # near horizontal
+        assert post.position_error < 1e-3, xy
+        # recompute the grip independently: trunk pose, then the arm's forward kinematics
+        rot, shoulder = pl.trunk(post.lean, post.twist)
+        grip_robot = np.array((*pl.shoulder_xy, 0.0)) + shoulder + rot @ arm.hand_position(post.q)
+        np.testing.assert_allclose(grip_robot, [xy[0], xy[1], -pl.hand_drop], atol=1e-3)
         assert np.all(post.q >= arm.joint_range[:, 0] - 1e-9)
         assert np.all(post.q <= arm.joint_range[:, 1] + 1e-9)
+        assert 0.0 <= post.lean <= np.deg2rad(pl.max_lean_deg) + 1e-9
+        assert abs(post.twist) <= np.deg2rad(pl.max_twist_deg) + 1e-9
+
+
+def test_trunk_only_moves_for_far_points_and_forearm_rises_to_the_hand(arm: ArmModel) -> None:
+    pl = ArmPlacement()
+    centre = solve_hand_posture(arm, (0.0, -0.525), pl)
+    far_left = solve_hand_posture(arm, (-0.3, -0.375), pl)
+    assert abs(centre.lean) < np.deg2rad(2) and abs(centre.twist) < np.deg2rad(3)
+    # reaching across the body to the far corner: lean forward and turn the right shoulder in
+    assert far_left.lean > np.deg2rad(5) and far_left.twist > np.deg2rad(5)
+    # without the trunk the corner is out of the arm's reach (0.62 m from GH to grip)
+    assert np.linalg.norm(pl.handle_point((-0.3, -0.375))) > 0.62
+    for xy in [(-0.2, -0.525), (0.0, -0.525), (0.2, -0.525)]:
+        post = solve_hand_posture(arm, xy, pl)
+        forearm = post.R_seat_model @ arm.forearm_direction(post.q)
+        # elbow below the hand, forearm inclined up on the plate (target 15 deg, a soft goal)
+        assert 8.0 < np.rad2deg(np.arcsin(forearm[2])) < 25.0
+
+
+def test_trunk_pose_matches_hand_computation() -> None:
+    pl = ArmPlacement(shoulder_width=0.17, hip_to_shoulder=0.55)
+    rot, shoulder = pl.trunk(np.deg2rad(20), 0.0)
+    # forward lean about the hips: the shoulder moves forward H sin and down H (1 - cos)
+    np.testing.assert_allclose(
+        shoulder, [0.0, 0.55 * np.sin(np.deg2rad(20)), -0.55 * (1 - np.cos(np.deg2rad(20)))]
+    )
+    rot, shoulder = pl.trunk(0.0, np.deg2rad(30))
+    # turning left about the trunk axis brings the right shoulder forward and medially
+    np.testing.assert_allclose(shoulder, [0.17 * (np.cos(np.pi / 6) - 1), 0.17 * 0.5, 0.0])
+    np.testing.assert_allclose(rot @ rot.T, np.eye(3), atol=1e-12)
 
 
 def test_bad_input_is_refused(arm: ArmModel) -> None:

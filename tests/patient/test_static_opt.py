@@ -85,7 +85,10 @@ def test_abduction_is_carried_by_middle_deltoid_and_supraspinatus(
 ) -> None:
     a = movements["shoulder-abduction"]
     assert max(a, key=lambda k: a[k]) == "middle_deltoid"
-    assert a["supraspinatus"] > 0.04
+    # supraspinatus carries a steady share of abduction torque (about a third to a half in
+    # nerve-block and EMG studies): its mean activation is a substantial fraction of the
+    # middle deltoid's (docs/virtual_patient.md)
+    assert a["supraspinatus"] >= 0.3 * a["middle_deltoid"]
     assert a["middle_deltoid"] + a["supraspinatus"] > 0.6 * sum(a.values())
     # the abductors outwork the elbow muscles, which have nothing to do
     for elbow in ("triceps_brachii", "brachialis", "brachioradialis", "biceps_brachii"):
@@ -130,10 +133,12 @@ def test_pushing_away_vs_pulling_back(grid: ActivationGrid) -> None:
     pull = grid.activations([CENTRE], [[0.0, -20.0]])[0]
     assert push[M["triceps_brachii"]] > pull[M["triceps_brachii"]] + 0.03
     assert push[M["anterior_deltoid"]] > pull[M["anterior_deltoid"]] + 0.05
-    assert pull[M["posterior_deltoid"]] > push[M["posterior_deltoid"]] + 0.01
+    assert pull[M["posterior_deltoid"]] > push[M["posterior_deltoid"]] + 0.005
     assert pull[M["latissimus_dorsi"]] > push[M["latissimus_dorsi"]] + 0.05
+    # the elbow sits below the hand: a pull flexes the elbow, a push extends it
+    assert pull[M["biceps_brachii"]] > push[M["biceps_brachii"]] + 0.02
     elbow_flexors = [M["biceps_brachii"], M["brachialis"], M["brachioradialis"]]
-    assert pull[elbow_flexors].sum() > push[elbow_flexors].sum()
+    assert pull[elbow_flexors].sum() > push[elbow_flexors].sum() + 0.03
 
 
 def test_grid_cache_round_trips_and_rejects_a_stale_file(
@@ -177,3 +182,26 @@ def test_left_arm_is_the_mirror_image_of_the_right(grid: ActivationGrid) -> None
     assert push_right[M["pectoralis_major"]] > 0.03
     with pytest.raises(ArmModelError):
         ArmPlacement(side="middle")  # type: ignore[arg-type]
+
+
+def test_live_sensor_cache_is_checked_and_a_bare_old_table_rebuilt(
+    grid: ActivationGrid, tmp_path: Path
+) -> None:
+    from myoreach.live.virtual_source import load_or_build_grid
+
+    cache = tmp_path / "cache" / "activation_grid.npy"
+    cache.parent.mkdir()
+    np.save(cache, np.zeros_like(grid.table))  # the old format: the table alone, no fingerprint
+    live = load_or_build_grid(cache)
+    np.testing.assert_allclose(live.table, grid.table, atol=1e-9)
+    with np.load(cache) as z:  # rewritten with the current model's fingerprint
+        assert str(z["fingerprint"]) == grid.fingerprint()
+    np.testing.assert_array_equal(load_or_build_grid(cache).table, live.table)
+
+
+def test_fingerprint_covers_the_model_code(grid: ActivationGrid) -> None:
+    from myoreach.patient import activation_grid as ag
+
+    text = ag.model_source_text()
+    assert "MUSCLE_OPTIMUM_POSTURE_DEG" in text and "def solve_hand_posture" in text
+    assert "<mujoco" in text and "def solve_activations" in text

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import numpy.typing as npt
 
 from myoreach.channels import N_CHANNELS
@@ -20,22 +19,13 @@ from myoreach.patient.virtual_patient import VirtualPatient
 
 
 def load_or_build_grid(cache: Path | None) -> ActivationGrid:
-    """The default activation grid, from ``cache`` (``.npy`` of its table) if present.
+    """The default activation grid, from ``cache`` if it was built for the current model.
 
-    Building it solves the static optimisation at every node (seconds); the table is then
-    saved to ``cache``.
+    :meth:`ActivationGrid.load_or_build` checks the cache's fingerprint (arm model, IK, static
+    optimisation, grid, placement) and rebuilds a stale or foreign file (seconds), so a model
+    change never leaves an old table in use.
     """
-    spec = GridSpec()
-    if cache is not None and cache.is_file():
-        table = np.load(cache, allow_pickle=False)
-        return ActivationGrid(spec=spec, table=table)
-    grid = ActivationGrid.build(spec=spec)
-    if cache is not None:
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cache.with_name(cache.name + ".tmp.npy")
-        np.save(tmp, grid.table)
-        tmp.replace(cache)
-    return grid
+    return ActivationGrid.load_or_build(cache, spec=GridSpec())
 
 
 class VirtualPatientSource:

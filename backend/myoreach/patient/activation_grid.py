@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field, replace
+from importlib import resources
 from pathlib import Path
 from typing import Literal
 
@@ -23,9 +24,10 @@ from myoreach.patient.static_opt import activations_for_torque, isometric_torque
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Version of the code that fills the table (muscle calibration, IK, static optimisation);
-#: part of the cache fingerprint. Bump it when any of them changes results.
-GRID_VERSION = 1
+#: Version of the table layout; part of the cache fingerprint, with the text of the arm model
+#: and of the modules that fill the table (``_MODEL_MODULES``), so that any change to the
+#: model, its calibration, the IK or the static optimisation invalidates every cache.
+GRID_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -79,11 +81,12 @@ class ActivationGrid:
         table = np.zeros((len(spec.xs), len(spec.ys), spec.n_angles, len(spec.magnitudes), 11))
         for i, x in enumerate(spec.xs):
             for j, y in enumerate(spec.ys):
-                q = solve_hand_posture(arm, (x, y), right).q
+                post = solve_hand_posture(arm, (x, y), right)
+                q = post.q
                 for k, th in enumerate(angles):
                     u = np.array([np.sin(th), np.cos(th)])
                     for m, mag in enumerate(spec.magnitudes):
-                        tau = isometric_torque(arm, q, mag * u)
+                        tau = isometric_torque(arm, q, mag * u, post.R_seat_model)
                         table[i, j, k, m] = activations_for_torque(arm, q, tau).activation
         return cls(spec=spec, table=table, placement=placement)
 
@@ -133,8 +136,8 @@ class ActivationGrid:
                 with np.load(path, allow_pickle=False) as z:
                     if str(z["fingerprint"]) == want:
                         return cls(spec=spec, table=np.array(z["table"]), placement=placement)
-            except (OSError, KeyError, ValueError):
-                pass  # unreadable cache: rebuild it
+            except (OSError, KeyError, ValueError, TypeError, AttributeError):
+                pass  # unreadable cache or an old bare-table .npy: rebuild it
         grid = cls.build(spec=spec, placement=placement)
         if path is not None:
             grid.save(Path(path))
@@ -194,9 +197,22 @@ class ActivationGrid:
         return np.clip(out, 0.0, 1.0)
 
 
+#: Modules of ``myoreach.patient`` whose source the table depends on.
+_MODEL_MODULES = ("arm_model.py", "ik.py", "static_opt.py", "activation_grid.py")
+
+
+def model_source_text() -> str:
+    """The arm model file and the source of ``_MODEL_MODULES``, concatenated."""
+    pkg = resources.files("myoreach.patient")
+    parts = [arm_xml_text()]
+    parts += [pkg.joinpath(m).read_text(encoding="utf-8") for m in _MODEL_MODULES]
+    return "\n".join(parts)
+
+
 def grid_fingerprint(spec: GridSpec, placement: ArmPlacement) -> str:
-    """SHA-256 (hex, 16 chars) of GRID_VERSION, the arm model text, grid spec and placement."""
-    h = hashlib.sha256(f"{GRID_VERSION}\n{arm_xml_text()}".encode())
+    """SHA-256 (hex, 16 chars) of GRID_VERSION, the model source (``model_source_text``),
+    the grid spec and the placement."""
+    h = hashlib.sha256(f"{GRID_VERSION}\n{model_source_text()}".encode())
     h.update(json.dumps([asdict(spec), asdict(placement)], sort_keys=True).encode())
     return h.hexdigest()[:16]
 

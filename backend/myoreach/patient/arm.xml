@@ -52,7 +52,7 @@ to within about a centimetre over the joint ranges (tests pin signs).
     <site name="infsp_origin" pos="-0.10 -0.07 -0.04"/>
     <site name="bic_origin" pos="0.0 0.012 0.03"/>
     <site name="delt1_origin" pos="0.02 0.035 0.035"/>
-    <site name="delt2_origin" pos="0.035 0.0 0.04"/>
+    <site name="delt2_origin" pos="0.02 0.0 0.03"/>
     <site name="delt3_origin" pos="-0.01 -0.05 0.03"/>
     <site name="pecm_origin" pos="-0.16 0.08 -0.05"/>
 
@@ -62,15 +62,20 @@ to within about a centimetre over the joint ranges (tests pin signs).
       <joint name="shoulder_rotation" type="hinge" axis="0 0 1" range="-90 90"/>
       <inertial pos="0 0 -0.13" mass="2.03" diaginertia="0.0133 0.0133 0.0017"/>
       <geom name="humerus_geom" type="capsule" fromto="0 0 0 0 0 -0.29" size="0.025"/>
-      <!-- humeral head: the supraspinatus tendon wraps over it (keeps its ~2.5 cm lever) -->
-      <geom name="humeral_head" type="sphere" size="0.022" rgba="0.9 0.85 0.75 0.4"/>
-      <site name="supsp_side" pos="0.0 0.0 0.04"/>
+      <!-- humeral head (r 2.5 cm): the supraspinatus tendon wraps over it, which keeps its
+           abduction lever at 2.2-2.7 cm over 0-90 deg (Otis et al. 1994) -->
+      <geom name="humeral_head" type="sphere" size="0.025" rgba="0.9 0.85 0.75 0.4"/>
+      <site name="supsp_side" pos="0.0 0.0 0.05"/>
       <site name="lat_insertion" pos="-0.01 0.015 -0.06"/>
-      <site name="supsp_insertion" pos="0.02 0.0 0.025"/>
+      <site name="supsp_insertion" pos="0.025 0.0 0.01"/>
       <site name="infsp_insertion" pos="0.015 -0.02 0.01"/>
       <site name="tri_origin" pos="0.0 -0.015 -0.10"/>
       <site name="bic_via_groove" pos="0.012 0.016 -0.01"/>
       <site name="bic_via_distal" pos="0.0 0.025 -0.24"/>
+      <!-- middle deltoid: effective line of action (acromion over the greater tubercle to the
+           deltoid tuberosity); abduction lever 1.8 cm at 0 deg rising to 3.3-3.6 cm at
+           60-90 deg (Otis et al. 1994, Liu et al. 1997) -->
+      <site name="delt2_insertion" pos="0.01 0.005 -0.12"/>
       <site name="delt_insertion" pos="0.015 0.005 -0.12"/>
       <site name="delt1_insertion" pos="0.015 0.01 -0.12"/>
       <site name="pecm_insertion" pos="0.01 0.02 -0.07"/>
@@ -114,7 +119,7 @@ to within about a centimetre over the joint ranges (tests pin signs).
     <spatial name="pectoralis_major"><site site="pecm_origin"/><site site="pecm_insertion"/></spatial>
     <spatial name="brachialis"><site site="bra_origin"/><site site="bra_insertion"/></spatial>
     <spatial name="brachioradialis"><site site="brd_origin"/><site site="brd_insertion"/></spatial>
-    <spatial name="middle_deltoid"><site site="delt2_origin"/><site site="delt_insertion"/></spatial>
+    <spatial name="middle_deltoid"><site site="delt2_origin"/><site site="delt2_insertion"/></spatial>
   </tendon>
 
   <!-- lengthrange is set by the loader (see header); range here is a placeholder it replaces -->

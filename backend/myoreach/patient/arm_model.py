@@ -52,6 +52,20 @@ _FUNCTIONAL_RANGE_DEG: Final[tuple[tuple[float, float], ...]] = (
 )
 
 
+#: Posture [deg] (``JOINT_NAMES`` order) at which a muscle's fibres are at optimal length, for
+#: muscles whose optimum is not the middle of their length range over ``_FUNCTIONAL_RANGE_DEG``
+#: (the default, which is what tendon slack lengths chosen "for peak force at mid-range"
+#: give). The supraspinatus shortens by ~0.4 L0 per radian of abduction (moment arm 2.5 cm,
+#: L0 6.8 cm), and its length range is dominated by the shallow adduction-extension corner of
+#: the grid, which put its optimum at 20 deg abduction and left it at 0.3 F0 at 90 deg. Its
+#: optimum is placed at 60 deg abduction, mid-elevation, where its synergist the middle
+#: deltoid also peaks; the supraspinatus then keeps ~0.9 F0 over 20-90 deg, in line with its
+#: roughly constant share of abduction torque in nerve-block studies (Howell et al. 1986).
+MUSCLE_OPTIMUM_POSTURE_DEG: Final[dict[str, tuple[float, float, float, float]]] = {
+    "supraspinatus": (60.0, 0.0, 0.0, 0.0),
+}
+
+
 class ArmModelError(ValueError):
     """The arm model is inconsistent or was given a bad posture."""
 
@@ -112,11 +126,15 @@ class ArmModel:
         for i, name in enumerate(CHANNEL_NAMES):
             l0 = MUSCLE_L0[name]
             delta = (hi[i] - lo[i]) / l0
-            r0, r1 = 1.0 - delta / 2.0, 1.0 + delta / 2.0
+            r0 = 1.0 - delta / 2.0
+            if name in MUSCLE_OPTIMUM_POSTURE_DEG:
+                l_opt = self.tendon_lengths(np.deg2rad(MUSCLE_OPTIMUM_POSTURE_DEG[name]))[i]
+                r0 = 1.0 - (l_opt - lo[i]) / l0
+            r1 = r0 + delta
             self.model.actuator_lengthrange[i] = (lo[i], hi[i])
             self.model.actuator_gainprm[i, 0:2] = (r0, r1)
             # widen the force-length curve's support when the excursion is large (biarticular)
-            self.model.actuator_gainprm[i, 4] = min(0.5, r0 - 0.3)
+            self.model.actuator_gainprm[i, 4] = max(0.05, min(0.5, r0 - 0.3))
             self.model.actuator_gainprm[i, 5] = max(1.6, r1 + 0.3)
             # no passive fibre force: this simplified model has no ligaments or capsule to
             # balance it, so passive tension would only add spurious torques

@@ -1,9 +1,14 @@
 """Posture of the arm with the hand on the robot handle: where the patient sits, and the IK.
 
-The patient sits in front of the workspace (toward -y), right shoulder at ``shoulder_xy`` in the
-robot base frame, forearm resting on the support plate (kept near horizontal). The inverse
-kinematics finds the posture ``q`` (4,) [rad] putting the grip on a point ``(x, y)`` [m] of the
-workspace plane, ``hand_drop`` below the shoulder, by damped least squares (scipy).
+The patient sits in front of the workspace (toward -y), upright right shoulder at
+``shoulder_xy`` in the robot base frame, gripping the vertical handle ``hand_drop`` below the
+shoulder with the forearm on the handle's support plate, inclined up toward the hand by
+``forearm_incline_deg`` (elbow below the hand). For points far from the shoulder the trunk
+leans forward at the hips and turns about its long axis, as a seated person does to reach;
+these two trunk angles are part of the IK and cost more than arm motion, so they stay small
+where the arm alone reaches. The IK finds the posture ``q`` (4,) [rad] and the trunk angles
+putting the grip on a point ``(x, y)`` [m] of the handle plane by bounded least squares
+(scipy), with the elbow kept out of the trunk.
 """
 
 from __future__ import annotations
@@ -22,31 +27,55 @@ FloatArray = npt.NDArray[np.float64]
 #: Posture the IK starts from and is weakly drawn to [rad]: arm forward, elbow bent.
 Q_NOMINAL = np.array([0.0, 0.8, -0.2, 1.5])
 
-#: Lower bound of shoulder abduction in the IK [rad]: the elbow stays clear of the trunk.
-IK_MIN_ABDUCTION = -0.26
-
-#: Weight of the pull toward Q_NOMINAL (resolves the redundancy of 4 joints for 3 + 1 goals).
+#: Weight of the pull toward Q_NOMINAL (resolves the redundancy of the arm's joints) [1/rad].
 NOMINAL_WEIGHT = 0.07
+
+#: Weight of the hand-on-target residual [1/m]: large, so the grip lands within micrometres.
+POSITION_WEIGHT = 300.0
+
+#: Weight of the trunk angles [1/rad]: leaning or turning costs ~4x as much as arm motion.
+TRUNK_WEIGHT = 0.3
+
+#: Half-extent of the trunk (thorax) in the model frame [m], grown by the arm's radius: the
+#: elbow stays outside this box (model frame, GH-centred): x, y, z ranges.
+_TRUNK_BOX = ((-0.34, -0.005), (-0.14, 0.10), (-0.45, 0.05))
+
+#: Weight of the elbow-in-trunk penetration residual [1/m].
+_COLLISION_WEIGHT = 30.0
 
 
 @dataclass(frozen=True)
 class ArmPlacement:
-    """Where the patient's working shoulder is relative to the robot.
+    """Where the patient's working shoulder is relative to the robot, and how they sit.
 
     Attributes:
-        shoulder_xy: Right glenohumeral joint centre in the robot base frame (x, y) [m]. The
-            default puts the trunk about 0.3 m in front of the workspace centre (0, -0.525),
-            the shoulder 0.10 m right of the midline.
-        hand_drop: Height of the shoulder above the handle [m].
-        forearm_weight: Weight of the "forearm on the support plate" (horizontal) term.
+        shoulder_xy: Right glenohumeral joint centre of the upright trunk in the robot base
+            frame (x, y) [m]. The default puts the trunk about 0.3 m in front of the workspace
+            centre (0, -0.525), the shoulder 0.10 m right of the workspace midline.
+        hand_drop: Height of the upright shoulder above the grip [m] (seated at a table:
+            shoulder ~0.3 m above the table top, grip ~0.13 m above it).
+        forearm_incline_deg: Elevation of the forearm (elbow to grip) above the horizontal
+            [deg]: the support plate carries the forearm with the elbow below the hand.
+        forearm_weight: Weight of the forearm-incline term of the IK.
+        shoulder_width: Lateral distance of the GH centre from the trunk's long axis [m]
+            (half the biacromial breadth less the acromion overhang).
+        hip_to_shoulder: Height of the shoulder above the hip joints, the pivot of forward
+            lean, when seated upright [m].
+        max_lean_deg: Largest forward lean of the trunk at the hips [deg].
+        max_twist_deg: Largest axial rotation of the trunk, either way [deg].
         side: The affected (working) arm. The model is a right arm; a left arm is its mirror
             image about the patient's midline x = 0 (shoulder at (-shoulder_xy[0],
             shoulder_xy[1])), handled by mirroring x of positions and forces.
     """
 
     shoulder_xy: tuple[float, float] = (0.10, -0.85)
-    hand_drop: float = 0.22
-    forearm_weight: float = 0.05
+    hand_drop: float = 0.17
+    forearm_incline_deg: float = 15.0
+    forearm_weight: float = 0.3
+    shoulder_width: float = 0.17
+    hip_to_shoulder: float = 0.55
+    max_lean_deg: float = 30.0
+    max_twist_deg: float = 30.0
     side: Literal["right", "left"] = "right"
 
     def __post_init__(self) -> None:
@@ -58,18 +87,35 @@ class ArmPlacement:
         """+1 for the right arm, -1 for the left (sign applied to robot-frame x)."""
         return 1.0 if self.side == "right" else -1.0
 
-    def to_model(self, xy: npt.ArrayLike) -> FloatArray:
-        """Robot-frame handle point ``xy`` (2,) [m] -> model-frame grip target (3,) [m]."""
+    def handle_point(self, xy: npt.ArrayLike) -> FloatArray:
+        """Robot-frame handle point ``xy`` (2,) [m] -> grip target (3,) [m] in the right-arm
+        frame of the upright seat (robot axes, origin at the upright right shoulder)."""
         p = np.asarray(xy, dtype=np.float64)
         if p.shape != (2,) or not np.all(np.isfinite(p)):
             raise ArmModelError(f"hand position must be a finite (x, y), got {xy!r}")
         return np.array(
-            [
-                self.mirror * p[0] - self.shoulder_xy[0],
-                p[1] - self.shoulder_xy[1],
-                -self.hand_drop,
-            ]
+            [self.mirror * p[0] - self.shoulder_xy[0], p[1] - self.shoulder_xy[1], -self.hand_drop]
         )
+
+    def to_model(self, xy: npt.ArrayLike) -> FloatArray:
+        """Robot-frame handle point ``xy`` (2,) [m] -> model-frame grip target (3,) [m] with
+        the trunk upright (see :meth:`HandPosture.target_model` for the leaning trunk)."""
+        return self.handle_point(xy)
+
+    def trunk(self, lean: float, twist: float) -> tuple[FloatArray, FloatArray]:
+        """Thorax pose for forward ``lean`` and leftward ``twist`` [rad].
+
+        Returns:
+            ``R_seat_model`` (3, 3): the model (thorax) axes in the upright-seat frame, and
+            ``p_seat_shoulder`` (3,) [m]: where the shoulder has moved to in that frame.
+        """
+        cl, sl = np.cos(lean), np.sin(lean)
+        ct, st = np.cos(twist), np.sin(twist)
+        r_lean = np.array([[1.0, 0.0, 0.0], [0.0, cl, sl], [0.0, -sl, cl]])  # top goes +y
+        r_twist = np.array([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]])  # CCW from above
+        rot = r_twist @ r_lean
+        hip = np.array([-self.shoulder_width, 0.0, -self.hip_to_shoulder])
+        return rot, hip + rot @ np.array([self.shoulder_width, 0.0, self.hip_to_shoulder])
 
 
 @dataclass(frozen=True)
@@ -79,10 +125,24 @@ class HandPosture:
     Attributes:
         q: Joint angles (4,) [rad].
         position_error: Distance between grip and target [m] (> 0 if out of reach).
+        lean: Forward lean of the trunk at the hips [rad].
+        twist: Axial rotation of the trunk [rad], + = turned to the left (right shoulder
+            forward).
+        R_seat_model: Thorax (model) axes in the robot-aligned seat frame (3, 3); maps
+            model-frame vectors to robot-frame vectors (of the right arm).
     """
 
     q: FloatArray
     position_error: float
+    lean: float = 0.0
+    twist: float = 0.0
+    R_seat_model: FloatArray | None = None
+
+    def force_to_model(self, force_xy: npt.ArrayLike) -> FloatArray:
+        """Horizontal robot-frame hand force (2,) [N] -> model-frame force (3,) [N]."""
+        f = np.asarray(force_xy, dtype=np.float64)
+        f3 = np.array([f[0], f[1], 0.0])
+        return f3 if self.R_seat_model is None else np.asarray(self.R_seat_model.T @ f3)
 
 
 def solve_hand_posture(
@@ -91,22 +151,48 @@ def solve_hand_posture(
     placement: ArmPlacement | None = None,
     q0: npt.ArrayLike | None = None,
 ) -> HandPosture:
-    """Posture with the grip on robot-frame point ``xy`` (2,) [m], forearm near horizontal.
+    """Posture with the grip on robot-frame point ``xy`` (2,) [m] (right-arm coordinates if
+    ``placement.side`` is ``"left"``: the point is mirrored first).
 
-    Points out of reach get the closest reachable posture (``position_error`` > 0); trunk
-    lean is not modelled.
+    Minimises the arm's distance from ``Q_NOMINAL``, the trunk angles and the forearm's
+    deviation from its incline, with the grip on the target (weight ``POSITION_WEIGHT``) and
+    the elbow outside the trunk. Points out of reach get the closest posture
+    (``position_error`` > 0); every point of the paper's workspace is reached (tested).
     """
     pl = placement or ArmPlacement()
-    target = pl.to_model(xy)
-    lo, hi = arm.joint_range[:, 0].copy(), arm.joint_range[:, 1]
-    lo[0] = max(lo[0], IK_MIN_ABDUCTION)
+    target = pl.handle_point(xy)
+    lo = np.concatenate([arm.joint_range[:, 0], [0.0, -np.deg2rad(pl.max_twist_deg)]])
+    hi = np.concatenate(
+        [arm.joint_range[:, 1], [np.deg2rad(pl.max_lean_deg), np.deg2rad(pl.max_twist_deg)]]
+    )
+    sin_incline = np.sin(np.deg2rad(pl.forearm_incline_deg))
+    box_lo = np.array([b[0] for b in _TRUNK_BOX])
+    box_hi = np.array([b[1] for b in _TRUNK_BOX])
+    elbow_body = 2  # humerus = 1, forearm = 2 (its origin is the elbow)
 
-    def residual(q: FloatArray) -> FloatArray:
-        err = arm.hand_position(q) - target
-        tilt = arm.forearm_direction(q)[2]
-        return np.concatenate([err, [pl.forearm_weight * tilt], NOMINAL_WEIGHT * (q - Q_NOMINAL)])
+    def residual(z: FloatArray) -> FloatArray:
+        q, lean, twist = z[:4], z[4], z[5]
+        rot, shoulder = pl.trunk(lean, twist)
+        grip = shoulder + rot @ arm.hand_position(q)
+        incline = (rot @ arm.forearm_direction(q))[2]
+        elbow = np.array(arm.data.xpos[elbow_body])
+        depth = np.min(np.concatenate([elbow - box_lo, box_hi - elbow]))
+        return np.concatenate(
+            [
+                POSITION_WEIGHT * (grip - target),
+                [pl.forearm_weight * (incline - sin_incline)],
+                NOMINAL_WEIGHT * (q - Q_NOMINAL),
+                [TRUNK_WEIGHT * lean, TRUNK_WEIGHT * twist],
+                [_COLLISION_WEIGHT * max(depth, 0.0)],
+            ]
+        )
 
-    start = np.clip(Q_NOMINAL if q0 is None else np.asarray(q0, dtype=np.float64), lo, hi)
-    sol = least_squares(residual, start, bounds=(lo, hi), xtol=1e-10, ftol=1e-10)
-    q = np.asarray(sol.x, dtype=np.float64)
-    return HandPosture(q=q, position_error=float(np.linalg.norm(arm.hand_position(q) - target)))
+    start_q = Q_NOMINAL if q0 is None else np.asarray(q0, dtype=np.float64)
+    start = np.clip(np.concatenate([start_q, [0.0, 0.0]]), lo, hi)
+    sol = least_squares(residual, start, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    z = np.asarray(sol.x, dtype=np.float64)
+    rot, shoulder = pl.trunk(z[4], z[5])
+    err = float(np.linalg.norm(shoulder + rot @ arm.hand_position(z[:4]) - target))
+    return HandPosture(
+        q=z[:4], position_error=err, lean=float(z[4]), twist=float(z[5]), R_seat_model=rot
+    )

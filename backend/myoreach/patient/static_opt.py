@@ -92,15 +92,29 @@ def activations_for_torque(
     return solve_activations(moment, active, passive, np.asarray(torque, dtype=np.float64))
 
 
-def isometric_torque(arm: ArmModel, q: npt.ArrayLike, hand_force_xy: npt.ArrayLike) -> FloatArray:
+def isometric_torque(
+    arm: ArmModel,
+    q: npt.ArrayLike,
+    hand_force_xy: npt.ArrayLike,
+    R_seat_model: npt.ArrayLike | None = None,
+) -> FloatArray:
     """Joint torques (4,) [N m] for the hand to push on the handle with ``hand_force_xy`` [N].
 
     The handle pushes back with the opposite force, so the muscles must produce
-    ``J^T F_hand`` (J: grip Jacobian). Gravity is carried by the support plate (the paper's
-    forearm rests on it), so it does not appear.
+    ``J^T F_hand`` (J: grip Jacobian in the model frame). The force is horizontal in the robot
+    frame; ``R_seat_model`` (3, 3) (from :class:`~myoreach.patient.ik.HandPosture`, the
+    thorax axes when the trunk leans or turns) brings it into the model frame (identity if
+    ``None``). Gravity is carried by the support plate (the paper's forearm rests on it), so it
+    does not appear.
     """
     f = np.asarray(hand_force_xy, dtype=np.float64)
     if f.shape != (2,) or not np.all(np.isfinite(f)):
         raise ArmModelError(f"hand force must be a finite (Fx, Fy) [N], got {hand_force_xy!r}")
+    f3 = np.array([f[0], f[1], 0.0])
+    if R_seat_model is not None:
+        rot = np.asarray(R_seat_model, dtype=np.float64)
+        if rot.shape != (3, 3):
+            raise ArmModelError(f"R_seat_model must be (3, 3), got shape {rot.shape}")
+        f3 = rot.T @ f3
     jac = arm.hand_jacobian(q)
-    return np.asarray(jac.T @ np.array([f[0], f[1], 0.0]), dtype=np.float64)
+    return np.asarray(jac.T @ f3, dtype=np.float64)
