@@ -52,6 +52,21 @@ def test_evaluate_json_contract(app, recordings, tmp_path):
     assert (tmp_path / "confusion_synthetic_paper_lda-htd.png").stat().st_size > 1000
 
 
+def test_evaluate_takes_tuned_hyperparameters(app, recordings, tmp_path):
+    best = tmp_path / "tune.json"
+    best.write_text(json.dumps({"best_params": {"num_filters_1": 5, "dense_units": 16}}))
+    args = ["evaluate", "--dataset", "synthetic", "--data", str(recordings), "--protocol"]
+    args += ["paper", "--arch", "cnn", "--epochs", "1", "--threads", "1", "--json"]
+    res = CliRunner().invoke(app, [*args, "--hp", str(best)])
+    assert res.exit_code == 0, res.output
+    hp = json.loads(res.stdout)["hyperparameters"]
+    assert hp["num_filters_1"] == 5 and hp["dense_units"] == 16 and hp["num_filters_2"] == 64
+    for bad in ('{"bogus": 1}', '{"dropout_rate": 2}', "[1, 2]", str(tmp_path / "none.json")):
+        res = CliRunner().invoke(app, [*args, "--hp", bad])
+        assert res.exit_code == 2, (bad, res.output)
+        assert "error:" in res.output and "Traceback" not in res.output
+
+
 def test_evaluate_bad_input_exits_cleanly(app, recordings, tmp_path):
     runner = CliRunner()
     cases = [

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
-from typing import NoReturn
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING, NoReturn
 
 import typer
 from rich.console import Console
+
+if TYPE_CHECKING:
+    from myoreach_models.hyperparameters import Hyperparameters
 
 
 def err_console() -> Console:
@@ -37,6 +42,33 @@ def parse_subjects(text: str | None) -> list[int] | None:
     if not out or min(out) < 1:
         fail(f"--subjects must name subjects >= 1, got {text!r}")
     return out
+
+
+def parse_hyperparameters(text: str | None) -> Hyperparameters | None:
+    """``--hp``: a JSON object of Table 1 values (e.g. ``myoreach tune``'s ``best_params``),
+    inline or in a file; missing names keep their defaults. None → None."""
+    from myoreach_models.hyperparameters import HyperparameterError, Hyperparameters
+
+    if text is None or not text.strip():
+        return None
+    source = text
+    if not text.lstrip().startswith("{"):
+        path = Path(text)
+        if not path.is_file():
+            fail(f"--hp: {text!r} is neither a JSON object nor a file")
+        source = path.read_text()
+    try:
+        values = json.loads(source)
+    except json.JSONDecodeError as exc:
+        fail(f"--hp: not valid JSON: {exc}")
+    if isinstance(values, dict) and isinstance(values.get("best_params"), dict):
+        values = values["best_params"]  # the JSON that `myoreach tune --json` prints
+    if not isinstance(values, dict):
+        fail("--hp must be a JSON object of hyperparameter names and values")
+    try:
+        return Hyperparameters.from_dict(values)
+    except (HyperparameterError, TypeError) as exc:
+        fail(f"--hp: {exc}")
 
 
 def user_errors() -> tuple[type[Exception], ...]:

@@ -6,11 +6,20 @@ import json
 import math
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from myoreach_models.commands.common import err_console, fail, parse_subjects, user_errors
+from myoreach_models.commands.common import (
+    err_console,
+    fail,
+    parse_hyperparameters,
+    parse_subjects,
+    user_errors,
+)
+
+if TYPE_CHECKING:
+    from myoreach_models.hyperparameters import Hyperparameters
 
 
 class DatasetName(StrEnum):
@@ -47,6 +56,7 @@ def run_evaluation(
     threads: int = 2,
     progress: bool = True,
     settle: float | None = None,
+    hp: Hyperparameters | None = None,
 ) -> dict[str, Any]:
     """Run one evaluation and return its result dict (see :mod:`myoreach_models.evaluation`)."""
     from myoreach_models.datasets.synthetic import PAPER_SETTLE_S
@@ -59,7 +69,7 @@ def run_evaluation(
     from myoreach_models.factory import make_classifier
 
     make_classifier(arch)  # fail early on a bad name
-    make = maker(arch, epochs=epochs, threads=threads)
+    make = maker(arch, hp, epochs=epochs, threads=threads)
     console = err_console()
 
     def report(unit: int, res: RunResult) -> None:
@@ -90,6 +100,8 @@ def run_evaluation(
             data, protocol, make, subjects=subjects, progress=progress, on_result=report
         )
     result["arch"] = arch
+    if hp is not None:
+        result["hyperparameters"] = hp.to_dict()
     return result
 
 
@@ -128,6 +140,14 @@ def evaluate_cmd(
             "change [s] (default 1.0, the paper protocol; 0 keeps the transitions)."
         ),
     ] = None,
+    hp: Annotated[
+        str | None,
+        typer.Option(
+            "--hp",
+            help="Network hyperparameters: JSON object or file (e.g. the output of tune "
+            "--json); default Table 1.",
+        ),
+    ] = None,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     plot_dir: Annotated[
@@ -144,6 +164,7 @@ def evaluate_cmd(
         fail("--epochs must be >= 1")
     if settle is not None and not settle >= 0:
         fail("--settle must be >= 0")
+    hyper = parse_hyperparameters(hp)
     try:
         result = run_evaluation(
             dataset.value,
@@ -157,6 +178,7 @@ def evaluate_cmd(
             threads=threads,
             progress=True,
             settle=settle,
+            hp=hyper,
         )
         if plot_dir is not None:
             from myoreach_models.plots import plot_confusion

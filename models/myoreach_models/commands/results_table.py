@@ -9,7 +9,13 @@ from typing import Annotated, Any
 
 import typer
 
-from myoreach_models.commands.common import err_console, fail, parse_subjects, user_errors
+from myoreach_models.commands.common import (
+    err_console,
+    fail,
+    parse_hyperparameters,
+    parse_subjects,
+    user_errors,
+)
 from myoreach_models.commands.evaluate import LIBEMG_REFERENCE, run_evaluation, strict_json
 
 BEGIN = "<!-- results-table:begin -->"
@@ -99,6 +105,14 @@ def results_table_cmd(
         float | None,
         typer.Option(help="Synthetic: transition left out after each cue change [s] (1.0)."),
     ] = None,
+    hp: Annotated[
+        str | None,
+        typer.Option("--hp", help="Network hyperparameters (JSON object or file), all archs."),
+    ] = None,
+    label: Annotated[
+        str | None,
+        typer.Option(help="Row name suffix for these runs, e.g. 'tuned' → 'mlcnn (tuned)'."),
+    ] = None,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     only_cached: Annotated[
         bool, typer.Option(help="Render the cached runs only; skip (do not run) missing ones.")
@@ -122,6 +136,9 @@ def results_table_cmd(
     settle_s = PAPER_SETTLE_S if settle is None else settle
     if not settle_s >= 0:
         fail("--settle must be >= 0")
+    hyper = parse_hyperparameters(hp)
+    if hyper is not None and not label:
+        fail("--hp needs a --label (it names the rows and the cache entries)")
 
     console = err_console()
     cache.mkdir(parents=True, exist_ok=True)
@@ -134,6 +151,8 @@ def results_table_cmd(
                 tag = f"{dataset}_{protocol}_{region or 'subjects'}_{arch}_e{ep}"
                 if dataset == "synthetic":
                     tag += f"_s{settle_s:g}" + (f"_i{increment}" if increment else "")
+                if label:
+                    tag += f"_{label}"
                 path = cache / f"{tag}.json"
                 if path.exists():
                     results.append(json.loads(path.read_text()))
@@ -154,7 +173,10 @@ def results_table_cmd(
                     increment=increment,
                     threads=threads,
                     settle=settle_s,
+                    hp=hyper,
                 )
+                if label:
+                    res["arch"] = f"{arch} ({label})"
                 path.write_text(json.dumps(strict_json(res)))
                 results.append(res)
     except user_errors() as exc:
