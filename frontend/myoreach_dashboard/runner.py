@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from myoreach.api.export.rows import METRIC_COLUMNS
+from myoreach.live.host_status import HostStatus
 from myoreach.metrics import compute_metrics
 from myoreach.tasks import PATH_NAMES, PathTracker, TaskPath, direction_class, get_path
 from myoreach_dashboard.calibration import MAX_FORCE
@@ -119,7 +120,8 @@ class SessionRunner:
             robot; ``manual``/``chain`` send the held direction as the virtual patient's
             manual input, ``virtual`` leaves the patient its own behaviour) and stores no
             trials or robot samples (the station recorder does); it still shows the metrics
-            of each pass computed from the robot states it saw.
+            of each pass computed from the robot states it saw. The host loads the session
+            patient's models at its start; :meth:`host_status` tells what it reported.
     """
 
     def __init__(
@@ -159,6 +161,18 @@ class SessionRunner:
         """(status, number of finished passes, progress of the current pass) read together."""
         with self._lock:
             return self.status, len(self.results), self.progress
+
+    def host_status(self) -> HostStatus | None:
+        """In relay mode, the host's latest status for the current session (its patient's
+        models loading, ready, or the error that keeps it from classifying: the arm rests);
+        ``None`` without relay, before a session, or before the host reported on it."""
+        getter = getattr(self.station, "host_status", None)
+        if self.relay is None or getter is None or self.session_id is None:
+            return None
+        got: tuple[int, HostStatus] | None = getter()
+        if got is None or got[0] != self.session_id:
+            return None
+        return got[1]
 
     # --- commands -------------------------------------------------------------------------
     def start(self, plan: SessionPlan) -> int:

@@ -64,6 +64,24 @@ class EmgEnvelopeBuffer:
         return (t, *(self.values[:, c].copy() for c in range(self.values.shape[1])))
 
 
+def host_status_text(runner: SessionRunner) -> str:
+    """Markdown line of the host's models for the runner's session (relay mode only): which
+    model serves each region, or the host's error in bold (no intents: the arm rests)."""
+    if runner.relay is None or runner.session_id is None:
+        return ""
+    st = runner.host_status()
+    if st is None:
+        waiting = runner.status in ("running", "paused")
+        return "_Classifier: waiting for the host to load the patient's models…_" if waiting else ""
+    if st.state == "error":
+        return f"**Classifier not running: {st.message}**"
+    if st.state == "loading":
+        return f"_Classifier: {st.message}…_"
+    borrowed = [n for n in st.notes if "nearest" in n]
+    extra = "".join(f"  \n_{n}_" for n in borrowed)
+    return f"Classifier: {st.message}{extra}"
+
+
 class SessionPanel:
     """Builds the session widgets in ``client``'s GUI (call inside a tab context).
 
@@ -105,6 +123,7 @@ class SessionPanel:
         self.reset_button = gui.add_button("Reset emergency stop")
         self.steer = gui.add_button_group("Steer", options=STEER_OPTIONS)
         self.message = gui.add_markdown("")
+        self.host = gui.add_markdown("")
         self.status = gui.add_markdown("")
         self.metrics = gui.add_markdown("")
         self.probabilities = gui.add_markdown("")
@@ -174,6 +193,7 @@ class SessionPanel:
             f"Patient **{patient_code}**" if patient_code else "_No patient opened (Patients tab)._"
         )
         status, n_done, progress = r.snapshot()
+        self.host.content = host_status_text(r)
         x, y = state.handle_xy
         safety = "**EMERGENCY STOP**" if state.safety == "emergency_stop" else state.safety
         self.status.content = (

@@ -1,9 +1,10 @@
 """The model registry: trained classifiers as database rows (``classifier_models``) plus one
 artifact file each; loading checks the live stream against the stored metadata.
 
-The host asks :meth:`ModelRegistry.load_active` for a patient's model of one region (falling
-back to the patient's all-region model) and :class:`RegionModels` picks the L/M/R model from
-the cursor position.
+The host asks :meth:`ModelRegistry.resolve_regions` which model serves each region L/M/R of
+a patient: the region's own active model, else the patient's all-region model, else the
+nearest region's model (:data:`NEAREST_REGIONS`); :class:`RegionModels` loads them and picks
+the L/M/R model from the cursor position.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Final, Literal
 
 from numpy.typing import ArrayLike
 from sqlalchemy import ColumnElement, Engine, select, update
@@ -28,6 +29,47 @@ from myoreach_models.stream_spec import StreamMismatchError, StreamSpec
 
 class RegistryError(LookupError):
     """No such model, or its artifact is missing or disagrees with its row."""
+
+
+#: Regions whose model a region without its own (and without an all-region model) borrows,
+#: nearest first: M borders L and R; L and R are each other's far neighbours.
+NEAREST_REGIONS: Final[dict[str, tuple[str, ...]]] = {
+    "L": ("M", "R"),
+    "M": ("L", "R"),
+    "R": ("M", "L"),
+}
+
+RegionSource = Literal["region", "all-region", "nearest"]
+
+
+@dataclass(frozen=True)
+class RegionChoice:
+    """Which registered model serves one region of the workspace.
+
+    Attributes:
+        region: the region served (``L``, ``M``, ``R``).
+        model_id: id of the model row.
+        source: ``region`` (its own model), ``all-region`` (the patient's all-region model)
+            or ``nearest`` (borrowed from the nearest region that has one).
+        model_region: region the model was trained for (``None``: all regions).
+    """
+
+    region: str
+    model_id: int
+    source: RegionSource
+    model_region: str | None
+
+    @property
+    def note(self) -> str:
+        """One line saying which model serves the region and why."""
+        if self.source == "region":
+            return f"region {self.region}: its own model {self.model_id}"
+        if self.source == "all-region":
+            return f"region {self.region}: all-region model {self.model_id}"
+        return (
+            f"region {self.region}: no own or all-region model, using the nearest region "
+            f"{self.model_region}'s model {self.model_id}"
+        )
 
 
 def hash_files(paths: Iterable[Path]) -> str:
@@ -165,6 +207,38 @@ class ModelRegistry:
                     return row
         return None
 
+    def resolve_regions(self, patient_id: int | None) -> dict[str, RegionChoice]:
+        """The model serving each region L/M/R of the patient (one read of its active rows).
+
+        Per region: its own active model, else the patient's active all-region model, else
+        the active model of the nearest region that has one (:data:`NEAREST_REGIONS`).
+
+        Raises:
+            RegistryError: the patient has no active model at all.
+        """
+        q = select(ClassifierModel.id, ClassifierModel.region).where(
+            ClassifierModel.active.is_(True), _patient_is(patient_id)
+        )
+        newest: dict[str | None, int] = {}
+        with self._sessions() as s:
+            for model_id, region in s.execute(q.order_by(ClassifierModel.id.asc())):
+                newest[region] = int(model_id)  # ascending ids: the newest wins
+        if not newest:
+            raise RegistryError(
+                f"no active model for patient {patient_id} in any region (L, M, R or "
+                "all-region); train the patient's models in the calibration wizard"
+            )
+        out: dict[str, RegionChoice] = {}
+        for r in REGIONS:
+            if r in newest:
+                out[r] = RegionChoice(r, newest[r], "region", r)
+            elif None in newest:
+                out[r] = RegionChoice(r, newest[None], "all-region", None)
+            else:
+                near = next(n for n in NEAREST_REGIONS[r] if n in newest)
+                out[r] = RegionChoice(r, newest[near], "nearest", near)
+        return out
+
     def load(
         self,
         model_id: int,
@@ -226,8 +300,13 @@ class ModelRegistry:
 class RegionModels:
     """A patient's L/M/R models, picked by the cursor's region of the workspace.
 
-    Regions without their own model use the patient's all-region model (as
-    :meth:`ModelRegistry.active_row` resolves them).
+    Regions without their own model use the patient's all-region model, else the nearest
+    region's (as :meth:`ModelRegistry.resolve_regions` resolves them; :attr:`choices`).
+    A model serving several regions is loaded once.
+
+    Raises:
+        RegistryError: the patient has no active model.
+        StreamMismatchError: a model does not fit the stream properties ``stream``.
     """
 
     def __init__(
@@ -238,8 +317,13 @@ class RegionModels:
         **stream: Any,
     ) -> None:
         self.workspace = workspace or Workspace()
+        self.choices = registry.resolve_regions(patient_id)
+        loaded: dict[int, LoadedModel] = {}
+        for c in self.choices.values():
+            if c.model_id not in loaded:
+                loaded[c.model_id] = registry.load(c.model_id, **stream)
         self.models: dict[str, LoadedModel] = {
-            r: registry.load_active(patient_id, r, **stream) for r in REGIONS
+            r: loaded[c.model_id] for r, c in self.choices.items()
         }
 
     def for_cursor(self, xy: ArrayLike) -> LoadedModel:

@@ -6,6 +6,17 @@ through the :class:`~myoreach.live.host_pipeline.IntentPipeline` in a worker thr
 work leaves the event loop); the decisions are published as
 :class:`~myoreach.live.protocol.Intent` messages whose ``stamps`` carry, per stage, the
 monotonic time it finished, starting with ``emg_sent`` (the sensor's stamp of the chunk).
+
+Per-session patient models: given :class:`~myoreach.live.patient_models.PatientPipelines`,
+the host takes the patient of each ``session_start`` (its detail's ``patient_id``) and
+builds that session's pipeline on the patient's active models, in a worker thread, reusing
+models already loaded when the set of model ids is unchanged (so a model the wizard
+activated is used from the next session on, without a restart). From the ``session_start``
+until the models are in, and for the whole session when they cannot be loaded (no trained
+model, a model that does not fit the stream) or the event names no patient, the host emits
+no intent (the robot rests) and never the previous patient's; it says so in ``host_status``
+events (:mod:`myoreach.live.host_status`). Without ``session_start`` (a station started for
+one patient) the pipeline given at construction serves every chunk.
 """
 
 from __future__ import annotations
@@ -14,12 +25,17 @@ import asyncio
 import json
 import time
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
-from myoreach.channels import EMG_FS
+from myoreach.channels import EMG_FS, N_CHANNELS
 from myoreach.live import protocol as p
 from myoreach.live.emg_source import ChunkError, validate_chunk
 from myoreach.live.host_pipeline import IntentPipeline
+from myoreach.live.host_status import HOST_STATUS_KIND, HostStatus, encode_status
 from myoreach.live.peer import Peer
+
+if TYPE_CHECKING:
+    from myoreach.live.patient_models import PatientPipelines, PreparedSession
 
 SUBSCRIPTIONS: tuple[str, ...] = ("emg", "robot.state", "session.event")
 
@@ -46,36 +62,152 @@ class HostCounters:
     intents: int = 0
     last_error: str = ""
     refused_reasons: list[str] = field(default_factory=list)
+    sessions: int = 0
+    """``session_start`` events that named a patient."""
+    model_loads: int = 0
+    """Sessions whose models were read from the registry's artifacts."""
+    model_reuses: int = 0
+    """Sessions that reused models already loaded (same patient, same model ids)."""
+    model_errors: int = 0
+    """Sessions without usable models (no intents for them)."""
+    chunks_without_model: int = 0
+    """Valid chunks consumed while no model served the session (rest)."""
+    intents_dropped: int = 0
+    """Decisions of a pipeline replaced by a newer session while they were computed."""
 
 
 class HostService:
-    """Runs one pipeline on the chunks arriving at ``peer``.
+    """Runs the session's pipeline on the chunks arriving at ``peer``.
 
     Args:
         peer: a peer with role ``host`` subscribed to :data:`SUBSCRIPTIONS`.
-        pipeline: the intent pipeline of this patient.
+        pipeline: the pipeline serving chunks before any ``session_start`` (``None``: none,
+            rest until a session's models are loaded).
         expected_fs: rate the pipeline runs at [Hz].
+        patients: per-session pipelines of each ``session_start``'s patient; ``None`` keeps
+            ``pipeline`` for every session (see the module docstring).
+        patient_id: the patient of ``pipeline`` (reported in the status).
+        n_channels: channels of the stream.
     """
 
-    def __init__(self, peer: Peer, pipeline: IntentPipeline, expected_fs: float = EMG_FS) -> None:
+    def __init__(
+        self,
+        peer: Peer,
+        pipeline: IntentPipeline | None = None,
+        expected_fs: float = EMG_FS,
+        *,
+        patients: PatientPipelines | None = None,
+        patient_id: int | None = None,
+        n_channels: int = N_CHANNELS,
+    ) -> None:
         self.peer = peer
         self.pipeline = pipeline
         self.expected_fs = expected_fs
+        self.patients = patients
+        self.patient_id = patient_id if pipeline is not None else None
+        self.n_channels = pipeline.n_channels if pipeline is not None else n_channels
+        self.session_id = -1
+        self.status: HostStatus | None = None
         self.counters = HostCounters()
         self._next_index: int | None = None
+        self._cursor: tuple[float, float] | None = None
+        self._generation = 0
+        self._loading: asyncio.Task[None] | None = None
 
     async def run(self) -> None:
         """Serve until cancelled."""
-        while True:
-            msg = await self.peer.recv()
-            if isinstance(msg, p.RobotState):
-                self.pipeline.set_cursor((msg.x, msg.y))
-            elif isinstance(msg, p.EmgChunk):
-                await self.handle_chunk(msg)
-            elif isinstance(msg, p.SessionEvent) and msg.kind == "session_end":
-                detail = json.dumps(asdict(self.counters))
-                self.peer.publish(p.SessionEvent(session_id=msg.session_id, kind="host_stats",
-                                                 detail=detail))  # fmt: skip
+        try:
+            while True:
+                msg = await self.peer.recv()
+                if isinstance(msg, p.RobotState):
+                    self._cursor = (msg.x, msg.y)
+                    if self.pipeline is not None:
+                        self.pipeline.set_cursor(self._cursor)
+                elif isinstance(msg, p.EmgChunk):
+                    await self.handle_chunk(msg)
+                elif isinstance(msg, p.SessionEvent):
+                    self._session_event(msg)
+        finally:
+            if self._loading is not None:
+                self._loading.cancel()
+
+    def _session_event(self, msg: p.SessionEvent) -> None:
+        if msg.kind == "session_start" and self.patients is not None:
+            self.start_session(msg.session_id, patient_of(msg.detail))
+        elif msg.kind == "session_end":
+            detail = json.dumps(asdict(self.counters))
+            self.peer.publish(p.SessionEvent(session_id=msg.session_id, kind="host_stats",
+                                             detail=detail))  # fmt: skip
+
+    def start_session(self, session_id: int, patient_id: int | None) -> None:
+        """Stop classifying at once and load ``patient_id``'s models for ``session_id`` in
+        the background (a newer session supersedes a load still running)."""
+        assert self.patients is not None
+        self._generation += 1
+        self.pipeline = None  # rest: never the previous patient's intents
+        self.patient_id = None
+        self.session_id = session_id
+        if self._loading is not None:
+            self._loading.cancel()
+            self._loading = None
+        if patient_id is None:
+            self.counters.model_errors += 1
+            self.publish_status(HostStatus(
+                state="error", patient_id=None,
+                message=f"session {session_id} names no patient: no intents (the arm rests)",
+            ))  # fmt: skip
+            return
+        self.counters.sessions += 1
+        self.publish_status(HostStatus(
+            state="loading", patient_id=patient_id,
+            message=f"loading patient {patient_id}'s models (the arm rests until then)",
+        ))  # fmt: skip
+        self._loading = asyncio.create_task(
+            self._load(self._generation, session_id, patient_id), name="host-load-models"
+        )
+
+    async def _load(self, generation: int, session_id: int, patient_id: int) -> None:
+        assert self.patients is not None
+        try:
+            prepared = await asyncio.to_thread(self.patients.prepare, patient_id)
+        except Exception as exc:  # any failing load (registry, artifact, stream) is reported
+            if generation == self._generation:  # and the host keeps serving the station
+                self.counters.model_errors += 1
+                self.counters.last_error = str(exc)
+                self.publish_status(HostStatus(
+                    state="error", patient_id=patient_id,
+                    message=f"session {session_id}, patient {patient_id}: cannot use the "
+                    f"patient's models: {exc}. No intents (the arm rests).",
+                ))  # fmt: skip
+            return
+        if generation != self._generation:
+            return  # a newer session_start came in meanwhile
+        self.install(prepared, patient_id)
+
+    def install(self, prepared: PreparedSession, patient_id: int) -> None:
+        """Serve from now on with ``prepared``'s pipeline (of ``patient_id``) and say so."""
+        c = self.counters
+        if prepared.reused:
+            c.model_reuses += 1
+        else:
+            c.model_loads += 1
+        if self._cursor is not None:
+            prepared.pipeline.set_cursor(self._cursor)
+        self.pipeline = prepared.pipeline
+        self.patient_id = patient_id
+        ids = prepared.models.model_ids
+        self.publish_status(HostStatus(
+            state="ready", patient_id=patient_id,
+            message=f"patient {patient_id}'s models: "
+            + ", ".join(f"{r} {ids[r]}" for r in sorted(ids)),
+            models=ids, notes=prepared.models.notes,
+        ))  # fmt: skip
+
+    def publish_status(self, status: HostStatus) -> None:
+        """Publish ``status`` as a ``host_status`` event of the current session."""
+        self.status = status
+        self.peer.publish(p.SessionEvent(session_id=self.session_id, kind=HOST_STATUS_KIND,
+                                         detail=encode_status(status)))  # fmt: skip
 
     async def handle_chunk(self, msg: p.EmgChunk) -> None:
         """Check, classify and publish the intents of one chunk (refused chunks are counted)."""
@@ -86,7 +218,7 @@ class HostService:
                 msg.samples(),
                 msg.fs,
                 expected_fs=self.expected_fs,
-                n_channels=self.pipeline.n_channels,
+                n_channels=self.n_channels,
             )
         except (ChunkError, p.ProtocolError) as exc:
             c.chunks_refused += 1
@@ -97,9 +229,16 @@ class HostService:
         if self._next_index is not None and msg.first_index != self._next_index:
             c.gaps += 1
         self._next_index = msg.first_index + samples.shape[0]
-        decisions = await asyncio.to_thread(self.pipeline.process, samples, t_rx)
         c.chunks += 1
         c.samples += samples.shape[0]
+        pipeline = self.pipeline
+        if pipeline is None:
+            c.chunks_without_model += 1
+            return
+        decisions = await asyncio.to_thread(pipeline.process, samples, t_rx)
+        if pipeline is not self.pipeline:  # a new session began meanwhile: not its intents
+            c.intents_dropped += len(decisions)
+            return
         for d in decisions:
             stamps = {"emg_sent": msg.t_mono, **d.stamps, "published": time.monotonic()}
             self.peer.publish(
@@ -113,3 +252,13 @@ class HostService:
                 )
             )
             c.intents += 1
+
+
+def patient_of(detail: str) -> int | None:
+    """The ``patient_id`` of a ``session_start`` detail (JSON), ``None`` if it names none."""
+    try:
+        info = json.loads(detail) if detail else {}
+    except ValueError:
+        return None
+    pid = info.get("patient_id") if isinstance(info, dict) else None
+    return pid if isinstance(pid, int) and not isinstance(pid, bool) else None

@@ -14,9 +14,6 @@ from collections.abc import Coroutine
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from myoreach.channels import N_CHANNELS
 from myoreach.live import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.live.settings import LiveSettings
@@ -67,27 +64,40 @@ async def robot_main(settings: LiveSettings, mode: str) -> None:
         tg.create_task(service.run())
 
 
-async def host_main(settings: LiveSettings, patient_id: int) -> None:
-    """The host: the patient's registered models on the EMG stream."""
-    from myoreach.live.host_pipeline import HostConfig, IntentPipeline
+async def host_main(settings: LiveSettings, patient_id: int | None = None) -> None:
+    """The host: each session's patient's registered models on the EMG stream.
+
+    Every ``session_start`` loads (or reuses) the models of the patient it names (see
+    :class:`~myoreach.live.host_service.HostService`). ``patient_id`` preloads that patient's
+    models before the host joins the relay (their first prediction warms the lazy imports)
+    and serves chunks that come before any ``session_start``.
+
+    Raises:
+        myoreach_models.registry.RegistryError: ``patient_id`` has no active model.
+        myoreach_models.stream_spec.StreamMismatchError: one of its models does not fit.
+    """
+    from myoreach.live.host_pipeline import HostConfig
     from myoreach.live.host_service import SUBSCRIPTIONS, HostService
-    from myoreach.live.virtual_model import load_patient_models
+    from myoreach.live.patient_models import PatientPipelines
     from myoreach.storage import make_engine
 
     config = HostConfig(preprocess=_preprocess_config(settings))
     engine = make_engine(settings.database_url)
-    models = await asyncio.to_thread(
-        load_patient_models, engine, settings.data_dir / "models", patient_id, config
-    )
-    # warm-up off the loop: the first prediction loads lazy imports (seconds under load)
-    warm = IntentPipeline(models, config)
-    await asyncio.to_thread(warm.process, np.zeros((config.window, N_CHANNELS), np.float32), 0.0)
-    pipeline = IntentPipeline(models, config)
-    peer = make_peer(settings, "host", SUBSCRIPTIONS, name=f"host-patient-{patient_id}")
-    service = HostService(peer, pipeline)
-    async with asyncio.TaskGroup() as tg:
-        tg.create_task(peer.run())
-        tg.create_task(service.run())
+    patients = PatientPipelines(engine, settings.data_dir / "models", config)
+    preload = None
+    if patient_id is not None:
+        preload = await asyncio.to_thread(patients.prepare, patient_id)
+    name = "host" if patient_id is None else f"host-patient-{patient_id}"
+    peer = make_peer(settings, "host", SUBSCRIPTIONS, name=name)
+    service = HostService(peer, patients=patients)
+    if preload is not None and patient_id is not None:
+        service.install(preload, patient_id)
+    try:
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(peer.run())
+            tg.create_task(service.run())
+    finally:
+        engine.dispose()
 
 
 def _preprocess_config(settings: LiveSettings) -> Any:

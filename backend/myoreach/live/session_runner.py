@@ -2,9 +2,11 @@
 
 The runner prepares the database (migrations, a session row for the virtual patient, the
 patient's registered model: trained once if missing), starts relay, robot, host, recorder and
-virtual-patient sensor as separate processes, joins the relay itself (role ``api``), starts
-the trial, lets it run for ``duration`` seconds, ends it, collects the trial metrics and the
-processes' counters, stops everything and returns one JSON-able report.
+virtual-patient sensor as separate processes, joins the relay itself (role ``api``),
+announces the session (``session_start`` with mode, path and patient) and waits for the host
+to report the patient's models ready, starts the trial, lets it run for ``duration`` seconds,
+ends it, collects the trial metrics and the processes' counters, stops everything and
+returns one JSON-able report.
 """
 
 from __future__ import annotations
@@ -25,11 +27,14 @@ from sqlalchemy import func, select
 
 from myoreach.channels import EMG_FS
 from myoreach.live import protocol as p
+from myoreach.live.host_status import HOST_STATUS_KIND, HostStatus, decode_status
 from myoreach.live.peer import Peer
 from myoreach.live.settings import LiveSettings
 from myoreach.live.supervisor import ChildStartError, Supervisor
 
 STATION_ROLES = ("robot", "host", "recorder", "sensor")
+#: Longest wait for the host to load the session's patient models [s].
+HOST_READY_TIMEOUT_S = 60.0
 
 
 class SessionError(RuntimeError):
@@ -140,7 +145,7 @@ async def run_session(req: SessionRequest, say: Callable[[str], None]) -> dict[s
                                    str(req.duration), "--wait-for-trial"])  # fmt: skip
         try:
             url = f"ws://127.0.0.1:{port}"
-            report, status = await _drive(req, session_id, sup, url, token, say)
+            report, status = await _drive(req, (session_id, patient_id), sup, url, token, say)
         except BaseExceptionGroup as group:  # from the task group: report the first reason
             match, _ = group.split((SessionError, TimeoutError))
             if match is None:
@@ -160,12 +165,13 @@ async def run_session(req: SessionRequest, say: Callable[[str], None]) -> dict[s
 
 async def _drive(
     req: SessionRequest,
-    session_id: int,
+    ids: tuple[int, int],
     sup: Supervisor,
     url: str,
     token: str,
     say: Callable[[str], None],
 ) -> tuple[dict[str, Any], str]:
+    session_id, patient_id = ids
     topics = ["presence", "relay.stats", "trial.result", "session.event", "intent"]
     # the runner is not safety-critical: a lenient timeout keeps its view through load spikes
     peer = Peer(url, "api", token, name="session-runner", subscribe=topics, timeout_s=2.0)
@@ -185,6 +191,10 @@ async def _drive(
                             f" (log: {child.log_path})"
                         )
                     await asyncio.sleep(0.05)
+            info = {"mode": req.mode, "path": req.path, "patient_id": patient_id}
+            peer.publish(p.SessionEvent(session_id=session_id, kind="session_start",
+                                        detail=json.dumps(info)))  # fmt: skip
+            await _host_ready(seen, session_id, sup, say)
             say(f"trial: {req.path}, {req.mode}, {req.duration:g} s")
             seen.started = True
             peer.publish(p.SessionEvent(session_id=session_id, kind="trial_start",
@@ -233,6 +243,33 @@ async def _drive(
     return seen.report(lost), status
 
 
+async def _host_ready(
+    seen: _Seen, session_id: int, sup: Supervisor, say: Callable[[str], None]
+) -> None:
+    """Wait for the host's ``ready`` status of the session.
+
+    Raises:
+        SessionError: the host reports an error, dies, or is not ready in time.
+    """
+    say("waiting for the host to load the patient's models")
+    try:
+        async with asyncio.timeout(HOST_READY_TIMEOUT_S):
+            while True:
+                status = seen.host_status.get(session_id)
+                if status is not None and status.state == "error":
+                    raise SessionError(f"host: {status.message}")
+                if status is not None and status.state == "ready":
+                    return
+                if sup.died():
+                    child = sup.died()[0]
+                    raise SessionError(f"{child.name} exited: {child.last_line()}")
+                await asyncio.sleep(0.02)
+    except TimeoutError as exc:
+        raise SessionError(
+            f"the host did not load the patient's models in {HOST_READY_TIMEOUT_S:g} s"
+        ) from exc
+
+
 class _ignore_timeout:  # noqa: N801
     def __enter__(self) -> None:
         return None
@@ -254,6 +291,7 @@ class _Seen:
         self.emg_done: int | None = None
         self.reconnects = 0
         self.started = False
+        self.host_status: dict[int, HostStatus] = {}
 
     async def collect(self, peer: Peer) -> None:
         from myoreach.live.host_service import STAGES
@@ -264,6 +302,10 @@ class _Seen:
                 self.result = m
             elif isinstance(m, p.RelayStats):
                 self.relay = m
+            elif isinstance(m, p.SessionEvent) and m.kind == HOST_STATUS_KIND:
+                status = decode_status(m.detail)
+                if status is not None:
+                    self.host_status[m.session_id] = status
             elif isinstance(m, p.SessionEvent) and m.kind == "emg_done":
                 self.emg_done = int(m.detail)
             elif isinstance(m, p.SessionEvent) and m.kind.endswith("_stats"):

@@ -9,7 +9,6 @@ from typing import Final
 
 from sqlalchemy import Engine
 
-from myoreach.channels import CHANNEL_NAMES, EMG_FS
 from myoreach.live.host_pipeline import HostConfig, IntentModel
 from myoreach.patient.activation_grid import ActivationGrid
 from myoreach.tasks.workspace import REGIONS
@@ -73,17 +72,14 @@ def load_patient_models(
 ) -> dict[str, IntentModel]:
     """The patient's active L/M/R models from the registry, checked against the stream.
 
+    Per region: the region's own model, else the patient's all-region model, else the
+    nearest region's (logged; see :func:`myoreach.live.patient_models.load_models`).
+
     Raises:
-        myoreach_models.registry.RegistryError: no active model.
+        myoreach_models.registry.RegistryError: no active model at all.
         myoreach_models.stream_spec.StreamMismatchError: a model does not fit the stream.
     """
+    from myoreach.live.patient_models import load_models
     from myoreach_models.registry import ModelRegistry
 
-    registry = ModelRegistry(engine, artifact_dir)
-    stream = {
-        "channel_names": CHANNEL_NAMES,
-        "fs": EMG_FS,
-        "window": config.window,
-        "preprocessing": preprocessing_of(config),
-    }
-    return {r: registry.load_active(patient_id, r, **stream).classifier for r in REGIONS}
+    return load_models(ModelRegistry(engine, artifact_dir), patient_id, config).models
