@@ -139,6 +139,8 @@ def test_tune_runs_trials_on_the_database(app, recordings, tmp_path, monkeypatch
             "1",
             "--increment",
             "225",
+            "--subsample",
+            "2",
             "--plot-dir",
             str(tmp_path / "plots"),
             "--json",
@@ -157,3 +159,12 @@ def test_tune_runs_trials_on_the_database(app, recordings, tmp_path, monkeypatch
         "l2_reg",
     }
     assert (tmp_path / "plots" / f"{out['study']}_history.png").exists()
+    from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
+    from myoreach_models.evaluation import split_validation
+
+    full = recordings_windows(load_recordings(recordings), increment=225, settle=1.0)
+    fit, val = split_validation(full, 0.2, 0, "recording")
+    # --subsample 2 keeps every second window of each part
+    assert out["n_train_windows"] == (len(fit) + 1) // 2
+    assert out["n_validation_windows"] == (len(val) + 1) // 2
+    assert sum(out["states"].values()) == 2

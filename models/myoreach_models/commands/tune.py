@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
+import numpy as np
 import typer
 
 from myoreach_models.commands.common import err_console, fail, parse_subjects, user_errors
@@ -69,6 +70,10 @@ def tune_cmd(
         float | None,
         typer.Option(help="synthetic: transition left out after each cue change [s] (1.0)."),
     ] = None,
+    subsample: Annotated[
+        int,
+        typer.Option(help="Keep every K-th training and validation window (cheaper trials)."),
+    ] = 1,
     study_name: Annotated[
         str | None, typer.Option(help="Study name (default: derived from the arguments).")
     ] = None,
@@ -93,6 +98,8 @@ def tune_cmd(
         fail("--trials and --epochs must be >= 1")
     if settle is not None and not settle >= 0:
         fail("--settle must be >= 0")
+    if subsample < 1:
+        fail("--subsample must be >= 1")
     if not is_network(arch):
         fail(f"--arch must be a network (mlcnn, cnn, mlcnn-robust, cnn-robust), got {arch!r}")
     if not data.is_dir():
@@ -115,6 +122,9 @@ def tune_cmd(
             increment,
             settle,
         )
+        if subsample > 1:
+            train = train.subset(np.arange(0, len(train), subsample))
+            val = val.subset(np.arange(0, len(val), subsample))
         opts = TrainingOptions(epochs=epochs, patience=0, threads=threads)
         study = run_study(make_objective(arch, train, val, opts), trials, name, url, seed)
     except user_errors() as exc:
@@ -126,6 +136,11 @@ def tune_cmd(
         "study": name,
         "storage": url,
         "n_trials": len(study.trials),
+        "n_train_windows": len(train),
+        "n_validation_windows": len(val),
+        "states": {
+            st: sum(t.state.name == st for t in study.trials) for st in ("COMPLETE", "PRUNED")
+        },
         "best_value": best.value,
         "best_params": best.params,
         "importances": imp,
