@@ -11,11 +11,14 @@ import logging
 import os
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
+from pydantic import SecretStr
 from sqlalchemy import Engine
 
 from myoreach.channels import CHANNEL_NAMES, EMG_FS
@@ -25,6 +28,7 @@ from myoreach.live.host_status import HOST_STATUS_KIND, HostStatus, decode_statu
 from myoreach.live.patient_models import PatientPipelines, stream_of
 from myoreach.live.peer import Peer
 from myoreach.live.relay import Relay
+from myoreach.live.settings import LiveSettings
 from myoreach.live.virtual_model import load_patient_models
 from myoreach.signal import PreprocessConfig, preprocess, sliding_windows
 from myoreach.storage import Patient, make_engine, make_session_factory, upgrade_database
@@ -304,3 +308,90 @@ def test_sessions_alternate_between_patients_on_a_real_host(db, tmp_path, live_s
     # preload(A) + B + A's new model read from artifacts; A, A, B again reused
     assert (stats["model_loads"], stats["model_reuses"], stats["model_errors"]) == (3, 3, 2)
     assert stats["chunks_refused"] == 0 and stats["intents_dropped"] == 0
+
+
+# ---------------------------------------------------------------- the dashboard's view
+
+
+class _HostStation:
+    """A relay and an in-process HostService (per-session patient models) in a background
+    event loop, as the dashboard's runner sees them over 127.0.0.1."""
+
+    def __init__(self, settings: LiveSettings, patients: PatientPipelines) -> None:
+        self.url = ""
+        self._loop = asyncio.new_event_loop()
+        self._ready = threading.Event()
+        self._thread = threading.Thread(
+            target=self._loop.run_until_complete, args=(self._main(settings, patients),),
+            daemon=True,
+        )  # fmt: skip
+        self._thread.start()
+        assert self._ready.wait(20.0), "relay did not start"
+
+    async def _main(self, settings: LiveSettings, patients: PatientPipelines) -> None:
+        from myoreach.live.host_service import SUBSCRIPTIONS, HostService
+
+        self._stop = asyncio.Event()
+        async with Relay(settings).running() as relay:
+            self.url = relay.url
+            peer = Peer(relay.url, "host", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=1.0)
+            self.service = HostService(peer, patients=patients)
+            tasks = [asyncio.create_task(x) for x in (peer.run(), self.service.run())]
+            await peer.wait_connected()
+            self._ready.set()
+            await self._stop.wait()
+            for t in tasks:
+                t.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+
+    def close(self) -> None:
+        self._loop.call_soon_threadsafe(self._stop.set)
+        self._thread.join(10.0)
+
+
+def _until(cond, timeout: float = 20.0) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < deadline, "not seen in time"
+        time.sleep(0.01)
+
+
+def test_dashboard_runner_shows_the_host_status(db, live_settings) -> None:
+    from myoreach_dashboard.records import PatientInput, PatientRecords
+    from myoreach_dashboard.relay_link import RelayLink
+    from myoreach_dashboard.relay_station import RelayStation
+    from myoreach_dashboard.runner import SessionPlan, SessionRunner
+    from myoreach_dashboard.session_panel import host_status_text
+
+    _, engine, registry = db
+    records = PatientRecords(make_session_factory(engine))
+    trained = records.create_patient(PatientInput(code="P-TRAINED")).id
+    fresh = records.create_patient(PatientInput(code="P-FRESH")).id
+    only_r = registry.register(model(IDENTITY), patient_id=trained, region="R")
+    patients = PatientPipelines(engine, registry.artifact_dir, HostConfig())
+    settings = live_settings.model_copy(update={"station_token": SecretStr(TOKEN)})
+    station = _HostStation(settings, patients)
+    view = RelayStation(station.url, TOKEN, timeout_s=1.0)
+    try:
+        view.wait_connected()
+        runner = SessionRunner(view, records, relay=RelayLink(station.url, TOKEN))
+        assert host_status_text(runner) == ""  # no session yet
+        sid = runner.start(SessionPlan(fresh, None, "open-loop", "circle", source="manual"))
+        _until(lambda: runner.host_status() is not None and runner.host_status().state == "error")
+        text = host_status_text(runner)
+        assert text.startswith("**Classifier not running:") and "calibration wizard" in text
+        assert f"no active model for patient {fresh}" in text and f"session {sid}" in text
+        assert station.service.pipeline is None  # no intents for this session
+        runner.stop()
+
+        sid2 = runner.start(SessionPlan(trained, None, "open-loop", "circle", source="manual"))
+        assert runner.host_status() is None or runner.host_status().state != "error"
+        _until(lambda: runner.host_status() is not None and runner.host_status().state == "ready")
+        text = host_status_text(runner)
+        assert f"patient {trained}'s models: L {only_r}, M {only_r}, R {only_r}" in text
+        assert "nearest region R" in text  # L and M borrow R's model: the clinician sees it
+        assert view.host_status()[0] == sid2 and station.service.patient_id == trained
+        runner.stop()
+    finally:
+        view.close()
+        station.close()
