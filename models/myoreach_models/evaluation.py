@@ -29,6 +29,9 @@ from myoreach_models.stream_spec import StreamSpec
 
 ClassifierMaker = Callable[[], IntentClassifier]
 
+#: Bin width of the accuracy by time since the latest cue change (``per_since_cue``) [s].
+SINCE_CUE_BIN_S = 0.25
+
 
 @dataclass
 class RunResult:
@@ -189,8 +192,10 @@ def evaluate_synthetic(
     Returns:
         ``{"per_group": {g: external acc}, "per_group_validation", "mean_accuracy" (external),
         "mean_validation_accuracy", "confusion_matrix", "classes", "settle_s",
-        "per_force_level": {"5": acc, ...}, "per_class": {"0": acc, ...}}`` (external
-        accuracies pooled over the held-out groups).
+        "per_force_level": {"5": acc, ...}, "per_class": {"0": acc, ...},
+        "per_since_cue": {"0.00": acc, "0.25": ...}}`` (external accuracies pooled over the
+        held-out groups; ``per_since_cue`` bins the time from the latest cue change to each
+        window's first sample by :data:`SINCE_CUE_BIN_S`).
     """
     recs = load_recordings(data_dir)
     if region is not None:
@@ -205,7 +210,7 @@ def evaluate_synthetic(
     if len(groups) < 2:
         raise DatasetError(f"need at least two date groups, found {groups.tolist()}")
     classes = np.unique(data.labels)
-    per, per_val, y_true, y_pred, force = {}, {}, [], [], []
+    per, per_val, y_true, y_pred, force, since = {}, {}, [], [], [], []
     for g in groups:
         is_g = data.groups["date_group"] == g
         _, res = train_and_test(make, data.subset(~is_g), data.subset(is_g), progress=progress)
@@ -214,9 +219,11 @@ def evaluate_synthetic(
         y_true.append(res.y_true)
         y_pred.append(res.y_pred)
         force.append(data.groups["force_level"][is_g])
+        since.append(data.groups["since_cue"][is_g])
         if on_result:
             on_result(int(g), res)
     yt, yp, fl = np.concatenate(y_true), np.concatenate(y_pred), np.concatenate(force)
+    sc = np.floor(np.concatenate(since) / SINCE_CUE_BIN_S) * SINCE_CUE_BIN_S
     vals = [v for v in per_val.values() if v is not None]
     ok = yt == yp
     return {
@@ -232,4 +239,5 @@ def evaluate_synthetic(
         "settle_s": settle,
         "per_force_level": {f"{f:g}": float(np.mean(ok[fl == f])) for f in np.unique(fl)},
         "per_class": {str(int(c)): float(np.mean(ok[yt == c])) for c in classes},
+        "per_since_cue": {f"{b:.2f}": float(np.mean(ok[sc == b])) for b in np.unique(sc)},
     }

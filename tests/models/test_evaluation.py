@@ -47,6 +47,10 @@ def test_settle_removes_the_labels_the_reaction_time_makes_wrong(tmp_path):
     assert raw["mean_accuracy"] < 0.9
     assert settled["mean_accuracy"] > 0.97
     assert sum(map(sum, settled["confusion_matrix"])) < sum(map(sum, raw["confusion_matrix"]))
+    # the windows that start in the lag are the wrong ones; from 1 s on nearly all are right
+    assert raw["per_since_cue"]["0.00"] < 0.5
+    assert min(v for k, v in raw["per_since_cue"].items() if float(k) >= 1.0) > 0.9
+    assert min(float(k) for k in settled["per_since_cue"]) == 1.0
 
 
 def test_paper_protocol_on_small_recordings(tmp_path):
