@@ -204,10 +204,12 @@ class Collector:
 
 async def run_session(sensor: Peer, seen: Collector, sid: int, detail: dict) -> tuple:
     """session_start → host status → the steady EMG → session_end → host_stats; returns
-    (final status, intents of the session, host counters)."""
+    (final status, intents of the session, host counters, session_start → status [s])."""
     mark = len(seen.got)
+    t0 = time.monotonic()
     sensor.publish(p.SessionEvent(session_id=sid, kind="session_start", detail=json.dumps(detail)))
     await seen.until(lambda: any(s.state != "loading" for s in seen.statuses(sid)))
+    t_status = time.monotonic() - t0
     status = seen.statuses(sid)[-1]
     x = steady_emg(N_STREAM, seed=sid)
     for s in range(0, N_STREAM, CHUNK):
@@ -220,7 +222,7 @@ async def run_session(sensor: Peer, seen: Collector, sid: int, detail: dict) -> 
     intents = [m for m in seen.got[mark:] if isinstance(m, p.Intent)]
     stats = seen.stats(sid)
     assert stats is not None
-    return status, intents, stats
+    return status, intents, stats, t_status
 
 
 @pytest.mark.slow
@@ -277,17 +279,18 @@ def test_sessions_alternate_between_patients_on_a_real_host(db, tmp_path, live_s
 
     *sessions, a2, first_states = asyncio.run(go())
     s1, s2, s3, s4, s5, s6, s7 = sessions
+    print("session_start -> host status [ms]:", [round(s[3] * 1e3, 1) for s in sessions])
     # each session starts with "loading" (no intents until the models are in)
     assert first_states == ["loading"] * 5 + ["error", "loading"]
 
     def classes(s: tuple) -> set[int]:
         return {m.cls for m in s[1]}
 
-    status, intents, _ = s1
+    status, intents, *_ = s1
     assert status.state == "ready" and status.patient_id == pa
     assert status.models == dict.fromkeys("LMR", a1)
     assert len(intents) == N_INTENTS and classes(s1) == {1}
-    status, intents, _ = s2  # another patient: another person's classifier
+    status, intents, *_ = s2  # another patient: another person's classifier
     assert status.state == "ready" and status.models == dict.fromkeys("LMR", b1)
     assert any("nearest region M" in n for n in status.notes)
     assert len(intents) == N_INTENTS and classes(s2) == {8}
@@ -296,12 +299,12 @@ def test_sessions_alternate_between_patients_on_a_real_host(db, tmp_path, live_s
     assert s4[0].models == dict.fromkeys("LMR", a2) and classes(s4) == {3}
     assert len(s4[1]) == N_INTENTS
     # no model: an error the clinician can act on, and no intent at all
-    status, intents, stats = s5
+    status, intents, stats, _ = s5
     assert status.state == "error" and status.patient_id == pc
     assert f"no active model for patient {pc}" in status.message
     assert "calibration wizard" in status.message and "arm rests" in status.message
     assert intents == [] and stats["chunks_without_model"] == N_STREAM // CHUNK
-    status, intents, _ = s6
+    status, intents, *_ = s6
     assert status.state == "error" and "names no patient" in status.message and intents == []
     assert s7[0].models == dict.fromkeys("LMR", b1) and classes(s7) == {8}
     stats = s7[2]
