@@ -101,6 +101,8 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
         await sup.start("relay", ["relay"], ready_line="relay listening")
         say("starting robot, host, virtual patient")
         await sup.start("robot", ["robot-process", "--mode", plan.mode])
+        # each session's patient comes with its session_start; the virtual patient's models
+        # are preloaded (first session without a wait, lazy imports warmed)
         await sup.start("host", ["host-process", "--patient-id", str(patient_id)])
         await sup.start("sensor", ["virtual-patient", "--path", plan.path, "--wait-for-trial"])
         await sup.start("recorder", ["recorder-process"])
