@@ -1,9 +1,16 @@
-"""Calibration tab: the isometric protocol with on-screen cues, live EMG quality, L/M/R training.
+"""Calibration tab: MVC per muscle, the isometric protocol with on-screen cues, live EMG quality,
+L/M/R training.
 
-The protocol runs in the UI thread's refresh (``update``), at ``speedup`` × real time (1 in
-clinic; more for demonstrations); the EMG is the virtual patient's, pushing as cued. Training
-runs in its own thread so the GUI stays live; each region's model is then registered in the
-models registry as the patient's active model of that region (what the live host loads).
+First the MVC step (:class:`~myoreach_dashboard.calibration_mvc_panel.MvcPanel`), then the
+protocol. Both run in the UI thread's refresh (``update``). In-process (``sim`` and
+``kinematic`` stations) the EMG is the in-process virtual patient's, pushing as cued, at
+``speedup`` × real time (1 in clinic; more for demonstrations). In relay mode (a
+:class:`~myoreach_dashboard.relay_station.RelayStation`) the cues drive the station's sensor
+and the EMG that arrives over the relay is recorded
+(:mod:`myoreach_dashboard.calibration_relay`); the sensor runs in real time, so ``speedup``
+shortens the phases. Training runs in its own thread so the GUI stays live; each region's
+model is then registered in the models registry as the patient's active model of that region
+(what the live host loads).
 """
 
 from __future__ import annotations
@@ -14,14 +21,20 @@ from collections.abc import Callable
 from pathlib import Path
 
 import viser
+from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.patient import ActivationGrid
-from myoreach.patient.protocol import FORCE_LEVELS, REGION_NAMES
+from myoreach.patient.protocol import FORCE_LEVELS, PHASE_DURATION, REGION_NAMES
 from myoreach.recording import Recording
 from myoreach.tasks import DIRECTION_NAMES
 from myoreach_dashboard.calibration import ProtocolRun, RegionModel, train_region_models
+from myoreach_dashboard.calibration_mvc_panel import MvcPanel
+from myoreach_dashboard.calibration_relay import RelayProtocolRun
 from myoreach_dashboard.emg_quality import quality_summary
 from myoreach_dashboard.records import PatientRecords, RecordError
+from myoreach_dashboard.relay_emg import RelayEmgRecorder
+from myoreach_dashboard.relay_station import RelayStation
+from myoreach_dashboard.station import StationView
 from myoreach_models.registry import ModelRegistry, RegistryError, hash_files
 
 
@@ -54,6 +67,9 @@ class CalibrationPanel:
         grid: the virtual patient's activation grid.
         registry: where trained models are registered (``None``: not registered).
         on_trained: called with the trained models (after registration).
+        station: the dashboard's station; a :class:`RelayStation` puts the wizard in relay
+            mode (cues drive the station's sensor, the relay's EMG is recorded).
+        session_factory: database sessions for the MVC calibration (default: the store's).
     """
 
     def __init__(
@@ -68,6 +84,8 @@ class CalibrationPanel:
         grid: ActivationGrid,
         registry: ModelRegistry | None = None,
         on_trained: Callable[[list[RegionModel]], None] | None = None,
+        station: StationView | None = None,
+        session_factory: sessionmaker[Session] | None = None,
     ) -> None:
         self.records = records
         self._patient_id = patient_id
@@ -81,15 +99,25 @@ class CalibrationPanel:
         self.registered: dict[str, int] = {}
         self._paths: dict[int, dict[str, list[Path]]] = {}
         self._lock = threading.Lock()
-        self.run: ProtocolRun | None = None
+        self.relay = station if isinstance(station, RelayStation) else None
+        self._recorder: RelayEmgRecorder | None = None
+        self.run: ProtocolRun | RelayProtocolRun | None = None
         self._run_patient: int | None = None
         self._last_wall = 0.0
         self.recordings: dict[int, dict[str, list[Recording]]] = {}
         self.models: list[RegionModel] = []
         self._training: threading.Thread | None = None
         gui = client.gui
+        if self.relay is not None:
+            gui.add_markdown("_Relay mode: the station's patient performs the cues._")
+        # PatientRecords keeps its session factory private; the MVC store needs the same one
+        factory = session_factory or records._factory
+        self.mvc = MvcPanel(
+            client, factory, patient_id, recordings_dir, mains_hz, speedup, grid,
+            station=self.relay, busy=lambda: self.run is not None,
+        )  # fmt: skip
         gui.add_markdown(
-            "Isometric protocol (paper 3.2): 17 phases of 5 s, cues 0,1,0,2,…,0,8,0, "
+            "**2. Isometric protocol** (paper 3.2): 17 phases of 5 s, cues 0,1,0,2,…,0,8,0, "
             "hand at the centre of one region, one force level."
         )
         self.region = gui.add_dropdown("Region", options=REGION_NAMES, initial_value="M")
@@ -108,6 +136,11 @@ class CalibrationPanel:
         self.start_button.on_click(lambda _: self._act(self._start))
         self.stop_button.on_click(lambda _: self._act(self._stop))
         self.train_button.on_click(lambda _: self._act(self._train))
+        for button in (
+            self.mvc.start_button, self.mvc.record_button, self.mvc.skip_button,
+            self.mvc.redo_button, self.mvc.stop_button,
+        ):  # fmt: skip
+            button.on_click(lambda _: self._touch())
 
     def _act(self, action: Callable[[], None]) -> None:
         self._touch()
@@ -118,17 +151,37 @@ class CalibrationPanel:
         if pid is None:
             self.cue.content = "**Open a patient first (Patients tab).**"
             return
+        if self.mvc.recording:
+            self.cue.content = "**An MVC trial is recording; wait for it to end.**"
+            return
         with self._lock:
-            # the patient's own virtual stand-in: same subject profile every time
-            self.run = ProtocolRun(
-                self.region.value, float(self.force.value), self._mains, self._grid, seed=pid
-            )
+            if self.run is not None:
+                return
+            region, force = self.region.value, float(self.force.value)
+            if self.relay is None:
+                # the patient's own virtual stand-in: same subject profile every time
+                self.run = ProtocolRun(region, force, self._mains, self._grid, seed=pid)
+            else:
+                self._recorder = self.relay.emg_recorder()
+                self.run = RelayProtocolRun(
+                    region, force, self._mains, self.relay, self._recorder,
+                    phase_duration=PHASE_DURATION / self._speedup,
+                )  # fmt: skip
             self._run_patient = pid
             self._last_wall = time.monotonic()
 
+    def _end_run(self) -> None:
+        """Release the station (relay mode) and the EMG capture of the finished run."""
+        run, self.run = self.run, None
+        if isinstance(run, RelayProtocolRun):
+            run.close()
+        rec, self._recorder = self._recorder, None
+        if rec is not None:
+            rec.close()
+
     def _stop(self) -> None:
         with self._lock:
-            self.run = None
+            self._end_run()
         self.cue.content = "Protocol stopped; nothing saved."
 
     def _train(self) -> None:
@@ -183,12 +236,17 @@ class CalibrationPanel:
         return f"Registered for the live host (active): {listed}"
 
     def cue_text(self) -> str | None:
-        """The current cue line for the patient screen, or None when no protocol runs."""
+        """The current cue line for the patient screen, or None when nothing records."""
+        mvc = self.mvc.cue_text()
+        if mvc is not None:
+            return mvc
         with self._lock:
             return None if self.run is None else self.run.cue().text()
 
     def update(self) -> None:
-        """Advance a running protocol by the wall time since the last call; refresh widgets."""
+        """Advance a running MVC trial or protocol by the wall time since the last call;
+        refresh widgets."""
+        self.mvc.update()
         with self._lock:
             run = self.run
             if run is None:
@@ -202,9 +260,11 @@ class CalibrationPanel:
             report = run.quality()
             if report is not None:
                 self.quality.content = quality_summary(report)
+            elif isinstance(run, RelayProtocolRun) and run.silent:
+                self.quality.content = "**No EMG from the station's sensor.**"
             if not run.done:
                 return
-            self.run = None
+            self._end_run()
             pid = self._run_patient
         assert pid is not None
         rec = run.recording()
