@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from myoreach.channels import CHANNEL_NAMES
-from myoreach.patient.arm_model import MUSCLE_L0, ArmModel, ArmModelError
+from myoreach.patient.arm_model import MUSCLE_L0, MUSCLE_NAMES, ArmModel, ArmModelError
 from myoreach.patient.ik import ArmPlacement, solve_hand_posture
 from myoreach.tasks.workspace import DEFAULT_WORKSPACE
 
@@ -25,23 +25,28 @@ HOLZBAUR_F0 = {
     "brachialis": 987.3,
     "brachioradialis": 261.3,
     "middle_deltoid": 1142.6,
+    # acting on the shoulder, not recorded
+    "subscapularis": 1377.8,
+    "teres_major": 425.4,
+    "teres_minor": 354.3,
 }
 
 ABD, FLEX, ROT, ELB = 0, 1, 2, 3
 
 
 def test_muscles_are_the_channels_with_literature_forces_and_fibre_lengths(arm: ArmModel) -> None:
-    assert arm.n_muscles == len(CHANNEL_NAMES) == 11
+    assert arm.n_recorded == len(CHANNEL_NAMES) == 11
+    assert MUSCLE_NAMES[:11] == CHANNEL_NAMES and arm.n_muscles == len(MUSCLE_NAMES) == 14
     np.testing.assert_allclose(
-        arm.max_isometric_force, [HOLZBAUR_F0[n] for n in CHANNEL_NAMES], atol=0.05
+        arm.max_isometric_force, [HOLZBAUR_F0[n] for n in MUSCLE_NAMES], atol=0.05
     )
     np.testing.assert_allclose(
-        arm.optimal_fibre_length, [MUSCLE_L0[n] for n in CHANNEL_NAMES], rtol=1e-9
+        arm.optimal_fibre_length, [MUSCLE_L0[n] for n in MUSCLE_NAMES], rtol=1e-9
     )
 
 
 def _ma(arm: ArmModel, muscle: str, q_deg: tuple[float, float, float, float]) -> np.ndarray:
-    return arm.moment_arms(np.array(q_deg) * DEG)[CHANNEL_NAMES.index(muscle)]
+    return arm.moment_arms(np.array(q_deg) * DEG)[MUSCLE_NAMES.index(muscle)]
 
 
 @pytest.mark.parametrize("q", [(0, 0, 0, 0), (0, 30, 10, 90), (45, 0, 0, 45)])
@@ -59,6 +64,21 @@ def test_moment_arm_signs_match_anatomy(
     assert _ma(arm, "triceps_brachii", q)[ELB] < -0.01  # elbow extensor
     for flexor in ("biceps_brachii", "brachialis", "brachioradialis"):
         assert _ma(arm, flexor, q)[ELB] > 0.005
+    # unrecorded: subscapularis and teres major rotate internally, teres minor externally;
+    # teres major adducts and extends
+    assert _ma(arm, "subscapularis", q)[ROT] > 0.01
+    assert _ma(arm, "teres_major", q)[ROT] > 0.005
+    assert _ma(arm, "teres_minor", q)[ROT] < -0.01
+    assert _ma(arm, "teres_major", q)[ABD] < 0 and _ma(arm, "teres_major", q)[FLEX] < 0
+
+
+@pytest.mark.parametrize("abd", [0, 30, 60, 90])
+def test_abduction_levers_follow_the_literature(arm: ArmModel, abd: float) -> None:
+    # Otis et al. 1994 / Liu et al. 1997: supraspinatus ~2-3 cm throughout 0-90 deg; middle
+    # deltoid small at 0 deg (~1.5-2 cm), rising to ~3-3.5 cm by 60-90 deg
+    q = (abd, 0, 0, 0)
+    assert 0.02 <= _ma(arm, "supraspinatus", q)[ABD] <= 0.03
+    assert (0.015 if abd == 0 else 0.028) <= _ma(arm, "middle_deltoid", q)[ABD] <= 0.037
     for shoulder_only in ("middle_deltoid", "supraspinatus", "pectoralis_major"):
         assert _ma(arm, shoulder_only, q)[ELB] == pytest.approx(0.0, abs=1e-12)
 

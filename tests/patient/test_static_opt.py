@@ -30,17 +30,22 @@ def test_matches_an_independent_constrained_solver(arm: ArmModel) -> None:
     tau = isometric_torque(arm, q, np.array([6.0, 12.0]))
     ours = solve_activations(moment, active, passive, tau)
     a_mat = moment.T * active
+    n = arm.n_muscles  # 11 recorded + 3 unrecorded
     ref = minimize(
         lambda a: a @ a,
-        np.full(11, 0.1),
+        np.full(n, 0.1),
         jac=lambda a: 2 * a,
-        bounds=[(0.0, 1.0)] * 11,
+        bounds=[(0.0, 1.0)] * n,
         constraints=[{"type": "eq", "fun": lambda a: a_mat @ a - tau, "jac": lambda a: a_mat}],
         method="SLSQP",
         options={"ftol": 1e-12, "maxiter": 500},
     )
     assert ref.success
     np.testing.assert_allclose(ours.activation, ref.x, atol=2e-3)
+    split = solve_activations(moment, active, passive, tau, n_recorded=arm.n_recorded)
+    np.testing.assert_allclose(
+        np.concatenate([split.activation, split.unrecorded]), ours.activation
+    )
     assert ours.torque_error < 0.02
     assert np.all(np.abs(ours.reserve) < 0.05)
 
@@ -131,14 +136,28 @@ def test_movement_timing_follows_the_paper(arm: ArmModel) -> None:
 def test_pushing_away_vs_pulling_back(grid: ActivationGrid) -> None:
     push = grid.activations([CENTRE], [[0.0, 20.0]])[0]
     pull = grid.activations([CENTRE], [[0.0, -20.0]])[0]
-    assert push[M["triceps_brachii"]] > pull[M["triceps_brachii"]] + 0.03
+    assert push[M["triceps_brachii"]] > pull[M["triceps_brachii"]] + 0.1
     assert push[M["anterior_deltoid"]] > pull[M["anterior_deltoid"]] + 0.05
-    assert pull[M["posterior_deltoid"]] > push[M["posterior_deltoid"]] + 0.005
+    assert pull[M["posterior_deltoid"]] > push[M["posterior_deltoid"]] + 0.02
     assert pull[M["latissimus_dorsi"]] > push[M["latissimus_dorsi"]] + 0.05
-    # the elbow sits below the hand: a pull flexes the elbow, a push extends it
-    assert pull[M["biceps_brachii"]] > push[M["biceps_brachii"]] + 0.02
+    # the elbow sits below the hand: a pull flexes the elbow, a push extends it. Brachialis
+    # takes most of it (minimum-effort sharing penalises the biceps, whose long head flexes
+    # the shoulder while a pull needs shoulder extension), but the biceps joins in
+    assert pull[M["biceps_brachii"]] > push[M["biceps_brachii"]] + 0.002
     elbow_flexors = [M["biceps_brachii"], M["brachialis"], M["brachioradialis"]]
-    assert pull[elbow_flexors].sum() > push[elbow_flexors].sum() + 0.03
+    assert pull[elbow_flexors].sum() > push[elbow_flexors].sum() + 0.05
+
+
+@pytest.mark.parametrize("region_x", [-0.2, 0.0, 0.2])
+def test_push_pull_pattern_holds_in_every_region(grid: ActivationGrid, region_x: float) -> None:
+    xy = (region_x, -0.525)
+    push = grid.activations([xy], [[0.0, 20.0]])[0]
+    pull = grid.activations([xy], [[0.0, -20.0]])[0]
+    for m in ("triceps_brachii", "anterior_deltoid"):
+        assert push[M[m]] > pull[M[m]] + 0.02, m
+    for m in ("biceps_brachii", "brachialis", "brachioradialis", "latissimus_dorsi"):
+        assert pull[M[m]] > push[M[m]] + 0.002, m
+    assert pull[M["posterior_deltoid"]] >= push[M["posterior_deltoid"]]
 
 
 def test_grid_cache_round_trips_and_rejects_a_stale_file(
@@ -205,3 +224,16 @@ def test_fingerprint_covers_the_model_code(grid: ActivationGrid) -> None:
     text = ag.model_source_text()
     assert "MUSCLE_OPTIMUM_POSTURE_DEG" in text and "def solve_hand_posture" in text
     assert "<mujoco" in text and "def solve_activations" in text
+
+
+def test_unrecorded_rotator_cuff_carries_humeral_rotation(arm: ArmModel) -> None:
+    q = solve_hand_posture(arm, CENTRE).q
+    internal = activations_for_torque(arm, q, np.array([0.0, 0.0, 3.0, 0.0]))
+    external = activations_for_torque(arm, q, np.array([0.0, 0.0, -3.0, 0.0]))
+    assert internal.activation.shape == (11,) and internal.unrecorded.shape == (3,)
+    subsc, tmin = 0, 2  # UNRECORDED_MUSCLES order
+    assert internal.unrecorded[subsc] > 2 * max(internal.activation)
+    assert internal.unrecorded[tmin] == 0.0
+    # external rotation is shared by infraspinatus and teres minor, not subscapularis
+    assert external.unrecorded[tmin] > 0.02 and external.activation[M["infraspinatus"]] > 0.02
+    assert external.unrecorded[subsc] == 0.0

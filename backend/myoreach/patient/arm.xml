@@ -15,8 +15,13 @@ Segment lengths and masses: Holzbaur et al. 2005 (MoBL / "Stanford VA upper limb
 humerus GH to elbow 0.29 m, 2.03 kg; ulna + radius 1.22 kg; hand 0.46 kg, grip 0.33 m distal
 of the elbow. The load (dumbbell or nothing) is body "load", its mass set at run time.
 
-Muscles: one MuJoCo <muscle> per recorded channel, on a spatial tendon from origin to insertion
-(with via points where the real path wraps around bone). Maximum isometric force `force` [N]
+Muscles: one MuJoCo <muscle> per recorded channel (the first 11 actuators, in channel order), on
+a spatial tendon from origin to insertion (with via points where the real path wraps around
+bone), then three muscles the paper does not record but which act on the shoulder:
+subscapularis, teres major and teres minor (Holzbaur 2005 SUBSC 1377.8 N, TMAJ 425.4 N, TMIN
+354.3 N; L0 0.087, 0.162, 0.074 m). They carry most of the humeral rotation torque in vivo;
+without them the static optimisation would load every rotation demand onto the recorded
+muscles (infraspinatus, latissimus, pectoralis) and distort the recorded pattern. Maximum isometric force `force` [N]
 is the sum of the muscle's compartments in Holzbaur et al. 2005, Table 2 (also used by Saul et
 al. 2015): DELT1 1142.6, DELT2 1142.6, DELT3 259.9, SUPSP 487.8, INFSP 1210.8,
 TRIlong+TRIlat+TRImed 798.5+624.3+624.3, BIClong+BICshort 624.3+435.6, BRA 987.3, BRD 261.3,
@@ -55,6 +60,10 @@ to within about a centimetre over the joint ranges (tests pin signs).
     <site name="delt2_origin" pos="0.02 0.0 0.03"/>
     <site name="delt3_origin" pos="-0.01 -0.05 0.03"/>
     <site name="pecm_origin" pos="-0.16 0.08 -0.05"/>
+    <!-- unrecorded rotator-cuff / scapulohumeral muscles -->
+    <site name="subsc_origin" pos="-0.09 -0.04 -0.03"/>
+    <site name="tmaj_origin" pos="-0.10 -0.07 -0.13"/>
+    <site name="tmin_origin" pos="-0.07 -0.07 -0.07"/>
 
     <body name="humerus" pos="0 0 0">
       <joint name="shoulder_abduction" type="hinge" axis="0 -1 0" range="-30 180"/>
@@ -66,6 +75,10 @@ to within about a centimetre over the joint ranges (tests pin signs).
            abduction lever at 2.2-2.7 cm over 0-90 deg (Otis et al. 1994) -->
       <geom name="humeral_head" type="sphere" size="0.025" rgba="0.9 0.85 0.75 0.4"/>
       <site name="supsp_side" pos="0.0 0.0 0.05"/>
+      <site name="subsc_side" pos="0.0 0.05 0.0"/>
+      <site name="subsc_insertion" pos="0.0 0.026 0.0"/>
+      <site name="tmaj_insertion" pos="-0.005 0.012 -0.06"/>
+      <site name="tmin_insertion" pos="0.01 -0.02 -0.01"/>
       <site name="lat_insertion" pos="-0.01 0.015 -0.06"/>
       <site name="supsp_insertion" pos="0.025 0.0 0.01"/>
       <site name="infsp_insertion" pos="0.015 -0.02 0.01"/>
@@ -120,6 +133,12 @@ to within about a centimetre over the joint ranges (tests pin signs).
     <spatial name="brachialis"><site site="bra_origin"/><site site="bra_insertion"/></spatial>
     <spatial name="brachioradialis"><site site="brd_origin"/><site site="brd_insertion"/></spatial>
     <spatial name="middle_deltoid"><site site="delt2_origin"/><site site="delt2_insertion"/></spatial>
+    <spatial name="subscapularis">
+      <site site="subsc_origin"/><geom geom="humeral_head" sidesite="subsc_side"/>
+      <site site="subsc_insertion"/>
+    </spatial>
+    <spatial name="teres_major"><site site="tmaj_origin"/><site site="tmaj_insertion"/></spatial>
+    <spatial name="teres_minor"><site site="tmin_origin"/><site site="tmin_insertion"/></spatial>
   </tendon>
 
   <!-- lengthrange is set by the loader (see header); range here is a placeholder it replaces -->
@@ -135,5 +154,8 @@ to within about a centimetre over the joint ranges (tests pin signs).
     <muscle name="brachialis" tendon="brachialis" force="987.3"/>
     <muscle name="brachioradialis" tendon="brachioradialis" force="261.3"/>
     <muscle name="middle_deltoid" tendon="middle_deltoid" force="1142.6"/>
+    <muscle name="subscapularis" tendon="subscapularis" force="1377.8"/>
+    <muscle name="teres_major" tendon="teres_major" force="425.4"/>
+    <muscle name="teres_minor" tendon="teres_minor" force="354.3"/>
   </actuator>
 </mujoco>

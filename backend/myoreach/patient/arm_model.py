@@ -2,7 +2,8 @@
 
 The model's world frame has the robot base frame's axes (x right, y forward, z up) and its
 origin at the right glenohumeral joint centre. Generalised coordinates ``q`` (4,) [rad] are
-``JOINT_NAMES`` in order; muscles are in ``myoreach.channels.CHANNEL_NAMES`` order.
+``JOINT_NAMES`` in order; muscles are ``MUSCLE_NAMES`` in order: the 11 recorded channels
+(``myoreach.channels.CHANNEL_NAMES``) first, then ``UNRECORDED_MUSCLES``.
 """
 
 from __future__ import annotations
@@ -27,6 +28,13 @@ JOINT_NAMES: Final[tuple[str, ...]] = (
     "elbow_flexion",
 )
 
+#: Shoulder muscles that act but are not recorded (no channel): the rotator cuff's
+#: subscapularis and teres minor, and teres major (Holzbaur et al. 2005 SUBSC, TMIN, TMAJ).
+UNRECORDED_MUSCLES: Final[tuple[str, ...]] = ("subscapularis", "teres_major", "teres_minor")
+
+#: All muscles of the model, actuator order: recorded channels, then unrecorded ones.
+MUSCLE_NAMES: Final[tuple[str, ...]] = CHANNEL_NAMES + UNRECORDED_MUSCLES
+
 #: Optimal fibre length of each muscle [m] (Holzbaur et al. 2005, Table 2; long heads for
 #: multi-head muscles). The loader makes MuJoCo's derived L0 equal these values.
 MUSCLE_L0: Final[dict[str, float]] = {
@@ -41,6 +49,9 @@ MUSCLE_L0: Final[dict[str, float]] = {
     "brachialis": 0.086,
     "brachioradialis": 0.173,
     "middle_deltoid": 0.108,
+    "subscapularis": 0.0873,
+    "teres_major": 0.162,
+    "teres_minor": 0.0741,
 }
 
 #: Functional joint ranges [deg] over which the muscle length ranges are computed.
@@ -84,8 +95,8 @@ class ArmModel:
         names = tuple(
             mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu)
         )
-        if names != CHANNEL_NAMES:
-            raise ArmModelError(f"actuators {names} are not CHANNEL_NAMES {CHANNEL_NAMES}")
+        if names != MUSCLE_NAMES:
+            raise ArmModelError(f"actuators {names} are not MUSCLE_NAMES {MUSCLE_NAMES}")
         joints = tuple(
             mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(model.njnt)
         )
@@ -103,17 +114,22 @@ class ArmModel:
 
     @property
     def n_muscles(self) -> int:
-        """Number of muscles (11)."""
+        """Number of muscles, recorded and unrecorded (14)."""
         return int(self.model.nu)
 
     @property
+    def n_recorded(self) -> int:
+        """Number of recorded muscles (11): the first ``n_recorded`` of ``MUSCLE_NAMES``."""
+        return len(CHANNEL_NAMES)
+
+    @property
     def max_isometric_force(self) -> FloatArray:
-        """Maximum isometric force of each muscle (11,) [N]."""
+        """Maximum isometric force of each muscle (14,) [N], ``MUSCLE_NAMES`` order."""
         return np.array(self.model.actuator_gainprm[:, 2], dtype=np.float64)
 
     @property
     def optimal_fibre_length(self) -> FloatArray:
-        """MuJoCo's derived optimal fibre length L0 of each muscle (11,) [m]."""
+        """MuJoCo's derived optimal fibre length L0 of each muscle (14,) [m]."""
         lr = self.model.actuator_lengthrange
         rng = self.model.actuator_gainprm[:, :2]
         return np.asarray((lr[:, 1] - lr[:, 0]) / (rng[:, 1] - rng[:, 0]), dtype=np.float64)
@@ -123,7 +139,7 @@ class ArmModel:
         grid = [np.deg2rad(np.linspace(lo, hi, 6)) for lo, hi in _FUNCTIONAL_RANGE_DEG]
         lengths = np.array([self.tendon_lengths(np.array(q)) for q in itertools.product(*grid)])
         lo, hi = lengths.min(axis=0), lengths.max(axis=0)
-        for i, name in enumerate(CHANNEL_NAMES):
+        for i, name in enumerate(MUSCLE_NAMES):
             l0 = MUSCLE_L0[name]
             delta = (hi[i] - lo[i]) / l0
             r0 = 1.0 - delta / 2.0
@@ -155,12 +171,12 @@ class ArmModel:
         mujoco.mj_fwdVelocity(self.model, self.data)
 
     def tendon_lengths(self, q: npt.ArrayLike) -> FloatArray:
-        """Muscle-tendon path lengths (11,) [m] at posture ``q`` (4,) [rad]."""
+        """Muscle-tendon path lengths (14,) [m] at posture ``q`` (4,) [rad]."""
         self.set_posture(q)
         return np.array(self.data.ten_length, dtype=np.float64)
 
     def moment_arms(self, q: npt.ArrayLike) -> FloatArray:
-        """Moment arms (11, 4) [m] (or [m/rad]): joint torque per newton of muscle tension.
+        """Moment arms (14, 4) [m] (or [m/rad]): joint torque per newton of muscle tension.
 
         Positive entries mean that the muscle's pull turns the joint in its positive direction
         (see ``arm.xml``). Computed as minus the tendon Jacobian, d(length)/dq.
@@ -179,7 +195,7 @@ class ArmModel:
     def muscle_forces(
         self, q: npt.ArrayLike, qdot: npt.ArrayLike | None = None
     ) -> tuple[FloatArray, FloatArray]:
-        """Active force capacity and passive force of each muscle (11,), (11,) [N], >= 0.
+        """Active force capacity and passive force of each muscle (14,), (14,) [N], >= 0.
 
         Tension of muscle i = ``active[i] * a_i + passive[i]`` at posture ``q`` and joint
         velocity ``qdot``, from MuJoCo's force-length-velocity curves.

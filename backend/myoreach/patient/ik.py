@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import mujoco
 import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
@@ -118,6 +119,17 @@ class ArmPlacement:
         return rot, hip + rot @ np.array([self.shoulder_width, 0.0, self.hip_to_shoulder])
 
 
+def _trunk_rotation_derivatives(lean: float, twist: float) -> tuple[FloatArray, FloatArray]:
+    """d(R_seat_model)/d(lean) and d/d(twist) (3, 3) of :meth:`ArmPlacement.trunk`."""
+    cl, sl = np.cos(lean), np.sin(lean)
+    ct, st = np.cos(twist), np.sin(twist)
+    r_lean = np.array([[1.0, 0.0, 0.0], [0.0, cl, sl], [0.0, -sl, cl]])
+    r_twist = np.array([[ct, -st, 0.0], [st, ct, 0.0], [0.0, 0.0, 1.0]])
+    d_lean = np.array([[0.0, 0.0, 0.0], [0.0, -sl, cl], [0.0, -cl, -sl]])
+    d_twist = np.array([[-st, -ct, 0.0], [ct, -st, 0.0], [0.0, 0.0, 0.0]])
+    return r_twist @ d_lean, d_twist @ r_lean
+
+
 @dataclass(frozen=True)
 class HandPosture:
     """Result of :func:`solve_hand_posture`.
@@ -170,26 +182,72 @@ def solve_hand_posture(
     box_hi = np.array([b[1] for b in _TRUNK_BOX])
     elbow_body = 2  # humerus = 1, forearm = 2 (its origin is the elbow)
 
-    def residual(z: FloatArray) -> FloatArray:
+    n_res = 3 + 1 + 4 + 2 + 1
+
+    def evaluate(z: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Residuals (11,) and their analytic Jacobian (11, 6) at z = (q, lean, twist)."""
         q, lean, twist = z[:4], z[4], z[5]
         rot, shoulder = pl.trunk(lean, twist)
-        grip = shoulder + rot @ arm.hand_position(q)
-        incline = (rot @ arm.forearm_direction(q))[2]
+        d_rot = _trunk_rotation_derivatives(lean, twist)
+        arm.set_posture(q)  # one forward pass: grip, elbow, forearm and their Jacobians
+        hand = np.array(arm.data.site_xpos[arm.grip_site])
         elbow = np.array(arm.data.xpos[elbow_body])
-        depth = np.min(np.concatenate([elbow - box_lo, box_hi - elbow]))
-        return np.concatenate(
+        j_hand = np.zeros((3, 4))
+        j_elbow = np.zeros((3, 4))
+        mujoco.mj_jacSite(arm.model, arm.data, j_hand, None, arm.grip_site)
+        mujoco.mj_jacBody(arm.model, arm.data, j_elbow, None, elbow_body)
+        lever = np.array([pl.shoulder_width, 0.0, pl.hip_to_shoulder]) + hand
+        forearm = hand - elbow
+        norm = float(np.linalg.norm(forearm))
+        rf = rot @ forearm
+        depths = np.concatenate([elbow - box_lo, box_hi - elbow])
+        face = int(np.argmin(depths))
+        res = np.concatenate(
             [
-                POSITION_WEIGHT * (grip - target),
-                [pl.forearm_weight * (incline - sin_incline)],
+                POSITION_WEIGHT * (shoulder + rot @ hand - target),
+                [pl.forearm_weight * (rf[2] / norm - sin_incline)],
                 NOMINAL_WEIGHT * (q - Q_NOMINAL),
                 [TRUNK_WEIGHT * lean, TRUNK_WEIGHT * twist],
-                [_COLLISION_WEIGHT * max(depth, 0.0)],
+                [_COLLISION_WEIGHT * max(depths[face], 0.0)],
             ]
         )
+        jac = np.zeros((n_res, 6))
+        jac[0:3, :4] = POSITION_WEIGHT * rot @ j_hand
+        jac[0:3, 4] = POSITION_WEIGHT * d_rot[0] @ lever
+        jac[0:3, 5] = POSITION_WEIGHT * d_rot[1] @ lever
+        d_forearm = j_hand - j_elbow
+        jac[3, :4] = pl.forearm_weight * (
+            rot[2] @ d_forearm / norm - rf[2] * (forearm @ d_forearm) / norm**3
+        )
+        jac[3, 4] = pl.forearm_weight * (d_rot[0] @ forearm)[2] / norm
+        jac[3, 5] = pl.forearm_weight * (d_rot[1] @ forearm)[2] / norm
+        jac[4:8, :4] = NOMINAL_WEIGHT * np.eye(4)
+        jac[8, 4] = jac[9, 5] = TRUNK_WEIGHT
+        if depths[face] > 0.0:
+            sign = 1.0 if face < 3 else -1.0
+            jac[10, :4] = _COLLISION_WEIGHT * sign * j_elbow[face % 3]
+        return res, jac
+
+    cache: dict[str, tuple[FloatArray, tuple[FloatArray, FloatArray]]] = {}
+
+    def cached(z: FloatArray) -> tuple[FloatArray, FloatArray]:
+        hit = cache.get("last")
+        if hit is None or not np.array_equal(hit[0], z):
+            hit = (z.copy(), evaluate(z))
+            cache["last"] = hit
+        return hit[1]
 
     start_q = Q_NOMINAL if q0 is None else np.asarray(q0, dtype=np.float64)
     start = np.clip(np.concatenate([start_q, [0.0, 0.0]]), lo, hi)
-    sol = least_squares(residual, start, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    sol = least_squares(
+        lambda z: cached(z)[0],
+        start,
+        jac=lambda z: cached(z)[1],
+        bounds=(lo, hi),
+        xtol=1e-10,
+        ftol=1e-12,
+        gtol=1e-10,
+    )
     z = np.asarray(sol.x, dtype=np.float64)
     rot, shoulder = pl.trunk(z[4], z[5])
     err = float(np.linalg.norm(shoulder + rot @ arm.hand_position(z[:4]) - target))

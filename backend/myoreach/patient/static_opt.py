@@ -14,7 +14,7 @@ large penalty weight and the bounded least squares is solved by ``scipy.optimize
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -37,14 +37,18 @@ class ActivationSolution:
     """Result of :func:`solve_activations`.
 
     Attributes:
-        activation: Muscle activations (11,) in [0, 1], CHANNEL_NAMES order.
+        activation: Activations of the recorded muscles (11,) in [0, 1], CHANNEL_NAMES order
+            (all muscles given to :func:`solve_activations` if it was not told how many are
+            recorded).
         reserve: Reserve torques (4,) [N m] still needed (0 if the muscles suffice).
         torque_error: Norm of the remaining torque mismatch [N m].
+        unrecorded: Activations of the unrecorded muscles (``UNRECORDED_MUSCLES`` order).
     """
 
     activation: FloatArray
     reserve: FloatArray
     torque_error: float
+    unrecorded: FloatArray = field(default_factory=lambda: np.zeros(0))
 
 
 def solve_activations(
@@ -52,14 +56,18 @@ def solve_activations(
     active_force: FloatArray,
     passive_force: FloatArray,
     torque: FloatArray,
+    n_recorded: int | None = None,
 ) -> ActivationSolution:
     """Minimum-sum-of-squares activations for joint torques ``torque`` (4,) [N m].
 
     Args:
-        moment_arms: (11, 4) [m], see :meth:`ArmModel.moment_arms`.
-        active_force: (11,) [N] force at full activation (:meth:`ArmModel.muscle_forces`).
-        passive_force: (11,) [N] passive force.
+        moment_arms: (n_muscles, 4) [m], see :meth:`ArmModel.moment_arms`.
+        active_force: (n_muscles,) [N] force at full activation
+            (:meth:`ArmModel.muscle_forces`).
+        passive_force: (n_muscles,) [N] passive force.
         torque: (4,) [N m] joint torques the muscles must produce.
+        n_recorded: How many of the muscles (the first ones) are recorded; the rest go to
+            ``ActivationSolution.unrecorded``. ``None``: all in ``activation``.
     """
     r = np.asarray(moment_arms, dtype=np.float64)
     n_m, n_j = r.shape
@@ -80,16 +88,19 @@ def solve_activations(
     act = np.clip(sol.x[:n_m], 0.0, 1.0)
     res = sol.x[n_m:] * RESERVE_TORQUE
     err = float(np.linalg.norm(a_mat @ act + res - b))
-    return ActivationSolution(activation=act, reserve=res, torque_error=err)
+    k = n_m if n_recorded is None else n_recorded
+    return ActivationSolution(activation=act[:k], reserve=res, torque_error=err, unrecorded=act[k:])
 
 
 def activations_for_torque(
     arm: ArmModel, q: npt.ArrayLike, torque: npt.ArrayLike, qdot: npt.ArrayLike | None = None
 ) -> ActivationSolution:
-    """Activations producing ``torque`` (4,) [N m] at posture ``q`` (4,) [rad]."""
+    """Activations producing ``torque`` (4,) [N m] at posture ``q`` (4,) [rad]: recorded
+    muscles in ``activation`` (11,), the others in ``unrecorded``."""
     moment = arm.moment_arms(q)
     active, passive = arm.muscle_forces(q, qdot)
-    return solve_activations(moment, active, passive, np.asarray(torque, dtype=np.float64))
+    tau = np.asarray(torque, dtype=np.float64)
+    return solve_activations(moment, active, passive, tau, n_recorded=arm.n_recorded)
 
 
 def isometric_torque(
