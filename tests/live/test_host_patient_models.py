@@ -398,3 +398,47 @@ def test_dashboard_runner_shows_the_host_status(db, live_settings) -> None:
     finally:
         view.close()
         station.close()
+
+
+def test_host_main_without_preload_rests_until_a_session(db, tmp_path, live_settings) -> None:
+    """``host_main(settings, None)`` (no ``--patient-id``): no intent before a session names
+    its patient; then that patient's model decides."""
+    from myoreach.live.processes import host_main
+
+    url, engine, registry = db
+    (pid,) = new_patients(engine, "P-LATE")
+    mid = registry.register(model(MIRROR), patient_id=pid, region="L")
+
+    async def go() -> tuple:
+        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
+            settings = live_settings.model_copy(
+                update={"relay_port": relay.port, "database_url": url, "data_dir": tmp_path}
+            )
+            sensor = Peer(relay.url, "sensor", TOKEN, timeout_s=1.0)
+            topics = ["intent", "session.event", "presence"]
+            rec = Peer(relay.url, "recorder", TOKEN, subscribe=topics, timeout_s=1.0, lossless=True)
+            seen = Collector(rec)
+            tasks = [tg.create_task(x) for x in (sensor.run(), rec.run(), seen.run())]
+            tasks.append(tg.create_task(host_main(settings, None)))
+            try:
+                await rec.wait_connected()
+                await seen.until(lambda: rec.alive("host"), timeout=30)
+                x = steady_emg(N_STREAM)
+                for s in range(0, N_STREAM, CHUNK):  # before any session: nothing to classify
+                    sensor.publish(p.EmgChunk.from_array(
+                        x[s : s + CHUNK], source="t", fs=EMG_FS, first_index=s, t_first=0.0
+                    ))  # fmt: skip
+                sensor.publish(p.SessionEvent(session_id=0, kind="session_end"))
+                await seen.until(lambda: seen.stats(0) is not None)
+                before = [m for m in seen.got if isinstance(m, p.Intent)]
+                session = await run_session(sensor, seen, 1, {"patient_id": pid})
+                return before, seen.stats(0), session
+            finally:
+                for t in tasks:
+                    t.cancel()
+
+    before, idle_stats, (status, intents, stats, _) = asyncio.run(go())
+    assert before == [] and idle_stats["chunks_without_model"] == N_STREAM // CHUNK
+    assert status.state == "ready" and status.models == dict.fromkeys("LMR", mid)
+    assert len(intents) == N_INTENTS and {m.cls for m in intents} == {8}
+    assert stats["model_loads"] == 1 and stats["model_reuses"] == 0
