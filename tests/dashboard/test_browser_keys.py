@@ -1,0 +1,125 @@
+"""The browser-side script in headless Chromium: arrow keys steer, the password is masked.
+
+The keys are pressed with Playwright's keyboard (real key events in the page); what is
+checked is what the station got (the runner's manual intent, the station's intent) and where
+the cursor went on the clinician's read-out.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from myoreach_dashboard.app import DashboardApp
+from myoreach_dashboard.browser_script import browser_script_html
+from myoreach_dashboard.records import PatientInput
+
+from .test_browser import (  # the browser fixtures and helpers of the main browser tests
+    app,  # noqa: F401
+    choose,
+    cursor,
+    dismiss_notifications,
+    field,
+    log_in,
+    new_page,  # noqa: F401
+)
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+
+def _wait(predicate: Callable[[], bool], what: str, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.05)
+
+
+def _hold(page, keys: tuple[str, ...], dash: DashboardApp, intent: int, seconds: float) -> None:
+    """Hold ``keys`` for ``seconds``; the station must get ``intent`` while held and rest
+    after they are released."""
+    for k in keys:
+        page.keyboard.down(k)
+    _wait(lambda: dash.runner.manual_intent == intent, f"{keys} did not set intent {intent}")
+    _wait(
+        lambda: dash.station.state().intent == intent,
+        f"the station did not get {intent}: {dash.runner.status} {dash.station.state()}",
+    )
+    time.sleep(seconds)
+    for k in keys:
+        page.keyboard.up(k)
+    _wait(lambda: dash.runner.manual_intent == 0, f"releasing {keys} did not rest")
+    time.sleep(0.3)  # the read-out refreshes at 10 Hz
+
+
+def test_script_html_escapes_the_handler() -> None:
+    """The script sits in one attribute: quotes are escaped, the labels and ids embedded."""
+    out = browser_script_html(["abc-123"])
+    assert out.startswith('<img src="data:," alt="" style="display:none" onerror="')
+    assert out.count('"') == 8  # four attributes; the script's own quotes are &quot;
+    assert "&quot;3 \\u2192&quot;" in out and "&quot;abc-123&quot;" in out  # JSON, ASCII
+
+
+def test_masked_password_and_arrow_keys_steer_the_station(
+    app: DashboardApp,  # noqa: F811
+    new_page,  # noqa: F811
+    artifacts_dir: Path,
+) -> None:
+    app.records.create_patient(PatientInput(code="P-400"))
+    page = new_page()
+    log_in(page, app.url, password="wrong")
+    page.get_by_text("Invalid username or password.").wait_for()
+    # the failed attempt cleared the field from Python (a React re-render): still masked
+    assert field(page, "Password").get_attribute("type") == "password"
+    assert field(page, "Password").input_value() == ""
+    assert field(page, "Username").get_attribute("type") != "password"
+    log_in(page, app.url)  # a new page load: a new log-in form, masked as well, and it works
+    page.get_by_role("button", name="Log out").wait_for()
+    dismiss_notifications(page)
+    choose(page, "Patient", "P-400")
+    page.get_by_role("button", name="Open patient").click()
+    page.get_by_text("Patient P-400").first.wait_for()
+    page.keyboard.press("ArrowRight")  # Patients tab: no steering buttons on screen
+    page.get_by_role("tab", name="Session").click()
+    choose(page, "Intent source", "manual (be the patient)")
+    choose(page, "Path", "sine2")
+    page.get_by_role("button", name="Start session").click()
+    page.get_by_text("Session: running").wait_for()
+    assert app.runner.manual_intent == 0
+
+    # a key typed into a field is the field's
+    field(page, "Trials").focus()
+    page.keyboard.press("ArrowUp")
+    time.sleep(0.5)
+    assert app.runner.manual_intent == 0
+    field(page, "Trials").blur()
+
+    page.mouse.click(200, 600)  # focus on the 3D view, whose camera also listens to arrows
+    (client,) = app.server.get_clients().values()  # type: ignore[union-attr]
+    camera = tuple(client.camera.position)
+    time.sleep(0.3)
+    start = cursor(page)
+    _hold(page, ("ArrowRight",), app, intent=3, seconds=1.0)
+    right = cursor(page)
+    assert right[0] > start[0] + 0.04 and right[1] == pytest.approx(start[1], abs=5e-3)
+    assert tuple(client.camera.position) == pytest.approx(camera), "the camera moved too"
+
+    _hold(page, ("ArrowUp", "ArrowLeft"), app, intent=8, seconds=1.0)
+    diagonal = cursor(page)
+    dx, dy = diagonal[0] - right[0], diagonal[1] - right[1]
+    assert dx < -0.02 and dy > 0.02, (right, diagonal)  # forward-left (the arm is not isotropic)
+    page.screenshot(path=artifacts_dir / "12_arrow_keys.png")
+
+    # Space rests while an arrow is still held; the later key-up changes nothing
+    page.keyboard.down("ArrowDown")
+    _wait(lambda: app.runner.manual_intent == 5, "ArrowDown did not set intent 5")
+    page.keyboard.press(" ")
+    _wait(lambda: app.runner.manual_intent == 0, "Space did not rest")
+    page.keyboard.up("ArrowDown")
+    time.sleep(0.3)
+    assert app.runner.manual_intent == 0
+
+    page.get_by_role("button", name="Stop session").click()
+    page.get_by_text("Session: finished").wait_for()
