@@ -21,9 +21,11 @@ from myoreach.live.settings import LiveSettings
 from myoreach.patient import ActivationGrid
 from myoreach.storage import make_engine, make_session_factory
 from myoreach_dashboard.auth import ClientLogin, ClinicianAuthenticator
+from myoreach_dashboard.browser_script import install_browser_script
 from myoreach_dashboard.calibration import RegionModel
 from myoreach_dashboard.calibration_panel import CalibrationPanel
 from myoreach_dashboard.emg_chain import EmgChain, chain_config
+from myoreach_dashboard.emg_recording import SessionEmgRecorder
 from myoreach_dashboard.patient_emg import PatientEmg, load_grid
 from myoreach_dashboard.patient_screen import PatientScreen
 from myoreach_dashboard.patient_view import PatientViewScene
@@ -118,6 +120,9 @@ class DashboardApp:
             patient_for=None if relay is not None else self._virtual_patient,
             relay=relay,
         )
+        # in-process modes: the session's EMG is the virtual patient's, stored here (for
+        # the EDF+ export); in relay mode the station's recorder stores it
+        self.emg_recorder = SessionEmgRecorder(self.records) if relay is None else None
         self.emg = EmgEnvelopeBuffer()
         self._emg_lock = threading.Lock()
         self._contexts: dict[int, ClientContext] = {}
@@ -158,6 +163,8 @@ class DashboardApp:
             self.server.stop()
         if self.patient_screen is not None:
             self.patient_screen.stop()
+        if self.emg_recorder is not None:
+            self.emg_recorder.close()
         close = getattr(self.station, "close", None)
         if callable(close):
             close()
@@ -204,6 +211,7 @@ class DashboardApp:
             password = gui.add_text("Password", "")
             button = gui.add_button("Log in")
             message = gui.add_markdown(notice)
+            install_browser_script(gui, password=password)  # masked; also the arrow keys
 
         def attempt(_: object) -> None:
             clinician = self.authenticator.authenticate(
@@ -261,6 +269,7 @@ class DashboardApp:
                     registry=self.registry,
                     on_trained=self._use_models,
                 )
+            install_browser_script(gui)  # arrow keys steer (idempotent per page)
             client.scene.set_up_direction("+z")
             client.scene.add_grid("/floor", width=2.0, height=2.0, cell_size=0.1)
             ctx.arm = Ur5Scene(client.scene, "/ur5")
@@ -286,6 +295,9 @@ class DashboardApp:
                 state = self.runner.tick(CONTROL_DT)
                 with self._emg_lock:
                     self.emg.push(state.emg)
+                sid, status = self.runner.session_id, self.runner.status
+                if self.emg_recorder and sid is not None and status in ("running", "paused"):
+                    self.emg_recorder.push(sid, state.emg)
             except Exception as e:  # keep the station loop alive; the error is shown
                 self.loop_errors.append(f"control: {e!r}")
                 self.runner.emergency_stop()
@@ -301,6 +313,19 @@ class DashboardApp:
                 self._refresh()
             except Exception as e:  # a closing tab must not stop the refresh of the others
                 self.loop_errors.append(f"ui: {e!r}")
+            self._store_emg()
+
+    def _store_emg(self) -> None:
+        """Write the session's EMG blocks (all of it once no session runs)."""
+        rec = self.emg_recorder
+        if rec is None:
+            return
+        if self.runner.status in ("running", "paused"):
+            rec.flush()
+        else:
+            rec.close()
+        while rec.errors:
+            self.loop_errors.append(f"emg: {rec.errors.pop(0)}")
 
     def _refresh(self) -> None:
         state = self.station.state()

@@ -12,17 +12,21 @@ from datetime import UTC, date, datetime
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
+from numpy.typing import NDArray
 from sqlalchemy import func, insert, or_, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, selectinload, sessionmaker
 
 from myoreach.api.audit_log import record_audit
 from myoreach.api.export.csv_export import iter_session_csv
+from myoreach.api.export.edf_export import ExportError, edf_temp_file, write_session_edf
 from myoreach.api.export.json_export import iter_session_json
 from myoreach.api.progress import patient_progress
 from myoreach.api.schemas.progress import ProgressOut
 from myoreach.recording import Recording, save_recording
 from myoreach.storage.assets import RecordingRow
+from myoreach.storage.emg_chunks import EmgChunkError, make_emg_chunk
 from myoreach.storage.people import SEXES, SIDES, ClinicalScore, Patient
 from myoreach.storage.sessions import TrainingSession, Trial, TrialMetrics
 from myoreach.storage.timeseries import RobotSample
@@ -36,8 +40,9 @@ METRIC_NAMES: tuple[str, ...] = (
 )
 
 
-ExportFormat = Literal["csv", "json"]
-EXPORT_FORMATS: tuple[ExportFormat, ...] = ("csv", "json")
+#: The API's export formats (``GET /sessions/{id}/export?format=``), same writers.
+ExportFormat = Literal["csv", "json", "edf"]
+EXPORT_FORMATS: tuple[ExportFormat, ...] = ("csv", "json", "edf")
 
 
 @dataclass(frozen=True)
@@ -380,19 +385,55 @@ class PatientRecords:
             return patient_progress(db, patient_id)
 
     def export_session(self, session_id: int, fmt: ExportFormat, actor: str) -> bytes:
-        """The session in the API's CSV or JSON export format (same writers); audited."""
+        """The session in one of the API's export formats, with the API's writers: CSV or
+        JSON of the trajectory, intents, events and metrics, or EDF+ of the raw EMG.
+
+        Logged like the API's export: an ``export`` audit entry (target ``session/{id}``,
+        the format) is written for every attempt on an existing session, before the file.
+
+        Raises:
+            RecordError: unknown format or session, or (EDF) no EMG recorded for it.
+        """
         if fmt not in EXPORT_FORMATS:
             raise RecordError(f"format must be one of {', '.join(EXPORT_FORMATS)}")
         with self._factory() as db:
             session = db.get(TrainingSession, session_id)
             if session is None:
                 raise RecordError(f"no session with id {session_id}")
-            if fmt == "csv":
-                text = "".join(iter_session_csv(db, session_id))
-            else:
-                text = "".join(iter_session_json(db, session))
             record_audit(db, actor[:64], "export", f"session/{session_id}", {"format": fmt})
-            return text.encode()
+            if fmt == "csv":
+                return "".join(iter_session_csv(db, session_id)).encode()
+            if fmt == "json":
+                return "".join(iter_session_json(db, session)).encode()
+            path = edf_temp_file()
+            try:
+                write_session_edf(db, session, path)
+                return path.read_bytes()
+            except ExportError as e:
+                raise RecordError(str(e)) from e
+            finally:
+                path.unlink(missing_ok=True)
+
+    def add_emg_chunk(
+        self, session_id: int, seq: int, t0: float, fs: float, data: NDArray[np.float32]
+    ) -> None:
+        """Store one block of a session's raw EMG, (n_samples, n_channels) [V], first sample
+        at ``t0`` [s], ``seq`` from 0 (the ``emg_chunks`` table, as the live recorder does).
+
+        Raises:
+            RecordError: bad block (shape, rate) or a taken ``seq``; nothing is written.
+        """
+        try:
+            row = make_emg_chunk(data, seq=seq, t0=t0, fs=fs, session_id=session_id)
+        except EmgChunkError as e:
+            raise RecordError(str(e)) from e
+        with self._factory() as db:
+            db.add(row)
+            try:
+                db.commit()
+            except IntegrityError as e:
+                db.rollback()
+                raise RecordError(f"EMG chunk {seq} of session {session_id}: {e.orig}") from e
 
     def finish_session(self, session_id: int, status: str, actor: str = "dashboard") -> None:
         """Set the final status (``completed``, ``stopped``, ``emergency_stopped``, ...); a
