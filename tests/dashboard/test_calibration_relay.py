@@ -16,6 +16,7 @@ import pytest
 from myoreach.channels import CHANNEL_NAMES, EMG_FS
 from myoreach.live import protocol as p
 from myoreach.live.session_runner import free_port
+from myoreach.patient.protocol import REGION_HAND_XY
 from myoreach_dashboard.calibration_mvc import MvcCalibration, mvc_push_direction
 from myoreach_dashboard.calibration_relay import RelayMvcTrialRun, RelayProtocolRun
 from myoreach_dashboard.relay_emg import RelayEmgError, RelayEmgRecorder
@@ -58,8 +59,11 @@ def live_sensor(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
         procs.append(relay)
         assert relay.stdout is not None
         assert b"relay listening" in relay.stdout.readline()
-        sensor = ["virtual-patient", "--path", "circle", "--wait-for-trial"]
-        procs.append(subprocess.Popen([*base, *sensor], env=env))
+        for args in (
+            ["robot-process", "--mode", "open-loop"],
+            ["virtual-patient", "--path", "circle", "--wait-for-trial"],
+        ):
+            procs.append(subprocess.Popen([*base, *args], env=env))
         yield f"ws://127.0.0.1:{port}"
     finally:
         for proc in reversed(procs):
@@ -76,19 +80,25 @@ def relay_station(live_sensor: str) -> Iterator[RelayStation]:
     with RelayStation(live_sensor, TOKEN, timeout_s=1.0) as st:
         st.wait_connected(10)
         deadline = time.monotonic() + 60
-        while not st.peer_alive("sensor"):  # the sensor builds its grid on first start
-            assert time.monotonic() < deadline, "the sensor did not join the relay"
+        # the sensor builds its grid on first start; the robot loads MuJoCo
+        while not (st.peer_alive("sensor") and st.mode is not None):
+            assert time.monotonic() < deadline, "the sensor or the robot did not join"
             time.sleep(0.05)
         yield st
 
 
-def _run(run: RelayProtocolRun | RelayMvcTrialRun, timeout: float) -> None:
+def _run(run: RelayProtocolRun | RelayMvcTrialRun, timeout: float) -> list:
+    """Step ``run`` to its end; the station states seen during the run's second half."""
     deadline = time.monotonic() + timeout
+    states = []
     while not run.done:
         assert time.monotonic() < deadline, f"only {run.t:.2f} s of EMG arrived"
         time.sleep(0.02)
         run.step(0.02)
+        if run.fraction > 0.5:
+            states.append(run.station.state())
     run.close()
+    return states
 
 
 @pytest.mark.slow
@@ -97,15 +107,19 @@ def test_protocol_over_the_relay_records_the_sensor_emg_under_the_cues(
 ) -> None:
     with relay_station.emg_recorder() as recorder:
         recorder.wait_connected(5)
-        run = RelayProtocolRun("M", 25.0, 50.0, relay_station, recorder, phase_duration=PHASE)
+        run = RelayProtocolRun("L", 25.0, 50.0, relay_station, recorder, phase_duration=PHASE)
         assert run.cue().cls == 0 and run.cue().text().startswith("0 rest")
-        _run(run, 40)
+        states = _run(run, 40)
         rec = run.recording()
         q = run.quality()
         sources, lost, first = recorder.sources, recorder.lost, recorder.first_index
     n_phase = round(PHASE * EMG_FS)
     assert rec.emg.shape == (17 * n_phase, 11) and rec.emg.dtype == np.float32
-    assert (rec.region, rec.force_level) == ("M", 25.0)
+    assert (rec.region, rec.force_level) == ("L", 25.0)
+    # the robot held the handle still at the centre of region L while the patient pushed
+    assert states and all(st.safety == "paused" for st in states)
+    xy = np.array([st.handle_xy for st in states])
+    np.testing.assert_allclose(xy, np.tile(REGION_HAND_XY["L"], (len(xy), 1)), atol=5e-3)
     # labels follow the cues, phase by phase
     phases = rec.label.reshape(17, n_phase)
     assert np.all(phases == phases[:, :1])
@@ -119,9 +133,13 @@ def test_protocol_over_the_relay_records_the_sensor_emg_under_the_cues(
     rms = np.sqrt(np.mean(x**2, axis=1))
     rest = rms[0::2].mean(axis=0)
     ratios = [float((rms[k] / rest).max()) for k in range(1, 17, 2)]
+    print("push / rest rms, classes 1..8:", np.round(ratios, 1))
     assert min(ratios) > 1.5, ratios
     # after the run the patient rests and the arm is no longer held
-    assert relay_station.state().safety == "ok"
+    deadline = time.monotonic() + 5
+    while relay_station.state().safety != "ok":
+        assert time.monotonic() < deadline, relay_station.state().safety
+        time.sleep(0.05)
 
 
 @pytest.mark.slow
@@ -139,6 +157,7 @@ def test_mvc_trial_over_the_relay(relay_station: RelayStation, grid) -> None:
     assert rec.emg.shape == (round(3.0 * EMG_FS), 11)
     assert rec.label.max() == 0 and rec.force_level == 0.0
     ratio = cal.accept(muscle, rec, scale=0.5)
+    print(f"relay MVC trial of the {muscle}: contraction / rest = {ratio:.1f}")
     assert ratio > 3.0, ratio  # the maximal push loads the middle deltoid
     res = cal.result()
     i = CHANNEL_NAMES.index(muscle)
