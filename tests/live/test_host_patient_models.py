@@ -394,6 +394,11 @@ def test_dashboard_runner_shows_the_host_status(db, live_settings) -> None:
         assert f"patient {trained}'s models: L {only_r}, M {only_r}, R {only_r}" in text
         assert "nearest region R" in text  # L and M borrow R's model: the clinician sees it
         assert view.host_status()[0] == sid2 and station.service.patient_id == trained
+        # a dashboard that joins (or reconnects) during the session is told the status too
+        with RelayStation(station.url, TOKEN, timeout_s=1.0) as late:
+            late.wait_connected()
+            _until(lambda: late.host_status() is not None)
+            assert late.host_status() == view.host_status()
         runner.stop()
     finally:
         view.close()

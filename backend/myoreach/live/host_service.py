@@ -15,8 +15,9 @@ activated is used from the next session on, without a restart). From the ``sessi
 until the models are in, and for the whole session when they cannot be loaded (no trained
 model, a model that does not fit the stream) or the event names no patient, the host emits
 no intent (the robot rests) and never the previous patient's; it says so in ``host_status``
-events (:mod:`myoreach.live.host_status`). Without ``session_start`` (a station started for
-one patient) the pipeline given at construction serves every chunk.
+events (:mod:`myoreach.live.host_status`), repeated when a dashboard joins. Without
+``session_start`` (a station started for one patient) the pipeline given at construction
+serves every chunk.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from myoreach.live.peer import Peer
 if TYPE_CHECKING:
     from myoreach.live.patient_models import PatientPipelines, PreparedSession
 
-SUBSCRIPTIONS: tuple[str, ...] = ("emg", "robot.state", "session.event")
+SUBSCRIPTIONS: tuple[str, ...] = ("emg", "robot.state", "session.event", "presence")
 
 #: Stamps of an intent, in pipeline order.
 STAGES: tuple[str, ...] = (
@@ -127,9 +128,16 @@ class HostService:
                     await self.handle_chunk(msg)
                 elif isinstance(msg, p.SessionEvent):
                     self._session_event(msg)
+                elif isinstance(msg, p.PeerStatus) and msg.alive and msg.role == "dashboard":
+                    self._repeat_status()
         finally:
             if self._loading is not None:
                 self._loading.cancel()
+
+    def _repeat_status(self) -> None:
+        """A dashboard (re)joined: tell it the current status too."""
+        if self.status is not None:
+            self.publish_status(self.status)
 
     def _session_event(self, msg: p.SessionEvent) -> None:
         if msg.kind == "session_start" and self.patients is not None:
