@@ -11,6 +11,7 @@ from datetime import UTC, datetime, timedelta
 
 import numpy as np
 import plotly.graph_objects as go
+from plotly.colors import qualitative
 from plotly.subplots import make_subplots
 
 from myoreach.api.progress import PROGRESS_METRICS
@@ -44,8 +45,25 @@ def trend_line(series: ProgressSeries, metric: str) -> tuple[list[datetime], lis
     return [t0 + timedelta(days=x) for x in ends], ys
 
 
+#: One colour per (path, mode) series: 10 ≥ 4 paths × 2 modes, so no two series share one.
+PALETTE: tuple[str, ...] = tuple(qualitative.D3)
+#: Marker of each training mode (a second cue beside the colour).
+MODE_SYMBOLS: dict[str, str] = {"open-loop": "circle", "closed-loop": "square"}
+
+
+def trend_label(series: ProgressSeries, metric: str) -> str | None:
+    """The trend of ``metric`` in words: slope per day and whether it improves
+    (``"+0.0171/day, improving"``); None without a trend (fewer than two sessions)."""
+    trend = series.trend[metric]
+    if trend.slope_per_day is None:
+        return None
+    verdict = {True: "improving", False: "worsening", None: "flat"}[trend.improving]
+    return f"{trend.slope_per_day:+.3g}/day, {verdict}"
+
+
 def progress_figure(progress: ProgressOut) -> go.Figure:
-    """One panel per metric; per (path, mode) the session means (markers) and the trend."""
+    """One panel per metric (:data:`PROGRESS_METRICS`); per (path, mode) the session means
+    (markers) and the least-squares trend (dashed, its slope and verdict on hover)."""
     fig = make_subplots(
         rows=len(PROGRESS_METRICS),
         cols=1,
@@ -53,10 +71,10 @@ def progress_figure(progress: ProgressOut) -> go.Figure:
         subplot_titles=[m.replace("_", " ") for m in PROGRESS_METRICS],
         vertical_spacing=0.05,
     )
-    palette = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
     for i, s in enumerate(progress.series):
-        color = palette[i % len(palette)]
+        color = PALETTE[i % len(PALETTE)]
         name = f"{s.path} / {s.mode}"
+        in_legend = False
         for row, metric in enumerate(PROGRESS_METRICS, start=1):
             pts = [(p.date, getattr(p, metric)) for p in s.points if getattr(p, metric) is not None]
             if not pts:
@@ -68,12 +86,14 @@ def progress_figure(progress: ProgressOut) -> go.Figure:
                     mode="markers+lines",
                     name=name,
                     legendgroup=name,
-                    showlegend=row == 1,
+                    showlegend=not in_legend,  # once per series, in its first panel with data
                     line={"color": color, "width": 1},
+                    marker={"symbol": MODE_SYMBOLS.get(s.mode, "diamond"), "size": 7},
                 ),
                 row=row,
                 col=1,
             )
+            in_legend = True
             line = trend_line(s, metric)
             if line is not None:
                 fig.add_trace(
@@ -85,10 +105,20 @@ def progress_figure(progress: ProgressOut) -> go.Figure:
                         legendgroup=name,
                         showlegend=False,
                         line={"color": color, "dash": "dash", "width": 2},
+                        hovertemplate=f"{name} trend: {trend_label(s, metric)}<extra></extra>",
                     ),
                     row=row,
                     col=1,
                 )
+    if not progress.series:
+        fig.add_annotation(
+            text="no sessions with metrics yet",
+            xref="paper",
+            yref="paper",
+            x=0.5,
+            y=0.5,
+            showarrow=False,
+        )
     fig.update_layout(
         margin={"l": 40, "r": 10, "t": 30, "b": 30},
         legend={"orientation": "h", "y": -0.05},
