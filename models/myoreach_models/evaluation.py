@@ -117,11 +117,15 @@ def maker(
     epochs: int | None = None,
     seed: int = 0,
     threads: int = 2,
+    patience: int | None = None,
 ) -> ClassifierMaker:
-    """A factory of fresh classifiers of ``arch`` (networks get ``epochs`` and ``threads``)."""
+    """A factory of fresh classifiers of ``arch`` (networks get ``epochs``, early-stopping
+    ``patience`` and ``threads``; None keeps the :class:`TrainingOptions` default)."""
     opts = TrainingOptions(seed=seed, threads=threads)
     if epochs:
         opts = replace(opts, epochs=epochs)
+    if patience is not None:
+        opts = replace(opts, patience=patience)
     return lambda: make_classifier(arch, hp, opts, seed)
 
 

@@ -8,6 +8,7 @@ import pytest
 from myoreach_models.datasets.contraction_intensity import DatasetError
 from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
 from myoreach_models.evaluation import evaluate_synthetic, maker
+from myoreach_models.neural import NeuralClassifier
 
 from .synthetic_data import write_protocol_recordings
 
@@ -69,3 +70,11 @@ def test_paper_protocol_on_small_recordings(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(DatasetError, match=r"no \.npz"):
         evaluate_synthetic(tmp_path / "empty", maker("lda-htd"))
+
+
+def test_maker_passes_epochs_and_patience_to_networks():
+    clf = maker("cnn", epochs=3, patience=1, threads=1)()
+    assert isinstance(clf, NeuralClassifier)
+    assert (clf.options.epochs, clf.options.patience, clf.options.threads) == (3, 1, 1)
+    default = maker("cnn")()
+    assert isinstance(default, NeuralClassifier) and default.options.patience == 8

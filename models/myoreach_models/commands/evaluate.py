@@ -57,6 +57,7 @@ def run_evaluation(
     progress: bool = True,
     settle: float | None = None,
     hp: Hyperparameters | None = None,
+    patience: int | None = None,
 ) -> dict[str, Any]:
     """Run one evaluation and return its result dict (see :mod:`myoreach_models.evaluation`)."""
     from myoreach_models.datasets.synthetic import PAPER_SETTLE_S
@@ -69,7 +70,7 @@ def run_evaluation(
     from myoreach_models.factory import make_classifier
 
     make_classifier(arch)  # fail early on a bad name
-    make = maker(arch, hp, epochs=epochs, threads=threads)
+    make = maker(arch, hp, epochs=epochs, threads=threads, patience=patience)
     console = err_console()
 
     def report(unit: int, res: RunResult) -> None:
@@ -130,6 +131,9 @@ def evaluate_cmd(
         str, typer.Option(help="Synthetic only: L, M, R, or all (one model for all regions).")
     ] = "all",
     epochs: Annotated[int | None, typer.Option(help="Network epochs (default 30).")] = None,
+    patience: Annotated[
+        int | None, typer.Option(help="Early stopping: epochs without improvement (default 8).")
+    ] = None,
     increment: Annotated[
         int | None, typer.Option(help="Synthetic only: window step [samples] (default 450).")
     ] = None,
@@ -162,6 +166,8 @@ def evaluate_cmd(
         fail(f"--region must be L, M, R or all, got {region!r}")
     if epochs is not None and epochs < 1:
         fail("--epochs must be >= 1")
+    if patience is not None and patience < 0:
+        fail("--patience must be >= 0")
     if settle is not None and not settle >= 0:
         fail("--settle must be >= 0")
     hyper = parse_hyperparameters(hp)
@@ -179,6 +185,7 @@ def evaluate_cmd(
             progress=True,
             settle=settle,
             hp=hyper,
+            patience=patience,
         )
         if plot_dir is not None:
             from myoreach_models.plots import plot_confusion

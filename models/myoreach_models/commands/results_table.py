@@ -94,6 +94,9 @@ def results_table_cmd(
     subjects: Annotated[str, typer.Option(help="Real subjects.")] = "1-3",
     regions: Annotated[str, typer.Option(help="Synthetic: comma-separated of all,L,M,R.")] = "all",
     epochs: Annotated[int | None, typer.Option(help="Network epochs.")] = None,
+    patience: Annotated[
+        int | None, typer.Option(help="Network early-stopping patience (default 8).")
+    ] = None,
     increment: Annotated[int | None, typer.Option(help="Synthetic window step.")] = None,
     cache: Annotated[
         Path, typer.Option(help="Per-run JSON results are kept (and reused) here.")
@@ -148,6 +151,8 @@ def results_table_cmd(
         for arch in arch_list:
             for dataset, data, protocol, region in runs:
                 ep = epochs if uses_network(arch) and epochs else "default"
+                if uses_network(arch) and patience is not None:
+                    ep = f"{ep}p{patience}"
                 tag = f"{dataset}_{protocol}_{region or 'subjects'}_{arch}_e{ep}"
                 if dataset == "synthetic":
                     tag += f"_s{settle_s:g}" + (f"_i{increment}" if increment else "")
@@ -174,6 +179,7 @@ def results_table_cmd(
                     threads=threads,
                     settle=settle_s,
                     hp=hyper,
+                    patience=patience,
                 )
                 if label:
                     res["arch"] = f"{arch} ({label})"
