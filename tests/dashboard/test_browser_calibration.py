@@ -5,20 +5,27 @@ per-channel MVC is stored (real SQLite file) and shown per muscle. Screenshot to
 from __future__ import annotations
 
 import re
+import threading
 from pathlib import Path
 
+import numpy as np
 import pytest
+import viser
 from sqlalchemy import select
 
 from myoreach.channels import CHANNEL_NAMES
+from myoreach.recording import load_recording
 from myoreach.storage import Calibration, RecordingRow
-from myoreach_dashboard.records import PatientInput
+from myoreach_dashboard.calibration_panel import CalibrationPanel
+from myoreach_dashboard.records import PatientInput, PatientRecords
 
+from .conftest import free_port
 from .test_browser import _app, choose, dismiss_notifications, log_in, new_page
+from .test_calibration_relay import live_sensor, relay_station
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
-__all__ = ["new_page"]  # the fixture, reused
+__all__ = ["live_sensor", "new_page", "relay_station"]  # the fixtures, reused
 
 
 def _label(muscle: str) -> str:
@@ -75,3 +82,63 @@ def test_mvc_step_records_skips_redoes_and_stores(
         assert not app.loop_errors, list(app.loop_errors)
     finally:
         app.stop()
+
+
+def test_relay_mode_panel_records_the_station_sensor(
+    relay_station, session_factory, tmp_path: Path, new_page, artifacts_dir: Path, grid
+) -> None:
+    """The calibration tab given the RelayStation (as the app in relay mode should give it):
+    an MVC trial and the protocol are performed by the station's sensor process and recorded
+    from the relay (real relay, robot and virtual-patient processes)."""
+    records = PatientRecords(session_factory)
+    pid = records.create_patient(PatientInput(code="P-RELAY-CAL")).id
+    panels: list[CalibrationPanel] = []
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+
+    def connect(client: viser.ClientHandle) -> None:
+        panels.append(
+            CalibrationPanel(
+                client, records, lambda: pid, tmp_path / "recordings", 50.0, 10.0,
+                lambda: None, grid, station=relay_station,
+            )
+        )  # fmt: skip
+
+    server.on_client_connect(connect)
+    stop = threading.Event()
+
+    def refresh() -> None:  # what the app's UI loop does at 10 Hz
+        while not stop.wait(0.1):
+            for panel in list(panels):
+                panel.update()
+
+    ui = threading.Thread(target=refresh, daemon=True)
+    ui.start()
+    try:
+        page = new_page()
+        page.goto(f"http://127.0.0.1:{server.get_port()}/")
+        page.get_by_text("Relay mode: the station's patient performs the cues.").wait_for()
+        page.get_by_role("button", name="Start MVC step").click()
+        page.get_by_role("button", name="Record latissimus dorsi").click()
+        page.get_by_text(re.compile(r"Recorded latissimus dorsi \(contraction")).wait_for()
+        for m in CHANNEL_NAMES[1:]:
+            page.get_by_role("button", name="Skip muscle").click()
+            page.get_by_text(f"Skipped {m.replace('_', ' ')}").wait_for()
+        page.get_by_text(re.compile(r"Saved MVC calibration #\d+ \(1 trials\)")).wait_for()
+        page.get_by_role("button", name="Start protocol").click()
+        page.get_by_text(re.compile(r"push 10 N — \d s")).wait_for()
+        page.get_by_text(re.compile(r"EMG quality")).first.wait_for()
+        page.screenshot(path=artifacts_dir / "14_calibration_relay_protocol.png")
+        page.get_by_text(re.compile(r"Saved protocol_M_10N_.*\.npz")).wait_for()
+        (path,) = (tmp_path / "recordings").rglob("protocol_M_10N_*.npz")
+        rec = load_recording(path)
+        phases = rec.label.reshape(17, -1)  # 0.5 s phases (speedup 10)
+        assert phases.shape[1] == 1000 and np.all(phases == phases[:, :1])
+        assert phases[:, 0].tolist() == [0, 1, 0, 2, 0, 3, 0, 4, 0, 5, 0, 6, 0, 7, 0, 8, 0]
+        with session_factory() as db:
+            assert len(db.scalars(select(Calibration)).all()) == 1
+            kinds = sorted(db.scalars(select(RecordingRow.kind)).all())
+            assert kinds == ["mvc", "protocol"]
+    finally:
+        stop.set()
+        ui.join(2)
+        server.stop()

@@ -19,6 +19,8 @@ from myoreach.live.session_runner import free_port
 from myoreach.patient.protocol import REGION_HAND_XY
 from myoreach_dashboard.calibration_mvc import MvcCalibration, mvc_push_direction
 from myoreach_dashboard.calibration_relay import RelayMvcTrialRun, RelayProtocolRun
+from myoreach_dashboard.emg_quality import check_quality
+from myoreach_dashboard.patient_emg import PatientEmg
 from myoreach_dashboard.relay_emg import RelayEmgError, RelayEmgRecorder
 from myoreach_dashboard.relay_station import RelayStation
 
@@ -103,7 +105,7 @@ def _run(run: RelayProtocolRun | RelayMvcTrialRun, timeout: float) -> list:
 
 @pytest.mark.slow
 def test_protocol_over_the_relay_records_the_sensor_emg_under_the_cues(
-    relay_station: RelayStation,
+    relay_station: RelayStation, grid
 ) -> None:
     with relay_station.emg_recorder() as recorder:
         recorder.wait_connected(5)
@@ -127,6 +129,12 @@ def test_protocol_over_the_relay_records_the_sensor_emg_under_the_cues(
     # the EMG is the sensor process's, received over the relay without a gap
     assert sources == {"virtual"} and lost == 0 and first is not None
     assert q is not None and len(q) == 11
+    # ... of the sensor's own patient (seed 0): its electrodes pick up the most mains hum on
+    # the same channel as an in-process patient of seed 0 does at rest
+    hum = [c.mains_rms for c in check_quality(rec.emg[:n_phase], EMG_FS, 50.0)]
+    ref = [c.mains_rms for c in check_quality(PatientEmg(grid, seed=0).chunk(0, 0.0, n_phase),
+                                              EMG_FS, 50.0)]  # fmt: skip
+    assert int(np.argmax(hum)) == int(np.argmax(ref)), (hum, ref)
     # ... and the patient followed the cues: the second half of each push is louder than the
     # second half of the rests on its busiest channel (25 N pushes, the sensor's patient)
     x = rec.emg.astype(np.float64).reshape(17, n_phase, 11)[:, n_phase // 2 :]
