@@ -27,6 +27,29 @@ def _fmt(x: float | None) -> str:
     return "–" if x is None else f"{100 * x:.1f}"
 
 
+def _column_rank(column: tuple[str, str]) -> tuple[int, str]:
+    """Synthetic all, L, M, R first, then within and level50 (subjects, then the mean)."""
+    key = column[0]
+    for i, prefix in enumerate(("syn-all", "syn-L", "syn-M", "syn-R")):
+        if key == prefix:
+            return (i, "")
+    p, _, unit = key.partition("-")
+    base = {"within": 10, "level50": 20}.get(p, 30)
+    return (base + (1 if unit == "mean" else 0), unit)
+
+
+def cached_results(cache: Path, archs: list[str]) -> list[dict[str, Any]]:
+    """Every cached run in ``cache``, rows in the order of ``archs`` (by base name, a
+    ``(label)`` suffix ignored; other architectures after them, by name)."""
+    results = [json.loads(f.read_text()) for f in sorted(cache.glob("*.json"))]
+
+    def rank(r: dict[str, Any]) -> tuple[int, str]:
+        base = str(r["arch"]).split(" (")[0]
+        return (archs.index(base) if base in archs else len(archs), str(r["arch"]))
+
+    return sorted(results, key=rank)
+
+
 def render_table(results: list[dict[str, Any]]) -> str:
     """Markdown: one row per architecture, one column per (data set, protocol, unit)."""
     columns: list[tuple[str, str]] = []  # (key, header)
@@ -50,6 +73,7 @@ def render_table(results: list[dict[str, Any]]) -> str:
             if (f"{p}-mean", f"{p} mean") not in columns:
                 columns.append((f"{p}-mean", f"{p} mean"))
             row[f"{p}-mean"] = f"**{_fmt(r['mean_accuracy'])}**"
+    columns.sort(key=_column_rank)
     lines = [
         "| architecture | " + " | ".join(h for _, h in columns) + " |",
         "|---|" + "---:|" * len(columns),
@@ -120,11 +144,25 @@ def results_table_cmd(
     only_cached: Annotated[
         bool, typer.Option(help="Render the cached runs only; skip (do not run) missing ones.")
     ] = False,
+    whole_cache: Annotated[
+        bool,
+        typer.Option(help="Render every run in --cache (any options it was run with); run none."),
+    ] = False,
 ) -> None:
     """Run (or reuse cached) evaluations and write the results table into OUT."""
+    arch_list = [a.strip() for a in archs.split(",") if a.strip()]
+    if whole_cache:
+        if not cache.is_dir():
+            fail(f"--cache {cache}: no such directory")
+        try:
+            table = render_table(cached_results(cache, arch_list))
+        except (KeyError, ValueError) as exc:
+            fail(f"unreadable cache entry in {cache}: {exc}")
+        write_section(out, table)
+        typer.echo(table)
+        return
     if real_data is None and synthetic_data is None:
         fail("give --real-data and/or --synthetic-data")
-    arch_list = [a.strip() for a in archs.split(",") if a.strip()]
     region_list = [r.strip() for r in regions.split(",") if r.strip()]
     if any(r not in ("all", "L", "M", "R") for r in region_list):
         fail(f"--regions must list all, L, M, R; got {regions!r}")
