@@ -137,13 +137,13 @@ def test_pushing_away_vs_pulling_back(grid: ActivationGrid) -> None:
     push = grid.activations([CENTRE], [[0.0, 20.0]])[0]
     pull = grid.activations([CENTRE], [[0.0, -20.0]])[0]
     assert push[M["triceps_brachii"]] > pull[M["triceps_brachii"]] + 0.1
-    assert push[M["anterior_deltoid"]] > pull[M["anterior_deltoid"]] + 0.05
+    assert push[M["anterior_deltoid"]] > pull[M["anterior_deltoid"]] + 0.02
     assert pull[M["posterior_deltoid"]] > push[M["posterior_deltoid"]] + 0.02
     assert pull[M["latissimus_dorsi"]] > push[M["latissimus_dorsi"]] + 0.05
     # the elbow sits below the hand: a pull flexes the elbow, a push extends it. Brachialis
     # takes most of it (minimum-effort sharing penalises the biceps, whose long head flexes
     # the shoulder while a pull needs shoulder extension), but the biceps joins in
-    assert pull[M["biceps_brachii"]] > push[M["biceps_brachii"]] + 0.002
+    assert pull[M["biceps_brachii"]] > push[M["biceps_brachii"]] + 0.01
     elbow_flexors = [M["biceps_brachii"], M["brachialis"], M["brachioradialis"]]
     assert pull[elbow_flexors].sum() > push[elbow_flexors].sum() + 0.05
 
@@ -153,10 +153,10 @@ def test_push_pull_pattern_holds_in_every_region(grid: ActivationGrid, region_x:
     xy = (region_x, -0.525)
     push = grid.activations([xy], [[0.0, 20.0]])[0]
     pull = grid.activations([xy], [[0.0, -20.0]])[0]
-    for m in ("triceps_brachii", "anterior_deltoid"):
-        assert push[M[m]] > pull[M[m]] + 0.02, m
+    assert push[M["triceps_brachii"]] > pull[M["triceps_brachii"]] + 0.1
+    assert push[M["anterior_deltoid"]] > pull[M["anterior_deltoid"]] + 0.005
     for m in ("biceps_brachii", "brachialis", "brachioradialis", "latissimus_dorsi"):
-        assert pull[M[m]] > push[M[m]] + 0.002, m
+        assert pull[M[m]] > push[M[m]] + 0.005, m
     assert pull[M["posterior_deltoid"]] >= push[M["posterior_deltoid"]]
 
 

@@ -1,5 +1,6 @@
 <!--
-MyoReach virtual patient: right arm, shoulder (3 hinges) and elbow (1 hinge), 11 muscles.
+MyoReach virtual patient: right arm, shoulder (3 hinges) and elbow (1 hinge), 11 recorded
+muscles and 3 unrecorded ones.
 
 Frame: the model's world frame has the robot base frame's axes (x right, y forward = away from
 the patient, z up) with its origin at the centre of the right glenohumeral (GH) joint. The
@@ -21,8 +22,9 @@ bone), then three muscles the paper does not record but which act on the shoulde
 subscapularis, teres major and teres minor (Holzbaur 2005 SUBSC 1377.8 N, TMAJ 425.4 N, TMIN
 354.3 N; L0 0.087, 0.162, 0.074 m). They carry most of the humeral rotation torque in vivo;
 without them the static optimisation would load every rotation demand onto the recorded
-muscles (infraspinatus, latissimus, pectoralis) and distort the recorded pattern. Maximum isometric force `force` [N]
-is the sum of the muscle's compartments in Holzbaur et al. 2005, Table 2 (also used by Saul et
+muscles (infraspinatus, latissimus, pectoralis) and distort the recorded pattern.
+Tendons are listed in actuator order (the loader reads moment arms by tendon index).
+Maximum isometric force `force` [N] is the sum of the muscle's compartments in Holzbaur et al. 2005, Table 2 (also used by Saul et
 al. 2015): DELT1 1142.6, DELT2 1142.6, DELT3 259.9, SUPSP 487.8, INFSP 1210.8,
 TRIlong+TRIlat+TRImed 798.5+624.3+624.3, BIClong+BICshort 624.3+435.6, BRA 987.3, BRD 261.3,
 PECM1+2+3 364.4+515.4+390.6, LAT1+2+3 389.1+389.1+281.7.
@@ -35,7 +37,10 @@ Origins and insertions are simplified anatomical landmarks (acromion, scapular s
 supraspinous / infraspinous fossae, sternum, lower thoracic spine, greater tubercle, deltoid
 tuberosity, intertubercular groove, olecranon, radial / ulnar tuberosity, radial styloid) in
 the GH-centred frame, chosen so that moment-arm signs and magnitudes match Holzbaur 2005 Fig. 4
-to within about a centimetre over the joint ranges (tests pin signs).
+to within about a centimetre over the joint ranges (tests pin signs, and the abduction levers
+of supraspinatus and middle deltoid against Otis et al. 1994 / Liu et al. 1997).
+Known simplification: the triceps is one actuator with a humeral origin, so its long head's
+shoulder extension is missing (Holzbaur TRIlong originates on the scapula).
 -->
 <mujoco model="myoreach_right_arm">
   <compiler angle="degree" autolimits="true">

@@ -97,6 +97,8 @@ class ArmModel:
         )
         if names != MUSCLE_NAMES:
             raise ArmModelError(f"actuators {names} are not MUSCLE_NAMES {MUSCLE_NAMES}")
+        if not np.array_equal(model.actuator_trnid[:, 0], np.arange(model.nu)):
+            raise ArmModelError("actuator i must drive tendon i (tendons in actuator order)")
         joints = tuple(
             mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(model.njnt)
         )

@@ -25,11 +25,14 @@ from myoreach.patient.arm_model import ArmModel, ArmModelError
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Posture the IK starts from and is weakly drawn to [rad]: arm forward, elbow bent.
-Q_NOMINAL = np.array([0.0, 0.8, -0.2, 1.5])
+#: Posture the IK starts from and is weakly drawn to [rad]: upper arm hanging slightly out
+#: from the side (10 deg abduction) and forward (30 deg flexion), elbow at a right angle.
+Q_NOMINAL = np.deg2rad(np.array([10.0, 30.0, 0.0, 90.0]))
 
-#: Weight of the pull toward Q_NOMINAL (resolves the redundancy of the arm's joints) [1/rad].
-NOMINAL_WEIGHT = 0.07
+#: Weight of the pull toward Q_NOMINAL per joint [1/rad] (resolves the redundancy of the
+#: arm's joints): abduction is held most (the elbow stays near the side, as seated people
+#: keep it), humeral rotation least (the forearm swings about the upper arm to follow the hand).
+NOMINAL_WEIGHT = np.array([0.15, 0.07, 0.05, 0.07])
 
 #: Weight of the hand-on-target residual [1/m]: large, so the grip lands within micrometres.
 POSITION_WEIGHT = 300.0
@@ -54,7 +57,7 @@ class ArmPlacement:
             frame (x, y) [m]. The default puts the trunk about 0.3 m in front of the workspace
             centre (0, -0.525), the shoulder 0.10 m right of the workspace midline.
         hand_drop: Height of the upright shoulder above the grip [m] (seated at a table:
-            shoulder ~0.3 m above the table top, grip ~0.13 m above it).
+            shoulder ~0.28 m above the table top, grip ~0.13 m above it).
         forearm_incline_deg: Elevation of the forearm (elbow to grip) above the horizontal
             [deg]: the support plate carries the forearm with the elbow below the hand.
         forearm_weight: Weight of the forearm-incline term of the IK.
@@ -70,7 +73,7 @@ class ArmPlacement:
     """
 
     shoulder_xy: tuple[float, float] = (0.10, -0.85)
-    hand_drop: float = 0.17
+    hand_drop: float = 0.15
     forearm_incline_deg: float = 15.0
     forearm_weight: float = 0.3
     shoulder_width: float = 0.17
@@ -221,7 +224,7 @@ def solve_hand_posture(
         )
         jac[3, 4] = pl.forearm_weight * (d_rot[0] @ forearm)[2] / norm
         jac[3, 5] = pl.forearm_weight * (d_rot[1] @ forearm)[2] / norm
-        jac[4:8, :4] = NOMINAL_WEIGHT * np.eye(4)
+        jac[4:8, :4] = np.diag(NOMINAL_WEIGHT)
         jac[8, 4] = jac[9, 5] = TRUNK_WEIGHT
         if depths[face] > 0.0:
             sign = 1.0 if face < 3 else -1.0
