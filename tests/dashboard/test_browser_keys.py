@@ -110,7 +110,7 @@ def test_masked_password_and_arrow_keys_steer_the_station(
     diagonal = cursor(page)
     dx, dy = diagonal[0] - right[0], diagonal[1] - right[1]
     assert dx < -0.02 and dy > 0.02, (right, diagonal)  # forward-left (the arm is not isotropic)
-    page.screenshot(path=artifacts_dir / "14_arrow_keys.png")
+    page.screenshot(path=artifacts_dir / "20_arrow_keys.png")
 
     # Space rests while an arrow is still held; the later key-up changes nothing
     page.keyboard.down("ArrowDown")

@@ -141,7 +141,7 @@ def test_run_a_session_then_download_its_edf(
     download.value.save_as(saved)
     assert saved.name == f"myoreach_session_{sid}.edf"
     page.get_by_text(f"Exported session {sid} (edf").wait_for()
-    page.screenshot(path=artifacts_dir / "15_export_edf.png")
+    page.screenshot(path=artifacts_dir / "21_export_edf.png")
     with pyedflib.EdfReader(str(saved)) as f:
         assert f.getSignalLabels() == [edf_label(n) for n in CHANNEL_NAMES]
         duration = f.getFileDuration()
