@@ -447,3 +447,13 @@ def test_host_main_without_preload_rests_until_a_session(db, tmp_path, live_sett
     assert status.state == "ready" and status.models == dict.fromkeys("LMR", mid)
     assert len(intents) == N_INTENTS and {m.cls for m in intents} == {8}
     assert stats["model_loads"] == 1 and stats["model_reuses"] == 0
+
+
+def test_switch_bench_times_new_and_reused_sets() -> None:
+    from myoreach.live.patient_models_bench import run_switch
+
+    r = run_switch("lda-htd", patients=3, rounds=2)
+    # round 1 loads every set (the first one, which pays the imports, is left out), round 2
+    # reuses all of them
+    assert len(r.new_set_s) == 2 and len(r.reused_s) == 3
+    assert all(t > 0 for t in r.new_set_s + r.reused_s) and r.ratio > 0
