@@ -17,7 +17,7 @@ HOLZBAUR_F0 = {
     "latissimus_dorsi": 389.1 + 389.1 + 281.7,
     "supraspinatus": 487.8,
     "infraspinatus": 1210.8,
-    "triceps_brachii": 798.5 + 624.3 + 624.3,
+    "triceps_brachii": 798.5,  # long head; the lateral and medial heads are apart
     "biceps_brachii": 624.3 + 435.6,
     "anterior_deltoid": 1142.6,
     "posterior_deltoid": 259.9,
@@ -29,14 +29,15 @@ HOLZBAUR_F0 = {
     "subscapularis": 1377.8,
     "teres_major": 425.4,
     "teres_minor": 354.3,
+    "triceps_lateral_medial": 624.3 + 624.3,
 }
 
 ABD, FLEX, ROT, ELB = 0, 1, 2, 3
 
 
 def test_muscles_are_the_channels_with_literature_forces_and_fibre_lengths(arm: ArmModel) -> None:
-    assert arm.n_recorded == len(CHANNEL_NAMES) == 11
-    assert MUSCLE_NAMES[:11] == CHANNEL_NAMES and arm.n_muscles == len(MUSCLE_NAMES) == 14
+    assert arm.n_channels == len(CHANNEL_NAMES) == 11
+    assert MUSCLE_NAMES[:11] == CHANNEL_NAMES and arm.n_muscles == len(MUSCLE_NAMES) == 15
     np.testing.assert_allclose(
         arm.max_isometric_force, [HOLZBAUR_F0[n] for n in MUSCLE_NAMES], atol=0.05
     )
@@ -70,6 +71,23 @@ def test_moment_arm_signs_match_anatomy(
     assert _ma(arm, "teres_major", q)[ROT] > 0.005
     assert _ma(arm, "teres_minor", q)[ROT] < -0.01
     assert _ma(arm, "teres_major", q)[ABD] < 0 and _ma(arm, "teres_major", q)[FLEX] < 0
+    # the triceps long head crosses the shoulder behind it (extensor); the other heads do not
+    assert _ma(arm, "triceps_brachii", q)[FLEX] < -0.01
+    np.testing.assert_allclose(_ma(arm, "triceps_lateral_medial", q)[:3], 0.0, atol=1e-12)
+    assert _ma(arm, "triceps_lateral_medial", q)[ELB] < -0.01
+
+
+def test_triceps_channel_records_its_three_heads_by_force_share(arm: ArmModel) -> None:
+    mix = arm.channel_matrix
+    assert mix.shape == (11, 15)
+    np.testing.assert_allclose(mix.sum(axis=1), 1.0)
+    tri = CHANNEL_NAMES.index("triceps_brachii")
+    f0 = arm.max_isometric_force
+    long_head, lat_med = tri, MUSCLE_NAMES.index("triceps_lateral_medial")
+    assert mix[tri, long_head] == pytest.approx(f0[long_head] / (f0[long_head] + f0[lat_med]))
+    assert mix[tri, lat_med] == pytest.approx(1248.6 / 2047.1)
+    others = [c for c in range(11) if c != tri]
+    np.testing.assert_array_equal(mix[others][:, others], np.eye(10))
 
 
 @pytest.mark.parametrize("abd", [0, 30, 60, 90])

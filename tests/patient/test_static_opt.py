@@ -30,7 +30,7 @@ def test_matches_an_independent_constrained_solver(arm: ArmModel) -> None:
     tau = isometric_torque(arm, q, np.array([6.0, 12.0]))
     ours = solve_activations(moment, active, passive, tau)
     a_mat = moment.T * active
-    n = arm.n_muscles  # 11 recorded + 3 unrecorded
+    n = arm.n_muscles  # 11 channel actuators + 4 extra
     ref = minimize(
         lambda a: a @ a,
         np.full(n, 0.1),
@@ -42,10 +42,9 @@ def test_matches_an_independent_constrained_solver(arm: ArmModel) -> None:
     )
     assert ref.success
     np.testing.assert_allclose(ours.activation, ref.x, atol=2e-3)
-    split = solve_activations(moment, active, passive, tau, n_recorded=arm.n_recorded)
-    np.testing.assert_allclose(
-        np.concatenate([split.activation, split.unrecorded]), ours.activation
-    )
+    split = solve_activations(moment, active, passive, tau, channel_matrix=arm.channel_matrix)
+    np.testing.assert_allclose(split.activation, arm.channel_matrix @ ours.activation)
+    np.testing.assert_allclose(split.extra, ours.activation[11:])
     assert ours.torque_error < 0.02
     assert np.all(np.abs(ours.reserve) < 0.05)
 
@@ -171,6 +170,12 @@ def test_grid_cache_round_trips_and_rejects_a_stale_file(
     np.savez(path, table=np.zeros_like(grid.table), fingerprint=np.str_("stale"))
     rebuilt = ActivationGrid.load_or_build(path, spec=GridSpec(xs=(0.0,), ys=(-0.525,)))
     assert rebuilt.table.shape[:2] == (1, 1) and rebuilt.table.max() > 0.05
+    # a one-node grid holds its node's activations everywhere (both interpolation paths)
+    f = [[0.0, 12.5]]
+    node = rebuilt.table[0, 0, 0, 0]
+    np.testing.assert_allclose(rebuilt.activations([(0.1, -0.4)], f)[0], node, atol=1e-12)
+    two = rebuilt.activations([(0.1, -0.4), (-0.2, -0.6)], f * 2)
+    np.testing.assert_allclose(two, [node, node], atol=1e-12)
     with np.load(path) as z:
         assert str(z["fingerprint"]) == rebuilt.fingerprint()
 
@@ -230,10 +235,10 @@ def test_unrecorded_rotator_cuff_carries_humeral_rotation(arm: ArmModel) -> None
     q = solve_hand_posture(arm, CENTRE).q
     internal = activations_for_torque(arm, q, np.array([0.0, 0.0, 3.0, 0.0]))
     external = activations_for_torque(arm, q, np.array([0.0, 0.0, -3.0, 0.0]))
-    assert internal.activation.shape == (11,) and internal.unrecorded.shape == (3,)
-    subsc, tmin = 0, 2  # UNRECORDED_MUSCLES order
-    assert internal.unrecorded[subsc] > 2 * max(internal.activation)
-    assert internal.unrecorded[tmin] == 0.0
+    assert internal.activation.shape == (11,) and internal.extra.shape == (4,)
+    subsc, tmin = 0, 2  # EXTRA_MUSCLES order
+    assert internal.extra[subsc] > 2 * max(internal.activation)
+    assert internal.extra[tmin] == 0.0
     # external rotation is shared by infraspinatus and teres minor, not subscapularis
-    assert external.unrecorded[tmin] > 0.02 and external.activation[M["infraspinatus"]] > 0.02
-    assert external.unrecorded[subsc] == 0.0
+    assert external.extra[tmin] > 0.02 and external.activation[M["infraspinatus"]] > 0.02
+    assert external.extra[subsc] == 0.0

@@ -144,7 +144,7 @@ def test_live_emg_matches_the_protocol_recordings_of_the_same_person(
     manual.set(3, 15.0 / 25.0)
     vp.generate(2000)
     live = np.sqrt(np.mean(vp.generate(3000).astype(np.float64) ** 2, axis=0))
-    active = protocol > 3 * np.median(protocol)
+    active = protocol > 2 * np.median(protocol)
     assert active.sum() >= 2
     ratio = live[active] / protocol[active]
     assert np.all((ratio > 0.6) & (ratio < 1.6))

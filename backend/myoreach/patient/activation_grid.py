@@ -174,11 +174,13 @@ class ActivationGrid:
             # one hand position (the live case): interpolate in space once
             xi, xw = _bracket(np.asarray(s.xs), p[:1, 0])
             yi, yw = _bracket(np.asarray(s.ys), p[:1, 1])
+            x0, y0 = int(xi[0]), int(yi[0])
+            x1, y1 = min(x0 + 1, len(s.xs) - 1), min(y0 + 1, len(s.ys) - 1)  # 1-node axes
             sub = (
-                (1 - xw[0]) * (1 - yw[0]) * tab[xi[0], yi[0]]
-                + xw[0] * (1 - yw[0]) * tab[xi[0] + 1, yi[0]]
-                + (1 - xw[0]) * yw[0] * tab[xi[0], yi[0] + 1]
-                + xw[0] * yw[0] * tab[xi[0] + 1, yi[0] + 1]
+                (1 - xw[0]) * (1 - yw[0]) * tab[x0, y0]
+                + xw[0] * (1 - yw[0]) * tab[x1, y0]
+                + (1 - xw[0]) * yw[0] * tab[x0, y1]
+                + xw[0] * yw[0] * tab[x1, y1]
             )
             out = np.zeros((p.shape[0], tab.shape[-1]))
             for ai, wa in ((a0, 1 - aw), (a1, aw)):
@@ -193,7 +195,9 @@ class ActivationGrid:
                 for ai, wa in ((a0, 1 - aw), (a1, aw)):
                     for dm, wm in ((0, 1 - mw), (1, mw)):
                         w = (wx * wy * wa * wm)[:, None]
-                        out += w * tab[xi + dx, yi + dy, ai, mi + dm]
+                        ix = np.minimum(xi + dx, len(s.xs) - 1)
+                        iy = np.minimum(yi + dy, len(s.ys) - 1)
+                        out += w * tab[ix, iy, ai, mi + dm]
         return np.clip(out, 0.0, 1.0)
 
 

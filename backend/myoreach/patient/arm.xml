@@ -1,6 +1,6 @@
 <!--
-MyoReach virtual patient: right arm, shoulder (3 hinges) and elbow (1 hinge), 11 recorded
-muscles and 3 unrecorded ones.
+MyoReach virtual patient: right arm, shoulder (3 hinges) and elbow (1 hinge), 15 muscle
+actuators behind the 11 recorded channels.
 
 Frame: the model's world frame has the robot base frame's axes (x right, y forward = away from
 the patient, z up) with its origin at the centre of the right glenohumeral (GH) joint. The
@@ -18,15 +18,21 @@ of the elbow. The load (dumbbell or nothing) is body "load", its mass set at run
 
 Muscles: one MuJoCo <muscle> per recorded channel (the first 11 actuators, in channel order), on
 a spatial tendon from origin to insertion (with via points where the real path wraps around
-bone), then three muscles the paper does not record but which act on the shoulder:
-subscapularis, teres major and teres minor (Holzbaur 2005 SUBSC 1377.8 N, TMAJ 425.4 N, TMIN
-354.3 N; L0 0.087, 0.162, 0.074 m). They carry most of the humeral rotation torque in vivo;
-without them the static optimisation would load every rotation demand onto the recorded
-muscles (infraspinatus, latissimus, pectoralis) and distort the recorded pattern.
+bone), then four more actuators (myoreach.patient.arm_model.EXTRA_MUSCLES):
+- subscapularis, teres major and teres minor, which the paper does not record but which act on
+  the shoulder (Holzbaur 2005 SUBSC 1377.8 N, TMAJ 425.4 N, TMIN 354.3 N; L0 0.087, 0.162,
+  0.074 m). They carry most of the humeral rotation torque in vivo; without them the static
+  optimisation would load every rotation demand onto the recorded muscles (infraspinatus,
+  latissimus, pectoralis) and distort the recorded pattern;
+- the triceps' lateral and medial heads (TRIlat + TRImed 624.3 + 624.3 N, L0 0.114 m, humeral
+  origin). The actuator "triceps_brachii" is the long head (TRIlong 798.5 N, L0 0.134 m), which
+  originates on the scapula's infraglenoid tubercle and so also extends the shoulder. The
+  triceps channel records the three heads together (force-weighted, see
+  arm_model.CHANNEL_COMPARTMENTS).
 Tendons are listed in actuator order (the loader reads moment arms by tendon index).
 Maximum isometric force `force` [N] is the sum of the muscle's compartments in Holzbaur et al. 2005, Table 2 (also used by Saul et
 al. 2015): DELT1 1142.6, DELT2 1142.6, DELT3 259.9, SUPSP 487.8, INFSP 1210.8,
-TRIlong+TRIlat+TRImed 798.5+624.3+624.3, BIClong+BICshort 624.3+435.6, BRA 987.3, BRD 261.3,
+TRIlong 798.5 (TRIlat+TRImed 624.3+624.3 apart), BIClong+BICshort 624.3+435.6, BRA 987.3, BRD 261.3,
 PECM1+2+3 364.4+515.4+390.6, LAT1+2+3 389.1+389.1+281.7.
 Optimal fibre lengths l0 [m] (same source): DELT1 0.098, DELT2 0.108, DELT3 0.137, SUPSP 0.068,
 INFSP 0.076, TRI 0.134 (long head), BIC 0.116 (long head), BRA 0.086, BRD 0.173, PECM 0.140,
@@ -39,8 +45,6 @@ tuberosity, intertubercular groove, olecranon, radial / ulnar tuberosity, radial
 the GH-centred frame, chosen so that moment-arm signs and magnitudes match Holzbaur 2005 Fig. 4
 to within about a centimetre over the joint ranges (tests pin signs, and the abduction levers
 of supraspinatus and middle deltoid against Otis et al. 1994 / Liu et al. 1997).
-Known simplification: the triceps is one actuator with a humeral origin, so its long head's
-shoulder extension is missing (Holzbaur TRIlong originates on the scapula).
 -->
 <mujoco model="myoreach_right_arm">
   <compiler angle="degree" autolimits="true">
@@ -65,10 +69,12 @@ shoulder extension is missing (Holzbaur TRIlong originates on the scapula).
     <site name="delt2_origin" pos="0.02 0.0 0.03"/>
     <site name="delt3_origin" pos="-0.01 -0.05 0.03"/>
     <site name="pecm_origin" pos="-0.16 0.08 -0.05"/>
-    <!-- unrecorded rotator-cuff / scapulohumeral muscles -->
+    <!-- unrecorded rotator-cuff / scapulohumeral muscles (EXTRA_MUSCLES) -->
     <site name="subsc_origin" pos="-0.09 -0.04 -0.03"/>
     <site name="tmaj_origin" pos="-0.10 -0.07 -0.13"/>
     <site name="tmin_origin" pos="-0.07 -0.07 -0.07"/>
+    <!-- triceps long head: infraglenoid tubercle, below and behind the glenoid -->
+    <site name="trilong_origin" pos="-0.005 -0.015 -0.03"/>
 
     <body name="humerus" pos="0 0 0">
       <joint name="shoulder_abduction" type="hinge" axis="0 -1 0" range="-30 180"/>
@@ -88,6 +94,7 @@ shoulder extension is missing (Holzbaur TRIlong originates on the scapula).
       <site name="supsp_insertion" pos="0.025 0.0 0.01"/>
       <site name="infsp_insertion" pos="0.015 -0.02 0.01"/>
       <site name="tri_origin" pos="0.0 -0.015 -0.10"/>
+      <site name="trilong_via" pos="0.0 -0.022 -0.2"/>
       <site name="bic_via_groove" pos="0.012 0.016 -0.01"/>
       <site name="bic_via_distal" pos="0.0 0.025 -0.24"/>
       <!-- middle deltoid: effective line of action (acromion over the greater tubercle to the
@@ -127,7 +134,9 @@ shoulder extension is missing (Holzbaur TRIlong originates on the scapula).
       <site site="supsp_insertion"/>
     </spatial>
     <spatial name="infraspinatus"><site site="infsp_origin"/><site site="infsp_insertion"/></spatial>
-    <spatial name="triceps_brachii"><site site="tri_origin"/><site site="tri_insertion"/></spatial>
+    <spatial name="triceps_brachii">
+      <site site="trilong_origin"/><site site="trilong_via"/><site site="tri_insertion"/>
+    </spatial>
     <spatial name="biceps_brachii">
       <site site="bic_origin"/><site site="bic_via_groove"/><site site="bic_via_distal"/>
       <site site="bic_insertion"/>
@@ -144,6 +153,9 @@ shoulder extension is missing (Holzbaur TRIlong originates on the scapula).
     </spatial>
     <spatial name="teres_major"><site site="tmaj_origin"/><site site="tmaj_insertion"/></spatial>
     <spatial name="teres_minor"><site site="tmin_origin"/><site site="tmin_insertion"/></spatial>
+    <spatial name="triceps_lateral_medial">
+      <site site="tri_origin"/><site site="tri_insertion"/>
+    </spatial>
   </tendon>
 
   <!-- lengthrange is set by the loader (see header); range here is a placeholder it replaces -->
@@ -151,7 +163,7 @@ shoulder extension is missing (Holzbaur TRIlong originates on the scapula).
     <muscle name="latissimus_dorsi" tendon="latissimus_dorsi" force="1059.9"/>
     <muscle name="supraspinatus" tendon="supraspinatus" force="487.8"/>
     <muscle name="infraspinatus" tendon="infraspinatus" force="1210.8"/>
-    <muscle name="triceps_brachii" tendon="triceps_brachii" force="2047.1"/>
+    <muscle name="triceps_brachii" tendon="triceps_brachii" force="798.5"/>
     <muscle name="biceps_brachii" tendon="biceps_brachii" force="1059.9"/>
     <muscle name="anterior_deltoid" tendon="anterior_deltoid" force="1142.6"/>
     <muscle name="posterior_deltoid" tendon="posterior_deltoid" force="259.9"/>
@@ -162,5 +174,6 @@ shoulder extension is missing (Holzbaur TRIlong originates on the scapula).
     <muscle name="subscapularis" tendon="subscapularis" force="1377.8"/>
     <muscle name="teres_major" tendon="teres_major" force="425.4"/>
     <muscle name="teres_minor" tendon="teres_minor" force="354.3"/>
+    <muscle name="triceps_lateral_medial" tendon="triceps_lateral_medial" force="1248.6"/>
   </actuator>
 </mujoco>

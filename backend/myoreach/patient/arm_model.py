@@ -2,8 +2,10 @@
 
 The model's world frame has the robot base frame's axes (x right, y forward, z up) and its
 origin at the right glenohumeral joint centre. Generalised coordinates ``q`` (4,) [rad] are
-``JOINT_NAMES`` in order; muscles are ``MUSCLE_NAMES`` in order: the 11 recorded channels
-(``myoreach.channels.CHANNEL_NAMES``) first, then ``UNRECORDED_MUSCLES``.
+``JOINT_NAMES`` in order; muscle actuators are ``MUSCLE_NAMES`` in order: one per recorded
+channel (``myoreach.channels.CHANNEL_NAMES``) first, then ``EXTRA_MUSCLES``. A channel's
+activation is ``channel_matrix @ actuator activations`` (most channels are their actuator; the
+triceps channel mixes its heads).
 """
 
 from __future__ import annotations
@@ -28,12 +30,29 @@ JOINT_NAMES: Final[tuple[str, ...]] = (
     "elbow_flexion",
 )
 
-#: Shoulder muscles that act but are not recorded (no channel): the rotator cuff's
-#: subscapularis and teres minor, and teres major (Holzbaur et al. 2005 SUBSC, TMIN, TMAJ).
-UNRECORDED_MUSCLES: Final[tuple[str, ...]] = ("subscapularis", "teres_major", "teres_minor")
+#: Actuators beyond the one per channel: shoulder muscles that act but are not recorded (the
+#: rotator cuff's subscapularis and teres minor, teres major; Holzbaur et al. 2005 SUBSC,
+#: TMIN, TMAJ) and the triceps' lateral + medial heads (TRIlat + TRImed), which the triceps
+#: channel records with the long head (actuator ``triceps_brachii``).
+EXTRA_MUSCLES: Final[tuple[str, ...]] = (
+    "subscapularis",
+    "teres_major",
+    "teres_minor",
+    "triceps_lateral_medial",
+)
 
-#: All muscles of the model, actuator order: recorded channels, then unrecorded ones.
-MUSCLE_NAMES: Final[tuple[str, ...]] = CHANNEL_NAMES + UNRECORDED_MUSCLES
+#: All muscle actuators of the model, in order: one per channel, then ``EXTRA_MUSCLES``.
+MUSCLE_NAMES: Final[tuple[str, ...]] = CHANNEL_NAMES + EXTRA_MUSCLES
+
+#: Channels recording several actuators: channel -> {actuator: weight}, weights = share of the
+#: muscle's maximum isometric force (Holzbaur 2005: TRIlong 798.5 N of 2047.1 N). Every other
+#: channel is its own actuator.
+CHANNEL_COMPARTMENTS: Final[dict[str, dict[str, float]]] = {
+    "triceps_brachii": {
+        "triceps_brachii": 798.5 / 2047.1,
+        "triceps_lateral_medial": 1248.6 / 2047.1,
+    },
+}
 
 #: Optimal fibre length of each muscle [m] (Holzbaur et al. 2005, Table 2; long heads for
 #: multi-head muscles). The loader makes MuJoCo's derived L0 equal these values.
@@ -52,6 +71,7 @@ MUSCLE_L0: Final[dict[str, float]] = {
     "subscapularis": 0.0873,
     "teres_major": 0.162,
     "teres_minor": 0.0741,
+    "triceps_lateral_medial": 0.114,
 }
 
 #: Functional joint ranges [deg] over which the muscle length ranges are computed.
@@ -116,22 +136,31 @@ class ArmModel:
 
     @property
     def n_muscles(self) -> int:
-        """Number of muscles, recorded and unrecorded (14)."""
+        """Number of muscle actuators (15), ``MUSCLE_NAMES``."""
         return int(self.model.nu)
 
     @property
-    def n_recorded(self) -> int:
-        """Number of recorded muscles (11): the first ``n_recorded`` of ``MUSCLE_NAMES``."""
+    def n_channels(self) -> int:
+        """Number of recorded channels (11)."""
         return len(CHANNEL_NAMES)
 
     @property
+    def channel_matrix(self) -> FloatArray:
+        """(11, 15) map from actuator activations to channel activations (rows sum to 1)."""
+        mat = np.zeros((self.n_channels, self.n_muscles))
+        for c, name in enumerate(CHANNEL_NAMES):
+            for actuator, w in CHANNEL_COMPARTMENTS.get(name, {name: 1.0}).items():
+                mat[c, MUSCLE_NAMES.index(actuator)] = w
+        return mat
+
+    @property
     def max_isometric_force(self) -> FloatArray:
-        """Maximum isometric force of each muscle (14,) [N], ``MUSCLE_NAMES`` order."""
+        """Maximum isometric force of each muscle (15,) [N], ``MUSCLE_NAMES`` order."""
         return np.array(self.model.actuator_gainprm[:, 2], dtype=np.float64)
 
     @property
     def optimal_fibre_length(self) -> FloatArray:
-        """MuJoCo's derived optimal fibre length L0 of each muscle (14,) [m]."""
+        """MuJoCo's derived optimal fibre length L0 of each muscle (15,) [m]."""
         lr = self.model.actuator_lengthrange
         rng = self.model.actuator_gainprm[:, :2]
         return np.asarray((lr[:, 1] - lr[:, 0]) / (rng[:, 1] - rng[:, 0]), dtype=np.float64)
@@ -173,12 +202,12 @@ class ArmModel:
         mujoco.mj_fwdVelocity(self.model, self.data)
 
     def tendon_lengths(self, q: npt.ArrayLike) -> FloatArray:
-        """Muscle-tendon path lengths (14,) [m] at posture ``q`` (4,) [rad]."""
+        """Muscle-tendon path lengths (15,) [m] at posture ``q`` (4,) [rad]."""
         self.set_posture(q)
         return np.array(self.data.ten_length, dtype=np.float64)
 
     def moment_arms(self, q: npt.ArrayLike) -> FloatArray:
-        """Moment arms (14, 4) [m] (or [m/rad]): joint torque per newton of muscle tension.
+        """Moment arms (15, 4) [m] (or [m/rad]): joint torque per newton of muscle tension.
 
         Positive entries mean that the muscle's pull turns the joint in its positive direction
         (see ``arm.xml``). Computed as minus the tendon Jacobian, d(length)/dq.
@@ -197,7 +226,7 @@ class ArmModel:
     def muscle_forces(
         self, q: npt.ArrayLike, qdot: npt.ArrayLike | None = None
     ) -> tuple[FloatArray, FloatArray]:
-        """Active force capacity and passive force of each muscle (14,), (14,) [N], >= 0.
+        """Active force capacity and passive force of each muscle (15,), (15,) [N], >= 0.
 
         Tension of muscle i = ``active[i] * a_i + passive[i]`` at posture ``q`` and joint
         velocity ``qdot``, from MuJoCo's force-length-velocity curves.

@@ -128,7 +128,7 @@ def simulate_movement(
         raise ArmModelError(f"dt must be > 0, got {dt}")
     t, q, qd, qdd = movement_trajectory(MOVEMENTS[name], dt)
     torque = np.zeros_like(q)
-    act = np.zeros((t.size, arm.n_recorded))
+    act = np.zeros((t.size, arm.n_channels))
     res = np.zeros_like(q)
     lo, hi = arm.joint_range[:, 0], arm.joint_range[:, 1]
     for k in range(t.size):

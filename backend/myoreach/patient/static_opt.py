@@ -5,11 +5,13 @@ For each instant, solve
     minimise  sum_i a_i^2 + sum_j r_j^2
     subject to  sum_i R_ji (F_i a_i + P_i) + R_max r_j = tau_j,   0 <= a_i <= 1,
 
-with R the moment arms (11, 4) [m], F the active force capacity at the current fibre length
+over all muscle actuators i (``MUSCLE_NAMES``: the 11 channels' and the extra ones), with R
+the moment arms (15, 4) [m], F the active force capacity at the current fibre length
 and velocity [N], P the passive force [N], and r weak "reserve" torque generators (strength
 ``R_max`` [N m], as in OpenSim's static optimisation) that keep the problem feasible when the
-11 muscles cannot produce a torque (they should stay small). The equality is enforced by a
+muscles cannot produce a torque (they should stay small). The equality is enforced by a
 large penalty weight and the bounded least squares is solved by ``scipy.optimize.lsq_linear``.
+Channel activations are then ``ArmModel.channel_matrix @ a``.
 """
 
 from __future__ import annotations
@@ -37,18 +39,17 @@ class ActivationSolution:
     """Result of :func:`solve_activations`.
 
     Attributes:
-        activation: Activations of the recorded muscles (11,) in [0, 1], CHANNEL_NAMES order
-            (all muscles given to :func:`solve_activations` if it was not told how many are
-            recorded).
+        activation: Channel activations (11,) in [0, 1], CHANNEL_NAMES order (the actuator
+            activations if :func:`solve_activations` was given no channel matrix).
         reserve: Reserve torques (4,) [N m] still needed (0 if the muscles suffice).
         torque_error: Norm of the remaining torque mismatch [N m].
-        unrecorded: Activations of the unrecorded muscles (``UNRECORDED_MUSCLES`` order).
+        extra: Activations of the actuators after the channel ones (``EXTRA_MUSCLES`` order).
     """
 
     activation: FloatArray
     reserve: FloatArray
     torque_error: float
-    unrecorded: FloatArray = field(default_factory=lambda: np.zeros(0))
+    extra: FloatArray = field(default_factory=lambda: np.zeros(0))
 
 
 def solve_activations(
@@ -56,7 +57,7 @@ def solve_activations(
     active_force: FloatArray,
     passive_force: FloatArray,
     torque: FloatArray,
-    n_recorded: int | None = None,
+    channel_matrix: FloatArray | None = None,
 ) -> ActivationSolution:
     """Minimum-sum-of-squares activations for joint torques ``torque`` (4,) [N m].
 
@@ -66,8 +67,9 @@ def solve_activations(
             (:meth:`ArmModel.muscle_forces`).
         passive_force: (n_muscles,) [N] passive force.
         torque: (4,) [N m] joint torques the muscles must produce.
-        n_recorded: How many of the muscles (the first ones) are recorded; the rest go to
-            ``ActivationSolution.unrecorded``. ``None``: all in ``activation``.
+        channel_matrix: (n_channels, n_muscles) map from actuator to channel activations
+            (:attr:`ArmModel.channel_matrix`); actuators after the first ``n_channels`` go to
+            ``ActivationSolution.extra``. ``None``: ``activation`` = actuator activations.
     """
     r = np.asarray(moment_arms, dtype=np.float64)
     n_m, n_j = r.shape
@@ -88,19 +90,28 @@ def solve_activations(
     act = np.clip(sol.x[:n_m], 0.0, 1.0)
     res = sol.x[n_m:] * RESERVE_TORQUE
     err = float(np.linalg.norm(a_mat @ act + res - b))
-    k = n_m if n_recorded is None else n_recorded
-    return ActivationSolution(activation=act[:k], reserve=res, torque_error=err, unrecorded=act[k:])
+    if channel_matrix is None:
+        return ActivationSolution(activation=act, reserve=res, torque_error=err)
+    mix = np.asarray(channel_matrix, dtype=np.float64)
+    if mix.ndim != 2 or mix.shape[1] != n_m:
+        raise ArmModelError(f"channel_matrix must be (n_channels, {n_m}), got {mix.shape}")
+    return ActivationSolution(
+        activation=np.clip(mix @ act, 0.0, 1.0),
+        reserve=res,
+        torque_error=err,
+        extra=act[mix.shape[0] :],
+    )
 
 
 def activations_for_torque(
     arm: ArmModel, q: npt.ArrayLike, torque: npt.ArrayLike, qdot: npt.ArrayLike | None = None
 ) -> ActivationSolution:
     """Activations producing ``torque`` (4,) [N m] at posture ``q`` (4,) [rad]: recorded
-    muscles in ``activation`` (11,), the others in ``unrecorded``."""
+    channels in ``activation`` (11,), the extra actuators in ``extra``."""
     moment = arm.moment_arms(q)
     active, passive = arm.muscle_forces(q, qdot)
     tau = np.asarray(torque, dtype=np.float64)
-    return solve_activations(moment, active, passive, tau, n_recorded=arm.n_recorded)
+    return solve_activations(moment, active, passive, tau, channel_matrix=arm.channel_matrix)
 
 
 def isometric_torque(
