@@ -108,12 +108,17 @@ class ProtocolRun:
         self.t = n_end / EMG_FS
         return self.cue()
 
+    def tail(self, n_samples: int = QUALITY_WINDOW) -> NDArray[np.float32]:
+        """The last (up to) ``n_samples`` recorded, (n, 11) [V]."""
+        if not self._chunks:
+            return np.zeros((0, N_CHANNELS), dtype=np.float32)
+        return np.concatenate(self._chunks[-50:])[-n_samples:]
+
     def quality(self) -> list[ChannelQuality] | None:
         """Quality of the last 0.5 s, or None before 0.5 s are recorded."""
         if self._n < QUALITY_WINDOW:
             return None
-        tail = np.concatenate(self._chunks[-50:])[-QUALITY_WINDOW:]
-        return check_quality(tail, EMG_FS, self.mains_hz)
+        return check_quality(self.tail(QUALITY_WINDOW), EMG_FS, self.mains_hz)
 
     def recording(self) -> Recording:
         """What was recorded so far, as a :class:`Recording` (label = cue of each sample)."""

@@ -125,6 +125,8 @@ class MvcTrial(Protocol):
     """One MVC trial being recorded (in-process :class:`MvcTrialRun` or over the relay)."""
 
     muscle: str
+    scale: float
+    """Length of the cue phases relative to the clinic's (1: 1 s, 3.5 s, 1.5 s)."""
 
     @property
     def done(self) -> bool:
@@ -192,6 +194,7 @@ class MvcTrialRun:
             raise ValueError(f"speedup must be > 0, got {speedup}")
         self.muscle = muscle
         self.speedup = speedup
+        self.scale = 1.0  # clinic timing, played faster
         self.mains_hz = synth.mains_hz
         self._emg = synth.mvc(muscle, date_group=1).emg
         self.fs = synth.fs
@@ -282,6 +285,31 @@ def compute_mvc(trials: dict[str, Recording], mains_hz: float) -> MvcResult:
     others = np.max(np.vstack(list(per_trial.values())), axis=0)
     mvc[~measured] = others[~measured]
     return MvcResult(mvc=mvc, measured=measured)
+
+
+def percent_mvc(
+    emg: NDArray[np.floating], mvc: NDArray[np.float64], mains_hz: float, fs: float = EMG_FS
+) -> NDArray[np.float64]:
+    """Activity of each channel now, in % of its MVC: the mean envelope of the last quarter of
+    ``emg`` (n_samples, 11) [V] (the chain of :func:`compute_mvc`, started at rest on the
+    window: use ≥ 0.5 s so the 5 Hz envelope has settled) over ``mvc`` (11,) [V], × 100.
+
+    Raises:
+        ValueError: fewer than 256 samples, or a bad MVC vector.
+    """
+    x = np.asarray(emg, dtype=np.float64)
+    if x.ndim != 2 or x.shape[0] < 256:
+        raise ValueError(f"need (>=256, n_channels) samples, got shape {x.shape}")
+    env = preprocess(x, PreprocessConfig(fs=fs, notch_hz=mains_hz), mvc=mvc).envelope
+    return np.asarray(100.0 * env[-(x.shape[0] // 4) :].mean(axis=0), dtype=np.float64)
+
+
+def percent_mvc_line(pct: NDArray[np.float64], top: int = 3) -> str:
+    """Markdown line of the ``top`` most active muscles, e.g.
+    ``"Muscles now: middle deltoid 23 %MVC, infraspinatus 18 %MVC, ..."``."""
+    order = np.argsort(pct)[::-1][:top]
+    parts = [f"{CHANNEL_NAMES[i].replace('_', ' ')} {pct[i]:.0f} %MVC" for i in order]
+    return "Muscles now: " + ", ".join(parts)
 
 
 MuscleStatus = Literal["pending", "recorded", "skipped"]

@@ -40,7 +40,7 @@ from myoreach_dashboard.calibration_store import (
 )
 from myoreach_dashboard.emg_quality import quality_summary
 from myoreach_dashboard.relay_emg import RelayEmgRecorder
-from myoreach_dashboard.relay_station import RelayStation
+from myoreach_dashboard.relay_station import RelayStation, RelayStationError
 
 
 class MvcPanel:
@@ -137,7 +137,12 @@ class MvcPanel:
                 self.cue.content = "**The protocol is recording; wait for it to end.**"
                 return
             muscle = cal.current
-            self.trial = self._new_trial(muscle)
+            try:
+                self.trial = self._new_trial(muscle)
+            except RelayStationError as e:
+                self._close_recorder()
+                self.cue.content = f"**The station cannot record:** {e}"
+                return
             self._last_wall = time.monotonic()
         self._buttons()
 
@@ -220,8 +225,7 @@ class MvcPanel:
                 return
             self.trial = None
             trial.close()
-            scale = getattr(trial, "scale", 1.0)
-            ratio = cal.accept(trial.muscle, trial.recording(), scale)
+            ratio = cal.accept(trial.muscle, trial.recording(), trial.scale)
         self._close_recorder()
         self._after_change(f"Recorded {trial.muscle.replace('_', ' ')} (contraction {ratio:.1f}×).")
 

@@ -20,20 +20,29 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import viser
+from numpy.typing import NDArray
 from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.patient import ActivationGrid
 from myoreach.patient.protocol import FORCE_LEVELS, PHASE_DURATION, REGION_NAMES
 from myoreach.recording import Recording
 from myoreach.tasks import DIRECTION_NAMES
-from myoreach_dashboard.calibration import ProtocolRun, RegionModel, train_region_models
+from myoreach_dashboard.calibration import (
+    QUALITY_WINDOW,
+    ProtocolRun,
+    RegionModel,
+    train_region_models,
+)
+from myoreach_dashboard.calibration_mvc import percent_mvc, percent_mvc_line
 from myoreach_dashboard.calibration_mvc_panel import MvcPanel
 from myoreach_dashboard.calibration_relay import RelayProtocolRun
+from myoreach_dashboard.calibration_store import latest_mvc
 from myoreach_dashboard.emg_quality import quality_summary
 from myoreach_dashboard.records import PatientRecords, RecordError
 from myoreach_dashboard.relay_emg import RelayEmgRecorder
-from myoreach_dashboard.relay_station import RelayStation
+from myoreach_dashboard.relay_station import RelayStation, RelayStationError
 from myoreach_dashboard.station import StationView
 from myoreach_models.registry import ModelRegistry, RegistryError, hash_files
 
@@ -112,6 +121,8 @@ class CalibrationPanel:
             gui.add_markdown("_Relay mode: the station's patient performs the cues._")
         # PatientRecords keeps its session factory private; the MVC store needs the same one
         factory = session_factory or records._factory
+        self._factory = factory
+        self._mvc_ref: NDArray[np.float64] | None = None
         self.mvc = MvcPanel(
             client, factory, patient_id, recordings_dir, mains_hz, speedup, grid,
             station=self.relay, busy=lambda: self.run is not None,
@@ -163,12 +174,19 @@ class CalibrationPanel:
                 self.run = ProtocolRun(region, force, self._mains, self._grid, seed=pid)
             else:
                 self._recorder = self.relay.emg_recorder()
-                self.run = RelayProtocolRun(
-                    region, force, self._mains, self.relay, self._recorder,
-                    phase_duration=PHASE_DURATION / self._speedup,
-                )  # fmt: skip
+                try:
+                    self.run = RelayProtocolRun(
+                        region, force, self._mains, self.relay, self._recorder,
+                        phase_duration=PHASE_DURATION / self._speedup,
+                    )  # fmt: skip
+                except RelayStationError as e:
+                    self._end_run()
+                    self.cue.content = f"**The station cannot record:** {e}"
+                    return
             self._run_patient = pid
             self._last_wall = time.monotonic()
+        stored = latest_mvc(self._factory, pid)
+        self._mvc_ref = None if stored is None else stored.mvc
 
     def _end_run(self) -> None:
         """Release the station (relay mode) and the EMG capture of the finished run."""
@@ -259,7 +277,11 @@ class CalibrationPanel:
             self.progress.value = 100.0 * run.fraction  # type: ignore[misc]
             report = run.quality()
             if report is not None:
-                self.quality.content = quality_summary(report)
+                text = quality_summary(report)
+                if self._mvc_ref is not None:  # the patient's stored MVC step
+                    tail = run.tail(QUALITY_WINDOW)
+                    text += "\n\n" + percent_mvc_line(percent_mvc(tail, self._mvc_ref, self._mains))
+                self.quality.content = text
             elif isinstance(run, RelayProtocolRun) and run.silent:
                 self.quality.content = "**No EMG from the station's sensor.**"
             if not run.done:

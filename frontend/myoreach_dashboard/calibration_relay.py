@@ -109,16 +109,18 @@ class _RelayRecording:
         """All samples so far, (n_samples, 11) [V]."""
         if not self._chunks:
             return np.zeros((0, N_CHANNELS), dtype=np.float32)
-        if len(self._chunks) > 1:
-            self._chunks = [np.concatenate(self._chunks)]
-        return self._chunks[0]
+        return np.concatenate(self._chunks)
+
+    def tail(self, n_samples: int = 1000) -> NDArray[np.float32]:
+        """The last (up to) ``n_samples`` recorded, (n, 11) [V] (each chunk taken holds at
+        least one sensor chunk of 50 samples: 50 chunks cover the 0.5 s quality window)."""
+        if not self._chunks:
+            return np.zeros((0, N_CHANNELS), dtype=np.float32)
+        return np.concatenate(self._chunks[-max(1, n_samples // 20) :])[-n_samples:]
 
     def quality(self) -> list[ChannelQuality] | None:
         """Quality of the last 0.5 s, or None before 0.5 s are recorded."""
-        if self._n < 1000:
-            return None
-        tail = np.concatenate(self._chunks[-50:])
-        return tail_quality(tail, self.fs, self.mains_hz)
+        return tail_quality(self.tail(), self.fs, self.mains_hz)
 
     def close(self) -> None:
         """Stop: the patient rests (manual rest), the arm follows intents again, capture ends."""

@@ -72,6 +72,10 @@ def test_mvc_step_records_skips_redoes_and_stores(
             assert len(cals) == 2 and all(len(c.mvc) == 11 for c in cals)
             kinds = db.scalars(select(RecordingRow.kind)).all()
             assert kinds == ["mvc"] * 20
+        # the protocol shows the patient's activity in % of the stored MVC
+        page.get_by_role("button", name="Start protocol").click()
+        page.get_by_text(re.compile(r"Muscles now: .* \d+ %MVC")).wait_for()
+        page.get_by_role("button", name="Stop protocol").click()
         # stopping midway stores nothing more
         page.get_by_role("button", name="Start MVC step").click()
         page.get_by_role("button", name="Record latissimus dorsi").click()

@@ -22,6 +22,8 @@ from myoreach_dashboard.calibration_mvc import (
     contraction_ratio,
     mvc_cue_at,
     mvc_push_direction,
+    percent_mvc,
+    percent_mvc_line,
 )
 from myoreach_dashboard.calibration_store import (
     CalibrationStoreError,
@@ -120,6 +122,30 @@ def test_mvc_per_channel_from_its_own_trial_and_skipped_estimated(trials) -> Non
     assert 1e-5 < res.mvc[b] < 5e-3  # tens of µV to mV: a plausible surface EMG envelope
     with pytest.raises(ValueError, match="at least one"):
         compute_mvc({}, 50.0)
+
+
+def test_percent_mvc_now(trials) -> None:
+    x = trials["biceps_brachii"].emg
+    b = CHANNEL_NAMES.index("biceps_brachii")
+    # pinned to the scipy reference envelope: mean of the window's last quarter / MVC
+    band = sps.butter(4, [20.0, 450.0], btype="bandpass", fs=EMG_FS, output="sos")
+    notch = sps.tf2sos(*sps.iirnotch(50.0, 30.0, fs=EMG_FS))
+    w = x[4000:6000].astype(np.float64)  # 2.0-3.0 s: holding the contraction
+    y = sps.sosfilt(notch, sps.sosfilt(band, w, axis=0), axis=0)
+    env = sps.sosfilt(sps.butter(2, 5.0, fs=EMG_FS, output="sos"), np.abs(y), axis=0)
+    mvc = np.full(11, 2e-4)
+    np.testing.assert_allclose(
+        percent_mvc(w, mvc, 50.0), 100 * env[-500:].mean(axis=0) / 2e-4, rtol=1e-9
+    )
+    own = compute_mvc(trials, 50.0).mvc
+    hold = percent_mvc(w, own, 50.0)[b]
+    rest = percent_mvc(x[:1800], own, 50.0)[b]  # 0-0.9 s: get ready
+    assert 40.0 < hold < 101.0 and rest < 10.0, (hold, rest)
+    line = percent_mvc_line(percent_mvc(w, own, 50.0))
+    assert line.startswith("Muscles now: ") and line.count("%MVC") == 3
+    assert "biceps brachii" in line
+    with pytest.raises(ValueError):
+        percent_mvc(x[:100], own, 50.0)
 
 
 def test_skip_redo_and_complete(trials) -> None:
