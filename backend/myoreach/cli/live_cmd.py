@@ -220,9 +220,15 @@ def robot(
 
 
 def host(
-    patient_id: Annotated[int, typer.Option(help="Patient whose registered models to use.")],
+    patient_id: Annotated[
+        int | None,
+        typer.Option(
+            help="Patient whose models to preload; each session's patient comes with its "
+            "session_start."
+        ),
+    ] = None,
 ) -> None:
-    """Run the host intent service for a patient's registered models."""
+    """Run the host intent service: each session is classified with its patient's models."""
     from myoreach.live.processes import host_main, run_until_signal
     from myoreach_models.registry import RegistryError
     from myoreach_models.stream_spec import StreamMismatchError
@@ -230,7 +236,7 @@ def host(
     try:
         run_until_signal(host_main(_settings_or_exit(), patient_id))
     except (RegistryError, StreamMismatchError) as exc:
-        _fail(f"patient {patient_id}: {exc}")
+        _fail(f"patient {patient_id}: {exc}" if patient_id is not None else str(exc))
 
 
 def recorder(
@@ -398,3 +404,6 @@ def register(app: typer.Typer) -> None:
     add_live_commands(app)
     bench_app.command("relay")(bench_relay_cmd)
     bench_app.command("host")(bench_host_cmd)
+    from myoreach.live.patient_models_bench import bench_host_switch_cmd
+
+    bench_app.command("host-switch")(bench_host_switch_cmd)
