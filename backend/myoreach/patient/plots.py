@@ -31,7 +31,7 @@ def plot_movement(res: MovementResult, title: str, path: Path) -> Path:
     ax_a.set_ylim(0, 1.02)
     ax_a.legend(fontsize=7, ncol=2, loc="upper right")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
 
@@ -59,10 +59,13 @@ def plot_polar(
         ax.plot(closed, np.concatenate([activation[:, i], activation[:1, i]]))
         ax.fill(closed, np.concatenate([activation[:, i], activation[:1, i]]), alpha=0.25)
         ax.set_ylim(0, top)
+        ax.set_xticks(np.deg2rad(np.arange(0, 360, 45)))
+        ax.set_xticklabels([str(c) for c in range(1, 9)])  # intent classes 1..8
+        ax.set_yticks(np.linspace(0, top, 3)[1:])
         ax.set_title(CHANNEL_NAMES[i].replace("_", " "), fontsize=9)
         ax.tick_params(labelsize=6)
-    fig.suptitle(title)
+    fig.suptitle(f"{title}\n(seen from above; direction labels = intent class, 1 = forward)")
     fig.subplots_adjust(hspace=0.45, wspace=0.35)
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=60)
     plt.close(fig)
     return path
