@@ -61,21 +61,36 @@ def trend_label(series: ProgressSeries, metric: str) -> str | None:
     return f"{trend.slope_per_day:+.3g}/day, {verdict}"
 
 
+def shown_metrics(progress: ProgressOut) -> tuple[str, ...]:
+    """The metrics with at least one session value, in :data:`PROGRESS_METRICS` order (all
+    of them when there is no value at all). An all-empty panel would draw no axes, and as
+    the bottom panel of the shared date axis it hid the dates (the dashboard's own sessions
+    have no classifier accuracy)."""
+    have = [
+        m
+        for m in PROGRESS_METRICS
+        if any(getattr(p, m) is not None for s in progress.series for p in s.points)
+    ]
+    return tuple(have) or PROGRESS_METRICS
+
+
 def progress_figure(progress: ProgressOut) -> go.Figure:
-    """One panel per metric (:data:`PROGRESS_METRICS`); per (path, mode) the session means
-    (markers) and the least-squares trend (dashed, its slope and verdict on hover)."""
+    """One panel per metric with values (:func:`shown_metrics`; the others are named in the
+    title); per (path, mode) the session means (markers) and the least-squares trend
+    (dashed, its slope and verdict on hover)."""
+    metrics = shown_metrics(progress)
     fig = make_subplots(
-        rows=len(PROGRESS_METRICS),
+        rows=len(metrics),
         cols=1,
         shared_xaxes=True,
-        subplot_titles=[m.replace("_", " ") for m in PROGRESS_METRICS],
-        vertical_spacing=0.05,
+        subplot_titles=[m.replace("_", " ") for m in metrics],
+        vertical_spacing=0.05 if len(metrics) > 2 else 0.1,
     )
     for i, s in enumerate(progress.series):
         color = PALETTE[i % len(PALETTE)]
         name = f"{s.path} / {s.mode}"
         in_legend = False
-        for row, metric in enumerate(PROGRESS_METRICS, start=1):
+        for row, metric in enumerate(metrics, start=1):
             pts = [(p.date, getattr(p, metric)) for p in s.points if getattr(p, metric) is not None]
             if not pts:
                 continue
@@ -119,8 +134,12 @@ def progress_figure(progress: ProgressOut) -> go.Figure:
             y=0.5,
             showarrow=False,
         )
+    missing = [m.replace("_", " ") for m in PROGRESS_METRICS if m not in metrics]
     fig.update_layout(
-        margin={"l": 40, "r": 10, "t": 30, "b": 30},
+        margin={"l": 40, "r": 10, "t": 60 if missing else 30, "b": 30},
         legend={"orientation": "h", "y": -0.05},
+        title={"text": f"no values yet: {', '.join(missing)}", "font": {"size": 11}}
+        if missing
+        else None,
     )
     return fig

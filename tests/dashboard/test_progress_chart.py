@@ -84,3 +84,17 @@ def test_empty_progress_says_so() -> None:
     fig = progress_figure(ProgressOut(patient_id=1, series=[]))
     assert len(fig.data) == 0
     assert [a.text for a in fig.layout.annotations][-1] == "no sessions with metrics yet"
+
+
+def test_a_metric_without_values_gets_no_panel_so_the_dates_show() -> None:
+    """The dashboard's own sessions have no classifier accuracy: an empty bottom panel drew
+    no axis and hid the shared date axis; it is left out and named in the title."""
+    four = {m: v for m, v in ALL.items() if m != "classifier_accuracy"}
+    fig = progress_figure(ProgressOut(patient_id=1, series=[_series("circle", "open-loop", four)]))
+    titles = [a.text for a in fig.layout.annotations]
+    assert titles == ["smoothness", "range deviation", "normalized path length", "sparc"]
+    assert fig.layout.title.text == "no values yet: classifier accuracy"
+    bottom = [t for t in fig.data if t.xaxis == "x4"]  # the panel that carries the dates
+    assert [t.name for t in bottom] == ["circle / open-loop", "circle / open-loop trend"]
+    full = progress_figure(ProgressOut(patient_id=1, series=[_series("circle", "open-loop", ALL)]))
+    assert full.layout.title.text is None and len(full.layout.annotations) == 5
