@@ -28,6 +28,10 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 __all__ = ["live_sensor", "new_page", "relay_station"]  # the fixtures, reused
 
 
+#: Muscles recorded in the walk; the others are skipped.
+RECORDED = ("latissimus_dorsi", "biceps_brachii", "brachialis", "middle_deltoid")
+
+
 def _label(muscle: str) -> str:
     return muscle.replace("_", " ")
 
@@ -49,29 +53,29 @@ def test_mvc_step_records_skips_redoes_and_stores(
         page.get_by_role("button", name="Start MVC step").click()
         page.get_by_text("MVC step started").wait_for()
         for i, m in enumerate(CHANNEL_NAMES):
-            if m == "supraspinatus":
+            if m not in RECORDED:  # skipped: a click each, keeps the test short
                 page.get_by_role("button", name="Skip muscle").click()
-                page.get_by_text("Skipped supraspinatus").wait_for()
+                page.get_by_text(f"Skipped {_label(m)}").wait_for()
                 continue
             page.get_by_role("button", name=f"Record {_label(m)}").click()
             if i == 0:  # the cue names the muscle and the manoeuvre, with its countdown
                 page.get_by_text(re.compile(r"latissimus dorsi — (get ready|CONTRACT)")).wait_for()
                 page.screenshot(path=artifacts_dir / "12_calibration_mvc_cue.png")
             page.get_by_text(re.compile(rf"Recorded {_label(m)} \(contraction")).wait_for()
-        page.get_by_text(re.compile(r"Saved MVC calibration #\d+ \(10 trials\)")).wait_for()
-        page.get_by_role("cell", name=re.compile(r"\(estimated\)")).wait_for()
+        page.get_by_text(re.compile(r"Saved MVC calibration #\d+ \(4 trials\)")).wait_for()
+        page.get_by_role("cell", name=re.compile(r"\(estimated\)")).first.wait_for()
         # redo the biceps: saved again as a new calibration
         choose(page, "Redo muscle", "biceps_brachii")
         page.get_by_role("button", name="Redo", exact=True).click()
         page.get_by_role("button", name="Record biceps brachii").click()
-        page.get_by_text(re.compile(r"Saved MVC calibration #\d+ \(10 trials\)")).wait_for()
+        page.get_by_text(re.compile(r"Saved MVC calibration #\d+ \(4 trials\)")).wait_for()
         page.get_by_role("cell", name="biceps brachii").wait_for()
         page.screenshot(path=artifacts_dir / "13_calibration_mvc_stored.png", full_page=True)
         with app.session_factory() as db:
             cals = db.scalars(select(Calibration).where(Calibration.patient_id == pid)).all()
             assert len(cals) == 2 and all(len(c.mvc) == 11 for c in cals)
             kinds = db.scalars(select(RecordingRow.kind)).all()
-            assert kinds == ["mvc"] * 20
+            assert kinds == ["mvc"] * 8
         # the protocol shows the patient's activity in % of the stored MVC
         page.get_by_role("button", name="Start protocol").click()
         page.get_by_text(re.compile(r"Muscles now: .* \d+ %MVC")).wait_for()
