@@ -41,6 +41,15 @@ def test_recorder_without_relay_reports() -> None:
         assert rec.take().shape == (0, 11)
 
 
+def test_mvc_request_is_checked_before_anything_is_sent() -> None:
+    with RelayStation(f"ws://127.0.0.1:{free_port()}", TOKEN) as st:
+        with pytest.raises(ValueError, match="unknown muscle"):
+            st.request_mvc("deltoid", 3)
+        with pytest.raises(ValueError, match="direction"):
+            st.request_mvc("biceps_brachii", 0)  # rest is no MVC
+        assert len(st._peer._outbox) == 0  # nothing queued for the relay
+
+
 @pytest.fixture(scope="module")
 def live_sensor(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """Relay and virtual-patient sensor as real processes; yields the relay URL."""
