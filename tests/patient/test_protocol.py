@@ -121,3 +121,25 @@ def test_bad_protocol_arguments_write_nothing(tmp_path: Path, grid: ActivationGr
     with pytest.raises(SynthesisError):
         synth_protocol(out, 1, dates=[0], grid=grid)
     assert not out.exists()
+
+
+def test_mvc_trial_holds_the_papers_five_repetitions(synth: ProtocolSynthesizer) -> None:
+    from scipy.signal import butter, sosfiltfilt
+
+    rec = synth.mvc("middle_deltoid", 2, repetitions=5, hold_s=None)
+    # 5 x (1 s rest + 0.5 s rise + 3-5 s hold + 0.5 s fall + 1 s rest) = 30-40 s
+    assert 30.0 * FS <= rec.n_samples <= 40.0 * FS
+    assert np.all(rec.label == 0) and rec.force_level == 0.0
+    ch = CHANNEL_NAMES.index("middle_deltoid")
+    x = rec.emg[:, ch].astype(np.float64)
+    env = sosfiltfilt(butter(2, 2.0, fs=FS, output="sos"), np.abs(x - x.mean()))
+    on = env > 0.5 * env.max()
+    starts = np.flatnonzero(on[1:] & ~on[:-1])
+    stops = np.flatnonzero(~on[1:] & on[:-1])
+    assert starts.size == stops.size == 5  # five separate contractions
+    held = (stops - starts) / FS
+    assert np.all((held > 2.8) & (held < 5.6))  # each held 3-5 s (plus half the ramps)
+    with pytest.raises(SynthesisError):
+        synth.mvc("middle_deltoid", 2, repetitions=0)
+    # the default is the dashboard's single 6 s calibration trial
+    assert synth.mvc("middle_deltoid", 3).n_samples == round(6.0 * FS)

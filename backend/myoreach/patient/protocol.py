@@ -3,9 +3,13 @@
 One recording = 85 s = 17 phases of 5 s cued 0,1,0,2,...,0,8,0 at one force level (5..25 N)
 with the hand at the centre of one region (L, M, R); seven date groups per subject (sensors
 re-placed each day: new :class:`SessionProfile`). Per date group the MVC trials are one
-recording per muscle (``mvc/`` sub-folder, label 0 throughout, force_level 0): 1 s rest, a
-0.5 s rise to a maximal contraction of that muscle held 3 s (its synergists co-contract),
-1.5 s rest. Calibration takes each channel's MVC from the recordings of its muscle.
+recording per muscle (``mvc/`` sub-folder, label 0 throughout, force_level 0) holding the
+paper's five repetitions (section 3.2: "maintaining this for 3 to 5 s ... each action was
+repeated five times, with a rest interval of 1 to 2 min"): each repetition is 1 s rest, a 0.5 s
+rise to a maximal contraction of that muscle held 3-5 s (its synergists co-contract), a 0.5 s
+fall and 1 s rest; the 1-2 min recoveries between repetitions are not recorded (the
+synthesiser's fatigue state recovers through them). Calibration takes each channel's MVC from
+the recording of its muscle.
 """
 
 from __future__ import annotations
@@ -48,6 +52,10 @@ DATE_GROUPS: Final[tuple[int, ...]] = (1, 2, 3, 4, 5, 6, 7)
 #: Rest between two recordings of a session [s] (paper: 1 min between sets).
 REST_BETWEEN_SETS: Final[float] = 60.0
 CONTROL_FS: Final[float] = 200.0
+#: MVC trials (paper, section 3.2): repetitions per muscle, hold [s], recovery between [s].
+MVC_REPETITIONS: Final[int] = 5
+MVC_HOLD_S: Final[tuple[float, float]] = (3.0, 5.0)
+MVC_RECOVERY_S: Final[tuple[float, float]] = (60.0, 120.0)
 
 
 def cue_labels(classes: Sequence[int], phase_duration: float, fs: float) -> npt.NDArray[np.int8]:
@@ -130,27 +138,49 @@ class ProtocolSynthesizer:
             subject=self.subject,
         )
 
-    def mvc(self, muscle: str, date_group: int) -> Recording:
-        """MVC trial of one muscle: 1 s rest, 0.5 s rise, 3 s hold, 0.5 s fall, 1 s rest."""
+    def mvc(
+        self,
+        muscle: str,
+        date_group: int,
+        repetitions: int = 1,
+        hold_s: float | None = 3.0,
+    ) -> Recording:
+        """MVC trial of one muscle: ``repetitions`` x (1 s rest, 0.5 s rise, hold, 0.5 s fall,
+        1 s rest), the 1-2 min recoveries between repetitions cut out of the file.
+
+        ``hold_s`` [s] is the hold of every repetition, or ``None`` for the paper's 3-5 s drawn
+        per repetition. The default (one 3 s hold, 6 s) is the dashboard's single calibration
+        trial; :func:`synth_protocol` writes the paper's ``MVC_REPETITIONS`` with 3-5 s holds.
+        """
         if muscle not in CHANNEL_NAMES:
             raise SynthesisError(f"unknown muscle {muscle!r}")
+        if not 1 <= repetitions <= 20:
+            raise SynthesisError(f"MVC repetitions must be in [1, 20], got {repetitions}")
+        if hold_s is not None and not 0.5 <= hold_s <= 30.0:
+            raise SynthesisError(f"MVC hold must be in [0.5, 30] s, got {hold_s}")
         i = CHANNEL_NAMES.index(muscle)
         rng = self._rng(date_group, i, 0xC)
-        n = round(6.0 * CONTROL_FS)
-        t = np.arange(n) / CONTROL_FS
-        env = smoothstep((t - 1.0) / 0.5) * (1.0 - smoothstep((t - 4.5) / 0.5))
-        effort = np.clip(
-            rng.uniform(0.92, 1.0) + 0.03 * ou_noise(rng, n, 1 / CONTROL_FS, 0.3), 0, 1
-        )
         syn = neighbour_matrix()[i] * rng.uniform(0.1, 0.35, N_CHANNELS)
         syn[i] = 1.0
-        act = 0.004 + (env * effort)[:, None] * syn[None, :]
-        n_out = round(6.0 * self.fs)
-        emg = self.session(date_group).generate(_upsample(act, CONTROL_FS, n_out, self.fs))
-        self.session(date_group).rest(90.0)
+        session = self.session(date_group)
+        parts: list[npt.NDArray[np.float32]] = []
+        for rep in range(repetitions):
+            hold = rng.uniform(*MVC_HOLD_S) if hold_s is None else hold_s
+            dur = 1.0 + 0.5 + hold + 0.5 + 1.0
+            n = round(dur * CONTROL_FS)
+            t = np.arange(n) / CONTROL_FS
+            env = smoothstep((t - 1.0) / 0.5) * (1.0 - smoothstep((t - 1.5 - hold) / 0.5))
+            effort = np.clip(
+                rng.uniform(0.92, 1.0) + 0.03 * ou_noise(rng, n, 1 / CONTROL_FS, 0.3), 0, 1
+            )
+            act = 0.004 + (env * effort)[:, None] * syn[None, :]
+            n_out = round(dur * self.fs)
+            parts.append(session.generate(_upsample(act, CONTROL_FS, n_out, self.fs)))
+            session.rest(rng.uniform(*MVC_RECOVERY_S) if rep < repetitions - 1 else 90.0)
+        emg = np.concatenate(parts, axis=0)
         return Recording(
             emg=emg,
-            label=np.zeros(n_out, dtype=np.int8),
+            label=np.zeros(emg.shape[0], dtype=np.int8),
             fs=self.fs,
             force_level=0.0,
             region="M",
@@ -184,7 +214,8 @@ def synth_protocol(
     """Write the protocol's recordings of one subject to ``out_dir`` (MVC in ``out_dir/mvc``).
 
     Per date group: the sequences region by region, levels in increasing order (1 min rest
-    between sets), then the 11 MVC trials. Returns the written paths in order.
+    between sets), then the 11 MVC trials (one file per muscle, ``MVC_REPETITIONS`` repetitions
+    held 3-5 s). Returns the written paths in order.
 
     Raises:
         SynthesisError: a bad region, level or date group (checked before anything is written).
@@ -218,5 +249,6 @@ def synth_protocol(
         if mvc:
             (out_dir / "mvc").mkdir(exist_ok=True)
             for m in CHANNEL_NAMES:
-                _save(out_dir / "mvc" / mvc_name(subject, d, m), synth.mvc(m, d))
+                rec = synth.mvc(m, d, repetitions=MVC_REPETITIONS, hold_s=None)
+                _save(out_dir / "mvc" / mvc_name(subject, d, m), rec)
     return written
