@@ -16,6 +16,7 @@ nothing is stored until :mod:`myoreach_dashboard.calibration_store` saves the fi
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 from typing import Final, Literal, Protocol
 
@@ -97,13 +98,14 @@ def check_muscle(muscle: str) -> int:
     return CHANNEL_NAMES.index(muscle)
 
 
-def mvc_cue_at(t: float, muscle: str, scale: float = 1.0) -> MvcCue:
+def mvc_cue_at(t: float, muscle: str, scale: float = 1.0, contract: float = MVC_CONTRACT) -> MvcCue:
     """The cue ``t`` [s] after the trial start; ``scale`` shortens every phase (demos, tests:
-    the phases last ``scale`` × their clinic length)."""
+    the phases last ``scale`` × their clinic length); ``contract`` is the length of the
+    contraction cue [s] (the paper holds 3-5 s)."""
     check_muscle(muscle)
-    if t < 0 or not scale > 0:
-        raise ValueError(f"need t >= 0 s and scale > 0, got t={t}, scale={scale}")
-    ends = np.cumsum([MVC_READY, MVC_CONTRACT, MVC_RELAX]) * scale
+    if t < 0 or not scale > 0 or not contract > 0:
+        raise ValueError(f"need t >= 0 s, scale > 0, contract > 0; got {t}, {scale}, {contract}")
+    ends = np.cumsum([MVC_READY, contract, MVC_RELAX]) * scale
     phases: tuple[MvcPhase, ...] = ("ready", "contract", "relax")
     for end, phase in zip(ends, phases, strict=True):
         if t < end:
@@ -175,12 +177,23 @@ def tail_quality(
     return check_quality(emg[-QUALITY_WINDOW:], fs, mains_hz)
 
 
+def one_mvc_trial(synth: ProtocolSynthesizer, muscle: str) -> Recording:
+    """One repetition of ``muscle``'s MVC by :meth:`ProtocolSynthesizer.mvc` (date group 1):
+    the wizard records one repetition per click (the paper's five, 1-2 min apart, are five
+    redos). Synthesisers with a ``repetitions`` parameter are asked for one."""
+    if "repetitions" in inspect.signature(synth.mvc).parameters:
+        return synth.mvc(muscle, 1, repetitions=1)  # type: ignore[call-arg, unused-ignore]
+    return synth.mvc(muscle, 1)
+
+
 class MvcTrialRun:
     """The in-process virtual patient's MVC trial of ``muscle``, revealed as time passes.
 
-    The samples are those of :meth:`ProtocolSynthesizer.mvc` (the same subject and session
-    profile as the patient's :class:`~myoreach_dashboard.patient_emg.PatientEmg` of that
-    seed: subject 1, date group 1), synthesised at the start and handed out by :meth:`step`.
+    The samples are those of :func:`one_mvc_trial` (the same subject and session profile as
+    the patient's :class:`~myoreach_dashboard.patient_emg.PatientEmg` of that seed: subject 1,
+    date group 1), synthesised at the start and handed out by :meth:`step`. The trial is 1 s
+    rest, 0.5 s rise, the hold, 0.5 s fall, 1 s rest: the contraction cue lasts from 1 s to
+    the start of the fall (trial length - 1.5 s).
 
     Args:
         muscle: the muscle.
@@ -196,8 +209,9 @@ class MvcTrialRun:
         self.speedup = speedup
         self.scale = 1.0  # clinic timing, played faster
         self.mains_hz = synth.mains_hz
-        self._emg = synth.mvc(muscle, date_group=1).emg
+        self._emg = one_mvc_trial(synth, muscle).emg
         self.fs = synth.fs
+        self.contract = self._emg.shape[0] / self.fs - MVC_READY - MVC_RELAX
         self._n = 0
 
     @property
@@ -212,7 +226,7 @@ class MvcTrialRun:
 
     def cue(self) -> MvcCue:
         """The cue now."""
-        return mvc_cue_at(self._n / self.fs, self.muscle)
+        return mvc_cue_at(self._n / self.fs, self.muscle, contract=self.contract)
 
     def step(self, dt: float) -> MvcCue:
         """Advance by ``dt`` [s] of wall time (× ``speedup`` of trial time)."""

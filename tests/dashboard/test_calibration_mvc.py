@@ -22,6 +22,7 @@ from myoreach_dashboard.calibration_mvc import (
     contraction_ratio,
     mvc_cue_at,
     mvc_push_direction,
+    one_mvc_trial,
     percent_mvc,
     percent_mvc_line,
 )
@@ -50,6 +51,7 @@ def test_cues_name_the_muscle_and_count_down() -> None:
     ) == ("relax", 1.0)
     assert mvc_cue_at(6.0, "triceps_brachii").phase == "done"
     assert mvc_cue_at(0.6, "triceps_brachii", scale=0.5).phase == "contract"  # 0.5 s ready
+    assert mvc_cue_at(5.4, "triceps_brachii", contract=4.5).phase == "contract"  # 4.5 s hold
     with pytest.raises(ValueError, match="unknown muscle"):
         mvc_cue_at(0.0, "deltoid")
     with pytest.raises(ValueError):
@@ -89,8 +91,10 @@ def test_trials_are_the_protocol_synthesizers(trials, grid) -> None:
     """The in-process MVC is ProtocolSynthesizer.mvc (not a copy): same samples for the same
     patient seed and order of trials."""
     rec = trials["latissimus_dorsi"]
-    assert rec.emg.shape == (round(6.0 * EMG_FS), 11) and rec.label.max() == 0
-    ref = ProtocolSynthesizer(1, SEED, grid, 50.0).mvc("latissimus_dorsi", 1)
+    # one repetition: 1 s rest, 0.5 s rise, a 3-5 s hold, 0.5 s fall, 1 s rest
+    assert 6.0 * EMG_FS <= rec.emg.shape[0] <= 8.0 * EMG_FS and rec.emg.shape[1] == 11
+    assert rec.label.max() == 0
+    ref = one_mvc_trial(ProtocolSynthesizer(1, SEED, grid, 50.0), "latissimus_dorsi")
     np.testing.assert_array_equal(rec.emg, ref.emg)
     for m, r in trials.items():  # every trial shows its muscle contracting
         assert contraction_ratio(r, m, 50.0) > 3.0, m
