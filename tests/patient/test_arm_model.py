@@ -167,6 +167,9 @@ def test_trunk_only_moves_for_far_points_and_forearm_rises_to_the_hand(arm: ArmM
         forearm = post.R_seat_model @ arm.forearm_direction(post.q)
         # elbow below the hand, forearm inclined up on the plate (target 15 deg, a soft goal)
         assert 8.0 < np.rad2deg(np.arcsin(forearm[2])) < 25.0
+        # upper arm hanging near the side, a little forward; elbow bent about a right angle
+        abd, flex, _, elbow = np.rad2deg(post.q)
+        assert -5.0 < abd < 25.0 and 0.0 < flex < 45.0 and 80.0 < elbow < 120.0
 
 
 def test_trunk_pose_matches_hand_computation() -> None:
@@ -191,3 +194,12 @@ def test_bad_input_is_refused(arm: ArmModel) -> None:
         arm.inverse_dynamics(np.zeros(4), np.zeros(4), np.zeros(4), load_kg=-1.0)
     with pytest.raises(ArmModelError):
         solve_hand_posture(arm, (0.0, float("inf")))
+
+
+def test_posture_changes_smoothly_over_the_workspace(arm: ArmModel) -> None:
+    # no branch flips between neighbouring nodes (0.1 m apart): the activation grid
+    # interpolates between them, so a flip would blend two unrelated muscle patterns
+    pts = _workspace_grid()
+    q = np.array([np.rad2deg(solve_hand_posture(arm, xy).q) for xy in pts]).reshape(7, 4, 4)
+    assert np.abs(np.diff(q, axis=0)).max() < 35.0
+    assert np.abs(np.diff(q, axis=1)).max() < 35.0
