@@ -43,6 +43,21 @@ from myoreach_dashboard.relay_emg import RelayEmgRecorder
 from myoreach_dashboard.relay_station import RelayStation, RelayStationError
 
 
+def stored_markdown(stored: StoredCalibration) -> str:
+    """The stored calibration as a markdown table: muscle, MVC [µV]."""
+    lines = [
+        f"Stored MVC calibration #{stored.id} ({stored.created_at:%Y-%m-%d %H:%M} UTC):",
+        "",
+        "| muscle | MVC [µV] |",
+        "|---|---|",
+    ]
+    lines += [
+        f"| {m.replace('_', ' ')} | {1e6 * v:.1f} |"
+        for m, v in zip(CHANNEL_NAMES, stored.mvc, strict=True)
+    ]
+    return "\n".join(lines)
+
+
 class MvcPanel:
     """The MVC widgets (call inside the calibration tab's context).
 
@@ -85,6 +100,7 @@ class MvcPanel:
         self._recorder: RelayEmgRecorder | None = None
         self._synth: ProtocolSynthesizer | None = None
         self._pid: int | None = None
+        self._shown_patient: int | None = None
         self._last_wall = 0.0
         gui = client.gui
         gui.add_markdown(
@@ -183,6 +199,7 @@ class MvcPanel:
             trial, self.trial = self.trial, None
             self.calibration = None
             self._synth = None
+            self._shown_patient = None  # show the stored calibration again
         if trial is not None:
             trial.close()
         self._close_recorder()
@@ -208,9 +225,12 @@ class MvcPanel:
             return None if self.trial is None else self.trial.cue().text()
 
     def update(self) -> None:
-        """Advance a running trial by the wall time since the last call; refresh widgets."""
+        """Advance a running trial by the wall time since the last call; refresh widgets.
+        Outside the step, show the stored calibration of a newly opened patient."""
         with self._lock:
             trial, cal = self.trial, self.calibration
+            if cal is None:
+                self._show_stored()
             if trial is None or cal is None:
                 return
             now = time.monotonic()
@@ -228,6 +248,20 @@ class MvcPanel:
             ratio = cal.accept(trial.muscle, trial.recording(), trial.scale)
         self._close_recorder()
         self._after_change(f"Recorded {trial.muscle.replace('_', ' ')} (contraction {ratio:.1f}×).")
+
+    def _show_stored(self) -> None:
+        pid = self._patient_id()
+        if pid == self._shown_patient:
+            return
+        self._shown_patient = pid
+        stored = None if pid is None else latest_mvc(self._factory, pid)
+        self.table.content = (
+            "_No MVC calibration stored for this patient._"
+            if stored is None
+            else stored_markdown(stored)
+        )
+        if pid is not None and stored is not None:
+            self.stored = stored
 
     def _after_change(self, message: str) -> None:
         cal = self.calibration

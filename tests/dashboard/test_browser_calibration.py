@@ -50,6 +50,7 @@ def test_mvc_step_records_skips_redoes_and_stores(
         page.get_by_role("button", name="Open patient").click()
         page.get_by_text("Patient P-MVC").first.wait_for()
         page.get_by_role("tab", name="Calibration").click()
+        page.get_by_text("No MVC calibration stored for this patient.").wait_for()
         page.get_by_role("button", name="Start MVC step").click()
         page.get_by_text("MVC step started").wait_for()
         for i, m in enumerate(CHANNEL_NAMES):
@@ -85,6 +86,8 @@ def test_mvc_step_records_skips_redoes_and_stores(
         page.get_by_role("button", name="Record latissimus dorsi").click()
         page.get_by_role("button", name="Stop MVC step").click()
         page.get_by_text("MVC step stopped; nothing saved.").wait_for()
+        # outside the step the tab shows the patient's stored calibration
+        page.get_by_text(re.compile(r"Stored MVC calibration #\d+ \(")).wait_for()
         with app.session_factory() as db:
             assert len(db.scalars(select(Calibration)).all()) == 2
         assert not app.loop_errors, list(app.loop_errors)
