@@ -229,6 +229,11 @@ def test_fingerprint_covers_the_model_code(grid: ActivationGrid) -> None:
     text = ag.model_source_text()
     assert "MUSCLE_OPTIMUM_POSTURE_DEG" in text and "def solve_hand_posture" in text
     assert "<mujoco" in text and "def solve_activations" in text
+    # a different seat (placement) or grid is another table
+    base = ag.grid_fingerprint(GridSpec(), ArmPlacement())
+    assert ag.grid_fingerprint(GridSpec(), ArmPlacement(hand_drop=0.2)) != base
+    assert ag.grid_fingerprint(GridSpec(n_angles=12), ArmPlacement()) != base
+    assert grid.fingerprint() == base
 
 
 def test_unrecorded_rotator_cuff_carries_humeral_rotation(arm: ArmModel) -> None:
