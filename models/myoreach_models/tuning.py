@@ -90,7 +90,8 @@ def run_study(
 
 
 def importances(study: optuna.Study) -> dict[str, float]:
-    """fANOVA parameter importances (empty with fewer than two completed trials)."""
+    """Parameter importances by Optuna's default evaluator (PED-ANOVA in Optuna 5; empty with
+    fewer than two completed trials)."""
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     if len(done) < 2:
         return {}
