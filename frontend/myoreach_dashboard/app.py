@@ -268,6 +268,8 @@ class DashboardApp:
                     self.grid,
                     registry=self.registry,
                     on_trained=self._use_models,
+                    station=self.station,
+                    session_factory=self.session_factory,
                 )
             install_browser_script(gui)  # arrow keys steer (idempotent per page)
             client.scene.set_up_direction("+z")

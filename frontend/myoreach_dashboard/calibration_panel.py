@@ -120,7 +120,7 @@ class CalibrationPanel:
         if self.relay is not None:
             gui.add_markdown("_Relay mode: the station's patient performs the cues._")
         # PatientRecords keeps its session factory private; the MVC store needs the same one
-        factory = session_factory or records._factory
+        factory = session_factory or records.session_factory
         self._factory = factory
         self._mvc_ref: NDArray[np.float64] | None = None
         self.mvc = MvcPanel(

@@ -162,6 +162,11 @@ class PatientRecords:
     def __init__(self, session_factory: sessionmaker[Session]) -> None:
         self._factory = session_factory
 
+    @property
+    def session_factory(self) -> sessionmaker[Session]:
+        """The database sessions these records use."""
+        return self._factory
+
     def list_patients(self, search: str = "") -> list[PatientSummary]:
         """Patients whose code or diagnosis contains ``search`` (case-insensitive), by code."""
         n_sessions = (

@@ -175,7 +175,9 @@ def test_mvc_trial_over_the_relay(relay_station: RelayStation, grid) -> None:
     assert rec.label.max() == 0 and rec.force_level == 0.0
     ratio = cal.accept(muscle, rec, scale=0.5)
     print(f"relay MVC trial of the {muscle}: contraction / rest = {ratio:.1f}")
-    assert ratio > 3.0, ratio  # the maximal push loads the middle deltoid
+    # a true MVC of the muscle (the sensor's VirtualPatient streams the MVC pattern): about
+    # 150; the maximal 25 N push alone, which a sensor ignoring mvc_muscle performs, gave 41-52
+    assert ratio > 80.0, ratio
     res = cal.result()
     i = CHANNEL_NAMES.index(muscle)
     assert res.measured[i] and res.measured.sum() == 1

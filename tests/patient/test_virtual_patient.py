@@ -148,3 +148,47 @@ def test_live_emg_matches_the_protocol_recordings_of_the_same_person(
     assert active.sum() >= 2
     ratio = live[active] / protocol[active]
     assert np.all((ratio > 0.6) & (ratio < 1.6))
+
+
+def _channel_rms(x: np.ndarray) -> np.ndarray:
+    """RMS per channel (11,) [V]."""
+    return np.sqrt(np.mean(np.asarray(x, dtype=np.float64) ** 2, axis=0))
+
+
+@pytest.mark.parametrize("muscle", ["biceps_brachii", "supraspinatus", "infraspinatus"])
+def test_mvc_request_drives_that_muscle_to_full_activation(
+    grid: ActivationGrid, muscle: str
+) -> None:
+    """An MVC request (the calibration wizard over the relay) is the protocol's MVC pattern:
+    the named muscle at full activation, far above what the plain maximal push gives it."""
+    from myoreach.channels import CHANNEL_NAMES
+
+    i = CHANNEL_NAMES.index(muscle)
+    push, mvc = ManualInput(), ManualInput()
+    a = VirtualPatient(seed=5, grid=grid, manual=push)
+    b = VirtualPatient(seed=5, grid=grid, manual=mvc)
+    for vp in (a, b):
+        vp.set_robot_state(CENTRE, np.zeros(2), 0.0)
+    rest = _channel_rms(b.generate(2000))
+    push.set(3, 1.0)
+    cmd = mvc.set(3, 1.0, mvc_muscle=muscle)
+    assert cmd.mvc_muscle == muscle
+    a.generate(1000)  # the rise (force time constant)
+    b.generate(1000)
+    rms_push = _channel_rms(a.generate(4000))
+    rms_mvc = _channel_rms(b.generate(4000))
+    assert rms_mvc[i] > 10 * rest[i]
+    assert rms_mvc[i] > 2 * rms_push[i], (rms_mvc[i], rms_push[i])
+    # relative to its own rest level, the named muscle is the most active channel
+    assert int(np.argmax(rms_mvc / rest)) == i
+    mvc.release()
+    b.generate(2000)
+    assert _channel_rms(b.generate(2000))[i] < 2 * rest[i]
+
+
+def test_mvc_request_of_an_unknown_muscle_is_refused(grid: ActivationGrid) -> None:
+    manual = ManualInput()
+    manual.set(2, 0.5)
+    with pytest.raises(PatientInputError, match="unknown muscle"):
+        manual.set(3, 1.0, mvc_muscle="deltoid")
+    assert manual.command.direction == 2 and manual.command.mvc_muscle == ""

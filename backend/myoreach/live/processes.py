@@ -175,10 +175,11 @@ def apply_manual_input(manual: Any, msg: p.ManualInput) -> None:
     """Apply a ``manual_input`` message to a :class:`myoreach.patient.ManualInput`.
 
     Raises:
-        PatientInputError: direction not 0..8 or effort outside [0, 1]; nothing changes.
+        PatientInputError: direction not 0..8, effort outside [0, 1] or an unknown MVC
+            muscle; nothing changes.
     """
     if msg.enabled:
-        manual.set(msg.direction, msg.effort)
+        manual.set(msg.direction, msg.effort, msg.mvc_muscle)
         manual.enabled = True
     else:
         manual.release()

@@ -22,7 +22,7 @@ from typing import Final
 import numpy as np
 import numpy.typing as npt
 
-from myoreach.channels import CHANNEL_NAMES, EMG_FS, N_CHANNELS
+from myoreach.channels import CHANNEL_NAMES, EMG_FS
 from myoreach.patient.activation_grid import ActivationGrid
 from myoreach.patient.effort import (
     EffortStyle,
@@ -33,7 +33,8 @@ from myoreach.patient.effort import (
     smoothstep,
 )
 from myoreach.patient.emg_synth import EmgSynthesizer, SynthesisError
-from myoreach.patient.profiles import SessionProfile, SubjectProfile, neighbour_matrix
+from myoreach.patient.mvc import REST_ACTIVATION, mvc_pattern
+from myoreach.patient.profiles import SessionProfile, SubjectProfile
 from myoreach.recording import Recording, save_recording
 
 FloatArray = npt.NDArray[np.float64]
@@ -160,8 +161,7 @@ class ProtocolSynthesizer:
             raise SynthesisError(f"MVC hold must be in [0.5, 30] s, got {hold_s}")
         i = CHANNEL_NAMES.index(muscle)
         rng = self._rng(date_group, i, 0xC)
-        syn = neighbour_matrix()[i] * rng.uniform(0.1, 0.35, N_CHANNELS)
-        syn[i] = 1.0
+        syn = mvc_pattern(muscle, rng)
         session = self.session(date_group)
         parts: list[npt.NDArray[np.float32]] = []
         for rep in range(repetitions):
@@ -173,7 +173,7 @@ class ProtocolSynthesizer:
             effort = np.clip(
                 rng.uniform(0.92, 1.0) + 0.03 * ou_noise(rng, n, 1 / CONTROL_FS, 0.3), 0, 1
             )
-            act = 0.004 + (env * effort)[:, None] * syn[None, :]
+            act = REST_ACTIVATION + (env * effort)[:, None] * syn[None, :]
             n_out = round(dur * self.fs)
             parts.append(session.generate(_upsample(act, CONTROL_FS, n_out, self.fs)))
             session.rest(rng.uniform(*MVC_RECOVERY_S) if rep < repetitions - 1 else 90.0)

@@ -20,11 +20,12 @@ from typing import Final
 import numpy as np
 import numpy.typing as npt
 
-from myoreach.channels import EMG_FS, N_CHANNELS
+from myoreach.channels import CHANNEL_NAMES, EMG_FS, N_CHANNELS
 from myoreach.patient.activation_grid import ActivationGrid
 from myoreach.patient.effort import cocontraction, cocontraction_weights
 from myoreach.patient.emg_synth import EmgSynthesizer
 from myoreach.patient.manual_input import ManualInput, PatientInputError
+from myoreach.patient.mvc import REST_ACTIVATION, mvc_pattern
 from myoreach.patient.profiles import SessionProfile, SubjectProfile
 from myoreach.tasks import DIRECTIONS, PathTracker, TaskPath, direction_class
 
@@ -127,6 +128,9 @@ class VirtualPatient:
             seed=seed,
         )
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, subject, date_group, 7]))
+        self._seed_key = (seed, subject, date_group)
+        self._mvc_patterns: dict[str, npt.NDArray[np.float64]] = {}
+        self._mvc_level = 0.0  # level of a requested MVC, 0..1
         self._cocontraction_w = cocontraction_weights(self._rng)
         self._tracker: PathTracker | None = None
         self._target: FloatArray | None = None
@@ -216,12 +220,18 @@ class VirtualPatient:
         steps = int(np.floor((self._sub + dur) / CONTROL_DT + 1e-9))
         t_steps = self._t - self._sub + CONTROL_DT * (1 + np.arange(steps))
         forces = np.zeros((steps, 2))
+        levels = np.zeros(steps)
         for k in range(steps):
             self._step(float(t_steps[k]))
             forces[k] = self._force
+            levels[k] = self._mvc_level
         self._sub = (self._sub + dur) - steps * CONTROL_DT
         # activations at the control steps, linear in between, continuous with the last chunk
-        if steps:
+        mvc = self._mvc_request()
+        if steps and mvc is not None:
+            # an MVC of one muscle: its pattern, at the level the smoothed effort reached
+            act_steps = REST_ACTIVATION + levels[:, None] * mvc[None, :]
+        elif steps:
             act_steps = self.grid.activations(np.tile(self._xy, (steps, 1)), forces)
             act_steps += cocontraction(np.hypot(forces[:, 0], forces[:, 1]), self._cocontraction_w)
         else:
@@ -235,6 +245,18 @@ class VirtualPatient:
         self._act_last = act[-1].copy()
         self._t += dur
         return self.synth.generate(act)
+
+    def _mvc_request(self) -> npt.NDArray[np.float64] | None:
+        """The MVC pattern (11,) the manual input asks for, or ``None``."""
+        manual = self.manual if self.manual is not None and self.manual.enabled else None
+        muscle = manual.command.mvc_muscle if manual is not None else ""
+        if not muscle:
+            return None
+        if muscle not in self._mvc_patterns:
+            i = CHANNEL_NAMES.index(muscle)
+            rng = np.random.default_rng(np.random.SeedSequence([*self._seed_key, i, 0xC]))
+            self._mvc_patterns[muscle] = mvc_pattern(muscle, rng)
+        return self._mvc_patterns[muscle]
 
     # --- behaviour --------------------------------------------------------------------
     def _step(self, t: float) -> None:
@@ -260,6 +282,9 @@ class VirtualPatient:
         cls = 0 if t < self._hesitate_until else self._cls
         target = DIRECTIONS[cls] * effort * st.max_force
         self._force += (target - self._force) * (1 - np.exp(-dt / st.force_tau))
+        # the level of a requested MVC rises and falls with the same time constant
+        mvc_goal = effort if manual is not None and manual.command.mvc_muscle else 0.0
+        self._mvc_level += (mvc_goal - self._mvc_level) * (1 - np.exp(-dt / st.force_tau))
         if cls != 0:
             self._active_time += dt
 
