@@ -347,9 +347,11 @@ def test_be_the_patient_end_to_end(live_station: str):
         _until(lambda: st.state().intent == 0, 5)
     dx_right = right.handle_xy[0] - start.handle_xy[0]
     dx_left = left.handle_xy[0] - right.handle_xy[0]
-    print(f"right: {dx_right * 100:.1f} cm, left: {dx_left * 100:.1f} cm; key to 1 cm: {t_1cm} s,"
+    dy_right = right.handle_xy[1] - start.handle_xy[1]
+    print(f"right: {dx_right * 100:.1f} cm (y drift {dy_right * 100:.1f} cm), "
+          f"left: {dx_left * 100:.1f} cm; key to 1 cm: {t_1cm} s,"
           f" to 3 cm: {t_3cm:.2f} s; reversal to 3 cm back: {t_back:.2f} s")  # fmt: skip
     assert dx_right >= 0.03, dx_right
     assert dx_left <= -0.03, dx_left
     # it went sideways, not mostly forward/back
-    assert abs(right.handle_xy[1] - start.handle_xy[1]) < abs(dx_right)
+    assert abs(dy_right) < abs(dx_right)
