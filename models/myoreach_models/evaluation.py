@@ -35,13 +35,16 @@ SINCE_CUE_BIN_S = 0.25
 
 @dataclass
 class RunResult:
-    """One train/test run: accuracies in [0, 1], test labels and predictions ``(n_test,)``."""
+    """One train/test run: accuracies in [0, 1], test labels and predictions ``(n_test,)``,
+    training time [s] and the epochs a network trained (early stopping included; None for
+    classical models)."""
 
     validation_accuracy: float | None
     accuracy: float
     y_true: npt.NDArray[np.int64]
     y_pred: npt.NDArray[np.int64]
     seconds: float
+    epochs: int | None = None
 
 
 def spec_of(data: WindowSet, classes: npt.NDArray[np.int64]) -> StreamSpec:
@@ -108,6 +111,7 @@ def train_and_test(
         y_true=test.labels,
         y_pred=y_pred,
         seconds=report.seconds,
+        epochs=len(report.history) if report.history else None,
     )
 
 
@@ -145,7 +149,8 @@ def evaluate_contraction_intensity(
 
     Returns:
         ``{"dataset", "protocol", "per_subject": {"S1": acc, ...}, "mean_accuracy",
-        "per_subject_validation", "confusion_matrix"}`` (accuracies in [0, 1]).
+        "per_subject_validation", "per_subject_epochs", "confusion_matrix"}`` (accuracies in
+        [0, 1]; epochs trained by a network, None for classical models).
     """
     if protocol not in ci.PROTOCOLS:
         raise DatasetError(f"unknown protocol {protocol!r}; choose from {', '.join(ci.PROTOCOLS)}")
@@ -153,12 +158,14 @@ def evaluate_contraction_intensity(
     if not subjects:
         raise DatasetError(f"no S{{n}}.npz files in {data_dir}")
     per, per_val, y_true, y_pred = {}, {}, [], []
+    epochs: dict[str, int | None] = {}
     for s in subjects:
         data = ci.subject_windows(ci.load_subject(ci.subject_path(data_dir, s)))
         train, test = ci.protocol_split(data, protocol)
         _, res = train_and_test(make, train, test, validation_by="trial", progress=progress)
         per[f"S{s}"] = res.accuracy
         per_val[f"S{s}"] = res.validation_accuracy
+        epochs[f"S{s}"] = res.epochs
         y_true.append(res.y_true)
         y_pred.append(res.y_pred)
         if on_result:
@@ -170,6 +177,7 @@ def evaluate_contraction_intensity(
         "per_subject": per,
         "mean_accuracy": _mean(list(per.values())),
         "per_subject_validation": per_val,
+        "per_subject_epochs": epochs,
         "classes": list(ci.CLASS_NAMES),
         "confusion_matrix": confusion_matrix(yt, yp, labels=range(len(ci.CLASS_NAMES))).tolist(),
     }
@@ -194,7 +202,8 @@ def evaluate_synthetic(
             and test [s] (:func:`~myoreach_models.datasets.synthetic.recordings_windows`).
 
     Returns:
-        ``{"per_group": {g: external acc}, "per_group_validation", "mean_accuracy" (external),
+        ``{"per_group": {g: external acc}, "per_group_validation", "per_group_epochs",
+        "mean_accuracy" (external),
         "mean_validation_accuracy", "confusion_matrix", "classes", "settle_s",
         "per_force_level": {"5": acc, ...}, "per_class": {"0": acc, ...},
         "per_since_cue": {"0.00": acc, "0.25": ...}}`` (external accuracies pooled over the
@@ -215,11 +224,13 @@ def evaluate_synthetic(
         raise DatasetError(f"need at least two date groups, found {groups.tolist()}")
     classes = np.unique(data.labels)
     per, per_val, y_true, y_pred, force, since = {}, {}, [], [], [], []
+    epochs: dict[str, int | None] = {}
     for g in groups:
         is_g = data.groups["date_group"] == g
         _, res = train_and_test(make, data.subset(~is_g), data.subset(is_g), progress=progress)
         per[str(int(g))] = res.accuracy
         per_val[str(int(g))] = res.validation_accuracy
+        epochs[str(int(g))] = res.epochs
         y_true.append(res.y_true)
         y_pred.append(res.y_pred)
         force.append(data.groups["force_level"][is_g])
@@ -236,6 +247,7 @@ def evaluate_synthetic(
         "region": region or "all",
         "per_group": per,
         "per_group_validation": per_val,
+        "per_group_epochs": epochs,
         "mean_accuracy": _mean(list(per.values())),
         "mean_validation_accuracy": _mean(vals),
         "classes": [int(c) for c in classes],

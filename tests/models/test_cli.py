@@ -59,7 +59,9 @@ def test_evaluate_takes_tuned_hyperparameters(app, recordings, tmp_path):
     args += ["paper", "--arch", "cnn", "--epochs", "1", "--threads", "1", "--json"]
     res = CliRunner().invoke(app, [*args, "--hp", str(best)])
     assert res.exit_code == 0, res.output
-    hp = json.loads(res.stdout)["hyperparameters"]
+    out = json.loads(res.stdout)
+    assert set(out["per_group_epochs"].values()) == {1}  # --epochs 1
+    hp = out["hyperparameters"]
     assert hp["num_filters_1"] == 5 and hp["dense_units"] == 16 and hp["num_filters_2"] == 64
     for bad in ('{"bogus": 1}', '{"dropout_rate": 2}', "[1, 2]", str(tmp_path / "none.json")):
         res = CliRunner().invoke(app, [*args, "--hp", bad])

@@ -60,6 +60,7 @@ def test_paper_protocol_on_small_recordings(tmp_path):
     assert set(res["per_group"]) == {"1", "2", "3"}
     assert res["mean_accuracy"] > 0.8 and res["mean_validation_accuracy"] > 0.8
     assert len(res["confusion_matrix"]) == 4
+    assert set(res["per_group_epochs"].values()) == {None}  # classical: no epochs
     assert set(res["per_force_level"]) == {"10"} and set(res["per_class"]) == {"0", "1", "2", "3"}
     with pytest.raises(DatasetError, match="no windows"):
         evaluate_synthetic(tmp_path, maker("lda-htd"), settle=3.0)
