@@ -28,7 +28,7 @@ from myoreach_dashboard.emg_quality import ChannelQuality, check_quality
 from myoreach_dashboard.patient_emg import PatientEmg
 from myoreach_dashboard.protocol_cues import PROTOCOL_DURATION, Cue, check_protocol, cue_at
 from myoreach_models.classifier import IntentClassifier
-from myoreach_models.datasets.synthetic import recordings_windows
+from myoreach_models.datasets.synthetic import recordings_windows, training_settle
 from myoreach_models.evaluation import spec_of, split_validation, train_and_test
 from myoreach_models.factory import make_classifier
 
@@ -153,9 +153,10 @@ def train_region_models(
     """Fit :data:`WIZARD_ARCH` per region; accuracy and (9, 9) confusion on a 20 % hold-out.
 
     The windows are preprocessed like the live host's stream (``PreprocessConfig(notch_hz=
-    mains_hz)``, filtered representation, 450-sample windows), and each classifier's stream
-    spec is set with the live increment (50 samples), so it can be registered in the
-    :class:`~myoreach_models.registry.ModelRegistry` and loaded by the host.
+    mains_hz)``, filtered representation, 450-sample windows), without the transition after
+    each cue change (:func:`~myoreach_models.datasets.synthetic.training_settle`), and each
+    classifier's stream spec is set with the live increment (50 samples), so it can be
+    registered in the :class:`~myoreach_models.registry.ModelRegistry` and loaded by the host.
 
     Raises:
         ValueError: no recordings, or a region without any labelled window.
@@ -167,7 +168,12 @@ def train_region_models(
     for i, region in enumerate(regions):
         if progress:
             progress(i / len(regions), f"training region {region}")
-        windows = recordings_windows(recordings[region], PreprocessConfig(notch_hz=mains_hz))
+        recs = recordings[region]
+        # the windows right after each cue change carry the cue's label before the patient
+        # has answered it (reaction time, force ramp): left out of training
+        windows = recordings_windows(
+            recs, PreprocessConfig(notch_hz=mains_hz), settle=training_settle(recs)
+        )
         if len(windows) < 10:
             raise ValueError(f"region {region}: too few windows ({len(windows)}) to train")
         train, test = split_validation(windows, 0.2, seed)

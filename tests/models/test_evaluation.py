@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from myoreach_models.datasets.contraction_intensity import DatasetError
-from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
+from myoreach_models.datasets.synthetic import (
+    PAPER_SETTLE_S,
+    load_recordings,
+    recordings_windows,
+    training_settle,
+)
 from myoreach_models.evaluation import evaluate_synthetic, maker
 from myoreach_models.neural import NeuralClassifier
 
@@ -35,6 +42,21 @@ def test_settle_drops_the_transition_after_each_cue(tmp_path):
     assert everything.groups["since_cue"].min() == 0.0
     with pytest.raises(DatasetError, match="settle"):
         recordings_windows(recs, settle=-0.1)
+
+
+def test_training_settle_is_the_paper_transition_capped_by_the_shortest_phase(tmp_path):
+    for sub in ("short", "long"):
+        (tmp_path / sub).mkdir()
+    write_protocol_recordings(tmp_path / "short", n_groups=1)  # 1 s phases
+    assert training_settle(load_recordings(tmp_path / "short")) == pytest.approx(0.25)
+    write_protocol_recordings(tmp_path / "long", n_groups=1, phase_s=5.0)
+    long = load_recordings(tmp_path / "long")
+    assert training_settle(long) == PAPER_SETTLE_S
+    assert training_settle(long, fraction=0.1) == pytest.approx(0.5)
+    one_cue = [dataclasses.replace(long[0], label=np.zeros_like(long[0].label))]
+    assert training_settle(one_cue) == 0.0
+    with pytest.raises(DatasetError, match="fraction"):
+        training_settle(long, fraction=1.0)
 
 
 def test_settle_removes_the_labels_the_reaction_time_makes_wrong(tmp_path):

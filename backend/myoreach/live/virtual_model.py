@@ -38,7 +38,7 @@ def ensure_virtual_model(
     date_group: int = 1,
 ) -> int:
     """Id of the patient's active all-region model; trains and registers one if missing."""
-    from myoreach_models.datasets.synthetic import recordings_windows
+    from myoreach_models.datasets.synthetic import recordings_windows, training_settle
     from myoreach_models.evaluation import spec_of
     from myoreach_models.factory import make_classifier
     from myoreach_models.registry import ModelRegistry
@@ -57,6 +57,7 @@ def ensure_virtual_model(
         window=config.window,
         increment=config.window,
         representation=config.representation,
+        settle=training_settle(recs),  # the cue transitions carry labels not yet answered
     )
     clf = make_classifier(VIRTUAL_ARCH)
     report = clf.fit(data.windows, data.labels)

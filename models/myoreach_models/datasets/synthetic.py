@@ -31,6 +31,27 @@ DEFAULT_INCREMENT = DEFAULT_WINDOW_LENGTH
 PAPER_SETTLE_S = 1.0
 
 
+def training_settle(recordings: list[Recording], fraction: float = 0.25) -> float:
+    """The cue transition to leave out when training on cued recordings [s].
+
+    :data:`PAPER_SETTLE_S`, but at most ``fraction`` of the shortest complete cue phase, so
+    shortened phases (a sped-up calibration over the relay: 5 s / speedup) keep most of
+    their windows. A recording without a complete phase (one cue) gives 0.
+
+    Raises:
+        DatasetError: ``fraction`` outside (0, 1).
+    """
+    if not 0.0 < fraction < 1.0:
+        raise DatasetError(f"fraction must be in (0, 1), got {fraction}")
+    shortest = np.inf
+    for rec in recordings:
+        label = np.asarray(rec.label)
+        changes = np.flatnonzero(label[1:] != label[:-1]) + 1
+        if len(changes) >= 2:  # phases between two changes are complete
+            shortest = min(shortest, float(np.diff(changes).min()) / rec.fs)
+    return 0.0 if not np.isfinite(shortest) else min(PAPER_SETTLE_S, fraction * shortest)
+
+
 def load_recordings(data_dir: Path) -> list[Recording]:
     """Every ``*.npz`` recording in ``data_dir`` (sorted by name).
 
