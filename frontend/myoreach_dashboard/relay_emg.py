@@ -11,8 +11,6 @@ chunks (``first_index`` jumps: a restarted sensor).
 
 from __future__ import annotations
 
-import asyncio
-import contextlib
 import threading
 import time
 
@@ -22,6 +20,7 @@ from numpy.typing import NDArray
 from myoreach.channels import N_CHANNELS
 from myoreach.live import protocol as p
 from myoreach.live.peer import Peer
+from myoreach_dashboard.peer_thread import PeerThread, PeerThreadError
 
 #: Silence timeout the recorder asks the relay for [s] (not safety-critical).
 RECORDER_TIMEOUT_S = 2.0
@@ -58,24 +57,7 @@ class RelayEmgRecorder:
             url, "recorder", token, name=name, subscribe=("emg",),
             timeout_s=RECORDER_TIMEOUT_S, lossless=True,
         )  # fmt: skip
-        self._loop = asyncio.new_event_loop()
-        self._ready = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="relay-emg", daemon=True)
-        self._thread.start()
-        self._ready.wait(5.0)
-
-    def _run(self) -> None:
-        asyncio.set_event_loop(self._loop)
-        self._main = self._loop.create_task(self._serve())
-        self._ready.set()
-        with contextlib.suppress(asyncio.CancelledError, BaseException):
-            self._loop.run_until_complete(self._main)
-        self._loop.close()
-
-    async def _serve(self) -> None:
-        async with asyncio.TaskGroup() as tg:
-            tg.create_task(self._peer.run())
-            tg.create_task(self._receive())
+        self._link = PeerThread(self._peer, self._receive, name="relay-emg")
 
     async def _receive(self) -> None:
         while True:
@@ -105,11 +87,10 @@ class RelayEmgRecorder:
         Raises:
             RelayEmgError: not connected within ``timeout`` [s].
         """
-        deadline = time.monotonic() + timeout
-        while not self._peer.connected:
-            if not self._thread.is_alive() or time.monotonic() > deadline:
-                raise RelayEmgError(f"EMG recorder: relay at {self.url} not reachable")
-            time.sleep(0.01)
+        try:
+            self._link.wait_connected(timeout, f"EMG recorder: relay at {self.url}")
+        except PeerThreadError as exc:
+            raise RelayEmgError(str(exc)) from None
 
     @property
     def connected(self) -> bool:
@@ -143,9 +124,7 @@ class RelayEmgRecorder:
 
     def close(self) -> None:
         """Leave the relay and stop the thread (idempotent)."""
-        if self._thread.is_alive():
-            self._loop.call_soon_threadsafe(self._main.cancel)
-            self._thread.join(5.0)
+        self._link.close()
 
     def __enter__(self) -> RelayEmgRecorder:
         return self

@@ -27,7 +27,6 @@ it returns the latest state.
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import json
 import threading
@@ -42,6 +41,7 @@ from myoreach.live.host_status import HOST_STATUS_KIND, HostStatus, decode_statu
 from myoreach.live.peer import Peer
 from myoreach.live.settings import LiveSettings
 from myoreach.tasks import DEFAULT_WORKSPACE, WORKSPACE_CENTER, Workspace
+from myoreach_dashboard.peer_thread import PeerThread, PeerThreadError
 from myoreach_dashboard.relay_emg import RelayEmgRecorder
 from myoreach_dashboard.station import SafetyState, StationState, one_hot_probabilities
 
@@ -104,8 +104,6 @@ class RelayStation:
         self._manual: tuple[int, float] | None = None
         self._manual_sent = 0.0
         self._resetting: tuple[float, float] | None = None
-        self.failure = ""
-        """Why the link ended for good (the relay refused the hello), else empty."""
         self._reset_xy = np.array(WORKSPACE_CENTER, dtype=np.float64)
         self.estops_seen = 0
         self._host_status: tuple[int, HostStatus] | None = None
@@ -113,11 +111,7 @@ class RelayStation:
             url, "dashboard", token, name="dashboard", subscribe=SUBSCRIPTIONS,
             timeout_s=timeout_s,
         )  # fmt: skip
-        self._loop = asyncio.new_event_loop()
-        self._ready = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="relay-station", daemon=True)
-        self._thread.start()
-        self._ready.wait(5.0)
+        self._link = PeerThread(self._peer, self._receive, name="relay-station")
 
     @classmethod
     def from_settings(cls, settings: LiveSettings, **kw: float | int) -> RelayStation:
@@ -131,26 +125,7 @@ class RelayStation:
             raise RelayStationError("no station token: set MYOREACH_STATION_TOKEN")
         return cls(settings.relay_url, token, **kw)  # type: ignore[arg-type]
 
-    # ------------------------------------------------------------ thread and loop
-
-    def _run(self) -> None:
-        asyncio.set_event_loop(self._loop)
-        self._main = self._loop.create_task(self._serve())
-        self._ready.set()
-        try:
-            self._loop.run_until_complete(self._main)
-        except asyncio.CancelledError:
-            pass
-        except BaseException as exc:  # the relay refused us (bad token): keep the reason
-            auth = exc.exceptions[0] if isinstance(exc, BaseExceptionGroup) else exc
-            self.failure = str(auth)
-        finally:
-            self._loop.close()
-
-    async def _serve(self) -> None:
-        async with asyncio.TaskGroup() as tg:
-            tg.create_task(self._peer.run())
-            tg.create_task(self._receive())
+    # ------------------------------------------------------------ relay link
 
     async def _receive(self) -> None:
         while True:
@@ -181,10 +156,15 @@ class RelayStation:
                     if status is not None:
                         self._host_status = (msg.session_id, status)
 
+    @property
+    def failure(self) -> str:
+        """Why the link ended for good (the relay refused the hello), else empty."""
+        return self._link.failure
+
     def _publish(self, msg: p.Message) -> None:
-        if not self._thread.is_alive():
+        if not self._link.alive:
             raise RelayStationError("the relay station is closed")
-        self._loop.call_soon_threadsafe(self._peer.publish, msg)
+        self._link.publish(msg)
 
     def wait_connected(self, timeout: float = 5.0) -> None:
         """Block until the link to the relay is up.
@@ -192,14 +172,10 @@ class RelayStation:
         Raises:
             RelayStationError: not connected within ``timeout`` [s].
         """
-        deadline = time.monotonic() + timeout
-        while not self._peer.connected:
-            if not self._thread.is_alive():
-                why = self.failure or "the relay station is closed"
-                raise RelayStationError(f"relay at {self.url}: {why}")
-            if time.monotonic() > deadline:
-                raise RelayStationError(f"relay at {self.url} not reachable in {timeout} s")
-            time.sleep(0.01)
+        try:
+            self._link.wait_connected(timeout, f"relay at {self.url}")
+        except PeerThreadError as exc:
+            raise RelayStationError(str(exc)) from None
 
     @property
     def connected(self) -> bool:
@@ -219,9 +195,7 @@ class RelayStation:
 
     def close(self) -> None:
         """Leave the relay and stop the thread (idempotent)."""
-        if self._thread.is_alive():
-            self._loop.call_soon_threadsafe(self._main.cancel)
-            self._thread.join(5.0)
+        self._link.close()
 
     def __enter__(self) -> RelayStation:
         return self
