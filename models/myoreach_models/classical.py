@@ -19,7 +19,6 @@ rescaled by random gains in ``[1/gain_augment, gain_augment]``
 
 from __future__ import annotations
 
-import pickle
 import time
 from pathlib import Path
 from typing import Any, Final, Literal
@@ -38,6 +37,7 @@ from sklearn.svm import SVC
 from myoreach.signal import FEATURES, extract_features, resolve_features
 from myoreach_models.augment import augment_amplitude
 from myoreach_models.classifier import ClassifierError, FitReport, IntentClassifier, Windows
+from myoreach_models.pickle_artifact import read_artifact, write_artifact
 from myoreach_models.stream_spec import StreamSpec
 
 ARTIFACT_FORMAT: Final[str] = "myoreach-classical/1"
@@ -177,17 +177,12 @@ class FeatureClassifier(IntentClassifier):
             "input_shape": self.input_shape,
             "spec": self.spec.to_dict() if self.spec else None,
         }
-        Path(path).write_bytes(pickle.dumps(blob, protocol=pickle.HIGHEST_PROTOCOL))
+        write_artifact(path, blob)
 
     @classmethod
     def load(cls, path: Path) -> FeatureClassifier:
         """Read a model written by :meth:`save`."""
-        try:
-            blob = pickle.loads(Path(path).read_bytes())
-        except (OSError, pickle.UnpicklingError, EOFError) as exc:
-            raise ClassifierError(f"cannot read classical artifact {path}: {exc}") from exc
-        if not isinstance(blob, dict) or blob.get("format") != ARTIFACT_FORMAT:
-            raise ClassifierError(f"{path} is not a {ARTIFACT_FORMAT} artifact")
+        blob = read_artifact(path, ARTIFACT_FORMAT, "classical")
         model = cls(**blob["params"])
         model.pipeline = blob["pipeline"]
         model.classes_ = np.asarray(blob["classes"], dtype=np.int64)

@@ -8,7 +8,6 @@ same windows (networks with early stopping on the validation windows) and their
 
 from __future__ import annotations
 
-import pickle
 import tempfile
 import time
 from pathlib import Path
@@ -18,6 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from myoreach_models.classifier import ClassifierError, FitReport, IntentClassifier, Windows
+from myoreach_models.pickle_artifact import read_artifact, write_artifact
 from myoreach_models.stream_spec import StreamSpec
 
 ARTIFACT_FORMAT: Final[str] = "myoreach-ensemble/1"
@@ -107,19 +107,14 @@ class EnsembleClassifier(IntentClassifier):
             "members": blobs,
             "spec": self.spec.to_dict() if self.spec else None,
         }
-        Path(path).write_bytes(pickle.dumps(blob, protocol=pickle.HIGHEST_PROTOCOL))
+        write_artifact(path, blob)
 
     @classmethod
     def load(cls, path: Path) -> EnsembleClassifier:
         """Read an ensemble written by :meth:`save`."""
         from myoreach_models.factory import load_classifier
 
-        try:
-            blob = pickle.loads(Path(path).read_bytes())
-        except (OSError, pickle.UnpicklingError, EOFError) as exc:
-            raise ClassifierError(f"cannot read ensemble artifact {path}: {exc}") from exc
-        if not isinstance(blob, dict) or blob.get("format") != ARTIFACT_FORMAT:
-            raise ClassifierError(f"{path} is not a {ARTIFACT_FORMAT} artifact")
+        blob = read_artifact(path, ARTIFACT_FORMAT, "ensemble")
         members = []
         with tempfile.TemporaryDirectory() as tmp:
             for i, (suffix, data) in enumerate(blob["members"]):
