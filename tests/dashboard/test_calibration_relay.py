@@ -4,9 +4,6 @@ over the relay."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 
@@ -23,6 +20,8 @@ from myoreach_dashboard.emg_quality import check_quality
 from myoreach_dashboard.patient_emg import PatientEmg
 from myoreach_dashboard.relay_emg import RelayEmgError, RelayEmgRecorder
 from myoreach_dashboard.relay_station import RelayStation
+
+from .station_processes import station_processes
 
 TOKEN = "station-secret"
 PHASE = 0.5  # calibration_speedup 10: 0.5 s phases, an 8.5 s protocol
@@ -54,36 +53,15 @@ def test_mvc_request_is_checked_before_anything_is_sent() -> None:
 def live_sensor(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """Relay and virtual-patient sensor as real processes; yields the relay URL."""
     d = tmp_path_factory.mktemp("calibration_relay")
-    port = free_port()
-    env = {
-        **os.environ,
-        "MYOREACH_HEARTBEAT_TIMEOUT_S": "1.0",
-        "MYOREACH_DATA_DIR": str(d),
-        "MYOREACH_DATABASE_URL": f"sqlite:///{d / 'myoreach.db'}",
-        "MYOREACH_RELAY_PORT": str(port),
-        "MYOREACH_STATION_TOKEN": TOKEN,
-    }
-    base = [sys.executable, "-m", "myoreach.live"]
-    procs: list[subprocess.Popen[bytes]] = []
-    try:
-        relay = subprocess.Popen([*base, "relay"], env=env, stdout=subprocess.PIPE)
-        procs.append(relay)
-        assert relay.stdout is not None
-        assert b"relay listening" in relay.stdout.readline()
-        for args in (
+    with station_processes(
+        d, f"sqlite:///{d / 'myoreach.db'}", TOKEN,
+        [
             ["robot-process", "--mode", "open-loop"],
             ["virtual-patient", "--path", "circle", "--wait-for-trial"],
-        ):
-            procs.append(subprocess.Popen([*base, *args], env=env))
-        yield f"ws://127.0.0.1:{port}"
-    finally:
-        for proc in reversed(procs):
-            proc.terminate()
-        for proc in procs:
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+        ],
+        env={"MYOREACH_HEARTBEAT_TIMEOUT_S": "1.0"},
+    ) as url:  # fmt: skip
+        yield url
 
 
 @pytest.fixture(scope="module")

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -20,10 +17,12 @@ from myoreach.live.peer import Peer
 from myoreach.live.processes import apply_manual_input
 from myoreach.live.relay import Relay
 from myoreach.live.robot_service import SUBSCRIPTIONS, RobotService
-from myoreach.live.session_runner import free_port, prepare_station
+from myoreach.live.session_runner import prepare_station
 from myoreach.live.settings import LiveSettings
 from myoreach.patient.manual_input import ManualInput, PatientInputError
 from myoreach_dashboard.relay_station import RelayStation, RelayStationError
+
+from .station_processes import station_processes
 
 TOKEN = "station-secret"
 LENIENT = {"MYOREACH_HEARTBEAT_TIMEOUT_S": "1.0"}
@@ -280,37 +279,16 @@ def station_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, in
 def live_station(station_dir: tuple[Path, str, int]) -> Iterator[str]:
     """Relay, robot, host and virtual patient as real processes; yields the relay URL."""
     d, db, pid = station_dir
-    port = free_port()
-    env = {
-        **os.environ,
-        **LENIENT,
-        "MYOREACH_DATA_DIR": str(d),
-        "MYOREACH_DATABASE_URL": db,
-        "MYOREACH_RELAY_PORT": str(port),
-        "MYOREACH_STATION_TOKEN": TOKEN,
-    }
-    base = [sys.executable, "-m", "myoreach.live"]
-    procs: list[subprocess.Popen[bytes]] = []
-    try:
-        relay = subprocess.Popen([*base, "relay"], env=env, stdout=subprocess.PIPE)
-        procs.append(relay)
-        assert relay.stdout is not None
-        assert b"relay listening" in relay.stdout.readline()
-        for args in (
+    with station_processes(
+        d, db, TOKEN,
+        [
             ["robot-process", "--mode", "open-loop"],
             ["host-process", "--patient-id", str(pid)],
             ["virtual-patient", "--path", "circle", "--wait-for-trial"],
-        ):
-            procs.append(subprocess.Popen([*base, *args], env=env))
-        yield f"ws://127.0.0.1:{port}"
-    finally:
-        for proc in reversed(procs):
-            proc.terminate()
-        for proc in procs:
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+        ],
+        env=LENIENT,
+    ) as url:  # fmt: skip
+        yield url
 
 
 @pytest.mark.slow
