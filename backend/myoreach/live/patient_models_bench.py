@@ -25,10 +25,9 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
 from myoreach.channels import CHANNEL_NAMES, EMG_FS, N_CHANNELS
-from myoreach.live.host_pipeline import HostConfig
-from myoreach.live.patient_models import PatientPipelines, stream_of
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # imported where used: the CLI registers this module at start-up
+    from myoreach.live.host_pipeline import HostConfig
     from myoreach_models.classifier import IntentClassifier
 
 #: Architectures timed by default (the virtual patient's classical model, a network).
@@ -50,6 +49,7 @@ class SwitchResult:
 
 
 def _fitted(arch: str, seed: int, config: HostConfig) -> IntentClassifier:
+    from myoreach.live.patient_models import stream_of
     from myoreach_models.factory import make_classifier
     from myoreach_models.neural import TrainingOptions
     from myoreach_models.stream_spec import StreamSpec
@@ -80,6 +80,8 @@ def run_switch(
 ) -> SwitchResult:
     """Register ``patients`` models of ``arch``, then run ``rounds`` rounds of one session
     per patient; round 1 loads every set, later rounds reuse them."""
+    from myoreach.live.host_pipeline import HostConfig
+    from myoreach.live.patient_models import PatientPipelines
     from myoreach.storage import Patient, make_engine, make_session_factory, upgrade_database
     from myoreach_models.registry import ModelRegistry
 
