@@ -35,6 +35,28 @@ def random_gains(
     return g
 
 
+def channel_gains(
+    n_windows: int, n_channels: int, sigma: float, rng: np.random.Generator
+) -> npt.NDArray[np.float32]:
+    """Independent log-normal gains per window and channel, ``exp(N(0, sigma))``.
+
+    Models re-placed electrodes (placement and skin impedance change each channel's gain
+    between recording days), applied to every class: the gain scales all that an electrode
+    picks up.
+
+    Args:
+        n_windows: number of windows.
+        n_channels: channels per window.
+        sigma: standard deviation of the log gain (0 gives all ones).
+
+    Returns:
+        ``(n_windows, n_channels)`` float32 gains.
+    """
+    if sigma <= 0.0:
+        return np.ones((n_windows, n_channels), np.float32)
+    return np.exp(rng.normal(0.0, sigma, (n_windows, n_channels))).astype(np.float32)
+
+
 def augment_amplitude(
     windows: npt.NDArray[np.floating[Any]],
     labels: npt.NDArray[np.integer[Any]],

@@ -5,6 +5,8 @@ Names:
 - ``mlcnn``, ``cnn``: the paper's networks (Fig. 19) on per-channel standardised windows.
 - ``mlcnn-robust``, ``cnn-robust``: the same networks with per-window RMS scaling, a log-RMS
   channel and ×[1/3, 3] amplitude augmentation (for changing force levels).
+- ``mlcnn-xsession``, ``cnn-xsession``: the robust networks plus electrode-gain augmentation
+  (an independent log-normal gain per channel, σ = 0.2: sensors re-placed on another day).
 - ``{model}-{features}[-{amplitude}][-aug]``: classical baselines, e.g. ``lda-htd``
   (LibEMG's pipeline), ``svm-td7-log``, ``lda-ls9-log-aug`` (amplitude augmentation); see
   :mod:`myoreach_models.classical`.
@@ -27,7 +29,14 @@ from myoreach_models.ensemble import SEPARATOR, EnsembleClassifier
 from myoreach_models.hyperparameters import Hyperparameters
 from myoreach_models.neural import ARTIFACT_FORMAT, NeuralClassifier, TrainingOptions
 
-NETWORK_ARCHS: Final[tuple[str, ...]] = ("mlcnn", "cnn", "mlcnn-robust", "cnn-robust")
+NETWORK_ARCHS: Final[tuple[str, ...]] = (
+    "mlcnn",
+    "cnn",
+    "mlcnn-robust",
+    "cnn-robust",
+    "mlcnn-xsession",
+    "cnn-xsession",
+)
 #: Architectures shown in help texts and the results table.
 ARCHITECTURES: Final[tuple[str, ...]] = (
     *NETWORK_ARCHS,
@@ -39,6 +48,9 @@ ARCHITECTURES: Final[tuple[str, ...]] = (
     "rf-td7-log",
 )
 ROBUST_GAIN: Final[float] = 3.0
+#: σ of the per-channel log gain of the ``-xsession`` networks: re-placed electrodes change
+#: each channel's gain by about ±20 % from day to day (placement and skin impedance).
+ELECTRODE_SIGMA: Final[float] = 0.2
 #: Gain range of the ``-aug`` classical models (×[1/2.5, 2.5], two copies).
 CLASSICAL_GAIN: Final[float] = 2.5
 
@@ -62,8 +74,10 @@ def make_classifier(
     if name in NETWORK_ARCHS:
         base, _, variant = name.partition("-")
         opts = options or TrainingOptions(seed=seed)
-        if variant == "robust":
+        if variant in ("robust", "xsession"):
             opts = replace(opts, window_norm=True, gain_augment=max(opts.gain_augment, ROBUST_GAIN))
+        if variant == "xsession":
+            opts = replace(opts, channel_gain_sigma=max(opts.channel_gain_sigma, ELECTRODE_SIGMA))
         clf: IntentClassifier = NeuralClassifier(base, hp, opts)
         clf.architecture = name
         return clf

@@ -9,6 +9,8 @@ Input conditioning (fitted on the training windows, stored with the model):
 - ``gain_augment``: during training each active-class window is multiplied by a random gain,
   log-uniform in ``[1/gain_augment, gain_augment]`` (1 = off): amplitude augmentation
   (:mod:`myoreach_models.augment`; rest windows keep their amplitude).
+- ``channel_gain_sigma``: during training each channel of each window is multiplied by its own
+  log-normal gain ``exp(N(0, sigma))`` (0 = off): re-placed electrodes between recording days.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from rich.console import Console
 from rich.progress import Progress
 from torch import nn
 
-from myoreach_models.augment import random_gains
+from myoreach_models.augment import channel_gains, random_gains
 from myoreach_models.classifier import ClassifierError, FitReport, IntentClassifier, Windows
 from myoreach_models.hyperparameters import Hyperparameters
 from myoreach_models.networks import NETWORKS
@@ -49,6 +51,8 @@ class TrainingOptions:
         window_norm: Per-window RMS scaling plus a log-RMS channel (see module docstring).
         gain_augment: Upper gain of the amplitude augmentation (1.0 = off).
         rest_class: Label whose windows the augmentation never scales (None: scale all).
+        channel_gain_sigma: Standard deviation of the per-channel log gain of the electrode
+            augmentation (0.0 = off; applied to every class).
         seed: Seed of weight initialisation, shuffling and augmentation.
         threads: torch CPU threads (process-wide setting, applied at fit and predict time).
     """
@@ -58,6 +62,7 @@ class TrainingOptions:
     window_norm: bool = False
     gain_augment: float = 1.0
     rest_class: int | None = 0
+    channel_gain_sigma: float = 0.0
     seed: int = 0
     threads: int = 2
 
@@ -69,6 +74,10 @@ class TrainingOptions:
             )
         if self.gain_augment < 1.0:
             raise ClassifierError(f"gain_augment must be >= 1, got {self.gain_augment}")
+        if not 0.0 <= self.channel_gain_sigma <= 2.0:
+            raise ClassifierError(
+                f"channel_gain_sigma must be in [0, 2], got {self.channel_gain_sigma}"
+            )
 
 
 class NeuralClassifier(IntentClassifier):
@@ -181,6 +190,9 @@ class NeuralClassifier(IntentClassifier):
                     if opts.gain_augment > 1.0:
                         g = random_gains(y[idx], opts.gain_augment, rng, opts.rest_class)
                         xb = xb * g[:, None, None]
+                    if opts.channel_gain_sigma > 0.0:
+                        cg = channel_gains(len(idx), w.shape[1], opts.channel_gain_sigma, rng)
+                        xb = xb * cg[:, :, None]
                     xt = torch.from_numpy(self._condition(xb))
                     logits = net(xt)
                     loss = loss_fn(logits, yt[idx])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -23,6 +25,7 @@ ARCHS = [
     "cnn",
     "mlcnn-robust",
     "cnn-robust",
+    "mlcnn-xsession",
     "lda-htd",
     "svm-td7-log",
     "knn-htd",
@@ -114,3 +117,30 @@ def test_bad_input_is_refused(data, tmp_path):
         load_classifier(junk)
     with pytest.raises(ClassifierError, match="no such"):
         load_classifier(tmp_path / "missing.pt")
+
+
+def test_xsession_networks_add_electrode_gain_augmentation_to_the_robust_ones():
+    xs, robust = make_classifier("mlcnn-xsession", SMALL_HP, FAST), make_classifier("cnn-robust")
+    assert isinstance(xs, NeuralClassifier) and isinstance(robust, NeuralClassifier)
+    opts = xs.options
+    assert opts.window_norm and opts.gain_augment == 3.0 and opts.channel_gain_sigma == 0.2
+    assert robust.options.channel_gain_sigma == 0.0
+    with pytest.raises(ClassifierError, match="channel_gain_sigma"):
+        TrainingOptions(channel_gain_sigma=-0.1)
+
+
+def test_electrode_gain_augmentation_changes_training(data, tmp_path):
+    """Same seed, same data: only the per-channel gains differ, so the weights must differ;
+    the option survives save/load."""
+    (xw, xy), (tw, _) = data
+    short = TrainingOptions(epochs=2, patience=0, threads=1, seed=0)
+    plain = NeuralClassifier("mlcnn", SMALL_HP, short)
+    plain.fit(xw, xy)
+    again = NeuralClassifier("mlcnn", SMALL_HP, short)
+    again.fit(xw, xy)
+    np.testing.assert_array_equal(plain.predict_proba(tw), again.predict_proba(tw))
+    aug = NeuralClassifier("mlcnn", SMALL_HP, replace(short, channel_gain_sigma=0.3))
+    aug.fit(xw, xy)
+    assert np.max(np.abs(aug.predict_proba(tw) - plain.predict_proba(tw))) > 1e-3
+    aug.save(tmp_path / "aug.pt")
+    assert NeuralClassifier.load(tmp_path / "aug.pt").options.channel_gain_sigma == 0.3
