@@ -26,6 +26,7 @@ from myoreach_models.factory import make_classifier
 from myoreach_models.hyperparameters import Hyperparameters
 from myoreach_models.neural import NeuralClassifier, TrainingOptions
 from myoreach_models.stream_spec import StreamSpec
+from myoreach_models.subclasses import SubclassClassifier
 
 ClassifierMaker = Callable[[], IntentClassifier]
 
@@ -94,14 +95,28 @@ def train_and_test(
     """
     fit_set, val_set = split_validation(train, validation_fraction, seed, validation_by)
     clf = make()
-    report = clf.fit(
-        fit_set.windows, fit_set.labels, (val_set.windows, val_set.labels), progress=progress
-    )
-    if isinstance(clf, EnsembleClassifier):
-        clf.refit_classical(train.windows, train.labels)
-    elif not isinstance(clf, NeuralClassifier):
-        # cheap models: validation accuracy from the split, then refit on all training data
-        clf.fit(train.windows, train.labels)
+    if isinstance(clf, SubclassClassifier):
+        key = clf.group_key
+        for part in (fit_set, val_set):
+            if key not in part.groups:
+                raise DatasetError(f"{clf.architecture} needs the {key} of each window")
+        report = clf.fit_groups(
+            fit_set.windows,
+            fit_set.labels,
+            fit_set.groups[key],
+            (val_set.windows, val_set.labels, val_set.groups[key]),
+            progress=progress,
+        )
+        clf.refit_classical(train.windows, train.labels, train.groups[key])
+    else:
+        report = clf.fit(
+            fit_set.windows, fit_set.labels, (val_set.windows, val_set.labels), progress=progress
+        )
+        if isinstance(clf, EnsembleClassifier):
+            clf.refit_classical(train.windows, train.labels)
+        elif not isinstance(clf, NeuralClassifier):
+            # cheap models: validation accuracy from the split, then refit on all training data
+            clf.fit(train.windows, train.labels)
     assert clf.classes_ is not None
     clf.spec = spec_of(train, clf.classes_)
     y_pred = clf.predict(test.windows)

@@ -12,6 +12,8 @@ Names:
   :mod:`myoreach_models.classical`.
 - ``A+B[+...]``: an ensemble averaging the probabilities of its members, e.g.
   ``lda-ls9-log-aug+mlcnn-robust`` (:mod:`myoreach_models.ensemble`).
+- ``<any of the above>@region``: trained on (region, direction) sub-classes, one model for all
+  regions (:mod:`myoreach_models.subclasses`).
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ from myoreach_models.ensemble import ARTIFACT_FORMAT as ENSEMBLE_FORMAT
 from myoreach_models.ensemble import SEPARATOR, EnsembleClassifier
 from myoreach_models.hyperparameters import Hyperparameters
 from myoreach_models.neural import ARTIFACT_FORMAT, NeuralClassifier, TrainingOptions
+from myoreach_models.subclasses import ARTIFACT_FORMAT as SUBCLASS_FORMAT
+from myoreach_models.subclasses import MARKER, SubclassClassifier
 
 NETWORK_ARCHS: Final[tuple[str, ...]] = (
     "mlcnn",
@@ -67,6 +71,11 @@ def make_classifier(
         ClassifierError: unknown architecture name.
     """
     name = arch.lower()
+    if MARKER in name:
+        base, _, group = name.rpartition(MARKER)
+        if not base or MARKER in base:
+            raise ClassifierError(f"bad architecture {arch!r}: use <arch>{MARKER}region")
+        return SubclassClassifier(make_classifier(base, hp, options, seed), group)
     if SEPARATOR in name:
         return EnsembleClassifier(
             [make_classifier(part, hp, options, seed) for part in name.split(SEPARATOR)]
@@ -109,8 +118,10 @@ def is_network(arch: str) -> bool:
 
 
 def uses_network(arch: str) -> bool:
-    """Whether ``arch`` is a network or an ensemble with a network member."""
-    return any(is_network(part) for part in arch.lower().split(SEPARATOR))
+    """Whether ``arch`` is a network or an ensemble with a network member (also as
+    ``...@region``)."""
+    base = arch.lower().partition(MARKER)[0]
+    return any(is_network(part) for part in base.split(SEPARATOR))
 
 
 def artifact_suffix(clf: IntentClassifier) -> str:
@@ -131,8 +142,11 @@ def load_classifier(path: Path) -> IntentClassifier:
         clf: IntentClassifier = NeuralClassifier.load(path)
         return clf
     if path.suffix == ".pkl":
-        if _pickle_format(path) == ENSEMBLE_FORMAT:
+        fmt = _pickle_format(path)
+        if fmt == ENSEMBLE_FORMAT:
             return EnsembleClassifier.load(path)
+        if fmt == SUBCLASS_FORMAT:
+            return SubclassClassifier.load(path)
         return FeatureClassifier.load(path)
     raise ClassifierError(
         f"{path}: unknown artifact suffix (expected .pt for {ARTIFACT_FORMAT} or .pkl)"

@@ -121,6 +121,29 @@ def test_train_registers_a_model(app, recordings, tmp_path, monkeypatch):
     assert loaded.region == "L" and loaded.spec.window == 450
 
 
+def test_train_registers_a_sub_class_model_for_all_regions(app, recordings, tmp_path, monkeypatch):
+    monkeypatch.setenv("MYOREACH_DATA_DIR", str(tmp_path))
+    monkeypatch.delenv("MYOREACH_DATABASE_URL", raising=False)
+    args = ["train", "--data", str(recordings), "--arch", "lda-htd@region", "--json"]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["validation_accuracy"] > 0.8
+    from myoreach.storage import make_engine
+    from myoreach_models.registry import ModelRegistry
+    from myoreach_models.subclasses import SubclassClassifier
+
+    engine = make_engine(f"sqlite:///{tmp_path / 'myoreach.db'}")
+    loaded = ModelRegistry(engine, tmp_path / "models").load_active(
+        None, None, fs=1000.0, increment=50
+    )
+    engine.dispose()
+    clf = loaded.classifier
+    assert isinstance(clf, SubclassClassifier) and clf.architecture == "lda-htd@region"
+    # two regions (L, M) in the recordings: rest + 3 directions × 2 regions
+    assert clf.class_of is not None and len(clf.class_of) == 7
+    assert clf.classes_ is not None and clf.classes_.tolist() == [0, 1, 2, 3]
+
+
 def test_tune_runs_trials_on_the_database(app, recordings, tmp_path, monkeypatch):
     monkeypatch.setenv("MYOREACH_DATA_DIR", str(tmp_path))
     res = CliRunner().invoke(
