@@ -8,7 +8,6 @@ same windows (networks with early stopping on the validation windows) and their
 
 from __future__ import annotations
 
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Final
@@ -17,7 +16,12 @@ import numpy as np
 import numpy.typing as npt
 
 from myoreach_models.classifier import ClassifierError, FitReport, IntentClassifier, Windows
-from myoreach_models.pickle_artifact import read_artifact, write_artifact
+from myoreach_models.pickle_artifact import (
+    classifier_bytes,
+    classifier_from_bytes,
+    read_artifact,
+    write_artifact,
+)
 from myoreach_models.stream_spec import StreamSpec
 
 ARTIFACT_FORMAT: Final[str] = "myoreach-ensemble/1"
@@ -92,19 +96,11 @@ class EnsembleClassifier(IntentClassifier):
 
     def save(self, path: Path) -> None:
         """One pickle holding each member's own artifact (bytes and file suffix)."""
-        from myoreach_models.factory import artifact_suffix
-
         if self.classes_ is None or self.input_shape is None:
             raise ClassifierError(f"{self.architecture} model is not fitted")
-        blobs = []
-        with tempfile.TemporaryDirectory() as tmp:
-            for i, m in enumerate(self.members):
-                p = Path(tmp) / f"member{i}{artifact_suffix(m)}"
-                m.save(p)
-                blobs.append((p.suffix, p.read_bytes()))
         blob = {
             "format": ARTIFACT_FORMAT,
-            "members": blobs,
+            "members": [classifier_bytes(m) for m in self.members],
             "spec": self.spec.to_dict() if self.spec else None,
         }
         write_artifact(path, blob)
@@ -112,15 +108,8 @@ class EnsembleClassifier(IntentClassifier):
     @classmethod
     def load(cls, path: Path) -> EnsembleClassifier:
         """Read an ensemble written by :meth:`save`."""
-        from myoreach_models.factory import load_classifier
-
         blob = read_artifact(path, ARTIFACT_FORMAT, "ensemble")
-        members = []
-        with tempfile.TemporaryDirectory() as tmp:
-            for i, (suffix, data) in enumerate(blob["members"]):
-                p = Path(tmp) / f"member{i}{suffix}"
-                p.write_bytes(data)
-                members.append(load_classifier(p))
+        members = [classifier_from_bytes(suffix, data) for suffix, data in blob["members"]]
         model = cls(members)
         model._check_members()
         model.input_shape = members[0].input_shape

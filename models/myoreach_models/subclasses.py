@@ -14,7 +14,6 @@ Name: ``<arch>@region`` (e.g. ``mlcnn-xsession@region``); the group key is the
 
 from __future__ import annotations
 
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Final
@@ -23,7 +22,12 @@ import numpy as np
 import numpy.typing as npt
 
 from myoreach_models.classifier import ClassifierError, FitReport, IntentClassifier, Windows
-from myoreach_models.pickle_artifact import read_artifact, write_artifact
+from myoreach_models.pickle_artifact import (
+    classifier_bytes,
+    classifier_from_bytes,
+    read_artifact,
+    write_artifact,
+)
 from myoreach_models.stream_spec import StreamSpec
 
 ARTIFACT_FORMAT: Final[str] = "myoreach-subclass/1"
@@ -189,19 +193,13 @@ class SubclassClassifier(IntentClassifier):
     # persistence -----------------------------------------------------------------------
     def save(self, path: Path) -> None:
         """One pickle holding the inner model's own artifact and the sub-class table."""
-        from myoreach_models.factory import artifact_suffix
-
         if self.class_of is None or self.input_shape is None:
             raise ClassifierError(f"{self.architecture} model is not fitted")
-        with tempfile.TemporaryDirectory() as tmp:
-            p = Path(tmp) / f"inner{artifact_suffix(self.inner)}"
-            self.inner.save(p)
-            inner = (p.suffix, p.read_bytes())
         write_artifact(
             path,
             {
                 "format": ARTIFACT_FORMAT,
-                "inner": inner,
+                "inner": classifier_bytes(self.inner),
                 "group_key": self.group_key,
                 "rest_class": self.rest_class,
                 "codes": [[grp, lab, code] for (grp, lab), code in self._code.items()],
@@ -212,14 +210,8 @@ class SubclassClassifier(IntentClassifier):
     @classmethod
     def load(cls, path: Path) -> SubclassClassifier:
         """Read a model written by :meth:`save`."""
-        from myoreach_models.factory import load_classifier
-
         blob = read_artifact(path, ARTIFACT_FORMAT, "sub-class")
-        suffix, data = blob["inner"]
-        with tempfile.TemporaryDirectory() as tmp:
-            p = Path(tmp) / f"inner{suffix}"
-            p.write_bytes(data)
-            inner = load_classifier(p)
+        inner = classifier_from_bytes(*blob["inner"])
         model = cls(inner, blob["group_key"], blob["rest_class"])
         model._code = {(str(g), int(lab)): int(c) for g, lab, c in blob["codes"]}
         model.class_of = np.empty(len(model._code), np.int64)
