@@ -12,7 +12,7 @@ import numpy as np
 import numpy.typing as npt
 from sklearn.metrics import confusion_matrix
 
-from myoreach_models.classifier import IntentClassifier
+from myoreach_models.classifier import FitReport, IntentClassifier
 from myoreach_models.datasets import contraction_intensity as ci
 from myoreach_models.datasets.contraction_intensity import DatasetError
 from myoreach_models.datasets.synthetic import (
@@ -78,6 +78,31 @@ def split_validation(
     return data.subset(~val), data.subset(val)
 
 
+def fit_validated(
+    clf: IntentClassifier, fit_set: WindowSet, val_set: WindowSet, *, progress: bool = False
+) -> FitReport:
+    """``clf.fit`` on ``fit_set`` with ``val_set`` as validation; a sub-class model
+    (:class:`~myoreach_models.subclasses.SubclassClassifier`) gets each window's group too.
+
+    Raises:
+        DatasetError: a sub-class model on data without its group (e.g. no ``region``).
+    """
+    if not isinstance(clf, SubclassClassifier):
+        return clf.fit(
+            fit_set.windows, fit_set.labels, (val_set.windows, val_set.labels), progress=progress
+        )
+    key = clf.group_key
+    if key not in fit_set.groups or key not in val_set.groups:
+        raise DatasetError(f"{clf.architecture} needs the {key} of each window")
+    return clf.fit_groups(
+        fit_set.windows,
+        fit_set.labels,
+        fit_set.groups[key],
+        (val_set.windows, val_set.labels, val_set.groups[key]),
+        progress=progress,
+    )
+
+
 def train_and_test(
     make: ClassifierMaker,
     train: WindowSet,
@@ -95,28 +120,14 @@ def train_and_test(
     """
     fit_set, val_set = split_validation(train, validation_fraction, seed, validation_by)
     clf = make()
+    report = fit_validated(clf, fit_set, val_set, progress=progress)
     if isinstance(clf, SubclassClassifier):
-        key = clf.group_key
-        for part in (fit_set, val_set):
-            if key not in part.groups:
-                raise DatasetError(f"{clf.architecture} needs the {key} of each window")
-        report = clf.fit_groups(
-            fit_set.windows,
-            fit_set.labels,
-            fit_set.groups[key],
-            (val_set.windows, val_set.labels, val_set.groups[key]),
-            progress=progress,
-        )
-        clf.refit_classical(train.windows, train.labels, train.groups[key])
-    else:
-        report = clf.fit(
-            fit_set.windows, fit_set.labels, (val_set.windows, val_set.labels), progress=progress
-        )
-        if isinstance(clf, EnsembleClassifier):
-            clf.refit_classical(train.windows, train.labels)
-        elif not isinstance(clf, NeuralClassifier):
-            # cheap models: validation accuracy from the split, then refit on all training data
-            clf.fit(train.windows, train.labels)
+        clf.refit_classical(train.windows, train.labels, train.groups[clf.group_key])
+    elif isinstance(clf, EnsembleClassifier):
+        clf.refit_classical(train.windows, train.labels)
+    elif not isinstance(clf, NeuralClassifier):
+        # cheap models: validation accuracy from the split, then refit on all training data
+        clf.fit(train.windows, train.labels)
     assert clf.classes_ is not None
     clf.spec = spec_of(train, clf.classes_)
     y_pred = clf.predict(test.windows)

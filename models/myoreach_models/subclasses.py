@@ -132,18 +132,23 @@ class SubclassClassifier(IntentClassifier):
         val = None
         if validation is not None:
             val = (validation[0], self.encode(validation[1], validation[2], grow=True))
-        self.class_of = np.empty(len(self._code), np.int64)
-        for (_, lab), code in self._code.items():
-            self.class_of[code] = lab
+        self._set_codes(self._code)
         report = self.inner.fit(w, sub, val, progress=progress)
         self._check_inner()
-        self.classes_ = np.unique(self.class_of)
         self.input_shape = (int(w.shape[1]), int(w.shape[2]))
         report.train_accuracy = self.score(w, y)
         if validation is not None:
             report.validation_accuracy = self.score(validation[0], validation[1])
         report.seconds = time.perf_counter() - t0
         return report
+
+    def _set_codes(self, codes: dict[tuple[str, int], int]) -> None:
+        """Adopt the (group, class) → sub-class table; derive ``class_of`` and ``classes_``."""
+        self._code = codes
+        self.class_of = np.empty(len(codes), np.int64)
+        for (_, lab), code in codes.items():
+            self.class_of[code] = lab
+        self.classes_ = np.unique(self.class_of)
 
     def refit_classical(
         self, windows: Windows, labels: npt.NDArray[np.integer[Any]], groups: npt.NDArray[Any]
@@ -213,11 +218,7 @@ class SubclassClassifier(IntentClassifier):
         blob = read_artifact(path, ARTIFACT_FORMAT, "sub-class")
         inner = classifier_from_bytes(*blob["inner"])
         model = cls(inner, blob["group_key"], blob["rest_class"])
-        model._code = {(str(g), int(lab)): int(c) for g, lab, c in blob["codes"]}
-        model.class_of = np.empty(len(model._code), np.int64)
-        for (_, lab), code in model._code.items():
-            model.class_of[code] = lab
-        model.classes_ = np.unique(model.class_of)
+        model._set_codes({(str(g), int(lab)): int(c) for g, lab, c in blob["codes"]})
         model.input_shape = inner.input_shape
         model.spec = StreamSpec.from_dict(blob["spec"]) if blob["spec"] else None
         return model

@@ -44,9 +44,8 @@ def train_cmd(
     from myoreach.signal import PreprocessConfig
     from myoreach.storage import Patient, make_engine, make_session_factory, upgrade_database
     from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
-    from myoreach_models.evaluation import maker, spec_of, split_validation
+    from myoreach_models.evaluation import fit_validated, maker, spec_of, split_validation
     from myoreach_models.registry import ModelRegistry, hash_files
-    from myoreach_models.subclasses import SubclassClassifier
 
     if region not in ("L", "M", "R", "all"):
         fail(f"--region must be L, M, R or all, got {region!r}")
@@ -74,19 +73,7 @@ def train_cmd(
             f"validating on {len(val_set)}",
             highlight=False,
         )
-        if isinstance(clf, SubclassClassifier):
-            key = clf.group_key
-            report = clf.fit_groups(
-                fit_set.windows,
-                fit_set.labels,
-                fit_set.groups[key],
-                (val_set.windows, val_set.labels, val_set.groups[key]),
-                progress=True,
-            )
-        else:
-            report = clf.fit(
-                fit_set.windows, fit_set.labels, (val_set.windows, val_set.labels), progress=True
-            )
+        report = fit_validated(clf, fit_set, val_set, progress=True)
         assert clf.classes_ is not None
         clf.spec = replace(spec_of(ws, clf.classes_), increment=live_increment)
         if settings.database_url.startswith("sqlite"):
