@@ -193,3 +193,18 @@ def test_tune_runs_trials_on_the_database(app, recordings, tmp_path, monkeypatch
     assert out["n_train_windows"] == (len(fit) + 1) // 2
     assert out["n_validation_windows"] == (len(val) + 1) // 2
     assert sum(out["states"].values()) == 2
+
+
+def test_bench_models_times_plain_and_sub_class_models():
+    from myoreach_models.commands.bench import register as register_bench
+
+    bench, root = typer.Typer(), typer.Typer()
+    register_bench(bench)
+    root.add_typer(bench, name="bench")
+    args = ["bench", "models", "--archs", "lda-htd,lda-htd@region", "--train-windows", "60"]
+    size = ["--repeats", "5", "--channels", "3", "--window", "64"]
+    res = CliRunner().invoke(root, [*args, *size], env={"COLUMNS": "200"})  # the whole table
+    assert res.exit_code == 0, res.output
+    assert "lda-htd@region" in res.stdout and "1.0×" in res.stdout  # lda-htd is the baseline
+    bad = CliRunner().invoke(root, ["bench", "models", "--archs", "nonsense", "--repeats", "1"])
+    assert bad.exit_code == 2 and "unknown architecture" in bad.output

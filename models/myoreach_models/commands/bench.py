@@ -33,6 +33,7 @@ def bench_models_cmd(
     from myoreach_models.classifier import ClassifierError
     from myoreach_models.factory import make_classifier
     from myoreach_models.neural import TrainingOptions
+    from myoreach_models.subclasses import SubclassClassifier
 
     if min(channels, window, classes, train_windows, epochs, repeats) < 1:
         fail("all sizes must be >= 1")
@@ -41,6 +42,7 @@ def bench_models_cmd(
     pattern = rng.uniform(0.2, 1.0, (classes, channels))
     x = rng.standard_normal((train_windows, channels, window)) * pattern[y][:, :, None] * 1e-4
     x = x.astype(np.float32)
+    regions = np.array(["L", "M", "R"])[rng.integers(0, 3, train_windows)]
     one = x[:1]
     table = Table(
         title=f"models: {channels} ch × {window} samples, {classes} classes; "
@@ -66,7 +68,10 @@ def bench_models_cmd(
         except ClassifierError as exc:
             fail(str(exc))
         t0 = time.perf_counter()
-        clf.fit(x, y)
+        if isinstance(clf, SubclassClassifier):  # ``@region``: each window gets a region
+            clf.fit_groups(x, y, regions)
+        else:
+            clf.fit(x, y)
         train_s = time.perf_counter() - t0
         torch.set_num_threads(1)
         for _ in range(20):
