@@ -208,3 +208,10 @@ def test_bench_models_times_plain_and_sub_class_models():
     assert "lda-htd@region" in res.stdout and "1.0×" in res.stdout  # lda-htd is the baseline
     bad = CliRunner().invoke(root, ["bench", "models", "--archs", "nonsense", "--repeats", "1"])
     assert bad.exit_code == 2 and "unknown architecture" in bad.output
+
+
+def test_tune_refuses_a_non_network_and_names_the_networks(app, recordings):
+    args = ["tune", "--dataset", "synthetic", "--data", str(recordings), "--arch", "mlcnn@region"]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    assert "must be a network" in res.output and "mlcnn-xsession" in res.output

@@ -90,7 +90,7 @@ def tune_cmd(
     best trial and the parameter importances and save their plots. Several machines sharing
     one --storage URL (e.g. PostgreSQL) work on the same study."""
     from myoreach.settings import Settings
-    from myoreach_models.factory import is_network
+    from myoreach_models.factory import NETWORK_ARCHS, is_network
     from myoreach_models.neural import TrainingOptions
     from myoreach_models.tuning import importances, make_objective, run_study, save_plots
 
@@ -101,7 +101,7 @@ def tune_cmd(
     if subsample < 1:
         fail("--subsample must be >= 1")
     if not is_network(arch):
-        fail(f"--arch must be a network (mlcnn, cnn, mlcnn-robust, cnn-robust), got {arch!r}")
+        fail(f"--arch must be a network ({', '.join(NETWORK_ARCHS)}), got {arch!r}")
     if not data.is_dir():
         fail(f"--data {data}: no such directory")
     if region not in ("L", "M", "R", "all"):
