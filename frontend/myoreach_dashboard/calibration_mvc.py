@@ -5,10 +5,11 @@ asks for the manoeuvre of :data:`MVC_MANOEUVRES` against resistance; the screen 
 ``get ready`` (1 s), ``contract`` (3.5 s) and ``relax`` (1.5 s): the timing of the MVC trials
 of :meth:`myoreach.patient.protocol.ProtocolSynthesizer.mvc` (1 s rest, 0.5 s rise, 3 s hold,
 0.5 s fall, 1 s rest), which is what the in-process virtual patient performs
-(:class:`MvcTrialRun`). :func:`compute_mvc` takes each channel's MVC from the trial of its own
-muscle with the signal chain's normalisation (:func:`myoreach.signal.mvc_from_envelope`, 99th
-percentile of the envelope, as in the synthetic protocol); a skipped muscle's channel is
-estimated from the other trials (its co-contraction), and flagged so.
+(:class:`MvcTrialRun`). :func:`~myoreach.signal.mvc_reference.compute_mvc` takes each
+channel's MVC from the trial of its own muscle with the signal chain's normalisation
+(:func:`myoreach.signal.mvc_from_envelope`, 99th percentile of the envelope, as in the
+synthetic protocol); a skipped muscle's channel is estimated from the other trials (its
+co-contraction), and flagged so.
 
 :class:`MvcCalibration` keeps the wizard's progress through the muscles: record, skip, redo;
 nothing is stored until :mod:`myoreach_dashboard.calibration_store` saves the finished set.
@@ -27,7 +28,9 @@ from myoreach.channels import CHANNEL_NAMES, EMG_FS, N_CHANNELS
 from myoreach.patient import ActivationGrid
 from myoreach.patient.protocol import REGION_HAND_XY, ProtocolSynthesizer
 from myoreach.recording import Recording
-from myoreach.signal import PreprocessConfig, mvc_from_envelope, preprocess
+from myoreach.signal import PreprocessConfig, preprocess
+from myoreach.signal.mvc_reference import MvcResult, check_muscle, compute_mvc
+from myoreach.signal.mvc_reference import trial_envelope as _envelope
 from myoreach.tasks import DIRECTIONS
 from myoreach_dashboard.emg_quality import ChannelQuality, check_quality
 
@@ -89,13 +92,6 @@ class MvcCue:
         else:
             what = "relax"
         return f"{name} — {what} — {self.remaining:.0f} s"
-
-
-def check_muscle(muscle: str) -> int:
-    """Channel index of ``muscle``; ValueError for an unknown name."""
-    if muscle not in CHANNEL_NAMES:
-        raise ValueError(f"unknown muscle {muscle!r}; one of {', '.join(CHANNEL_NAMES)}")
-    return CHANNEL_NAMES.index(muscle)
 
 
 def mvc_cue_at(t: float, muscle: str, scale: float = 1.0, contract: float = MVC_CONTRACT) -> MvcCue:
@@ -247,11 +243,6 @@ class MvcTrialRun:
         """Nothing to release."""
 
 
-def _envelope(rec: Recording, mains_hz: float) -> NDArray[np.float64]:
-    cfg = PreprocessConfig(fs=rec.fs, notch_hz=mains_hz)
-    return preprocess(rec.emg.astype(np.float64), cfg).envelope
-
-
 def contraction_ratio(rec: Recording, muscle: str, mains_hz: float, scale: float = 1.0) -> float:
     """Envelope of ``muscle``'s channel in the middle of the contraction cue over its envelope
     in the last half of the ``get ready`` cue (the trial's cue timing × ``scale``)."""
@@ -264,41 +255,6 @@ def contraction_ratio(rec: Recording, muscle: str, mains_hz: float, scale: float
     if rest.size == 0 or hold.size == 0:
         raise ValueError(f"the {muscle} trial is too short ({rec.duration:.2f} s)")
     return float(np.mean(hold) / max(float(np.mean(rest)), 1e-12))
-
-
-@dataclass(frozen=True)
-class MvcResult:
-    """The MVC of each channel.
-
-    Attributes:
-        mvc: (11,) MVC of each channel's envelope [V], order of ``CHANNEL_NAMES``.
-        measured: (11,) the channel's own muscle was recorded (else estimated from the
-            other trials: a lower bound).
-    """
-
-    mvc: NDArray[np.float64]
-    measured: NDArray[np.bool_]
-
-
-def compute_mvc(trials: dict[str, Recording], mains_hz: float) -> MvcResult:
-    """Each channel's MVC from the trial of its muscle (:func:`mvc_from_envelope` of the
-    envelope of :func:`myoreach.signal.preprocess` with the site's notch); a channel whose
-    muscle has no trial takes the largest of its references over the other trials.
-
-    Raises:
-        ValueError: no trial, an unknown muscle, or a channel with no signal at all.
-    """
-    if not trials:
-        raise ValueError("record the MVC of at least one muscle first")
-    per_trial = {m: mvc_from_envelope(_envelope(rec, mains_hz)) for m, rec in trials.items()}
-    mvc = np.zeros(N_CHANNELS)
-    measured = np.zeros(N_CHANNELS, dtype=bool)
-    for m, ref in per_trial.items():
-        i = check_muscle(m)
-        mvc[i], measured[i] = ref[i], True
-    others = np.max(np.vstack(list(per_trial.values())), axis=0)
-    mvc[~measured] = others[~measured]
-    return MvcResult(mvc=mvc, measured=measured)
 
 
 def percent_mvc(

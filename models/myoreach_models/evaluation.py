@@ -12,9 +12,11 @@ import numpy as np
 import numpy.typing as npt
 from sklearn.metrics import confusion_matrix
 
+from myoreach.signal.config import PreprocessConfig
 from myoreach_models.classifier import FitReport, IntentClassifier
 from myoreach_models.datasets import contraction_intensity as ci
 from myoreach_models.datasets.contraction_intensity import DatasetError
+from myoreach_models.datasets.mvc_normalisation import protocol_mvc
 from myoreach_models.datasets.synthetic import (
     PAPER_SETTLE_S,
     load_recordings,
@@ -218,6 +220,7 @@ def evaluate_synthetic(
     progress: bool = False,
     on_result: Callable[[int, RunResult], None] | None = None,
     settle: float = PAPER_SETTLE_S,
+    mvc: bool = False,
 ) -> dict[str, Any]:
     """The paper's protocol: for each date group g, train on the others (80 % train, 20 %
     validation, random windows) and test on g (external).
@@ -226,11 +229,13 @@ def evaluate_synthetic(
         region: ``"L"``, ``"M"``, ``"R"``, or None for one model over all regions.
         settle: windows starting less than this after a cue change are left out of training
             and test [s] (:func:`~myoreach_models.datasets.synthetic.recordings_windows`).
+        mvc: divide each recording's windows by the MVC of its date group, from the MVC
+            trials in ``data_dir/mvc`` (:mod:`~myoreach_models.datasets.mvc_normalisation`).
 
     Returns:
         ``{"per_group": {g: external acc}, "per_group_validation", "per_group_epochs",
         "mean_accuracy" (external),
-        "mean_validation_accuracy", "confusion_matrix", "classes", "settle_s",
+        "mean_validation_accuracy", "confusion_matrix", "classes", "settle_s", "mvc_normalised",
         "per_force_level": {"5": acc, ...}, "per_class": {"0": acc, ...},
         "per_since_cue": {"0.00": acc, "0.25": ...}}`` (external accuracies pooled over the
         held-out groups; ``per_since_cue`` bins the time from the latest cue change to each
@@ -242,6 +247,9 @@ def evaluate_synthetic(
         if not recs:
             raise DatasetError(f"no recordings of region {region} in {data_dir}")
     kwargs: dict[str, Any] = {"increment": increment} if increment else {}
+    if mvc:
+        sessions = [(r.subject, r.date_group) for r in recs]
+        kwargs["mvc"] = protocol_mvc(data_dir, sessions, PreprocessConfig(fs=recs[0].fs).notch_hz)
     data = recordings_windows(recs, representation=representation, settle=settle, **kwargs)
     if len(data) == 0:
         raise DatasetError(f"no windows left in {data_dir} (settle {settle} s too long?)")
@@ -279,6 +287,7 @@ def evaluate_synthetic(
         "classes": [int(c) for c in classes],
         "confusion_matrix": confusion_matrix(yt, yp, labels=classes).tolist(),
         "settle_s": settle,
+        "mvc_normalised": mvc,
         "per_force_level": {f"{f:g}": float(np.mean(ok[fl == f])) for f in np.unique(fl)},
         "per_class": {str(int(c)): float(np.mean(ok[yt == c])) for c in classes},
         "per_since_cue": {f"{b:.2f}": float(np.mean(ok[sc == b])) for b in np.unique(sc)},

@@ -239,6 +239,18 @@ class ModelRegistry:
                 out[r] = RegionChoice(r, newest[near], "nearest", near)
         return out
 
+    def spec(self, model_id: int) -> StreamSpec:
+        """The stream model ``model_id`` was trained on (its row; no artifact is read).
+
+        Raises:
+            RegistryError: unknown id.
+        """
+        with self._sessions() as s:
+            row = s.get(ClassifierModel, model_id)
+        if row is None:
+            raise RegistryError(f"no classifier model with id {model_id}")
+        return _spec_of_row(row)
+
     def load(
         self,
         model_id: int,

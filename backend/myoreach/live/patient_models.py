@@ -4,9 +4,12 @@ At each ``session_start`` the host asks :meth:`PatientPipelines.prepare` for a f
 :class:`~myoreach.live.host_pipeline.IntentPipeline` of the session's patient. The registry
 says which active model serves each region (:meth:`ModelRegistry.resolve_regions`: the
 region's own, else the patient's all-region model, else the nearest region's); the models are
-loaded and checked against the live stream only when that set of model ids changed, so a
-model activated in the calibration wizard is used from the next session on, and an unchanged
-set costs one registry query. Blocking (database, artifact files): run it in a worker thread.
+loaded and checked against the live stream only when that set of model ids (or the patient's
+latest MVC calibration) changed, so a model activated in the calibration wizard is used from
+the next session on, and an unchanged set costs one registry query. A model trained on
+MVC-normalised windows (``myoreach train --mvc``) is fed the live windows rescaled by the
+patient's latest MVC calibration (:class:`MvcScaledModel`); without a calibration it is
+refused. Blocking (database, artifact files): run it in a worker thread.
 """
 
 from __future__ import annotations
@@ -19,10 +22,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from sqlalchemy import Engine
+import numpy.typing as npt
+from sqlalchemy import Engine, select
 
 from myoreach.channels import CHANNEL_NAMES, EMG_FS, N_CHANNELS
 from myoreach.live.host_pipeline import HostConfig, IntentModel, IntentPipeline
+from myoreach.storage import Calibration, make_session_factory
 from myoreach.tasks.workspace import REGIONS, Workspace
 
 if TYPE_CHECKING:
@@ -48,6 +53,59 @@ def stream_of(config: HostConfig) -> dict[str, Any]:
 
 
 @dataclass(frozen=True)
+class PatientMvc:
+    """A patient's latest MVC calibration.
+
+    Attributes:
+        calibration_id: its ``calibrations`` row.
+        mvc: (11,) MVC of each channel [V], order of ``CHANNEL_NAMES``.
+    """
+
+    calibration_id: int
+    mvc: npt.NDArray[np.float64]
+
+
+def latest_mvc(engine: Engine, patient_id: int) -> PatientMvc | None:
+    """The patient's most recent calibration whose channels are the live stream's, or None."""
+    with make_session_factory(engine)() as s:
+        rows = s.scalars(
+            select(Calibration)
+            .where(Calibration.patient_id == patient_id)
+            .order_by(Calibration.created_at.desc(), Calibration.id.desc())
+        )
+        for row in rows:
+            if tuple(row.channel_names) == CHANNEL_NAMES:
+                return PatientMvc(int(row.id), np.asarray(row.mvc, dtype=np.float64))
+    return None
+
+
+class MvcScaledModel:
+    """A model trained on MVC-normalised windows, fed live windows rescaled by the patient's
+    MVC (:func:`myoreach_models.datasets.mvc_normalisation.normalise_windows`).
+
+    Args:
+        inner: the loaded classifier.
+        mvc: (n_channels,) the patient's MVC of each channel [V].
+
+    Raises:
+        myoreach.signal.SignalError: a bad MVC vector.
+    """
+
+    def __init__(self, inner: IntentModel, mvc: npt.ArrayLike) -> None:
+        from myoreach.signal.normalisation import check_mvc
+
+        self.inner = inner
+        self.classes_ = inner.classes_
+        self.mvc = check_mvc(mvc, N_CHANNELS)
+
+    def predict_proba(self, windows: npt.NDArray[np.float32]) -> npt.NDArray[np.float64]:
+        """Class probabilities of ``(n_windows, n_channels, length)`` windows [V]."""
+        from myoreach_models.datasets.mvc_normalisation import normalise_windows
+
+        return self.inner.predict_proba(normalise_windows(windows, self.mvc))
+
+
+@dataclass(frozen=True)
 class PatientModels:
     """The loaded models of one patient.
 
@@ -55,11 +113,13 @@ class PatientModels:
         patient_id: the patient.
         choices: region → which model serves it and why.
         models: region → loaded classifier (a model serving several regions is shared).
+        calibration_id: the MVC calibration the models were loaded with (None: none stored).
     """
 
     patient_id: int
     choices: dict[str, RegionChoice]
     models: dict[str, IntentModel]
+    calibration_id: int | None = None
 
     @property
     def model_ids(self) -> dict[str, int]:
@@ -72,9 +132,13 @@ class PatientModels:
         return [self.choices[r].note for r in REGIONS]
 
 
-def cache_key(patient_id: int, choices: dict[str, RegionChoice]) -> tuple[int, ...]:
-    """(patient, model id of L, M, R): equal keys mean the same loaded models."""
-    return (patient_id, *(choices[r].model_id for r in REGIONS))
+def cache_key(
+    patient_id: int, choices: dict[str, RegionChoice], mvc: PatientMvc | None = None
+) -> tuple[int, ...]:
+    """(patient, model id of L, M, R, MVC calibration id or -1): equal keys mean the same
+    loaded models."""
+    cal = -1 if mvc is None else mvc.calibration_id
+    return (patient_id, *(choices[r].model_id for r in REGIONS), cal)
 
 
 def load_models(registry: ModelRegistry, patient_id: int, config: HostConfig) -> PatientModels:
@@ -83,12 +147,13 @@ def load_models(registry: ModelRegistry, patient_id: int, config: HostConfig) ->
     A region served by a neighbour's model is logged (warning).
 
     Raises:
-        myoreach_models.registry.RegistryError: the patient has no active model, or an
-            artifact is missing.
+        myoreach_models.registry.RegistryError: the patient has no active model, an
+            artifact is missing, or a model takes MVC-normalised windows and the patient has
+            no MVC calibration.
         myoreach_models.stream_spec.StreamMismatchError: a model does not fit the stream.
     """
     choices = registry.resolve_regions(patient_id)
-    return _load(registry, patient_id, choices, config)
+    return _load(registry, patient_id, choices, config, latest_mvc(registry.engine, patient_id))
 
 
 def _load(
@@ -96,16 +161,34 @@ def _load(
     patient_id: int,
     choices: dict[str, RegionChoice],
     config: HostConfig,
+    mvc: PatientMvc | None,
 ) -> PatientModels:
+    from myoreach_models.datasets.mvc_normalisation import MVC_KEY, needs_mvc
+    from myoreach_models.registry import RegistryError
+
     stream = stream_of(config)
     loaded: dict[int, IntentModel] = {}
-    for c in choices.values():
+    for region, c in choices.items():
         if c.model_id not in loaded:
-            loaded[c.model_id] = registry.load(c.model_id, **stream).classifier
+            if not needs_mvc(registry.spec(c.model_id).preprocessing):
+                loaded[c.model_id] = registry.load(c.model_id, **stream).classifier
+            elif mvc is None:
+                raise RegistryError(
+                    f"model {c.model_id} (region {region}) takes MVC-normalised windows, but "
+                    f"patient {patient_id} has no MVC calibration: record one in the "
+                    "calibration wizard"
+                )
+            else:
+                pre = {**stream["preprocessing"], MVC_KEY: True}
+                clf = registry.load(c.model_id, **{**stream, "preprocessing": pre}).classifier
+                loaded[c.model_id] = MvcScaledModel(clf, mvc.mvc)
         if c.source == "nearest":
             log.warning("patient %d: %s", patient_id, c.note)
     return PatientModels(
-        patient_id, dict(choices), {r: loaded[c.model_id] for r, c in choices.items()}
+        patient_id,
+        dict(choices),
+        {r: loaded[c.model_id] for r, c in choices.items()},
+        None if mvc is None else mvc.calibration_id,
     )
 
 
@@ -159,17 +242,19 @@ class PatientPipelines:
         """A fresh pipeline on the patient's active models (blocking: run in a thread).
 
         Raises:
-            myoreach_models.registry.RegistryError: no active model, missing artifact.
+            myoreach_models.registry.RegistryError: no active model, missing artifact, or a
+                model taking MVC-normalised windows and no MVC calibration of the patient.
             myoreach_models.stream_spec.StreamMismatchError: a model does not fit the stream.
             HostConfigError: a model without classes.
         """
         with self._lock:
             choices = self.registry.resolve_regions(patient_id)
-            key = cache_key(patient_id, choices)
+            mvc = latest_mvc(self.registry.engine, patient_id)
+            key = cache_key(patient_id, choices, mvc)
             models = self._cache.get(key)
             reused = models is not None
             if models is None:
-                models = _load(self.registry, patient_id, choices, self.config)
+                models = _load(self.registry, patient_id, choices, self.config, mvc)
                 # the first prediction of a new model pays lazy imports: pay it here
                 warm = IntentPipeline(models.models, self.config, self.workspace)
                 warm.process(np.zeros((self.config.window, N_CHANNELS), np.float32), 0.0)

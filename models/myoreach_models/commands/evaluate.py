@@ -37,6 +37,12 @@ class ProtocolName(StrEnum):
     level50 = "level50"
 
 
+#: Why ``--mvc`` is refused on ContractionIntensity.
+MVC_SYNTHETIC_ONLY = (
+    "--mvc is for the synthetic protocol (the MVC trials of each date group in DATA/mvc); "
+    "ContractionIntensity is one session per subject"
+)
+
 #: LibEMG LDA + HTD window accuracies on ContractionIntensity (README of the data set).
 LIBEMG_REFERENCE: dict[str, dict[str, float]] = {
     "within": {"S1": 0.933, "S2": 0.792, "S3": 0.907},
@@ -58,8 +64,10 @@ def run_evaluation(
     settle: float | None = None,
     hp: Hyperparameters | None = None,
     patience: int | None = None,
+    mvc: bool = False,
 ) -> dict[str, Any]:
-    """Run one evaluation and return its result dict (see :mod:`myoreach_models.evaluation`)."""
+    """Run one evaluation and return its result dict (see :mod:`myoreach_models.evaluation`);
+    ``mvc`` (synthetic only) divides each recording by its date group's MVC."""
     from myoreach_models.datasets.synthetic import PAPER_SETTLE_S
     from myoreach_models.evaluation import (
         RunResult,
@@ -93,8 +101,11 @@ def run_evaluation(
             progress=progress,
             on_result=report,
             settle=PAPER_SETTLE_S if settle is None else settle,
+            mvc=mvc,
         )
     else:
+        if mvc:
+            fail(MVC_SYNTHETIC_ONLY)
         if protocol not in (ProtocolName.within.value, ProtocolName.level50.value):
             fail("contraction-intensity protocols are within and level50")
         result = evaluate_contraction_intensity(
@@ -152,6 +163,14 @@ def evaluate_cmd(
             "--json); default Table 1.",
         ),
     ] = None,
+    mvc: Annotated[
+        bool,
+        typer.Option(
+            "--mvc",
+            help="Synthetic only: divide each channel by the MVC of its date group (the MVC "
+            "trials in DATA/mvc, written by synth-protocol).",
+        ),
+    ] = False,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     plot_dir: Annotated[
@@ -186,6 +205,7 @@ def evaluate_cmd(
             settle=settle,
             hp=hyper,
             patience=patience,
+            mvc=mvc,
         )
         if plot_dir is not None:
             from myoreach_models.plots import plot_confusion

@@ -16,7 +16,12 @@ from myoreach_models.commands.common import (
     parse_subjects,
     user_errors,
 )
-from myoreach_models.commands.evaluate import LIBEMG_REFERENCE, run_evaluation, strict_json
+from myoreach_models.commands.evaluate import (
+    LIBEMG_REFERENCE,
+    MVC_SYNTHETIC_ONLY,
+    run_evaluation,
+    strict_json,
+)
 
 BEGIN = "<!-- results-table:begin -->"
 END = "<!-- results-table:end -->"
@@ -140,6 +145,13 @@ def results_table_cmd(
         str | None,
         typer.Option(help="Row name suffix for these runs, e.g. 'tuned' → 'mlcnn (tuned)'."),
     ] = None,
+    mvc: Annotated[
+        bool,
+        typer.Option(
+            "--mvc",
+            help="Synthetic: divide each channel by its date group's MVC (rows 'arch (MVC)').",
+        ),
+    ] = False,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     only_cached: Annotated[
         bool, typer.Option(help="Render the cached runs only; skip (do not run) missing ones.")
@@ -163,6 +175,8 @@ def results_table_cmd(
         return
     if real_data is None and synthetic_data is None:
         fail("give --real-data and/or --synthetic-data")
+    if mvc and real_data is not None:
+        fail(MVC_SYNTHETIC_ONLY)
     region_list = [r.strip() for r in regions.split(",") if r.strip()]
     if any(r not in ("all", "L", "M", "R") for r in region_list):
         fail(f"--regions must list all, L, M, R; got {regions!r}")
@@ -194,6 +208,8 @@ def results_table_cmd(
                 tag = f"{dataset}_{protocol}_{region or 'subjects'}_{arch}_e{ep}"
                 if dataset == "synthetic":
                     tag += f"_s{settle_s:g}" + (f"_i{increment}" if increment else "")
+                if mvc:
+                    tag += "_mvc"
                 if label:
                     tag += f"_{label}"
                 path = cache / f"{tag}.json"
@@ -218,9 +234,11 @@ def results_table_cmd(
                     settle=settle_s,
                     hp=hyper,
                     patience=patience,
+                    mvc=mvc,
                 )
-                if label:
-                    res["arch"] = f"{arch} ({label})"
+                suffix = ", ".join((["MVC"] if mvc else []) + ([label] if label else []))
+                if suffix:
+                    res["arch"] = f"{arch} ({suffix})"
                 path.write_text(json.dumps(strict_json(res)))
                 results.append(res)
     except user_errors() as exc:

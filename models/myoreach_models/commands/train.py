@@ -35,6 +35,14 @@ def train_cmd(
         float,
         typer.Option(help="Leave out windows starting less than this after a cue change [s]."),
     ] = 1.0,
+    mvc: Annotated[
+        bool,
+        typer.Option(
+            "--mvc",
+            help="Divide each channel by its date group's MVC (the MVC trials in DATA/mvc); "
+            "live, the host then divides by the patient's latest MVC calibration.",
+        ),
+    ] = False,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
@@ -43,6 +51,7 @@ def train_cmd(
     from myoreach.settings import Settings
     from myoreach.signal import PreprocessConfig
     from myoreach.storage import Patient, make_engine, make_session_factory, upgrade_database
+    from myoreach_models.datasets.mvc_normalisation import protocol_mvc
     from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
     from myoreach_models.evaluation import fit_validated, maker, spec_of, split_validation
     from myoreach_models.registry import ModelRegistry, hash_files
@@ -65,7 +74,14 @@ def train_cmd(
             recs = [recs[i] for i in keep]
             paths = [paths[i] for i in keep]
         cfg = PreprocessConfig(fs=recs[0].fs, notch_hz=settings.mains_hz)
-        ws = recordings_windows(recs, cfg, window=window, increment=increment, settle=settle)
+        refs = None
+        if mvc:
+            sessions = {(r.subject, r.date_group) for r in recs}
+            refs = protocol_mvc(data, sessions, cfg.notch_hz)
+            paths += sorted((data / "mvc").glob("*.npz"))  # the trials are training data too
+        ws = recordings_windows(
+            recs, cfg, window=window, increment=increment, settle=settle, mvc=refs
+        )
         by = "recording" if len(recs) >= 5 else None
         fit_set, val_set = split_validation(ws, 0.2, 0, by)
         console.print(
@@ -107,6 +123,7 @@ def train_cmd(
         "architecture": arch,
         "patient": patient,
         "region": region,
+        "mvc_normalised": mvc,
         "train_accuracy": report.train_accuracy,
         "validation_accuracy": report.validation_accuracy,
         "artifact_path": row.artifact_path,

@@ -13,6 +13,12 @@ from myoreach.recording import Recording, RecordingError, load_recording
 from myoreach.signal.config import PreprocessConfig
 from myoreach.signal.windows import DEFAULT_WINDOW_LENGTH
 from myoreach_models.datasets.contraction_intensity import DatasetError
+from myoreach_models.datasets.mvc_normalisation import (
+    MVC_KEY,
+    Session,
+    normalise_windows,
+    recording_mvc,
+)
 from myoreach_models.datasets.window_set import (
     Representation,
     WindowSet,
@@ -94,6 +100,7 @@ def recordings_windows(
     representation: Representation = "filtered",
     pure_only: bool = True,
     settle: float = 0.0,
+    mvc: dict[Session, npt.NDArray[np.float64]] | None = None,
 ) -> WindowSet:
     """Preprocess each recording (causally, from rest) and cut it into labelled windows.
 
@@ -106,8 +113,14 @@ def recordings_windows(
     ``recording`` (index), ``since_cue`` (time from the latest cue change to the window's
     first sample [s]).
 
+    ``mvc`` (``(subject, date group) →`` (n_channels,) [V], e.g.
+    :func:`~myoreach_models.datasets.mvc_normalisation.protocol_mvc`) divides each recording's
+    windows by its session's MVC reference (fractions of MVC) and marks the preprocessing
+    record so (:data:`~myoreach_models.datasets.mvc_normalisation.MVC_KEY`).
+
     Raises:
-        DatasetError: no recordings, or a negative ``settle``.
+        DatasetError: no recordings, a negative ``settle``, or a recording whose session has
+            no MVC reference in ``mvc``.
     """
     if not recordings:
         raise DatasetError("no recordings")
@@ -124,6 +137,8 @@ def recordings_windows(
     sc: list[npt.NDArray[np.float64]] = []
     for i, rec in enumerate(recordings):
         w, ends = windows_of_trial(rec.emg, cfg, window, increment, representation)
+        if mvc is not None:
+            w = normalise_windows(w, recording_mvc(rec, mvc))
         lab = rec.label.astype(np.int64)
         y = lab[ends]
         starts = ends - window + 1
@@ -138,6 +153,9 @@ def recordings_windows(
         sc.append(since[keep])
         for lst, v in ((dg, rec.date_group), (rg, rec.region), (fl, rec.force_level), (ri, i)):
             lst.append(np.full(len(y), v))
+    preprocessing = preprocessing_dict(cfg, representation)
+    if mvc is not None:
+        preprocessing[MVC_KEY] = True
     return WindowSet(
         windows=np.concatenate(ws),
         labels=np.concatenate(ys),
@@ -151,5 +169,5 @@ def recordings_windows(
         fs=fs,
         channel_names=recordings[0].channel_names,
         increment=increment,
-        preprocessing=preprocessing_dict(cfg, representation),
+        preprocessing=preprocessing,
     )

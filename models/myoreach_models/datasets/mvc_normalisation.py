@@ -1,0 +1,107 @@
+"""Per-session MVC normalisation of a classifier's input windows.
+
+Sensors put on again on another day change each channel's gain (placement, skin impedance);
+the MVC trials of the same day see the same gain. Dividing each channel of the preprocessed
+signal by that day's MVC reference (:func:`myoreach.signal.mvc_reference.compute_mvc`) turns
+the windows into fractions of MVC, the same on every day: the normalisation the paper's
+protocol records its MVC trials for (section 3.2). The fractions are expressed on a nominal
+scale, every channel's MVC mapped to :data:`REFERENCE_MVC_V`, so that features with thresholds
+in volts (WAMP's 10 µV) keep their meaning. A model trained on normalised windows says
+so in its preprocessing record (:data:`MVC_KEY`), so the live stream must be normalised the
+same way (the host divides by the patient's latest calibration).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+import numpy.typing as npt
+
+from myoreach.channels import CHANNEL_NAMES
+from myoreach.patient.protocol import mvc_name
+from myoreach.recording import Recording, RecordingError, load_recording
+from myoreach.signal.errors import SignalError
+from myoreach.signal.mvc_reference import compute_mvc
+from myoreach.signal.normalisation import check_mvc
+from myoreach_models.datasets.contraction_intensity import DatasetError
+
+#: Key of a model's preprocessing record: the windows were divided by the session's MVC.
+MVC_KEY: Final[str] = "mvc_normalised"
+
+#: The MVC every channel is rescaled to [V]: a typical MVC envelope of this array (0.2-1 mV).
+REFERENCE_MVC_V: Final[float] = 5e-4
+
+#: Session key of an MVC reference: (subject, date group).
+Session = tuple[int, int]
+
+
+def needs_mvc(preprocessing: dict[str, Any]) -> bool:
+    """Whether a model with this preprocessing record takes MVC-normalised windows."""
+    return bool(preprocessing.get(MVC_KEY, False))
+
+
+def protocol_mvc(
+    data_dir: Path, sessions: Iterable[Session], mains_hz: float | None
+) -> dict[Session, npt.NDArray[np.float64]]:
+    """The MVC reference of each session from the protocol's MVC trials.
+
+    Reads ``data_dir/mvc/S{subject}_D{date}_mvc_{muscle}.npz`` (what ``synth-protocol``
+    writes, one trial per muscle) and takes each channel's reference from its own muscle's
+    trial, with the mains notch ``mains_hz`` [Hz] of the signal chain (None: no notch).
+
+    Returns:
+        ``(subject, date group) →`` (11,) MVC reference [V].
+
+    Raises:
+        DatasetError: a session without all 11 trials (the missing files are named), or an
+            unreadable or flat trial.
+    """
+    refs: dict[Session, npt.NDArray[np.float64]] = {}
+    for subject, date in sorted(set(sessions)):
+        paths = {m: Path(data_dir) / "mvc" / mvc_name(subject, date, m) for m in CHANNEL_NAMES}
+        missing = [p.name for p in paths.values() if not p.is_file()]
+        if missing:
+            raise DatasetError(
+                f"MVC normalisation needs the 11 MVC trials of subject {subject}, date group "
+                f"{date} in {Path(data_dir) / 'mvc'}; missing: {', '.join(missing)}"
+            )
+        try:
+            trials = {m: load_recording(p) for m, p in paths.items()}
+            refs[(subject, date)] = compute_mvc(trials, mains_hz).mvc
+        except (RecordingError, SignalError, OSError, ValueError) as exc:
+            raise DatasetError(f"MVC trials of subject {subject}, date {date}: {exc}") from exc
+    return refs
+
+
+def recording_mvc(
+    rec: Recording, refs: dict[Session, npt.NDArray[np.float64]]
+) -> npt.NDArray[np.float64]:
+    """The MVC reference of ``rec``'s session.
+
+    Raises:
+        DatasetError: ``refs`` has no reference of that session.
+    """
+    key = (rec.subject, rec.date_group)
+    if key not in refs:
+        raise DatasetError(
+            f"no MVC reference of subject {rec.subject}, date group {rec.date_group}"
+        )
+    return refs[key]
+
+
+def normalise_windows(
+    windows: npt.NDArray[np.floating[Any]], mvc: npt.ArrayLike
+) -> npt.NDArray[np.float32]:
+    """Rescale each channel of ``windows`` (n_windows, n_channels, length) [V] so that its MVC
+    reference ``mvc`` (n_channels,) [V] becomes :data:`REFERENCE_MVC_V`: float32, fraction of
+    MVC × :data:`REFERENCE_MVC_V` [V].
+
+    Raises:
+        SignalError: a bad MVC vector (wrong length, not finite, not positive).
+    """
+    w = np.asarray(windows)
+    ref = check_mvc(mvc, w.shape[1])
+    return (w * (REFERENCE_MVC_V / ref)[None, :, None]).astype(np.float32)
