@@ -202,3 +202,23 @@ def test_train_mvc_model_is_fed_the_patients_latest_calibration_on_the_host(
     again = pipelines.prepare(1)
     assert not again.reused and again.models.calibration_id == 4
     engine.dispose()
+
+
+def test_tune_mvc_tunes_on_normalised_windows(
+    app, protocol_dir, tmp_path, monkeypatch, contraction_intensity_dir
+):
+    monkeypatch.setenv("MYOREACH_DATA_DIR", str(tmp_path))
+    monkeypatch.delenv("MYOREACH_DATABASE_URL", raising=False)
+    plots = str(tmp_path / "plots")
+    args = ["tune", "--arch", "cnn", "--trials", "1", "--epochs", "1", "--threads", "1",
+            "--subsample", "8", "--plot-dir", plots, "--json", "--mvc"]  # fmt: skip
+    res = CliRunner().invoke(app, [*args, "--dataset", "synthetic", "--data", str(protocol_dir)])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["study"].endswith("-mvc") and out["n_trials"] == 1
+    res = CliRunner().invoke(
+        app,
+        [*args, "--dataset", "contraction-intensity", "--data", str(contraction_intensity_dir),
+         "--protocol", "within"],
+    )  # fmt: skip
+    assert res.exit_code != 0 and "--mvc is for the synthetic protocol" in res.output

@@ -24,9 +24,14 @@ def _tuning_data(
     region: str | None,
     increment: int | None,
     settle: float | None = None,
+    mvc: bool = False,
 ) -> tuple[WindowSet, WindowSet]:
-    """(train, validation) window sets; the test part of a protocol is never touched."""
+    """(train, validation) window sets; the test part of a protocol is never touched.
+    ``mvc`` (synthetic only): windows divided by their date group's MVC."""
+    from myoreach.signal.config import PreprocessConfig
+    from myoreach_models.commands.evaluate import MVC_SYNTHETIC_ONLY
     from myoreach_models.datasets import contraction_intensity as ci
+    from myoreach_models.datasets.mvc_normalisation import protocol_mvc
     from myoreach_models.datasets.synthetic import (
         PAPER_SETTLE_S,
         load_recordings,
@@ -41,8 +46,13 @@ def _tuning_data(
             if not recs:
                 fail(f"no recordings of region {region} in {data}")
         kwargs: dict[str, Any] = {"increment": increment} if increment else {}
+        if mvc:
+            sessions = [(r.subject, r.date_group) for r in recs]
+            kwargs["mvc"] = protocol_mvc(data, sessions, PreprocessConfig(fs=recs[0].fs).notch_hz)
         ws = recordings_windows(recs, settle=PAPER_SETTLE_S if settle is None else settle, **kwargs)
         return split_validation(ws, 0.2, 0, "recording" if len(recs) >= 5 else None)
+    if mvc:
+        fail(MVC_SYNTHETIC_ONLY)
     if protocol not in ci.PROTOCOLS:
         fail("contraction-intensity protocols are within and level50")
     subject = (subjects or ci.available_subjects(data) or [1])[0]
@@ -81,6 +91,10 @@ def tune_cmd(
         str | None,
         typer.Option(help="Optuna storage URL (default: the project's database URL)."),
     ] = None,
+    mvc: Annotated[
+        bool,
+        typer.Option("--mvc", help="synthetic: divide each channel by its date group's MVC."),
+    ] = False,
     plot_dir: Annotated[Path, typer.Option(help="Where the plots go.")] = Path("plots"),
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     seed: Annotated[int, typer.Option(help="Sampler seed.")] = 0,
@@ -110,7 +124,9 @@ def tune_cmd(
     url = storage or settings.database_url
     if url.startswith("sqlite") and storage is None:
         settings.ensure_data_dir()
-    name = study_name or f"{arch}-{dataset.value}-{protocol.value}-{region}"
+    name = study_name or f"{arch}-{dataset.value}-{protocol.value}-{region}" + (
+        "-mvc" if mvc else ""
+    )
     console = err_console()
     try:
         train, val = _tuning_data(
@@ -121,6 +137,7 @@ def tune_cmd(
             None if region == "all" else region,
             increment,
             settle,
+            mvc,
         )
         if subsample > 1:
             train = train.subset(np.arange(0, len(train), subsample))
