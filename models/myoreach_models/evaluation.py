@@ -229,7 +229,7 @@ def evaluate_synthetic(
         region: ``"L"``, ``"M"``, ``"R"``, or None for one model over all regions.
         settle: windows starting less than this after a cue change are left out of training
             and test [s] (:func:`~myoreach_models.datasets.synthetic.recordings_windows`).
-        mvc: divide each recording's windows by the MVC of its date group, from the MVC
+        mvc: rescale each recording's windows by the MVC of its date group, from the MVC
             trials in ``data_dir/mvc`` (:mod:`~myoreach_models.datasets.mvc_normalisation`).
 
     Returns:

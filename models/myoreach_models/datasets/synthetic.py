@@ -114,9 +114,11 @@ def recordings_windows(
     first sample [s]).
 
     ``mvc`` (``(subject, date group) →`` (n_channels,) [V], e.g.
-    :func:`~myoreach_models.datasets.mvc_normalisation.protocol_mvc`) divides each recording's
-    windows by its session's MVC reference (fractions of MVC) and marks the preprocessing
-    record so (:data:`~myoreach_models.datasets.mvc_normalisation.MVC_KEY`).
+    :func:`~myoreach_models.datasets.mvc_normalisation.protocol_mvc`) rescales each
+    recording's windows by its session's MVC reference
+    (:func:`~myoreach_models.datasets.mvc_normalisation.normalise_windows`: every channel's
+    MVC becomes 0.5 mV) and marks the preprocessing record so
+    (:data:`~myoreach_models.datasets.mvc_normalisation.MVC_KEY`).
 
     Raises:
         DatasetError: no recordings, a negative ``settle``, or a recording whose session has
