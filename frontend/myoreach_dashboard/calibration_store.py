@@ -17,13 +17,13 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
-from sqlalchemy import select
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.channels import CHANNEL_NAMES
 from myoreach.recording import Recording, save_recording
 from myoreach.storage import Calibration, Patient, RecordingRow
+from myoreach.storage.calibrations import current_mvc
 from myoreach_dashboard.calibration_mvc import MvcResult, check_muscle
 
 
@@ -112,17 +112,10 @@ def save_mvc_calibration(
 
 
 def latest_mvc(factory: sessionmaker[Session], patient_id: int) -> StoredCalibration | None:
-    """The patient's newest MVC calibration over the 11 channels (``files`` empty), or None."""
-    with factory() as db:
-        row = db.scalars(
-            select(Calibration)
-            .where(Calibration.patient_id == patient_id)
-            .order_by(Calibration.created_at.desc(), Calibration.id.desc())
-            .limit(1)
-        ).first()
-        if row is None or list(row.channel_names) != list(CHANNEL_NAMES):
-            return None
-        return StoredCalibration(row.id, np.asarray(row.mvc, np.float64), (), row.created_at)
+    """The patient's newest MVC calibration over the 11 channels (``files`` empty), or None
+    (:func:`myoreach.storage.calibrations.current_mvc`)."""
+    cur = current_mvc(factory, patient_id)
+    return None if cur is None else StoredCalibration(cur.id, cur.mvc, (), cur.created_at)
 
 
 __all__ = [

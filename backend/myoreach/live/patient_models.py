@@ -23,11 +23,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
-from sqlalchemy import Engine, select
+from sqlalchemy import Engine
 
 from myoreach.channels import CHANNEL_NAMES, EMG_FS, N_CHANNELS
 from myoreach.live.host_pipeline import HostConfig, IntentModel, IntentPipeline
-from myoreach.storage import Calibration, make_session_factory
+from myoreach.storage import make_session_factory
+from myoreach.storage.calibrations import CurrentMvc, current_mvc
 from myoreach.tasks.workspace import REGIONS, Workspace
 
 if TYPE_CHECKING:
@@ -50,33 +51,6 @@ def stream_of(config: HostConfig) -> dict[str, Any]:
         "window": config.window,
         "preprocessing": preprocessing_dict(config.preprocess, config.representation),
     }
-
-
-@dataclass(frozen=True)
-class PatientMvc:
-    """A patient's latest MVC calibration.
-
-    Attributes:
-        calibration_id: its ``calibrations`` row.
-        mvc: (11,) MVC of each channel [V], order of ``CHANNEL_NAMES``.
-    """
-
-    calibration_id: int
-    mvc: npt.NDArray[np.float64]
-
-
-def latest_mvc(engine: Engine, patient_id: int) -> PatientMvc | None:
-    """The patient's most recent calibration whose channels are the live stream's, or None."""
-    with make_session_factory(engine)() as s:
-        rows = s.scalars(
-            select(Calibration)
-            .where(Calibration.patient_id == patient_id)
-            .order_by(Calibration.created_at.desc(), Calibration.id.desc())
-        )
-        for row in rows:
-            if tuple(row.channel_names) == CHANNEL_NAMES:
-                return PatientMvc(int(row.id), np.asarray(row.mvc, dtype=np.float64))
-    return None
 
 
 class MvcScaledModel:
@@ -133,11 +107,11 @@ class PatientModels:
 
 
 def cache_key(
-    patient_id: int, choices: dict[str, RegionChoice], mvc: PatientMvc | None = None
+    patient_id: int, choices: dict[str, RegionChoice], mvc: CurrentMvc | None = None
 ) -> tuple[int, ...]:
     """(patient, model id of L, M, R, MVC calibration id or -1): equal keys mean the same
     loaded models."""
-    cal = -1 if mvc is None else mvc.calibration_id
+    cal = -1 if mvc is None else mvc.id
     return (patient_id, *(choices[r].model_id for r in REGIONS), cal)
 
 
@@ -153,7 +127,13 @@ def load_models(registry: ModelRegistry, patient_id: int, config: HostConfig) ->
         myoreach_models.stream_spec.StreamMismatchError: a model does not fit the stream.
     """
     choices = registry.resolve_regions(patient_id)
-    return _load(registry, patient_id, choices, config, latest_mvc(registry.engine, patient_id))
+    return _load(
+        registry,
+        patient_id,
+        choices,
+        config,
+        current_mvc(make_session_factory(registry.engine), patient_id),
+    )
 
 
 def _load(
@@ -161,7 +141,7 @@ def _load(
     patient_id: int,
     choices: dict[str, RegionChoice],
     config: HostConfig,
-    mvc: PatientMvc | None,
+    mvc: CurrentMvc | None,
 ) -> PatientModels:
     from myoreach_models.datasets.mvc_normalisation import MVC_KEY, needs_mvc
     from myoreach_models.registry import RegistryError
@@ -188,7 +168,7 @@ def _load(
         patient_id,
         dict(choices),
         {r: loaded[c.model_id] for r, c in choices.items()},
-        None if mvc is None else mvc.calibration_id,
+        None if mvc is None else mvc.id,
     )
 
 
@@ -230,6 +210,7 @@ class PatientPipelines:
         from myoreach_models.registry import ModelRegistry
 
         self.registry = ModelRegistry(engine, artifact_dir)
+        self._sessions = make_session_factory(engine)
         self.config = config
         self.workspace = workspace
         self.cache_size = cache_size
@@ -249,7 +230,7 @@ class PatientPipelines:
         """
         with self._lock:
             choices = self.registry.resolve_regions(patient_id)
-            mvc = latest_mvc(self.registry.engine, patient_id)
+            mvc = current_mvc(self._sessions, patient_id)
             key = cache_key(patient_id, choices, mvc)
             models = self._cache.get(key)
             reused = models is not None
