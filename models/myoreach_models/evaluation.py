@@ -16,7 +16,7 @@ from myoreach.signal.config import PreprocessConfig
 from myoreach_models.classifier import FitReport, IntentClassifier
 from myoreach_models.datasets import contraction_intensity as ci
 from myoreach_models.datasets.contraction_intensity import DatasetError
-from myoreach_models.datasets.mvc_normalisation import protocol_mvc
+from myoreach_models.datasets.mvc_normalisation import perturb_references, protocol_mvc
 from myoreach_models.datasets.synthetic import (
     PAPER_SETTLE_S,
     load_recordings,
@@ -221,6 +221,7 @@ def evaluate_synthetic(
     on_result: Callable[[int, RunResult], None] | None = None,
     settle: float = PAPER_SETTLE_S,
     mvc: bool = False,
+    mvc_error: float = 0.0,
 ) -> dict[str, Any]:
     """The paper's protocol: for each date group g, train on the others (80 % train, 20 %
     validation, random windows) and test on g (external).
@@ -231,11 +232,16 @@ def evaluate_synthetic(
             and test [s] (:func:`~myoreach_models.datasets.synthetic.recordings_windows`).
         mvc: rescale each recording's windows by the MVC of its date group, from the MVC
             trials in ``data_dir/mvc`` (:mod:`~myoreach_models.datasets.mvc_normalisation`).
+        mvc_error: with ``mvc``, multiply each reference by ``exp(N(0, mvc_error))`` per
+            channel and date group (seed 0;
+            :func:`~myoreach_models.datasets.mvc_normalisation.perturb_references`): how the
+            model fares when the MVC trials are unreliable.
 
     Returns:
         ``{"per_group": {g: external acc}, "per_group_validation", "per_group_epochs",
         "mean_accuracy" (external),
         "mean_validation_accuracy", "confusion_matrix", "classes", "settle_s", "mvc_normalised",
+        "mvc_error",
         "per_force_level": {"5": acc, ...}, "per_class": {"0": acc, ...},
         "per_since_cue": {"0.00": acc, "0.25": ...}}`` (external accuracies pooled over the
         held-out groups; ``per_since_cue`` bins the time from the latest cue change to each
@@ -249,7 +255,10 @@ def evaluate_synthetic(
     kwargs: dict[str, Any] = {"increment": increment} if increment else {}
     if mvc:
         sessions = [(r.subject, r.date_group) for r in recs]
-        kwargs["mvc"] = protocol_mvc(data_dir, sessions, PreprocessConfig(fs=recs[0].fs).notch_hz)
+        refs = protocol_mvc(data_dir, sessions, PreprocessConfig(fs=recs[0].fs).notch_hz)
+        kwargs["mvc"] = perturb_references(refs, mvc_error) if mvc_error else refs
+    elif mvc_error:
+        raise DatasetError("an MVC error needs MVC normalisation (--mvc)")
     data = recordings_windows(recs, representation=representation, settle=settle, **kwargs)
     if len(data) == 0:
         raise DatasetError(f"no windows left in {data_dir} (settle {settle} s too long?)")
@@ -288,6 +297,7 @@ def evaluate_synthetic(
         "confusion_matrix": confusion_matrix(yt, yp, labels=classes).tolist(),
         "settle_s": settle,
         "mvc_normalised": mvc,
+        "mvc_error": mvc_error,
         "per_force_level": {f"{f:g}": float(np.mean(ok[fl == f])) for f in np.unique(fl)},
         "per_class": {str(int(c)): float(np.mean(ok[yt == c])) for c in classes},
         "per_since_cue": {f"{b:.2f}": float(np.mean(ok[sc == b])) for b in np.unique(sc)},

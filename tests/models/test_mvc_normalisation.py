@@ -26,6 +26,7 @@ from myoreach_models.datasets.mvc_normalisation import (
     MVC_KEY,
     REFERENCE_MVC_V,
     normalise_windows,
+    perturb_references,
     protocol_mvc,
 )
 from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
@@ -99,6 +100,21 @@ def test_normalised_windows_put_every_channels_mvc_at_the_reference_scale():
             normalise_windows(w, bad)
 
 
+def test_perturbed_references_are_log_normal_and_reproducible():
+    rng = np.random.default_rng(0)
+    refs = {(1, d): rng.uniform(1e-4, 1e-3, 11) for d in range(1, 201)}
+    out = perturb_references(refs, 0.2)
+    log_ratio = np.log(np.stack([out[k] / refs[k] for k in sorted(refs)]))
+    assert abs(log_ratio.mean()) < 0.02 and log_ratio.std() == pytest.approx(0.2, rel=0.05)
+    backwards = dict(reversed(list(refs.items())))
+    for k, v in perturb_references(backwards, 0.2).items():  # same errors, any order
+        np.testing.assert_array_equal(v, out[k])
+    assert all(np.array_equal(v, refs[k]) for k, v in perturb_references(refs, 0.0).items())
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(DatasetError, match="sigma"):
+            perturb_references(refs, bad)
+
+
 def test_missing_trials_and_references_are_named(protocol_dir, tmp_path):
     shutil.copytree(protocol_dir, tmp_path / "p")
     gone = mvc_name(SUBJECT, 3, "infraspinatus")
@@ -121,6 +137,13 @@ def test_evaluate_mvc_runs_the_paper_protocol_and_is_refused_where_it_cannot_app
     out = json.loads(res.stdout)
     assert out["mvc_normalised"] is True and set(out["per_group"]) == {"1", "2", "3"}
     assert out["mean_accuracy"] > 0.5  # 9 classes: chance is 0.11
+    assert out["mvc_error"] == 0.0
+    args = [*base, "--data", str(protocol_dir), "--json", "--mvc-error", "0.3"]
+    res = CliRunner().invoke(app, [*args, "--mvc"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout)["mvc_error"] == 0.3
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code != 0 and "--mvc-error needs --mvc" in res.output
     # recordings without their MVC trials: a clear error, no traceback
     for f in protocol_dir.glob("*.npz"):
         shutil.copy(f, tmp_path / f.name)

@@ -65,9 +65,11 @@ def run_evaluation(
     hp: Hyperparameters | None = None,
     patience: int | None = None,
     mvc: bool = False,
+    mvc_error: float = 0.0,
 ) -> dict[str, Any]:
     """Run one evaluation and return its result dict (see :mod:`myoreach_models.evaluation`);
-    ``mvc`` (synthetic only) divides each recording by its date group's MVC."""
+    ``mvc`` (synthetic only) divides each recording by its date group's MVC, each reference
+    off by ``exp(N(0, mvc_error))``."""
     from myoreach_models.datasets.synthetic import PAPER_SETTLE_S
     from myoreach_models.evaluation import (
         RunResult,
@@ -102,6 +104,7 @@ def run_evaluation(
             on_result=report,
             settle=PAPER_SETTLE_S if settle is None else settle,
             mvc=mvc,
+            mvc_error=mvc_error,
         )
     else:
         if mvc:
@@ -171,6 +174,13 @@ def evaluate_cmd(
             "trials in DATA/mvc, written by synth-protocol).",
         ),
     ] = False,
+    mvc_error: Annotated[
+        float,
+        typer.Option(
+            help="With --mvc: multiply each MVC reference by exp(N(0, SIGMA)) per channel and "
+            "date group (seed 0): unreliable MVC trials."
+        ),
+    ] = 0.0,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     plot_dir: Annotated[
@@ -189,6 +199,10 @@ def evaluate_cmd(
         fail("--patience must be >= 0")
     if settle is not None and not settle >= 0:
         fail("--settle must be >= 0")
+    if not mvc_error >= 0:
+        fail("--mvc-error must be >= 0")
+    if mvc_error and not mvc:
+        fail("--mvc-error needs --mvc")
     hyper = parse_hyperparameters(hp)
     try:
         result = run_evaluation(
@@ -206,6 +220,7 @@ def evaluate_cmd(
             hp=hyper,
             patience=patience,
             mvc=mvc,
+            mvc_error=mvc_error,
         )
         if plot_dir is not None:
             from myoreach_models.plots import plot_confusion

@@ -92,6 +92,23 @@ def recording_mvc(
     return refs[key]
 
 
+def perturb_references(
+    refs: dict[Session, npt.NDArray[np.float64]], sigma: float, seed: int = 0
+) -> dict[Session, npt.NDArray[np.float64]]:
+    """The references each multiplied by ``exp(N(0, sigma))`` per channel and session: MVC
+    trials that miss the true maximum (a patient's effort varies from day to day), for
+    measuring how much a model depends on reliable MVC. Sessions are drawn in sorted order, so
+    a seed gives the same errors whatever the order of ``refs``.
+
+    Raises:
+        DatasetError: ``sigma`` negative or not finite.
+    """
+    if not (np.isfinite(sigma) and sigma >= 0.0):
+        raise DatasetError(f"the MVC error sigma must be finite and >= 0, got {sigma}")
+    rng = np.random.default_rng(seed)
+    return {k: refs[k] * np.exp(rng.normal(0.0, sigma, refs[k].shape)) for k in sorted(refs)}
+
+
 def normalise_windows(
     windows: npt.NDArray[np.floating[Any]], mvc: npt.ArrayLike
 ) -> npt.NDArray[np.float32]:
