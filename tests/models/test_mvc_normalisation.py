@@ -245,3 +245,26 @@ def test_tune_mvc_tunes_on_normalised_windows(
          "--protocol", "within"],
     )  # fmt: skip
     assert res.exit_code != 0 and "--mvc is for the synthetic protocol" in res.output
+
+
+def test_results_table_mvc_rows_and_cache_entries(
+    app, protocol_dir, tmp_path, contraction_intensity_dir
+):
+    cache, doc = tmp_path / "cache", tmp_path / "doc.md"
+    args = ["results-table", "--synthetic-data", str(protocol_dir), "--regions", "M",
+            "--archs", "lda-htd", "--cache", str(cache), "--out", str(doc), "--mvc"]  # fmt: skip
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(app, [*args, "--label", "again"])
+    assert res.exit_code == 0, res.output
+    names = sorted(p.name for p in cache.glob("*.json"))
+    assert names == [
+        "synthetic_paper_M_lda-htd_edefault_s1_mvc.json",
+        "synthetic_paper_M_lda-htd_edefault_s1_mvc_again.json",
+    ]
+    entry = json.loads((cache / names[0]).read_text())
+    assert entry["mvc_normalised"] is True and entry["arch"] == "lda-htd (MVC)"
+    assert "| lda-htd (MVC, again) |" in doc.read_text()
+    real = ["--real-data", str(contraction_intensity_dir)]
+    res = CliRunner().invoke(app, [*args, *real])
+    assert res.exit_code != 0 and "--mvc is for the synthetic protocol" in res.output
