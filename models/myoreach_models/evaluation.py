@@ -16,7 +16,7 @@ from myoreach.signal.config import PreprocessConfig
 from myoreach_models.classifier import FitReport, IntentClassifier
 from myoreach_models.datasets import contraction_intensity as ci
 from myoreach_models.datasets.contraction_intensity import DatasetError
-from myoreach_models.datasets.mvc_normalisation import perturb_references, protocol_mvc
+from myoreach_models.datasets.mvc_normalisation import perturb_references, recordings_mvc
 from myoreach_models.datasets.synthetic import (
     PAPER_SETTLE_S,
     load_recordings,
@@ -254,8 +254,7 @@ def evaluate_synthetic(
             raise DatasetError(f"no recordings of region {region} in {data_dir}")
     kwargs: dict[str, Any] = {"increment": increment} if increment else {}
     if mvc:
-        sessions = [(r.subject, r.date_group) for r in recs]
-        refs = protocol_mvc(data_dir, sessions, PreprocessConfig(fs=recs[0].fs).notch_hz)
+        refs = recordings_mvc(data_dir, recs, PreprocessConfig(fs=recs[0].fs).notch_hz)
         kwargs["mvc"] = perturb_references(refs, mvc_error) if mvc_error else refs
     elif mvc_error:
         raise DatasetError("an MVC error needs MVC normalisation (--mvc)")

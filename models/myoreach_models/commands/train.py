@@ -51,7 +51,7 @@ def train_cmd(
     from myoreach.settings import Settings
     from myoreach.signal import PreprocessConfig
     from myoreach.storage import Patient, make_engine, make_session_factory, upgrade_database
-    from myoreach_models.datasets.mvc_normalisation import protocol_mvc
+    from myoreach_models.datasets.mvc_normalisation import recordings_mvc
     from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
     from myoreach_models.evaluation import fit_validated, maker, spec_of, split_validation
     from myoreach_models.registry import ModelRegistry, hash_files
@@ -76,8 +76,7 @@ def train_cmd(
         cfg = PreprocessConfig(fs=recs[0].fs, notch_hz=settings.mains_hz)
         refs = None
         if mvc:
-            sessions = {(r.subject, r.date_group) for r in recs}
-            refs = protocol_mvc(data, sessions, cfg.notch_hz)
+            refs = recordings_mvc(data, recs, cfg.notch_hz)
             paths += sorted((data / "mvc").glob("*.npz"))  # the trials are training data too
         ws = recordings_windows(
             recs, cfg, window=window, increment=increment, settle=settle, mvc=refs

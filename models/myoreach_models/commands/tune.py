@@ -31,7 +31,7 @@ def _tuning_data(
     from myoreach.signal.config import PreprocessConfig
     from myoreach_models.commands.evaluate import MVC_SYNTHETIC_ONLY
     from myoreach_models.datasets import contraction_intensity as ci
-    from myoreach_models.datasets.mvc_normalisation import protocol_mvc
+    from myoreach_models.datasets.mvc_normalisation import recordings_mvc
     from myoreach_models.datasets.synthetic import (
         PAPER_SETTLE_S,
         load_recordings,
@@ -47,8 +47,7 @@ def _tuning_data(
                 fail(f"no recordings of region {region} in {data}")
         kwargs: dict[str, Any] = {"increment": increment} if increment else {}
         if mvc:
-            sessions = [(r.subject, r.date_group) for r in recs]
-            kwargs["mvc"] = protocol_mvc(data, sessions, PreprocessConfig(fs=recs[0].fs).notch_hz)
+            kwargs["mvc"] = recordings_mvc(data, recs, PreprocessConfig(fs=recs[0].fs).notch_hz)
         ws = recordings_windows(recs, settle=PAPER_SETTLE_S if settle is None else settle, **kwargs)
         return split_validation(ws, 0.2, 0, "recording" if len(recs) >= 5 else None)
     if mvc:

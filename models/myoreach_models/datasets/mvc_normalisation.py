@@ -76,6 +76,17 @@ def protocol_mvc(
     return refs
 
 
+def recordings_mvc(
+    data_dir: Path, recordings: Iterable[Recording], mains_hz: float | None
+) -> dict[Session, npt.NDArray[np.float64]]:
+    """:func:`protocol_mvc` of every session the ``recordings`` come from.
+
+    Raises:
+        DatasetError: as :func:`protocol_mvc`.
+    """
+    return protocol_mvc(data_dir, ((r.subject, r.date_group) for r in recordings), mains_hz)
+
+
 def recording_mvc(
     rec: Recording, refs: dict[Session, npt.NDArray[np.float64]]
 ) -> npt.NDArray[np.float64]:
