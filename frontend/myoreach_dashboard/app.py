@@ -281,7 +281,7 @@ class DashboardApp:
 
     def _use_models(self, models: list[RegionModel]) -> None:
         """Trained L/M/R models drive the ``chain`` intent source from now on."""
-        fitted = {m.region: m.classifier for m in models if m.classifier is not None}
+        fitted = {m.region: live for m in models if (live := m.live_model()) is not None}
         if fitted:
             self.runner.set_chain(EmgChain(fitted, chain_config(self.settings.mains_hz)))
 

@@ -7,12 +7,15 @@ cued direction with the cued force through its :class:`~myoreach.patient.ManualI
 checks its quality live. :func:`train_region_models` then fits one classifier per region with
 the models package (:mod:`myoreach_models`), with the live host's preprocessing and stream
 spec (so the models can be registered and served by the host), and reports hold-out accuracy
-and the confusion matrix.
+and the confusion matrix. Given the MVC calibration in effect at each recording, a region's
+windows are first divided by it (the paper's MVC normalisation,
+:mod:`myoreach_models.datasets.mvc_normalisation`): the model then takes fractions of MVC, and
+live, on another day, the host divides by that day's calibration.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -20,10 +23,15 @@ from numpy.typing import NDArray
 from sklearn.metrics import confusion_matrix
 
 from myoreach.channels import EMG_FS, N_CHANNELS, N_CLASSES
+from myoreach.live.host_pipeline import IntentModel
+from myoreach.live.patient_models import MvcScaledModel
 from myoreach.patient import ActivationGrid
 from myoreach.patient.protocol import REGION_HAND_XY
 from myoreach.recording import Recording
 from myoreach.signal import DEFAULT_WINDOW_INCREMENT, PreprocessConfig
+from myoreach.signal.errors import SignalError
+from myoreach.signal.normalisation import check_mvc
+from myoreach_dashboard.calibration_store import StoredCalibration
 from myoreach_dashboard.emg_quality import ChannelQuality, check_quality
 from myoreach_dashboard.patient_emg import PatientEmg
 from myoreach_dashboard.protocol_cues import PROTOCOL_DURATION, Cue, check_protocol, cue_at
@@ -135,13 +143,33 @@ class ProtocolRun:
 
 @dataclass(frozen=True)
 class RegionModel:
-    """Result of training one region's classifier."""
+    """Result of training one region's classifier.
+
+    Attributes:
+        region: ``"L"``, ``"M"`` or ``"R"``.
+        n_windows: labelled windows of the region's recordings.
+        accuracy: accuracy on the 20 % hold-out, in [0, 1].
+        confusion: (9, 9) hold-out confusion, rows true class, columns predicted.
+        classifier: the fitted classifier (on MVC-normalised windows when ``mvc`` is set).
+        mvc: (11,) MVC reference of the region's latest recording [V], or None: the model
+            takes raw windows.
+    """
 
     region: str
     n_windows: int
     accuracy: float
     confusion: NDArray[np.int64]
     classifier: IntentClassifier | None = field(default=None, compare=False, repr=False)
+    mvc: NDArray[np.float64] | None = field(default=None, compare=False, repr=False)
+
+    def live_model(self) -> IntentModel | None:
+        """The classifier for raw live windows: an MVC-normalised one wrapped in
+        :class:`~myoreach.live.patient_models.MvcScaledModel` with :attr:`mvc` (what the
+        in-process chain runs; the host does the same with the patient's current
+        calibration)."""
+        if self.classifier is None or self.mvc is None:
+            return self.classifier
+        return MvcScaledModel(self.classifier, self.mvc)
 
 
 def train_region_models(
@@ -149,6 +177,7 @@ def train_region_models(
     progress: Callable[[float, str], None] | None = None,
     seed: int = 0,
     mains_hz: float = 50.0,
+    mvc: Mapping[str, Sequence[NDArray[np.float64]]] | None = None,
 ) -> list[RegionModel]:
     """Fit :data:`WIZARD_ARCH` per region; accuracy and (9, 9) confusion on a 20 % hold-out.
 
@@ -158,21 +187,32 @@ def train_region_models(
     classifier's stream spec is set with the live increment (50 samples), so it can be
     registered in the :class:`~myoreach_models.registry.ModelRegistry` and loaded by the host.
 
+    ``mvc`` gives, for a region, the (11,) MVC reference [V] in effect for each of its
+    recordings (same order): that region's windows are divided by it, recording by recording
+    (:func:`~myoreach_models.datasets.mvc_normalisation.normalise_windows`), and its model's
+    preprocessing record says so. A region not in ``mvc`` is trained on raw windows.
+
     Raises:
-        ValueError: no recordings, or a region without any labelled window.
+        ValueError: no recordings, a region without any labelled window, or an ``mvc`` list
+            whose length is not the region's number of recordings, or a bad MVC vector.
     """
     regions = [r for r in ("L", "M", "R") if recordings.get(r)]
     if not regions:
         raise ValueError("record the protocol in at least one region first")
+    mvc = mvc or {}
     out = []
     for i, region in enumerate(regions):
         if progress:
             progress(i / len(regions), f"training region {region}")
         recs = recordings[region]
+        refs = _session_refs(region, recs, mvc.get(region))
+        if refs is not None:
+            # one session key per recording: each is divided by its own calibration
+            recs = [replace(r, subject=0, date_group=k) for k, r in enumerate(recs)]
         # the windows right after each cue change carry the cue's label before the patient
         # has answered it (reaction time, force ramp): left out of training
         windows = recordings_windows(
-            recs, PreprocessConfig(notch_hz=mains_hz), settle=training_settle(recs)
+            recs, PreprocessConfig(notch_hz=mains_hz), settle=training_settle(recs), mvc=refs
         )
         if len(windows) < 10:
             raise ValueError(f"region {region}: too few windows ({len(windows)}) to train")
@@ -181,7 +221,69 @@ def train_region_models(
         assert clf.classes_ is not None
         clf.spec = replace(spec_of(windows, clf.classes_), increment=DEFAULT_WINDOW_INCREMENT)
         cm = confusion_matrix(result.y_true, result.y_pred, labels=list(range(N_CLASSES)))
-        out.append(RegionModel(region, len(windows), result.accuracy, cm.astype(np.int64), clf))
+        latest = None if refs is None else refs[(0, len(recs) - 1)]
+        out.append(
+            RegionModel(region, len(windows), result.accuracy, cm.astype(np.int64), clf, latest)
+        )
     if progress:
         progress(1.0, "done")
     return out
+
+
+def _session_refs(
+    region: str, recs: list[Recording], refs: Sequence[NDArray[np.float64]] | None
+) -> dict[tuple[int, int], NDArray[np.float64]] | None:
+    """``refs`` keyed as :func:`recordings_windows` wants them: (0, index of the recording)."""
+    if refs is None:
+        return None
+    if len(refs) != len(recs):
+        raise ValueError(f"region {region}: {len(refs)} MVC references for {len(recs)} recordings")
+    try:
+        return {(0, k): check_mvc(ref, N_CHANNELS) for k, ref in enumerate(refs)}
+    except SignalError as e:
+        raise ValueError(f"region {region}: {e}") from e
+
+
+def mvc_plan(
+    recordings: Mapping[str, Sequence[Recording]],
+    calibrations: Mapping[str, Sequence[StoredCalibration | None]],
+    enabled: bool = True,
+) -> tuple[dict[str, list[NDArray[np.float64]]], list[str]]:
+    """Which regions :func:`train_region_models` divides by the MVC step, and why.
+
+    Args:
+        recordings: region → its protocol recordings.
+        calibrations: region → the MVC calibration in effect when each recording started
+            (same order; None: no MVC step stored yet).
+        enabled: the clinician's choice; False trains every region on raw windows.
+
+    Returns:
+        (region → the recordings' (11,) MVC references [V], for ``mvc=``; one line per
+        region saying how its model is trained). A region is normalised only when every one
+        of its recordings has a calibration.
+    """
+    refs: dict[str, list[NDArray[np.float64]]] = {}
+    lines: list[str] = []
+    for region in ("L", "M", "R"):
+        n = len(recordings.get(region, ()))
+        if not n:
+            continue
+        cals = list(calibrations.get(region, ()))
+        cals += [None] * (n - len(cals))
+        ids = sorted({c.id for c in cals if c is not None})
+        missing = sum(c is None for c in cals)
+        if not enabled:
+            lines.append(f"Region {region}: raw windows (MVC normalisation off).")
+        elif missing:
+            lines.append(
+                f"Region {region}: raw windows ({missing} of {n} recordings made before any "
+                "MVC step; record the MVC step, then the protocol, to normalise)."
+            )
+        else:
+            refs[region] = [c.mvc for c in cals if c is not None]
+            which = ", ".join(str(i) for i in ids)
+            lines.append(
+                f"Region {region}: divided by the MVC step (calibration {which}); live, the "
+                "host divides by the patient's latest calibration."
+            )
+    return refs, lines

@@ -10,7 +10,8 @@ and the EMG that arrives over the relay is recorded
 (:mod:`myoreach_dashboard.calibration_relay`); the sensor runs in real time, so ``speedup``
 shortens the phases. Training runs in its own thread so the GUI stays live; each region's
 model is then registered in the models registry as the patient's active model of that region
-(what the live host loads).
+(what the live host loads). A region whose protocol recordings all followed a stored MVC step
+is trained on windows divided by it (the "Divide by the MVC step" checkbox, on by default).
 """
 
 from __future__ import annotations
@@ -33,12 +34,13 @@ from myoreach_dashboard.calibration import (
     QUALITY_WINDOW,
     ProtocolRun,
     RegionModel,
+    mvc_plan,
     train_region_models,
 )
 from myoreach_dashboard.calibration_mvc import percent_mvc, percent_mvc_line
 from myoreach_dashboard.calibration_mvc_panel import MvcPanel
 from myoreach_dashboard.calibration_relay import RelayProtocolRun
-from myoreach_dashboard.calibration_store import latest_mvc
+from myoreach_dashboard.calibration_store import StoredCalibration, latest_mvc
 from myoreach_dashboard.emg_quality import quality_summary
 from myoreach_dashboard.records import PatientRecords, RecordError
 from myoreach_dashboard.relay_emg import RelayEmgRecorder
@@ -114,6 +116,9 @@ class CalibrationPanel:
         self._run_patient: int | None = None
         self._last_wall = 0.0
         self.recordings: dict[int, dict[str, list[Recording]]] = {}
+        #: patient → region → the MVC calibration in effect at each recording's start
+        self.recording_mvc: dict[int, dict[str, list[StoredCalibration | None]]] = {}
+        self._run_mvc: StoredCalibration | None = None
         self.models: list[RegionModel] = []
         self._training: threading.Thread | None = None
         gui = client.gui
@@ -141,6 +146,12 @@ class CalibrationPanel:
         self.progress = gui.add_progress_bar(0.0)
         self.quality = gui.add_markdown("")
         self.recorded = gui.add_markdown("")
+        self.normalise = gui.add_checkbox(
+            "Divide by the MVC step",
+            initial_value=True,
+            hint="Train on fractions of the MVC step stored before each recording; live, the "
+            "host divides by the patient's latest MVC step.",
+        )
         self.train_button = gui.add_button("Train models (L/M/R)")
         self.train_progress = gui.add_progress_bar(0.0, animated=False)
         self.results = gui.add_markdown("")
@@ -165,6 +176,7 @@ class CalibrationPanel:
         if self.mvc.recording:
             self.cue.content = "**An MVC trial is recording; wait for it to end.**"
             return
+        stored = latest_mvc(self._factory, pid)
         with self._lock:
             if self.run is not None:
                 return
@@ -184,9 +196,9 @@ class CalibrationPanel:
                     self.cue.content = f"**The station cannot record:** {e}"
                     return
             self._run_patient = pid
+            self._run_mvc = stored
             self._last_wall = time.monotonic()
-        stored = latest_mvc(self._factory, pid)
-        self._mvc_ref = None if stored is None else stored.mvc
+            self._mvc_ref = None if stored is None else stored.mvc
 
     def _end_run(self) -> None:
         """Release the station (relay mode) and the EMG capture of the finished run."""
@@ -204,12 +216,16 @@ class CalibrationPanel:
 
     def _train(self) -> None:
         pid = self._patient_id()
-        recs = self.recordings.get(pid, {}) if pid is not None else {}
-        if not recs:
+        if pid is None or not self.recordings.get(pid):
             self.results.content = "**Record the protocol in at least one region first.**"
             return
         if self._training is not None and self._training.is_alive():
             return
+        with self._lock:  # copies: a protocol ending meanwhile must not change what is trained
+            recs = {r: list(v) for r, v in self.recordings[pid].items()}
+            cals = {r: list(v) for r, v in self.recording_mvc.get(pid, {}).items()}
+            paths = {r: list(v) for r, v in self._paths.get(pid, {}).items()}
+        refs, how = mvc_plan(recs, cals, bool(self.normalise.value))
 
         def work() -> None:
             def report(fraction: float, message: str) -> None:
@@ -217,21 +233,23 @@ class CalibrationPanel:
                 self.results.content = f"_{message} …_"
 
             try:
-                self.models = train_region_models(recs, progress=report, mains_hz=self._mains)
+                self.models = train_region_models(
+                    recs, progress=report, mains_hz=self._mains, mvc=refs
+                )
             except ValueError as e:
                 self.results.content = f"**Training failed:** {e}"
                 return
-            text = "\n\n".join(confusion_markdown(m) for m in self.models)
-            assert pid is not None
-            self.results.content = text + "\n\n" + self._register(pid, self.models)
+            text = "\n\n".join([*how, *(confusion_markdown(m) for m in self.models)])
+            self.results.content = text + "\n\n" + self._register(pid, self.models, paths)
             if self._on_trained is not None:
                 self._on_trained(self.models)
 
         self._training = threading.Thread(target=work, name="dashboard-train", daemon=True)
         self._training.start()
 
-    def _register(self, pid: int, models: list[RegionModel]) -> str:
-        """Register each region's model as the patient's active one; a markdown line."""
+    def _register(self, pid: int, models: list[RegionModel], paths: dict[str, list[Path]]) -> str:
+        """Register each region's model as the patient's active one, with the hash of its
+        recordings' files (region → ``paths``); a markdown line."""
         if self._registry is None:
             return "_Models not registered (no registry)._"
         ids: dict[str, int] = {}
@@ -239,12 +257,12 @@ class CalibrationPanel:
             for m in models:
                 if m.classifier is None:
                     continue
-                paths = self._paths.get(pid, {}).get(m.region, [])
+                files = paths.get(m.region, [])
                 ids[m.region] = self._registry.register(
                     m.classifier,
                     patient_id=pid,
                     region=m.region,
-                    training_data_hash=hash_files(paths) if paths else "",
+                    training_data_hash=hash_files(files) if files else "",
                     accuracies={"validation": m.accuracy, "n_windows": m.n_windows},
                 )
         except (RegistryError, OSError, ValueError) as e:
@@ -287,7 +305,7 @@ class CalibrationPanel:
             if not run.done:
                 return
             self._end_run()
-            pid = self._run_patient
+            pid, cal = self._run_patient, self._run_mvc
         assert pid is not None
         rec = run.recording()
         try:
@@ -295,7 +313,9 @@ class CalibrationPanel:
         except RecordError as e:
             self.recorded.content = f"**Not saved:** {e}"
             return
-        self.recordings.setdefault(pid, {}).setdefault(rec.region, []).append(rec)
-        self._paths.setdefault(pid, {}).setdefault(rec.region, []).append(path)
+        with self._lock:
+            self.recordings.setdefault(pid, {}).setdefault(rec.region, []).append(rec)
+            self.recording_mvc.setdefault(pid, {}).setdefault(rec.region, []).append(cal)
+            self._paths.setdefault(pid, {}).setdefault(rec.region, []).append(path)
         done = ", ".join(f"{r} ({len(v)})" for r, v in sorted(self.recordings[pid].items()))
         self.recorded.content = f"Saved `{path.name}`. Recorded regions: {done}"

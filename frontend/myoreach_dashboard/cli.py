@@ -143,7 +143,7 @@ def _bench_chain(runner: object, pid: int, steps: int) -> float:
     while not run.done:
         run.step(1.0)
     models = train_region_models({"M": [run.recording()]})
-    runner.set_chain(EmgChain({m.region: m.classifier for m in models if m.classifier}))
+    runner.set_chain(EmgChain({m.region: live for m in models if (live := m.live_model())}))
     runner.start(SessionPlan(pid, None, "open-loop", "co-ptp", n_trials=20, source="chain"))
     runner.set_manual_intent(3)
     t0 = time.perf_counter()

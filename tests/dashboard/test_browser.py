@@ -93,6 +93,34 @@ def wait_until_moved(page, start: tuple[float, float], timeout: float = 10.0) ->
         time.sleep(0.2)
 
 
+def open_patient(page, url: str, code: str) -> None:
+    """Log in on a fresh page and open patient ``code``."""
+    log_in(page, url)
+    page.get_by_role("button", name="Log out").wait_for()
+    dismiss_notifications(page)
+    choose(page, "Patient", code)
+    page.get_by_role("button", name="Open patient").click()
+    page.get_by_text(f"Patient {code}").first.wait_for()
+
+
+def chain_moves_right(page) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Be the patient through the EMG chain: hold "3 →" for ~1.5 s after the arm starts,
+    then rest; returns the cursor (x, y) [m] before and after."""
+    page.get_by_role("tab", name="Session").click()
+    choose(page, "Intent source", "be the patient via EMG classifier")
+    choose(page, "Path", "co-ptp")
+    page.get_by_role("button", name="Start session").click()
+    page.get_by_text("Session: running").wait_for()
+    time.sleep(0.5)
+    start = cursor(page)
+    page.get_by_role("button", name="3 →").click()
+    wait_until_moved(page, start)
+    time.sleep(1.5)
+    page.get_by_role("button", name="0 rest").click()
+    time.sleep(0.5)
+    return start, cursor(page)
+
+
 def joints(page) -> str:
     return page.get_by_text("Joints q [rad]").inner_text()
 
@@ -225,12 +253,7 @@ def test_calibration_wizard_records_trains_and_drives_the_chain(
     try:
         app.records.create_patient(PatientInput(code="P-300"))
         page = new_page()
-        log_in(page, app.url)
-        page.get_by_role("button", name="Log out").wait_for()
-        dismiss_notifications(page)
-        choose(page, "Patient", "P-300")
-        page.get_by_role("button", name="Open patient").click()
-        page.get_by_text("Patient P-300").first.wait_for()
+        open_patient(page, app.url, "P-300")
         page.get_by_role("tab", name="Calibration").click()
         page.get_by_role("button", name="Start protocol").click()
         page.get_by_text(re.compile(r"push 10 N — \d s")).wait_for()
@@ -249,19 +272,7 @@ def test_calibration_wizard_records_trains_and_drives_the_chain(
         rows = app.registry.rows()
         assert [(r.region, r.active) for r in rows] == [("M", True)]
         # be the patient through the chain, from the centre (region M)
-        page.get_by_role("tab", name="Session").click()
-        choose(page, "Intent source", "be the patient via EMG classifier")
-        choose(page, "Path", "co-ptp")
-        page.get_by_role("button", name="Start session").click()
-        page.get_by_text("Session: running").wait_for()
-        time.sleep(0.5)
-        start = cursor(page)
-        page.get_by_role("button", name="3 →").click()
-        wait_until_moved(page, start)
-        time.sleep(1.5)
-        page.get_by_role("button", name="0 rest").click()
-        time.sleep(0.5)
-        moved = cursor(page)
+        start, moved = chain_moves_right(page)
         assert moved[0] > start[0] + 0.04, (start, moved)
         page.screenshot(path=artifacts_dir / "11_chain_be_the_patient.png")
         page.get_by_role("button", name="Stop session").click()

@@ -20,7 +20,7 @@ from myoreach_dashboard.calibration_panel import CalibrationPanel
 from myoreach_dashboard.records import PatientInput, PatientRecords
 
 from .conftest import free_port
-from .test_browser import _app, choose, dismiss_notifications, log_in, new_page
+from .test_browser import _app, chain_moves_right, choose, new_page, open_patient
 from .test_calibration_relay import live_sensor, relay_station
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -43,12 +43,7 @@ def test_mvc_step_records_skips_redoes_and_stores(
     try:
         pid = app.records.create_patient(PatientInput(code="P-MVC")).id
         page = new_page()
-        log_in(page, app.url)
-        page.get_by_role("button", name="Log out").wait_for()
-        dismiss_notifications(page)
-        choose(page, "Patient", "P-MVC")
-        page.get_by_role("button", name="Open patient").click()
-        page.get_by_text("Patient P-MVC").first.wait_for()
+        open_patient(page, app.url, "P-MVC")
         page.get_by_role("tab", name="Calibration").click()
         page.get_by_text("No MVC calibration stored for this patient.").wait_for()
         page.get_by_role("button", name="Start MVC step").click()
@@ -90,6 +85,52 @@ def test_mvc_step_records_skips_redoes_and_stores(
         page.get_by_text(re.compile(r"Stored MVC calibration #\d+ \(")).wait_for()
         with app.session_factory() as db:
             assert len(db.scalars(select(Calibration)).all()) == 2
+        assert not app.loop_errors, list(app.loop_errors)
+    finally:
+        app.stop()
+
+
+def test_wizard_trains_on_the_mvc_step_and_the_chain_uses_it(
+    db_url: str, tmp_path: Path, new_page, artifacts_dir: Path, grid: object
+) -> None:
+    """MVC step (one muscle recorded, the others skipped), protocol, training: the model
+    takes fractions of that MVC (its registry row says so), the results name the calibration,
+    and being the patient through the chain (live windows divided by the MVC) moves the arm."""
+    from myoreach_models.datasets.mvc_normalisation import MVC_KEY
+
+    app = _app(db_url, tmp_path, grid, calibration_speedup=20.0)
+    try:
+        pid = app.records.create_patient(PatientInput(code="P-NORM")).id
+        page = new_page()
+        open_patient(page, app.url, "P-NORM")
+        page.get_by_role("tab", name="Calibration").click()
+        page.get_by_role("button", name="Start MVC step").click()
+        page.get_by_role("button", name="Record latissimus dorsi").click()
+        page.get_by_text(re.compile(r"Recorded latissimus dorsi \(contraction")).wait_for()
+        for m in CHANNEL_NAMES[1:]:
+            page.get_by_role("button", name="Skip muscle").click()
+            page.get_by_text(f"Skipped {_label(m)}").wait_for()
+        page.get_by_text(re.compile(r"Saved MVC calibration #\d+ \(1 trials\)")).wait_for()
+        with app.session_factory() as db:
+            cal = db.scalars(select(Calibration).where(Calibration.patient_id == pid)).one()
+        page.get_by_role("button", name="Start protocol").click()
+        page.get_by_text(re.compile(r"Saved protocol_M_10N_.*\.npz")).wait_for()
+        page.get_by_role("button", name="Train models (L/M/R)").click()
+        page.get_by_text(
+            re.compile(rf"Region M: divided by the MVC step \(calibration {cal.id}\)")
+        ).wait_for()
+        page.get_by_text(
+            re.compile(r"Registered for the live host \(active\): M: model")
+        ).wait_for()
+        page.screenshot(path=artifacts_dir / "15_calibration_trained_mvc.png", full_page=True)
+        (row,) = app.registry.rows(pid)
+        assert row.region == "M" and row.active
+        assert app.registry.spec(row.id).preprocessing[MVC_KEY] is True
+        # be the patient through the chain: the wizard's model on windows divided by the MVC
+        start, moved = chain_moves_right(page)
+        assert moved[0] > start[0] + 0.04, (start, moved)
+        page.get_by_role("button", name="Stop session").click()
+        page.get_by_text("Session: finished").wait_for()
         assert not app.loop_errors, list(app.loop_errors)
     finally:
         app.stop()

@@ -166,3 +166,101 @@ def test_runner_chain_moves_the_arm_by_the_classified_intent(
     assert s.intent == 3 and s.probabilities.argmax() == 3
     assert s.handle_xy[0] - start[0] > 0.07  # ~1.5 s at 0.1 m/s after reaction and windows
     runner.stop()
+
+
+# --- MVC normalisation of the wizard's models ----------------------------------------------
+
+
+def _calibration(cal_id: int, mvc) -> object:
+    from datetime import UTC, datetime
+
+    from myoreach_dashboard.calibration_store import StoredCalibration
+
+    return StoredCalibration(cal_id, np.asarray(mvc, float), (), datetime.now(UTC))
+
+
+def test_mvc_plan_normalises_a_region_only_when_every_recording_has_a_calibration() -> None:
+    from myoreach_dashboard.calibration import mvc_plan
+
+    rec = object()  # mvc_plan only counts recordings
+    a, b = _calibration(3, np.full(11, 2e-4)), _calibration(4, np.full(11, 3e-4))
+    recs = {"L": [rec, rec], "M": [rec, rec], "R": [rec]}
+    cals = {"L": [a, b], "M": [a, None]}  # R: recorded before any MVC step
+    refs, lines = mvc_plan(recs, cals)
+    assert set(refs) == {"L"}
+    np.testing.assert_array_equal(np.vstack(refs["L"]), np.vstack([a.mvc, b.mvc]))
+    assert "calibration 3, 4" in lines[0] and lines[0].startswith("Region L")
+    assert "1 of 2 recordings" in lines[1] and "1 of 1 recordings" in lines[2]
+    off, lines = mvc_plan(recs, cals, enabled=False)
+    assert off == {} and all("normalisation off" in line for line in lines)
+
+
+@pytest.fixture(scope="module")
+def mvc_reference(grid) -> np.ndarray:
+    """The MVC step of the recorded patient (seed 1), as the wizard's MVC panel records it."""
+    from myoreach.channels import CHANNEL_NAMES
+    from myoreach.patient.protocol import ProtocolSynthesizer
+    from myoreach.signal.mvc_reference import compute_mvc
+    from myoreach_dashboard.calibration_mvc import one_mvc_trial
+
+    synth = ProtocolSynthesizer(1, 1, grid, 50.0)
+    trials = {m: one_mvc_trial(synth, m) for m in CHANNEL_NAMES}
+    return compute_mvc(trials, 50.0).mvc
+
+
+@pytest.mark.slow
+def test_mvc_models_take_fractions_of_mvc_and_the_host_rescales_by_the_new_day(
+    recordings, mvc_reference, db_url, tmp_path
+) -> None:
+    """Region L trained on MVC-normalised windows, M raw. On another day the electrodes have
+    other gains and the MVC step sees them: the host, dividing by that day's calibration, gives
+    the same outputs as on the training day."""
+    from myoreach.live.host_pipeline import HostConfig
+    from myoreach.live.virtual_model import load_patient_models
+    from myoreach.signal import PreprocessConfig
+    from myoreach.storage import Calibration, make_engine, make_session_factory
+    from myoreach_dashboard.records import PatientInput, PatientRecords
+    from myoreach_models.datasets.mvc_normalisation import MVC_KEY
+    from myoreach_models.registry import ModelRegistry
+
+    ref = mvc_reference
+    out = train_region_models(recordings, mvc={"L": [ref]})
+    by = {m.region: m for m in out}
+    assert by["L"].classifier.spec.preprocessing.get(MVC_KEY) is True
+    assert MVC_KEY not in by["M"].classifier.spec.preprocessing and by["M"].mvc is None
+    assert by["L"].accuracy > 0.8
+    np.testing.assert_array_equal(by["L"].mvc, ref)
+    w = np.random.default_rng(2).standard_normal((6, 11, 450)).astype(np.float32) * 3e-5
+    scaled = (w * (5e-4 / ref)[None, :, None]).astype(np.float32)  # every MVC -> 0.5 mV
+    expected = by["L"].classifier.predict_proba(scaled)
+    np.testing.assert_allclose(by["L"].live_model().predict_proba(w), expected, rtol=1e-6)
+    assert by["M"].live_model() is by["M"].classifier
+
+    engine = make_engine(db_url)
+    factory = make_session_factory(engine)
+    pid = PatientRecords(factory).create_patient(PatientInput(code="P-MVC")).id
+    registry = ModelRegistry(engine, tmp_path / "models")
+    for m in out:
+        registry.register(m.classifier, patient_id=pid, region=m.region)
+    gains = np.exp(np.random.default_rng(3).normal(0.0, 0.3, 11))  # sensors re-placed
+    with factory() as db:
+        db.add(
+            Calibration(
+                patient_id=pid,
+                mvc=list(ref * gains),
+                channel_names=list(by["L"].classifier.spec.channel_names),
+                fs=EMG_FS,
+            )
+        )
+        db.commit()
+    config = HostConfig(preprocess=PreprocessConfig(notch_hz=50.0))
+    loaded = load_patient_models(engine, tmp_path / "models", pid, config)
+    day2 = (w * gains[None, :, None]).astype(np.float32)
+    np.testing.assert_allclose(loaded["L"].predict_proba(day2), expected, rtol=1e-5)
+    raw_m = by["M"].classifier.predict_proba(w)
+    np.testing.assert_allclose(loaded["M"].predict_proba(w), raw_m, rtol=1e-6)
+    engine.dispose()
+    with pytest.raises(ValueError, match="0 MVC references for 1 recordings"):
+        train_region_models(recordings, mvc={"M": []})
+    with pytest.raises(ValueError, match="region L"):
+        train_region_models(recordings, mvc={"L": [np.zeros(11)]})

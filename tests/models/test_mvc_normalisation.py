@@ -227,6 +227,71 @@ def test_train_mvc_model_is_fed_the_patients_latest_calibration_on_the_host(
     engine.dispose()
 
 
+def test_train_mvc_trials_reads_a_calibration_folder_as_the_wizard_stores_it(
+    app, protocol_dir, tmp_path, monkeypatch
+):
+    """``--mvc-trials DIR`` (``mvc_<muscle>.npz``) gives the model ``--mvc`` trains from the
+    protocol's own trials of that day; a skipped muscle's channel is estimated."""
+    from myoreach_models.datasets.mvc_normalisation import folder_mvc
+    from myoreach_models.factory import load_classifier
+
+    monkeypatch.setenv("MYOREACH_DATA_DIR", str(tmp_path / "state"))
+    monkeypatch.delenv("MYOREACH_DATABASE_URL", raising=False)
+    rec_name = recording_name(SUBJECT, 2, "M", 15.0)
+    day = tmp_path / "protocol_day2"  # the protocol's layout, one day
+    (day / "mvc").mkdir(parents=True)
+    shutil.copy(protocol_dir / rec_name, day)
+    patient = tmp_path / "patient_1"  # the wizard's layout
+    trials = patient / "mvc_20261213T101500000000"
+    trials.mkdir(parents=True)
+    shutil.copy(protocol_dir / rec_name, patient / "protocol_M_15N_20261213T102000000000.npz")
+    for m in CHANNEL_NAMES:
+        shutil.copy(protocol_dir / "mvc" / mvc_name(SUBJECT, 2, m), day / "mvc")
+        shutil.copy(protocol_dir / "mvc" / mvc_name(SUBJECT, 2, m), trials / f"mvc_{m}.npz")
+    base = ["train", "--arch", "lda-htd", "--json"]
+    by_protocol = CliRunner().invoke(app, [*base, "--data", str(day), "--mvc"])
+    by_folder = CliRunner().invoke(
+        app, [*base, "--data", str(patient), "--mvc-trials", str(trials)]
+    )
+    assert by_protocol.exit_code == 0 and by_folder.exit_code == 0, by_folder.output
+    a, b = json.loads(by_protocol.stdout), json.loads(by_folder.stdout)
+    assert b["mvc_normalised"] is True
+    clf_a, clf_b = (
+        load_classifier(Path(a["artifact_path"])),
+        load_classifier(Path(b["artifact_path"])),
+    )
+    assert clf_b.spec is not None and clf_b.spec.preprocessing[MVC_KEY] is True
+    w = recordings_windows([load_recording(day / rec_name)]).windows[:50]
+    np.testing.assert_array_equal(clf_b.predict_proba(w), clf_a.predict_proba(w))
+    # a skipped muscle: its channel takes the largest reference over the other trials
+    (trials / "mvc_biceps_brachii.npz").unlink()
+    ref = folder_mvc(trials, 50.0)
+    full = protocol_mvc(protocol_dir, [(SUBJECT, 2)], 50.0)[(SUBJECT, 2)]
+    k = CHANNEL_NAMES.index("biceps_brachii")
+    estimate = max(  # the channel's 99th percentile in each other muscle's trial
+        np.percentile(
+            preprocess(
+                load_recording(trials / f"mvc_{m}.npz").emg.astype(np.float64),
+                PreprocessConfig(notch_hz=50.0),
+            ).envelope[:, k],
+            99,
+        )
+        for m in CHANNEL_NAMES
+        if m != "biceps_brachii"
+    )
+    np.testing.assert_array_equal(np.delete(ref, k), np.delete(full, k))
+    assert ref[k] == pytest.approx(estimate, rel=1e-12) and ref[k] < full[k]
+    # refusals: both sources, an empty folder
+    both = CliRunner().invoke(
+        app, [*base, "--data", str(day), "--mvc", "--mvc-trials", str(trials)]
+    )
+    assert both.exit_code == 2 and "not both" in both.output
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    res = CliRunner().invoke(app, [*base, "--data", str(patient), "--mvc-trials", str(empty)])
+    assert res.exit_code == 2 and "no MVC trial" in res.output
+
+
 def test_tune_mvc_tunes_on_normalised_windows(
     app, protocol_dir, tmp_path, monkeypatch, contraction_intensity_dir
 ):

@@ -7,9 +7,9 @@ region's own, else the patient's all-region model, else the nearest region's); t
 loaded and checked against the live stream only when that set of model ids (or the patient's
 latest MVC calibration) changed, so a model activated in the calibration wizard is used from
 the next session on, and an unchanged set costs one registry query. A model trained on
-MVC-normalised windows (``myoreach train --mvc``) is fed the live windows rescaled by the
-patient's latest MVC calibration (:class:`MvcScaledModel`); without a calibration it is
-refused. Blocking (database, artifact files): run it in a worker thread.
+MVC-normalised windows (``myoreach train --mvc``, the dashboard wizard) is fed the live
+windows rescaled by the patient's latest MVC calibration (:class:`MvcScaledModel`); without
+a calibration it is refused. Blocking (database, artifact files): run it in a worker thread.
 """
 
 from __future__ import annotations

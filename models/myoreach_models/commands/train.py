@@ -43,6 +43,14 @@ def train_cmd(
             "live, the host then divides by the patient's latest MVC calibration.",
         ),
     ] = False,
+    mvc_trials: Annotated[
+        Path | None,
+        typer.Option(
+            help="Divide every recording by the MVC of this folder of mvc_<muscle>.npz trials "
+            "(a calibration the dashboard stored: recordings/patient_<id>/mvc_<stamp>/); for "
+            "recordings made with that calibration's sensor placement.",
+        ),
+    ] = None,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
@@ -51,7 +59,7 @@ def train_cmd(
     from myoreach.settings import Settings
     from myoreach.signal import PreprocessConfig
     from myoreach.storage import Patient, make_engine, make_session_factory, upgrade_database
-    from myoreach_models.datasets.mvc_normalisation import recordings_mvc
+    from myoreach_models.datasets.mvc_normalisation import folder_mvc, recordings_mvc
     from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
     from myoreach_models.evaluation import fit_validated, maker, spec_of, split_validation
     from myoreach_models.registry import ModelRegistry, hash_files
@@ -60,6 +68,8 @@ def train_cmd(
         fail(f"--region must be L, M, R or all, got {region!r}")
     if not data.is_dir():
         fail(f"--data {data}: no such directory")
+    if mvc and mvc_trials is not None:
+        fail("give --mvc (the protocol's DATA/mvc trials) or --mvc-trials DIR, not both")
     settings = Settings()
     console = err_console()
     try:
@@ -78,6 +88,10 @@ def train_cmd(
         if mvc:
             refs = recordings_mvc(data, recs, cfg.notch_hz)
             paths += sorted((data / "mvc").glob("*.npz"))  # the trials are training data too
+        elif mvc_trials is not None:
+            ref = folder_mvc(mvc_trials, cfg.notch_hz)
+            refs = {(r.subject, r.date_group): ref for r in recs}
+            paths += sorted(mvc_trials.glob("mvc_*.npz"))
         ws = recordings_windows(
             recs, cfg, window=window, increment=increment, settle=settle, mvc=refs
         )
@@ -122,7 +136,7 @@ def train_cmd(
         "architecture": arch,
         "patient": patient,
         "region": region,
-        "mvc_normalised": mvc,
+        "mvc_normalised": refs is not None,
         "train_accuracy": report.train_accuracy,
         "validation_accuracy": report.validation_accuracy,
         "artifact_path": row.artifact_path,

@@ -76,6 +76,32 @@ def protocol_mvc(
     return refs
 
 
+def folder_mvc(folder: Path, mains_hz: float | None) -> npt.NDArray[np.float64]:
+    """The MVC reference of one calibration stored as the dashboard's wizard stores it: a
+    folder of ``mvc_{muscle}.npz`` trials (``recordings/patient_<id>/mvc_<stamp>/``). A
+    muscle without a trial (skipped) is estimated as the wizard estimates it
+    (:func:`~myoreach.signal.mvc_reference.compute_mvc`).
+
+    Returns:
+        (11,) MVC reference [V].
+
+    Raises:
+        DatasetError: no such folder, no trial in it, or an unreadable or flat trial.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DatasetError(f"MVC trials: {folder} is not a directory")
+    paths = {m: folder / f"mvc_{m}.npz" for m in CHANNEL_NAMES}
+    paths = {m: p for m, p in paths.items() if p.is_file()}
+    if not paths:
+        names = ", ".join(f"mvc_{m}.npz" for m in CHANNEL_NAMES[:2])
+        raise DatasetError(f"no MVC trial ({names}, ...) in {folder}")
+    try:
+        return compute_mvc({m: load_recording(p) for m, p in paths.items()}, mains_hz).mvc
+    except (RecordingError, SignalError, OSError, ValueError) as exc:
+        raise DatasetError(f"MVC trials in {folder}: {exc}") from exc
+
+
 def recordings_mvc(
     data_dir: Path, recordings: Iterable[Recording], mains_hz: float | None
 ) -> dict[Session, npt.NDArray[np.float64]]:
