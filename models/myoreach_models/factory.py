@@ -117,6 +117,12 @@ def is_network(arch: str) -> bool:
     return arch.lower() in NETWORK_ARCHS
 
 
+def is_tunable(arch: str) -> bool:
+    """Whether ``tune`` can tune ``arch``: a network, alone or as ``<network>@region``."""
+    base, marker, group = arch.lower().partition(MARKER)
+    return is_network(base) and (not marker or bool(group))
+
+
 def uses_network(arch: str) -> bool:
     """Whether ``arch`` is a network or an ensemble with a network member (also as
     ``...@region``)."""

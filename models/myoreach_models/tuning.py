@@ -14,9 +14,11 @@ from rich.progress import Progress
 
 from myoreach_models.classifier import ClassifierError
 from myoreach_models.datasets.window_set import WindowSet
-from myoreach_models.factory import is_network, make_classifier
+from myoreach_models.evaluation import fit_validated
+from myoreach_models.factory import is_tunable, make_classifier
 from myoreach_models.hyperparameters import SEARCH_SPACE, Hyperparameters
 from myoreach_models.neural import NeuralClassifier, TrainingOptions
+from myoreach_models.subclasses import SubclassClassifier
 
 
 def suggest(trial: optuna.Trial) -> Hyperparameters:
@@ -34,21 +36,28 @@ def make_objective(
     arch: str, train: WindowSet, validation: WindowSet, options: TrainingOptions
 ) -> Callable[[optuna.Trial], float]:
     """Objective: best validation accuracy of ``arch`` trained with the trial's parameters;
-    reports every epoch so the pruner can stop bad trials early."""
-    if not is_network(arch):
-        raise ClassifierError(f"tune works on networks (mlcnn, cnn, ...), not {arch!r}")
+    reports every epoch so the pruner can stop bad trials early.
+
+    ``arch`` is a network or ``<network>@region`` (then ``train`` and ``validation`` need the
+    ``region`` group; the pruner sees the sub-class accuracy of each epoch, the objective is
+    the accuracy of the classes)."""
+    if not is_tunable(arch):
+        raise ClassifierError(
+            f"tune works on networks (mlcnn, cnn, ..., also as <network>@region), not {arch!r}"
+        )
 
     def objective(trial: optuna.Trial) -> float:
         clf = make_classifier(arch, suggest(trial), replace(options, seed=trial.number))
-        assert isinstance(clf, NeuralClassifier)
+        net = clf.inner if isinstance(clf, SubclassClassifier) else clf
+        assert isinstance(net, NeuralClassifier)
 
         def on_epoch(epoch: int, acc: float) -> None:
             trial.report(acc, epoch)
             if trial.should_prune():
                 raise optuna.TrialPruned()
 
-        clf.on_epoch = on_epoch
-        report = clf.fit(train.windows, train.labels, (validation.windows, validation.labels))
+        net.on_epoch = on_epoch
+        report = fit_validated(clf, train, validation)
         assert report.validation_accuracy is not None
         return report.validation_accuracy
 

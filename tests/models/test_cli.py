@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import typer
 from typer.testing import CliRunner
@@ -211,7 +212,41 @@ def test_bench_models_times_plain_and_sub_class_models():
 
 
 def test_tune_refuses_a_non_network_and_names_the_networks(app, recordings):
+    base = ["tune", "--dataset", "synthetic", "--data", str(recordings), "--arch"]
+    for arch in ("lda-htd@region", "lda-htd", "mlcnn@", "mlcnn+lda-htd"):
+        res = CliRunner().invoke(app, [*base, arch])
+        assert res.exit_code == 2 and "Traceback" not in res.output, arch
+        assert "must be a network" in res.output and "mlcnn-xsession" in res.output
+
+
+def test_tune_a_sub_class_network_scores_the_classes(app, recordings, tmp_path, monkeypatch):
+    """``tune --arch mlcnn@region``: each trial's value is the accuracy of the *classes* on the
+    validation recordings, recomputed here from a model retrained with the trial's values."""
+    import optuna
+
+    from myoreach_models.datasets.synthetic import load_recordings, recordings_windows
+    from myoreach_models.evaluation import fit_validated, split_validation
+    from myoreach_models.factory import make_classifier
+    from myoreach_models.hyperparameters import Hyperparameters
+    from myoreach_models.neural import TrainingOptions
+
+    monkeypatch.setenv("MYOREACH_DATA_DIR", str(tmp_path))
+    storage = f"sqlite:///{tmp_path / 'tune.db'}"
     args = ["tune", "--dataset", "synthetic", "--data", str(recordings), "--arch", "mlcnn@region"]
-    res = CliRunner().invoke(app, args)
-    assert res.exit_code == 2 and "Traceback" not in res.output
-    assert "must be a network" in res.output and "mlcnn-xsession" in res.output
+    opts = ["--trials", "2", "--epochs", "2", "--threads", "1", "--increment", "225"]
+    res = CliRunner().invoke(
+        app, [*args, *opts, "--storage", storage, "--plot-dir", str(tmp_path), "--json"]
+    )
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["study"] == "mlcnn@region-synthetic-paper-all"
+    study = optuna.load_study(study_name=out["study"], storage=storage)
+    trial = study.trials[0]
+    full = recordings_windows(load_recordings(recordings), increment=225, settle=1.0)
+    fit, val = split_validation(full, 0.2, 0, "recording")
+    options = TrainingOptions(epochs=2, patience=0, threads=1, seed=trial.number)
+    clf = make_classifier("mlcnn@region", Hyperparameters(**trial.params), options)
+    fit_validated(clf, fit, val)
+    # two regions: rest + 3 directions x 2 regions sub-classes inside, 4 classes outside
+    assert clf.class_of is not None and len(clf.class_of) == 7
+    assert trial.value == pytest.approx(np.mean(clf.predict(val.windows) == val.labels))

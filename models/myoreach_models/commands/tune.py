@@ -67,7 +67,9 @@ def tune_cmd(
     protocol: Annotated[ProtocolName, typer.Option(help="paper, within, level50.")] = (
         ProtocolName.paper
     ),
-    arch: Annotated[str, typer.Option(help="Network to tune (mlcnn, cnn, ...).")] = "mlcnn",
+    arch: Annotated[
+        str, typer.Option(help="Network to tune (mlcnn, cnn, ..., or <network>@region).")
+    ] = "mlcnn",
     trials: Annotated[int, typer.Option(help="Number of trials to run.")] = 50,
     epochs: Annotated[int, typer.Option(help="Maximum epochs per trial.")] = 10,
     subjects: Annotated[
@@ -103,7 +105,7 @@ def tune_cmd(
     best trial and the parameter importances and save their plots. Several machines sharing
     one --storage URL (e.g. PostgreSQL) work on the same study."""
     from myoreach.settings import Settings
-    from myoreach_models.factory import NETWORK_ARCHS, is_network
+    from myoreach_models.factory import NETWORK_ARCHS, is_tunable
     from myoreach_models.neural import TrainingOptions
     from myoreach_models.tuning import importances, make_objective, run_study, save_plots
 
@@ -113,8 +115,11 @@ def tune_cmd(
         fail("--settle must be >= 0")
     if subsample < 1:
         fail("--subsample must be >= 1")
-    if not is_network(arch):
-        fail(f"--arch must be a network ({', '.join(NETWORK_ARCHS)}), got {arch!r}")
+    if not is_tunable(arch):
+        fail(
+            f"--arch must be a network ({', '.join(NETWORK_ARCHS)}), also as "
+            f"<network>@region, got {arch!r}"
+        )
     if not data.is_dir():
         fail(f"--data {data}: no such directory")
     if region not in ("L", "M", "R", "all"):
