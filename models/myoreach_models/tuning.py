@@ -32,6 +32,24 @@ def suggest(trial: optuna.Trial) -> Hyperparameters:
     return Hyperparameters(**values)
 
 
+#: User attribute marking the trial of Table 1's defaults (``run_study(include_defaults=True)``).
+DEFAULTS_ATTR = "table1_defaults"
+
+
+def table1_params() -> dict[str, Any]:
+    """Table 1's defaults as a trial's parameters; ``l2_reg`` (no penalty by default) becomes the
+    lowest value of its range, 1e-7, a negligible penalty."""
+    params = Hyperparameters().to_dict()
+    if params["l2_reg"] is None:
+        params["l2_reg"] = float(SEARCH_SPACE["l2_reg"][0])
+    return params
+
+
+def defaults_trial(study: optuna.Study) -> optuna.trial.FrozenTrial | None:
+    """The study's trial of Table 1's defaults, or None."""
+    return next((t for t in study.trials if t.user_attrs.get(DEFAULTS_ATTR)), None)
+
+
 def make_objective(
     arch: str, train: WindowSet, validation: WindowSet, options: TrainingOptions
 ) -> Callable[[optuna.Trial], float]:
@@ -71,9 +89,13 @@ def run_study(
     storage: str | None,
     seed: int = 0,
     progress: bool = True,
+    include_defaults: bool = False,
 ) -> optuna.Study:
     """Create or resume ``study_name`` on ``storage`` (any SQLAlchemy URL; None = memory) and
-    run ``n_trials`` more trials (TPE sampler, median pruner), with a progress bar."""
+    run ``n_trials`` more trials (TPE sampler, median pruner), with a progress bar.
+
+    ``include_defaults``: the first of them is Table 1's defaults (:func:`table1_params`),
+    unless the study already has that trial, so the study says whether tuning beats them."""
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(
         study_name=study_name,
@@ -83,6 +105,8 @@ def run_study(
         pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=2),
         load_if_exists=True,
     )
+    if include_defaults and defaults_trial(study) is None:
+        study.enqueue_trial(table1_params(), user_attrs={DEFAULTS_ATTR: True})
     with Progress(console=Console(stderr=True), disable=not progress, transient=True) as bar:
         task = bar.add_task(f"tuning {study_name}", total=n_trials)
 

@@ -194,6 +194,38 @@ def test_tune_runs_trials_on_the_database(app, recordings, tmp_path, monkeypatch
     assert out["n_train_windows"] == (len(fit) + 1) // 2
     assert out["n_validation_windows"] == (len(val) + 1) // 2
     assert sum(out["states"].values()) == 2
+    assert out["defaults_trial"] is None  # not asked for
+
+
+def test_tune_include_defaults_runs_table1_first_and_once(app, recordings, tmp_path, monkeypatch):
+    import optuna
+
+    monkeypatch.setenv("MYOREACH_DATA_DIR", str(tmp_path))
+    storage = f"sqlite:///{tmp_path / 'tune.db'}"
+    args = ["tune", "--dataset", "synthetic", "--data", str(recordings), "--arch", "cnn"]
+    opts = ["--trials", "2", "--epochs", "1", "--threads", "1", "--increment", "225"]
+    more = ["--include-defaults", "--storage", storage, "--plot-dir", str(tmp_path), "--json"]
+    first = CliRunner().invoke(app, [*args, *opts, *more])
+    assert first.exit_code == 0, first.output
+    out = json.loads(first.stdout)
+    assert out["defaults_trial"] == 0 and out["defaults_state"] == "COMPLETE"
+    study = optuna.load_study(study_name=out["study"], storage=storage)
+    assert study.trials[0].params == {
+        "learning_rate": 1e-3,
+        "num_filters_1": 32,
+        "num_filters_2": 64,
+        "dropout_rate": 0.5,
+        "dense_units": 128,
+        "batch_size": 64,
+        "l2_reg": 1e-7,  # Table 1: none; the lowest penalty of the range
+    }
+    assert out["defaults_value"] == study.trials[0].value
+    assert study.trials[1].params != study.trials[0].params  # then TPE draws
+    again = CliRunner().invoke(app, [*args, *opts, *more])  # resuming: not a second time
+    assert again.exit_code == 0, again.output
+    study = optuna.load_study(study_name=out["study"], storage=storage)
+    assert len(study.trials) == 4
+    assert sum(bool(t.user_attrs.get("table1_defaults")) for t in study.trials) == 1
 
 
 def test_bench_models_times_plain_and_sub_class_models():

@@ -96,6 +96,12 @@ def tune_cmd(
         bool,
         typer.Option("--mvc", help="synthetic: divide each channel by its date group's MVC."),
     ] = False,
+    include_defaults: Annotated[
+        bool,
+        typer.Option(
+            "--include-defaults", help="Make the first trial Table 1's defaults (a baseline)."
+        ),
+    ] = False,
     plot_dir: Annotated[Path, typer.Option(help="Where the plots go.")] = Path("plots"),
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     seed: Annotated[int, typer.Option(help="Sampler seed.")] = 0,
@@ -107,7 +113,13 @@ def tune_cmd(
     from myoreach.settings import Settings
     from myoreach_models.factory import NETWORK_ARCHS, is_tunable
     from myoreach_models.neural import TrainingOptions
-    from myoreach_models.tuning import importances, make_objective, run_study, save_plots
+    from myoreach_models.tuning import (
+        defaults_trial,
+        importances,
+        make_objective,
+        run_study,
+        save_plots,
+    )
 
     if trials < 1 or epochs < 1:
         fail("--trials and --epochs must be >= 1")
@@ -147,12 +159,14 @@ def tune_cmd(
             train = train.subset(np.arange(0, len(train), subsample))
             val = val.subset(np.arange(0, len(val), subsample))
         opts = TrainingOptions(epochs=epochs, patience=0, threads=threads)
-        study = run_study(make_objective(arch, train, val, opts), trials, name, url, seed)
+        objective = make_objective(arch, train, val, opts)
+        study = run_study(objective, trials, name, url, seed, include_defaults=include_defaults)
     except user_errors() as exc:
         fail(str(exc))
     imp = importances(study)
     plots = save_plots(study, plot_dir)
     best = study.best_trial
+    baseline = defaults_trial(study)
     result = {
         "study": name,
         "storage": url,
@@ -166,11 +180,18 @@ def tune_cmd(
         "best_params": best.params,
         "importances": imp,
         "plots": [str(p) for p in plots],
+        "defaults_trial": None if baseline is None else baseline.number,
+        "defaults_state": None if baseline is None else baseline.state.name,
+        "defaults_value": None if baseline is None else baseline.value,
     }
     if as_json:
         typer.echo(json.dumps(result))
         return
     console.print(f"best trial {best.number}: validation accuracy {best.value:.4f}")
+    if baseline is not None:
+        done = baseline.state.name == "COMPLETE" and baseline.value is not None
+        value = f"{baseline.value:.4f}" if done else baseline.state.name.lower()
+        console.print(f"Table 1's defaults (trial {baseline.number}): {value}")
     for k, v in best.params.items():
         console.print(f"  {k} = {v}")
     if imp:
