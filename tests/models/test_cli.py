@@ -70,6 +70,25 @@ def test_evaluate_takes_tuned_hyperparameters(app, recordings, tmp_path):
         assert "error:" in res.output and "Traceback" not in res.output
 
 
+def test_seed_varies_the_training_only_and_is_recorded(app, recordings, tmp_path):
+    args = ["evaluate", "--dataset", "synthetic", "--data", str(recordings), "--protocol"]
+    args += ["paper", "--arch", "cnn", "--epochs", "2", "--threads", "1", "--json"]
+    runs = {}
+    for extra in ([], ["--seed", "0"], ["--seed", "1"]):
+        res = CliRunner().invoke(app, [*args, *extra])
+        assert res.exit_code == 0, res.output
+        runs[" ".join(extra)] = json.loads(res.stdout)
+    default, zero, one = runs[""], runs["--seed 0"], runs["--seed 1"]
+    assert default["seed"] == 0 and one["seed"] == 1
+    assert zero["confusion_matrix"] == default["confusion_matrix"]  # 0 is the default
+    assert one["confusion_matrix"] != default["confusion_matrix"]  # other weights, shuffling
+    # the same test windows either way: the splits do not depend on the seed
+    assert sum(map(sum, one["confusion_matrix"])) == sum(map(sum, default["confusion_matrix"]))
+    table = ["results-table", "--synthetic-data", str(recordings), "--archs", "cnn"]
+    res = CliRunner().invoke(app, [*table, "--seed", "1", "--cache", str(tmp_path)])
+    assert res.exit_code == 2 and "needs a --label" in res.output
+
+
 def test_evaluate_bad_input_exits_cleanly(app, recordings, tmp_path):
     runner = CliRunner()
     cases = [

@@ -66,10 +66,12 @@ def run_evaluation(
     patience: int | None = None,
     mvc: bool = False,
     mvc_error: float = 0.0,
+    seed: int = 0,
 ) -> dict[str, Any]:
     """Run one evaluation and return its result dict (see :mod:`myoreach_models.evaluation`);
     ``mvc`` (synthetic only) divides each recording by its date group's MVC, each reference
-    off by ``exp(N(0, mvc_error))``."""
+    off by ``exp(N(0, mvc_error))``; ``seed`` seeds the models' training (weights, shuffling,
+    augmentation; the splits stay fixed), recorded as ``"seed"``."""
     from myoreach_models.datasets.synthetic import PAPER_SETTLE_S
     from myoreach_models.evaluation import (
         RunResult,
@@ -80,7 +82,7 @@ def run_evaluation(
     from myoreach_models.factory import make_classifier
 
     make_classifier(arch)  # fail early on a bad name
-    make = maker(arch, hp, epochs=epochs, threads=threads, patience=patience)
+    make = maker(arch, hp, epochs=epochs, seed=seed, threads=threads, patience=patience)
     console = err_console()
 
     def report(unit: int, res: RunResult) -> None:
@@ -115,6 +117,7 @@ def run_evaluation(
             data, protocol, make, subjects=subjects, progress=progress, on_result=report
         )
     result["arch"] = arch
+    result["seed"] = seed
     if hp is not None:
         result["hyperparameters"] = hp.to_dict()
     return result
@@ -181,6 +184,9 @@ def evaluate_cmd(
             "date group (seed 0): unreliable MVC trials."
         ),
     ] = 0.0,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the models' training (the splits stay fixed).")
+    ] = 0,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     plot_dir: Annotated[
@@ -221,6 +227,7 @@ def evaluate_cmd(
             patience=patience,
             mvc=mvc,
             mvc_error=mvc_error,
+            seed=seed,
         )
         if plot_dir is not None:
             from myoreach_models.plots import plot_confusion

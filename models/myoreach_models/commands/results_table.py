@@ -152,6 +152,10 @@ def results_table_cmd(
             help="Synthetic: divide each channel by its date group's MVC (rows 'arch (MVC)').",
         ),
     ] = False,
+    seed: Annotated[
+        int,
+        typer.Option(help="Seed of the models' training (splits fixed); not 0 needs --label."),
+    ] = 0,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     only_cached: Annotated[
         bool, typer.Option(help="Render the cached runs only; skip (do not run) missing ones.")
@@ -194,6 +198,8 @@ def results_table_cmd(
     hyper = parse_hyperparameters(hp)
     if hyper is not None and not label:
         fail("--hp needs a --label (it names the rows and the cache entries)")
+    if seed and not label:
+        fail("--seed other than 0 needs a --label (it names the rows and the cache entries)")
 
     console = err_console()
     cache.mkdir(parents=True, exist_ok=True)
@@ -235,6 +241,7 @@ def results_table_cmd(
                     hp=hyper,
                     patience=patience,
                     mvc=mvc,
+                    seed=seed,
                 )
                 suffix = ", ".join((["MVC"] if mvc else []) + ([label] if label else []))
                 if suffix:
