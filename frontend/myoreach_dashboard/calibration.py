@@ -30,7 +30,6 @@ from myoreach.patient.protocol import REGION_HAND_XY
 from myoreach.recording import Recording
 from myoreach.signal import DEFAULT_WINDOW_INCREMENT, PreprocessConfig
 from myoreach.signal.errors import SignalError
-from myoreach.signal.normalisation import check_mvc
 from myoreach_dashboard.calibration_store import StoredCalibration
 from myoreach_dashboard.emg_quality import ChannelQuality, check_quality
 from myoreach_dashboard.patient_emg import PatientEmg
@@ -211,9 +210,12 @@ def train_region_models(
             recs = [replace(r, subject=0, date_group=k) for k, r in enumerate(recs)]
         # the windows right after each cue change carry the cue's label before the patient
         # has answered it (reaction time, force ramp): left out of training
-        windows = recordings_windows(
-            recs, PreprocessConfig(notch_hz=mains_hz), settle=training_settle(recs), mvc=refs
-        )
+        try:
+            windows = recordings_windows(
+                recs, PreprocessConfig(notch_hz=mains_hz), settle=training_settle(recs), mvc=refs
+            )
+        except SignalError as e:  # e.g. a bad MVC vector
+            raise ValueError(f"region {region}: {e}") from e
         if len(windows) < 10:
             raise ValueError(f"region {region}: too few windows ({len(windows)}) to train")
         train, test = split_validation(windows, 0.2, seed)
@@ -238,10 +240,7 @@ def _session_refs(
         return None
     if len(refs) != len(recs):
         raise ValueError(f"region {region}: {len(refs)} MVC references for {len(recs)} recordings")
-    try:
-        return {(0, k): check_mvc(ref, N_CHANNELS) for k, ref in enumerate(refs)}
-    except SignalError as e:
-        raise ValueError(f"region {region}: {e}") from e
+    return {(0, k): np.asarray(ref, dtype=np.float64) for k, ref in enumerate(refs)}
 
 
 def mvc_plan(

@@ -68,12 +68,20 @@ def protocol_mvc(
                 f"MVC normalisation needs the 11 MVC trials of subject {subject}, date group "
                 f"{date} in {Path(data_dir) / 'mvc'}; missing: {', '.join(missing)}"
             )
-        try:
-            trials = {m: load_recording(p) for m, p in paths.items()}
-            refs[(subject, date)] = compute_mvc(trials, mains_hz).mvc
-        except (RecordingError, SignalError, OSError, ValueError) as exc:
-            raise DatasetError(f"MVC trials of subject {subject}, date {date}: {exc}") from exc
+        where = f"MVC trials of subject {subject}, date {date}"
+        refs[(subject, date)] = _trials_mvc(paths, mains_hz, where)
     return refs
+
+
+def _trials_mvc(
+    paths: dict[str, Path], mains_hz: float | None, where: str
+) -> npt.NDArray[np.float64]:
+    """(11,) MVC reference [V] of the trials ``muscle → file``; a DatasetError naming
+    ``where`` when a file is unreadable or a trial flat."""
+    try:
+        return compute_mvc({m: load_recording(p) for m, p in paths.items()}, mains_hz).mvc
+    except (RecordingError, SignalError, OSError, ValueError) as exc:
+        raise DatasetError(f"{where}: {exc}") from exc
 
 
 def folder_mvc(folder: Path, mains_hz: float | None) -> npt.NDArray[np.float64]:
@@ -96,10 +104,7 @@ def folder_mvc(folder: Path, mains_hz: float | None) -> npt.NDArray[np.float64]:
     if not paths:
         names = ", ".join(f"mvc_{m}.npz" for m in CHANNEL_NAMES[:2])
         raise DatasetError(f"no MVC trial ({names}, ...) in {folder}")
-    try:
-        return compute_mvc({m: load_recording(p) for m, p in paths.items()}, mains_hz).mvc
-    except (RecordingError, SignalError, OSError, ValueError) as exc:
-        raise DatasetError(f"MVC trials in {folder}: {exc}") from exc
+    return _trials_mvc(paths, mains_hz, f"MVC trials in {folder}")
 
 
 def recordings_mvc(
