@@ -249,7 +249,9 @@ def test_calibration_wizard_records_trains_and_drives_the_chain(
     """Record the protocol (virtual patient), train and register the model, then be the
     patient through the EMG chain: the on-screen arrow → the patient's sEMG → the host's
     pipeline (preprocessing, windows, the wizard's model, post-processing) → the arm."""
-    app = _app(db_url, tmp_path, grid, calibration_speedup=20.0)
+    # 5x: each 5 s phase shows for 1 s, so the page sees a push cue even when a loaded
+    # machine slows the refresh (at 20x a phase lasts 0.25 s and could be stepped over)
+    app = _app(db_url, tmp_path, grid, calibration_speedup=5.0)
     try:
         app.records.create_patient(PatientInput(code="P-300"))
         page = new_page()
