@@ -36,6 +36,17 @@ def _label(muscle: str) -> str:
     return muscle.replace("_", " ")
 
 
+def mvc_step_of_one_muscle(page) -> None:
+    """The MVC step with the first muscle recorded and the 10 others skipped, until stored."""
+    page.get_by_role("button", name="Start MVC step").click()
+    page.get_by_role("button", name="Record latissimus dorsi").click()
+    page.get_by_text(re.compile(r"Recorded latissimus dorsi \(contraction")).wait_for()
+    for m in CHANNEL_NAMES[1:]:
+        page.get_by_role("button", name="Skip muscle").click()
+        page.get_by_text(f"Skipped {_label(m)}").wait_for()
+    page.get_by_text(re.compile(r"Saved MVC calibration #\d+ \(1 trials\)")).wait_for()
+
+
 def test_mvc_step_records_skips_redoes_and_stores(
     db_url: str, tmp_path: Path, new_page, artifacts_dir: Path, grid: object
 ) -> None:
@@ -104,13 +115,7 @@ def test_wizard_trains_on_the_mvc_step_and_the_chain_uses_it(
         page = new_page()
         open_patient(page, app.url, "P-NORM")
         page.get_by_role("tab", name="Calibration").click()
-        page.get_by_role("button", name="Start MVC step").click()
-        page.get_by_role("button", name="Record latissimus dorsi").click()
-        page.get_by_text(re.compile(r"Recorded latissimus dorsi \(contraction")).wait_for()
-        for m in CHANNEL_NAMES[1:]:
-            page.get_by_role("button", name="Skip muscle").click()
-            page.get_by_text(f"Skipped {_label(m)}").wait_for()
-        page.get_by_text(re.compile(r"Saved MVC calibration #\d+ \(1 trials\)")).wait_for()
+        mvc_step_of_one_muscle(page)
         with app.session_factory() as db:
             cal = db.scalars(select(Calibration).where(Calibration.patient_id == pid)).one()
         page.get_by_role("button", name="Start protocol").click()
@@ -169,13 +174,7 @@ def test_relay_mode_panel_records_the_station_sensor(
         page = new_page()
         page.goto(f"http://127.0.0.1:{server.get_port()}/")
         page.get_by_text("Relay mode: the station's patient performs the cues.").wait_for()
-        page.get_by_role("button", name="Start MVC step").click()
-        page.get_by_role("button", name="Record latissimus dorsi").click()
-        page.get_by_text(re.compile(r"Recorded latissimus dorsi \(contraction")).wait_for()
-        for m in CHANNEL_NAMES[1:]:
-            page.get_by_role("button", name="Skip muscle").click()
-            page.get_by_text(f"Skipped {m.replace('_', ' ')}").wait_for()
-        page.get_by_text(re.compile(r"Saved MVC calibration #\d+ \(1 trials\)")).wait_for()
+        mvc_step_of_one_muscle(page)
         page.get_by_role("button", name="Start protocol").click()
         page.get_by_text(re.compile(r"push 10 N — \d s")).wait_for()
         page.get_by_text(re.compile(r"EMG quality")).first.wait_for()
