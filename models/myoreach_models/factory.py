@@ -11,7 +11,9 @@ Names:
   (LibEMG's pipeline), ``svm-td7-log``, ``lda-ls9-log-aug`` (amplitude augmentation); see
   :mod:`myoreach_models.classical`.
 - ``A+B[+...]``: an ensemble averaging the probabilities of its members, e.g.
-  ``lda-ls9-log-aug+mlcnn-robust`` (:mod:`myoreach_models.ensemble`).
+  ``lda-ls9-log-aug+mlcnn-robust`` (:mod:`myoreach_models.ensemble`). A member named twice
+  (``lda-ls9-log-aug+mlcnn-xsession+mlcnn-xsession``) is trained twice with different seeds
+  (:data:`REPEAT_SEED_STRIDE`): a seed ensemble.
 - ``<any of the above>@region``: trained on (region, direction) sub-classes, one model for all
   regions (:mod:`myoreach_models.subclasses`).
 """
@@ -55,6 +57,9 @@ ROBUST_GAIN: Final[float] = 3.0
 #: σ of the per-channel log gain of the ``-xsession`` networks: re-placed electrodes change
 #: each channel's gain by about ±20 % from day to day (placement and skin impedance).
 ELECTRODE_SIGMA: Final[float] = 0.2
+#: Seed offset of each repeat of a member in an ensemble (``lda-htd+mlcnn+mlcnn``: the second
+#: ``mlcnn`` trains with seed + 1000), so repeated members are independent trainings.
+REPEAT_SEED_STRIDE: Final[int] = 1000
 #: Gain range of the ``-aug`` classical models (×[1/2.5, 2.5], two copies).
 CLASSICAL_GAIN: Final[float] = 2.5
 
@@ -77,9 +82,14 @@ def make_classifier(
             raise ClassifierError(f"bad architecture {arch!r}: use <arch>{MARKER}region")
         return SubclassClassifier(make_classifier(base, hp, options, seed), group)
     if SEPARATOR in name:
-        return EnsembleClassifier(
-            [make_classifier(part, hp, options, seed) for part in name.split(SEPARATOR)]
-        )
+        members: list[IntentClassifier] = []
+        parts = name.split(SEPARATOR)
+        for i, part in enumerate(parts):
+            # the k-th repeat of a member trains with its own seed: a seed ensemble
+            offset = REPEAT_SEED_STRIDE * parts[:i].count(part)
+            opts_k = replace(options, seed=options.seed + offset) if options else None
+            members.append(make_classifier(part, hp, opts_k, seed + offset))
+        return EnsembleClassifier(members)
     if name in NETWORK_ARCHS:
         base, _, variant = name.partition("-")
         opts = options or TrainingOptions(seed=seed)

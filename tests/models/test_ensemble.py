@@ -1,15 +1,23 @@
-"""Ensembles: mean of the members' probabilities, round trip, refit of classical members."""
+"""Ensembles: mean of the members' probabilities, round trip, refit of classical members,
+seed ensembles."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from myoreach_models.classifier import ClassifierError
 from myoreach_models.ensemble import EnsembleClassifier
-from myoreach_models.factory import load_classifier, make_classifier, uses_network
+from myoreach_models.factory import (
+    REPEAT_SEED_STRIDE,
+    load_classifier,
+    make_classifier,
+    uses_network,
+)
 from myoreach_models.hyperparameters import Hyperparameters
-from myoreach_models.neural import TrainingOptions
+from myoreach_models.neural import NeuralClassifier, TrainingOptions
 
 from .synthetic_data import make_windows
 
@@ -55,3 +63,25 @@ def test_ensemble_refuses_bad_members():
     b.fit(xw[xy < 3], xy[xy < 3])  # b now knows three classes only
     with pytest.raises(ClassifierError, match="disagree"):
         ens._check_members()
+
+
+def test_a_repeated_member_is_trained_with_its_own_seed():
+    """``cnn+cnn`` is a seed ensemble: the second ``cnn`` trains with seed + 1000, and equals a
+    ``cnn`` trained alone with that seed."""
+    xw, xy = make_windows(n_per_class=60, seed=0)
+    tw, _ = make_windows(n_per_class=20, seed=1)
+    opts = replace(FAST, epochs=2, seed=1)
+    ens = make_classifier("lda-htd+cnn+cnn", SMALL_HP, opts, seed=1)
+    assert isinstance(ens, EnsembleClassifier) and ens.architecture == "lda-htd+cnn+cnn"
+    lda, first, second = ens.members
+    assert isinstance(first, NeuralClassifier) and isinstance(second, NeuralClassifier)
+    assert (first.options.seed, second.options.seed) == (1, 1 + REPEAT_SEED_STRIDE)
+    assert lda.hyperparameters()["seed"] == 1  # a member named once keeps the seed
+    ens.fit(xw, xy)
+    assert not np.allclose(first.predict_proba(tw), second.predict_proba(tw))
+    alone = make_classifier("cnn", SMALL_HP, replace(opts, seed=1 + REPEAT_SEED_STRIDE))
+    alone.fit(xw, xy)
+    np.testing.assert_array_equal(alone.predict_proba(tw), second.predict_proba(tw))
+    same = make_classifier("cnn", SMALL_HP, opts)
+    same.fit(xw, xy)
+    np.testing.assert_array_equal(same.predict_proba(tw), first.predict_proba(tw))
