@@ -16,7 +16,8 @@ commands into messages:
   (calibration wizard); ``emg_recorder()`` opens a lossless capture of every EMG sample
   (:class:`~myoreach_dashboard.relay_emg.RelayEmgRecorder`) for the wizard's recordings;
 - ``emergency_stop``: an ``estop`` (latched by the robot); shown at once, and until the robot
-  reports it (then the robot's own flag is shown: a new session re-arms the robot).
+  reports it (then the robot's own flag is shown; a robot's protective stop is shown as an
+  emergency stop too). Only ``reset`` (or the API's emergency-stop reset) clears it.
 
 It also keeps the host's latest status (:meth:`RelayStation.host_status`: the session's
 patient models loading, ready, or the error that keeps the host from classifying).
@@ -221,7 +222,12 @@ class RelayStation:
         """The latest state; ``intent`` is the class the robot's controller applies."""
         with self._lock:
             r = self._robot
-            estop = self._estop_latched or (r is not None and r.estopped)
+            # a protective (force) stop holds the arm like the e-stop and needs the same reset;
+            # while a reset is on its way the last robot state's flags are stale
+            robot_stop = (
+                r is not None and self._resetting is None and (r.estopped or r.protective_stop)
+            )
+            estop = self._estop_latched or robot_stop
             paused = self._paused or (r is not None and r.paused)
             safety: SafetyState = "emergency_stop" if estop else "paused" if paused else "ok"
             waiting = r is None or self._resetting is not None

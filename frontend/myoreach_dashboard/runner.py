@@ -180,7 +180,7 @@ class SessionRunner:
         with self._lock:
             if self.status in ("running", "paused"):
                 raise RunnerError("a session is already running; stop it first")
-            if self.status == "emergency_stop":
+            if self.status == "emergency_stop" or self.station.state().safety == "emergency_stop":
                 raise RunnerError("emergency stop is latched; reset the station first")
             local_chain = self.chain is not None and self.patient is not None
             if plan.source == "chain" and self.relay is None and not local_chain:

@@ -1,4 +1,5 @@
-"""Sessions: plan, start (no station: 503; with a station: running), stop, e-stop, trials."""
+"""Sessions: plan, start (no station: 503; with a station: running), stop, e-stop, trials;
+the station's emergency-stop reset."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import pytest
 from sqlalchemy import select
 
 from myoreach.api import StartCommand, StationClient
-from myoreach.storage import SessionEvent
+from myoreach.storage import AuditEntry, SessionEvent
 
 from .conftest import LiveServer, start_server
 from .seed import add_patient, add_session, metrics_row
@@ -109,6 +110,10 @@ class RecordingStation:
     async def emergency_stop(self, session_id: int) -> None:
         self.commands.append(("estop", session_id))
 
+    async def reset_estop(self, by: str) -> bool:
+        self.commands.append(("estop_reset", by))
+        return True
+
 
 @pytest.fixture(scope="module")
 def with_station(
@@ -145,3 +150,36 @@ def test_commands_are_forwarded_to_the_station(with_station) -> None:
     )
     assert station.commands[1] == ("estop", s["id"])
     assert _events(srv, s["id"]) == ["start_requested", "started", "emergency_stop"]
+
+
+def _audit(live: LiveServer, action: str) -> list[AuditEntry]:
+    with live.db() as db:
+        return list(db.scalars(select(AuditEntry).where(AuditEntry.action == action)))
+
+
+def test_estop_reset_is_forwarded_audited_and_needs_write(with_station) -> None:
+    srv, station = with_station
+    with srv.client(srv.token("clin", scope="read")) as c:
+        assert c.post("/api/v1/station/estop-reset").status_code == 403
+    assert ("estop_reset", "clin") not in station.commands
+    with srv.client(srv.token("clin")) as c:
+        r = c.post("/api/v1/station/estop-reset")
+    assert r.status_code == 200, r.text
+    assert r.json() == {"robot_confirmed": True}
+    assert station.commands[-1] == ("estop_reset", "clin")
+    [entry] = _audit(srv, "estop_reset")
+    assert (entry.actor, entry.target, entry.detail) == (
+        "clin",
+        "station",
+        {"robot_confirmed": True},
+    )
+
+
+def test_estop_reset_without_station_is_503_and_audited(
+    live: LiveServer, clin: httpx.Client
+) -> None:
+    r = clin.post("/api/v1/station/estop-reset")
+    assert r.status_code == 503 and "no station connected" in r.json()["error"]["message"]
+    [entry] = _audit(live, "estop_reset_failed")
+    assert entry.actor == "clin" and "no station connected" in entry.detail["reason"]
+    assert _audit(live, "estop_reset") == []

@@ -97,7 +97,7 @@ def test_round_trip_state_and_commands(tmp_path):
                 st.emergency_stop()
                 out["estop_view"] = st.state().safety
                 out["estop"] = await _next(robot, p.Estop)
-                # the robot confirms, later re-arms (a new session): the view follows it
+                # the robot confirms, later is reset: the view follows it
                 robot.publish(
                     p.RobotState(x=0.05, y=-0.5, estopped=True, t_sim=2.0, mode="open-loop")
                 )
@@ -108,6 +108,11 @@ def test_round_trip_state_and_commands(tmp_path):
                 )
                 await asyncio.to_thread(_until, lambda: st.state().t == 3.0)
                 out["rearmed_view"] = st.state().safety
+                # a protective (force) stop holds the arm like the e-stop: shown as one
+                robot.publish(p.RobotState(x=0.05, y=-0.5, protective_stop=True, t_sim=3.5,
+                                           mode="open-loop"))  # fmt: skip
+                await asyncio.to_thread(_until, lambda: st.state().t == 3.5)
+                out["protective_view"] = st.state().safety
                 st.emergency_stop()
                 st.reset(np.array([0.1, -0.5]))
                 out["reset"] = await _next(robot, p.SessionEvent)
@@ -140,7 +145,8 @@ def test_round_trip_state_and_commands(tmp_path):
     assert out["confirmed_view"] == "emergency_stop" and out["rearmed_view"] == "ok"
     assert out["reset"].kind == "reset"
     assert json.loads(out["reset"].detail) == {"x": 0.1, "y": -0.5}
-    assert out["reset_view"] == "ok"
+    assert out["protective_view"] == "emergency_stop"
+    assert out["reset_view"] == "ok"  # the last robot state (a stop) predates the reset
 
 
 def test_bad_commands_are_refused(tmp_path):

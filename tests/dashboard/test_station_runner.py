@@ -168,6 +168,23 @@ def test_emergency_stop_ends_session_and_blocks_start(
     assert runner.status == "idle"
 
 
+def test_a_stop_latched_at_the_station_blocks_start_until_reset(
+    runner: SessionRunner, patient_id: int, session_factory
+) -> None:
+    """A stop the runner did not press (the robot's own, or another client's) blocks a start
+    too; nothing is recorded until the station is reset."""
+    plan = SessionPlan(patient_id, None, "open-loop", "co-ptp")
+    runner.station.emergency_stop()
+    assert runner.status == "idle"
+    with pytest.raises(RunnerError, match="emergency stop is latched"):
+        runner.start(plan)
+    with session_factory() as db:
+        assert db.query(TrainingSession).filter_by(patient_id=patient_id).count() == 0
+    runner.reset()
+    assert runner.start(plan) > 0 and runner.status == "running"
+    runner.stop()
+
+
 def test_manual_source_follows_the_held_direction(runner: SessionRunner, patient_id: int) -> None:
     runner.start(SessionPlan(patient_id, None, "open-loop", "sine2", source="manual"))
     start = get_path("sine2").start

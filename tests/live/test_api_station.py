@@ -1,4 +1,5 @@
-"""``myoreach api`` forwards session commands to the live station (real sockets, real robot)."""
+"""``myoreach api`` forwards session commands to the live station (real sockets, real robot);
+a latched emergency stop refuses a new session until the station's reset endpoint clears it."""
 
 from __future__ import annotations
 
@@ -8,8 +9,10 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
+import numpy as np
 import pytest
 
 from myoreach.api.security import Passwords
@@ -83,7 +86,7 @@ def test_api_start_and_estop_reach_the_robot(live_settings, tmp_path):
     station = RobotStation()
     api_port = free_port()
 
-    async def go() -> tuple[list[str], int, p.RobotState, bool, str]:
+    async def go() -> tuple[list[str], int, p.RobotState, bool, str, tuple[Any, ...]]:
         async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
             proc = _api_process(tmp_path, db, relay.port, api_port)
             try:
@@ -136,22 +139,28 @@ def test_api_start_and_estop_reach_the_robot(live_settings, tmp_path):
                     service.publish_state()
                     latched = station.estopped
                     final = station.state()
-                    # a new session started through the API re-arms the robot
+                    # a new session does not clear the latched stop: its start is refused
                     r = await c.post("/api/v1/sessions", json=body)
-                    r = await c.post(f"/api/v1/sessions/{r.json()['id']}/start")
+                    sid2 = r.json()["id"]
+                    refused = await c.post(f"/api/v1/sessions/{sid2}/start")
+                    planned = (await c.get(f"/api/v1/sessions/{sid2}")).json()["status"]
+                    still_latched = station.estopped
+                    # the deliberate reset clears it, without moving the arm; then it starts
+                    reset = await c.post("/api/v1/station/estop-reset")
+                    after_reset = station.estopped
+                    moved = np.hypot(*np.subtract(station.state().position[:2], final.position[:2]))
+                    r = await c.post(f"/api/v1/sessions/{sid2}/start")
                     assert r.status_code == 200, r.text
-                    async with asyncio.timeout(5):
-                        while station.estopped:
-                            await asyncio.sleep(0.01)
                 for t in [*links, serving]:
                     t.cancel()
             finally:
                 proc.terminate()
                 proc.wait(10)
             state = p.RobotState(x=final.position[0], y=final.position[1], estopped=final.estop)
-            return kinds, sid, state, latched, status
+            second = (refused, planned, still_latched, reset, after_reset, moved)
+            return kinds, sid, state, latched, status, second
 
-    kinds, sid, state, latched, status = asyncio.run(go())
+    kinds, sid, state, latched, status, second = asyncio.run(go())
     # the e-stop also ends the trial (interrupted) and the session at the station
     assert kinds == [
         "session_start",
@@ -161,6 +170,11 @@ def test_api_start_and_estop_reach_the_robot(live_settings, tmp_path):
     ]
     assert status == "running"
     assert latched and state.estopped
+    refused, planned, still_latched, reset, after_reset, moved = second
+    assert refused.status_code == 503 and "latched" in refused.json()["error"]["message"]
+    assert planned == "planned" and still_latched
+    assert reset.status_code == 200 and reset.json() == {"robot_confirmed": True}
+    assert not after_reset and moved < 1e-3
     engine = make_engine(db)
     with make_session_factory(engine)() as s:
         row = s.get(TrainingSession, sid)

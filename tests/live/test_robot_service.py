@@ -1,9 +1,11 @@
-"""Robot process wrapper over real sockets: intents move the arm, a lost host means rest."""
+"""Robot process wrapper over real sockets: intents move the arm, a lost host means rest, a
+latched stop outlives a new session and only a reset clears it."""
 
 from __future__ import annotations
 
 import asyncio
 
+import numpy as np
 import pytest
 
 from myoreach.live import protocol as p
@@ -110,3 +112,82 @@ def test_session_start_switches_the_training_mode_at_rest(live_settings):
     assert after.mode == "closed-loop"
     assert refused.session_id == 8 and "mode must be" in refused.detail
     assert still.mode == "closed-loop"  # a refused mode changes nothing
+
+
+@pytest.mark.slow
+def test_a_new_session_does_not_clear_a_latched_stop_only_a_reset_does(live_settings):
+    """ISO 13850: a session_start while the e-stop is latched is refused and the arm stays
+    stopped; ``estop_reset`` clears the stop without moving the arm; intents move it again."""
+    import json
+
+    from myoreach_sim.station import RobotStation
+
+    station = RobotStation()
+
+    async def refusal(api: Peer) -> p.SessionEvent:
+        async with asyncio.timeout(5):
+            while True:
+                m = await api.recv()
+                if isinstance(m, p.SessionEvent) and m.kind == "start_refused":
+                    return m
+
+    async def push_right(host: Peer, n: int = 24) -> None:
+        for _ in range(n):
+            host.publish(p.Intent(cls=3, probabilities=[], intensity=0.5))
+            await asyncio.sleep(0.025)
+
+    async def go():
+        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
+            robot = Peer(relay.url, "robot", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=0.6)
+            host = Peer(relay.url, "host", TOKEN, timeout_s=0.6)
+            api = Peer(relay.url, "api", TOKEN, subscribe=["session.event"], timeout_s=0.6)
+            dash = Peer(relay.url, "dashboard", TOKEN, subscribe=["robot.state"], timeout_s=0.6)
+            links = [tg.create_task(x.run()) for x in (robot, host, api, dash)]
+            for x in (robot, host, api, dash):
+                await x.wait_connected()
+            serving = tg.create_task(RobotService(robot, station).run())
+            dash.publish(p.Estop(reason="test"))
+            await asyncio.sleep(0.2)
+            detail = json.dumps({"mode": "open-loop", "path": "circle", "patient_id": 1})
+            api.publish(p.SessionEvent(session_id=9, kind="session_start", detail=detail))
+            refused = await refusal(api)
+            await push_right(host)  # the patient pushes: nothing moves
+            latched = await latest_state(dash)
+            api.publish(p.SessionEvent(session_id=0, kind="estop_reset", detail="{}"))
+            await asyncio.sleep(0.2)
+            cleared = await latest_state(dash)
+            api.publish(p.SessionEvent(session_id=10, kind="session_start", detail=detail))
+            await push_right(host)
+            moving = await latest_state(dash)
+            again = api.recv_nowait()
+            while again is not None and not (
+                isinstance(again, p.SessionEvent) and again.kind == "start_refused"
+            ):
+                again = api.recv_nowait()
+            # a force spike on the handle latches a protective stop: reported, and it too
+            # survives a new session
+            station.apply_external_force(np.array([60.0, 0.0, 0.0]), 0.05)
+            await push_right(host, 12)
+            force_stop = await latest_state(dash)
+            api.publish(p.SessionEvent(session_id=11, kind="session_start", detail=detail))
+            refused_force = await refusal(api)
+            api.publish(p.SessionEvent(session_id=0, kind="estop_reset", detail="{}"))
+            await asyncio.sleep(0.2)
+            force_cleared = await latest_state(dash)
+            for t in [*links, serving]:
+                t.cancel()
+            return refused, latched, cleared, moving, again, (force_stop, refused_force,
+                                                               force_cleared)  # fmt: skip
+
+    refused, latched, cleared, moving, again, force = asyncio.run(go())
+    assert refused.session_id == 9 and "latched" in refused.detail
+    assert latched.estopped and latched.intent_cls == 0 and abs(latched.vx) < 1e-3
+    assert not cleared.estopped and not cleared.protective_stop
+    assert abs(cleared.x - latched.x) < 1e-4 and abs(cleared.y - latched.y) < 1e-4  # no motion
+    assert cleared.t_sim > latched.t_sim  # nor a clock restart
+    assert moving.x > cleared.x + 0.003 and moving.intent_cls == 3
+    assert again is None  # the second session_start was accepted
+    force_stop, refused_force, force_cleared = force
+    assert force_stop.protective_stop and not force_stop.estopped
+    assert refused_force.session_id == 11
+    assert not force_cleared.protective_stop

@@ -16,6 +16,7 @@ from myoreach.api.middleware import (
     UnhandledErrorMiddleware,
 )
 from myoreach.api.routers import audit, auth, health, models, patients, sessions
+from myoreach.api.routers import station as station_router
 from myoreach.api.security import LoginThrottle, Passwords
 from myoreach.api.settings import ApiSettings, resolve_jwt_secret
 from myoreach.api.station import NoStation, StationClient
@@ -63,7 +64,7 @@ def create_app(settings: ApiSettings, station: StationClient | None = None) -> F
     )
     install_error_handlers(app)
 
-    for module in (health, auth, patients, sessions, models, audit):
+    for module in (health, auth, patients, sessions, models, audit, station_router):
         app.include_router(module.router, prefix=API_PREFIX)
 
     app.add_middleware(UnhandledErrorMiddleware)

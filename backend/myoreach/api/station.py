@@ -55,6 +55,18 @@ class StationClient(Protocol):
         """Emergency stop: the robot halts at once, whatever the session state."""
         ...
 
+    async def reset_estop(self, by: str) -> bool:
+        """Clear the robot's latched emergency or protective stop (a deliberate reset; it does
+        not move the arm or start anything). ``by``: the user who asked.
+
+        Returns:
+            Whether the robot confirmed that no stop is latched any more.
+
+        Raises:
+            StationUnavailableError: the station is absent.
+        """
+        ...
+
 
 class NoStation:
     """Default station client: nothing is connected."""
@@ -71,4 +83,8 @@ class NoStation:
 
     async def emergency_stop(self, session_id: int) -> None:
         """Always refuse (the API still marks the session emergency-stopped)."""
+        raise StationUnavailableError(self.message)
+
+    async def reset_estop(self, by: str) -> bool:
+        """Always refuse."""
         raise StationUnavailableError(self.message)

@@ -240,6 +240,8 @@ class RobotState(_Base, tag="robot_state"):
         t_sim: simulation time [s].
         q: UR5 joint positions [rad], 6 values (empty if the robot does not report them).
         paused: the robot holds still on a ``pause`` session event until ``resume``.
+        protective_stop: protective (force-limit) stop latched; like the emergency stop it
+            holds the arm until a ``reset`` or ``estop_reset``.
     """
 
     TOPIC: ClassVar[str] = "robot.state"
@@ -256,6 +258,7 @@ class RobotState(_Base, tag="robot_state"):
     t_sim: float = 0.0
     q: list[float] = msgspec.field(default_factory=list)
     paused: bool = False
+    protective_stop: bool = False
 
 
 class SessionEvent(_Base, tag="session_event"):

@@ -10,9 +10,13 @@ emergency stop. The state is published on ``robot.state`` at ``state_hz``.
 
 Session events from the dashboard: ``pause`` holds the arm at rest (intents ignored) until
 ``resume``; ``reset`` (detail ``{"x": .., "y": ..}`` [m], optional) puts the arm at rest at
-that point and clears a latched emergency stop. A ``session_start`` (a clinician starting a
-new session through the API) also clears a latched emergency stop, without moving the arm
-or its clock, and switches the station to the session's training mode (its detail's
+that point and clears a latched emergency or protective stop. ``estop_reset`` (the API's
+``POST /api/v1/station/estop-reset``) clears the stops without moving the arm or its clock.
+
+A latched stop is cleared only by those two deliberate resets (ISO 13850: resetting an
+emergency stop is its own action, and starting is another). A ``session_start`` never clears
+it: while a stop is latched the robot answers ``start_refused`` and the arm stays stopped.
+A ``session_start`` switches the station to the session's training mode (its detail's
 ``mode``) if the arm is at rest; otherwise the robot answers ``mode_refused``.
 """
 
@@ -22,7 +26,7 @@ import asyncio
 import json
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
@@ -33,6 +37,10 @@ from myoreach_sim.controller import Mode
 from myoreach_sim.station import InvalidCommandError, RobotStation
 
 SUBSCRIPTIONS: tuple[str, ...] = ("intent", "estop", "presence", "session.event")
+#: Detail of the robot's ``start_refused`` answer to a ``session_start`` while a stop is latched.
+START_REFUSED: Final[str] = (
+    "the robot's emergency or protective stop is latched: reset it before starting a session"
+)
 
 
 @dataclass
@@ -87,6 +95,8 @@ class RobotService:
         self._reset: tuple[float, float] | None = None
         self._reset_due = False
         self._rearm_due = False
+        self._start_due: int | None = None  # session id of a session_start to check
+        self._start_refused: int | None = None
         # training mode asked for by the last session_start: (session id, mode)
         self._mode_due: tuple[int, str] | None = None
         self._mode_refused: tuple[int, str] | None = None
@@ -130,7 +140,7 @@ class RobotService:
     def _session_event(self, msg: p.SessionEvent) -> None:
         """Closed loop: the simulated hand follows the trial's path; answer stats requests."""
         if msg.kind == "session_start":
-            self._rearm_due = True
+            self._start_due = msg.session_id
             mode = _session_mode(msg.detail)
             if mode is not None:
                 self._mode_due = (msg.session_id, mode)
@@ -144,6 +154,8 @@ class RobotService:
             self._hand = None
         elif msg.kind in ("pause", "resume"):
             self._paused = msg.kind == "pause"
+        elif msg.kind == "estop_reset":
+            self._rearm_due = True
         elif msg.kind == "reset":
             self._reset = _reset_point(msg.detail)
             self._reset_due = True
@@ -161,6 +173,7 @@ class RobotService:
         reset: tuple[bool, tuple[float, float] | None] | None = None,
         rearm: bool = False,
         mode: tuple[int, str] | None = None,
+        start: int | None = None,
     ) -> None:
         """Worker thread: apply commands, then step the station to ``t`` [s]."""
         st = self.station
@@ -183,6 +196,8 @@ class RobotService:
             pending = []  # stamped on the old clock
         if estop:
             st.estop()
+        if start is not None and (st.estopped or st.protective_stop):
+            self._start_refused = start  # a new session does not clear a stop
         if self._paused:
             pending = []
             rest = True
@@ -217,10 +232,17 @@ class RobotService:
             self._reset_due = False
             rearm, self._rearm_due = self._rearm_due, False
             mode, self._mode_due = self._mode_due, None
+            start, self._start_due = self._start_due, None
             now = time.monotonic()
+            t = self.station_time(now)
             await asyncio.to_thread(
-                self._advance, pending, rest, estop, self.station_time(now), reset, rearm, mode
+                self._advance, pending, rest, estop, t, reset, rearm, mode, start
             )
+            if self._start_refused is not None:
+                sid, self._start_refused = self._start_refused, None
+                self.peer.publish(
+                    p.SessionEvent(session_id=sid, kind="start_refused", detail=START_REFUSED)
+                )
             if self._mode_refused is not None:
                 sid, why = self._mode_refused
                 self._mode_refused = None
@@ -245,6 +267,7 @@ class RobotService:
                 fy=s.ft_force[1],
                 mode=s.mode,
                 estopped=s.estop,
+                protective_stop=s.protective_stop,
                 intent_cls=s.intent,
                 intent_seq=self.last_intent_seq,
                 t_sim=s.t,

@@ -6,6 +6,12 @@ events (``session_start`` + ``trial_start``, ``trial_end`` + ``session_end``, or
 ``estop`` (then, once the robot reports the stop or after :data:`ESTOP_CONFIRM_S`, an
 ``interrupted`` trial end and the session end), and closes; the robot, host, sensor and
 station recorder act on them.
+
+Before a session starts, the client reads the robot's state: while the robot reports a
+latched emergency or protective stop, the start is refused (the API answers 503 and the
+session stays planned). :meth:`LiveStationClient.reset_estop` sends ``estop_reset``, the
+deliberate reset that clears it (the robot itself also refuses a ``session_start`` while a
+stop is latched; see :mod:`myoreach.live.robot_service`).
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+from collections.abc import AsyncIterator, Callable
 from typing import Any, Final
 
 from websockets.asyncio.client import ClientConnection, connect
@@ -25,18 +32,41 @@ from myoreach.live.settings import LiveSettings
 #: Longest wait for the robot to report an emergency stop before the session is ended [s]
 #: (so the recorder stores the stopped state; the stop itself does not wait for it).
 ESTOP_CONFIRM_S: Final[float] = 0.5
+#: How long a session start reads the robot's states for a latched stop [s]. The robot
+#: publishes at 60 Hz; a start refuses only if every state in this time reports the stop, so
+#: a reset sent just before is not undone by a state published before the robot applied it.
+STOP_CHECK_S: Final[float] = 0.3
+#: Why a session start is refused while the robot reports a latched stop.
+STOP_LATCHED: Final[str] = (
+    "the robot's emergency or protective stop is latched: reset it (POST "
+    "/api/v1/station/estop-reset, or Reset emergency stop on the dashboard), then start again"
+)
 
 
-async def _robot_estopped(ws: ClientConnection) -> None:
-    """Return at the first ``robot.state`` with the emergency stop latched."""
-    while True:
-        frame = await ws.recv()
-        if not isinstance(frame, bytes):
-            continue
-        with contextlib.suppress(p.ProtocolError):
-            msg = p.decode(frame)
-            if isinstance(msg, p.RobotState) and msg.estopped:
-                return
+def _stopped(msg: p.RobotState) -> bool:
+    """The robot reports a latched emergency or protective stop."""
+    return msg.estopped or msg.protective_stop
+
+
+async def _watch_robot(
+    ws: ClientConnection, wait_s: float, until: Callable[[p.RobotState], bool]
+) -> tuple[p.RobotState | None, int]:
+    """Read ``robot.state`` for at most ``wait_s`` [s], stopping at the first one ``until``
+    accepts; returns it (``None`` if none did) and how many states were read."""
+    seen = 0
+    with contextlib.suppress(TimeoutError):
+        async with asyncio.timeout(wait_s):
+            while True:
+                frame = await ws.recv()
+                if not isinstance(frame, bytes):
+                    continue
+                with contextlib.suppress(p.ProtocolError):
+                    msg = p.decode(frame)
+                    if isinstance(msg, p.RobotState):
+                        seen += 1
+                        if until(msg):
+                            return msg, seen
+    return None, seen
 
 
 class LiveStationClient:
@@ -54,10 +84,13 @@ class LiveStationClient:
         self.timeout_s = timeout_s
         self._seq = 0
 
-    async def _send(self, messages: list[p.Message], then: list[p.Message] | None = None) -> None:
-        """Send ``messages``; with ``then``, wait (at most :data:`ESTOP_CONFIRM_S`) for a
-        robot state that reports the emergency stop before sending those."""
-        subscribe = ["robot.state"] if then else []
+    @contextlib.asynccontextmanager
+    async def _connect(self, subscribe: list[str]) -> AsyncIterator[ClientConnection]:
+        """One connection to the relay as role ``api``, subscribed to ``subscribe``.
+
+        Raises:
+            StationUnavailableError: the relay cannot be reached or refuses the token.
+        """
         try:
             async with connect(self.url, open_timeout=self.timeout_s, ping_interval=None) as ws:
                 hello = p.Hello(role="api", token=self._token, name="api", subscribe=subscribe)
@@ -66,18 +99,24 @@ class LiveStationClient:
                 if not isinstance(reply, p.Welcome):
                     detail = reply.detail if isinstance(reply, p.ErrorReply) else repr(reply)
                     raise StationUnavailableError(f"relay refused the API: {detail}")
-                for msg in messages:
-                    await ws.send(p.encode(self._stamp(msg)))
-                if then:
-                    with contextlib.suppress(TimeoutError):
-                        async with asyncio.timeout(ESTOP_CONFIRM_S):
-                            await _robot_estopped(ws)
-                    for msg in then:
-                        await ws.send(p.encode(self._stamp(msg)))
+                yield ws
         except (OSError, TimeoutError, ConnectionClosed, InvalidHandshake) as exc:
             raise StationUnavailableError(
                 f"station relay at {self.url} unreachable: {exc}"
             ) from exc
+
+    async def _publish(self, ws: ClientConnection, messages: list[p.Message]) -> None:
+        for msg in messages:
+            await ws.send(p.encode(self._stamp(msg)))
+
+    async def _send(self, messages: list[p.Message], then: list[p.Message] | None = None) -> None:
+        """Send ``messages``; with ``then``, wait (at most :data:`ESTOP_CONFIRM_S`) for a
+        robot state that reports the emergency stop before sending those."""
+        async with self._connect(["robot.state"] if then else []) as ws:
+            await self._publish(ws, messages)
+            if then:
+                await _watch_robot(ws, ESTOP_CONFIRM_S, lambda m: m.estopped)
+                await self._publish(ws, then)
 
     def _stamp(self, msg: p.Message) -> p.Message:
         msg.seq = self._seq
@@ -86,14 +125,33 @@ class LiveStationClient:
         return msg
 
     async def start_session(self, command: StartCommand) -> dict[str, Any]:
-        """Announce the session and start its first trial."""
+        """Announce the session and start its first trial, unless the robot reports a latched
+        stop for :data:`STOP_CHECK_S` (no robot state at all: no check, the robot refuses).
+
+        Raises:
+            StationUnavailableError: relay unreachable, or :data:`STOP_LATCHED`.
+        """
         info = {"mode": command.mode, "path": command.path, "patient_id": command.patient_id}
         sid = command.session_id
-        await self._send([
-            p.SessionEvent(session_id=sid, kind="session_start", detail=json.dumps(info)),
-            p.SessionEvent(session_id=sid, kind="trial_start", detail=f"0:{command.path}"),
-        ])  # fmt: skip
+        async with self._connect(["robot.state"]) as ws:
+            clear, seen = await _watch_robot(ws, STOP_CHECK_S, lambda m: not _stopped(m))
+            if clear is None and seen:
+                raise StationUnavailableError(STOP_LATCHED)
+            await self._publish(ws, [
+                p.SessionEvent(session_id=sid, kind="session_start", detail=json.dumps(info)),
+                p.SessionEvent(session_id=sid, kind="trial_start", detail=f"0:{command.path}"),
+            ])  # fmt: skip
         return {"relay": self.url, **info}
+
+    async def reset_estop(self, by: str) -> bool:
+        """Send ``estop_reset`` (clears the robot's latched emergency and protective stops
+        without moving the arm); ``True`` once a robot state reports no stop within
+        :data:`ESTOP_CONFIRM_S`, ``False`` if none did (no robot, or it is still stopping)."""
+        reset = p.SessionEvent(session_id=0, kind="estop_reset", detail=json.dumps({"by": by}))
+        async with self._connect(["robot.state"]) as ws:
+            await self._publish(ws, [reset])
+            clear, _ = await _watch_robot(ws, ESTOP_CONFIRM_S, lambda m: not _stopped(m))
+        return clear is not None
 
     async def trial_start(self, session_id: int, index: int, path: str) -> None:
         """Start pass ``index`` (0-based) of a multi-pass session on ``path``."""
