@@ -281,8 +281,15 @@ def mvc_plan(
         else:
             refs[region] = [c.mvc for c in cals if c is not None]
             which = ", ".join(str(i) for i in ids)
+            guessed = sorted({m.replace("_", " ") for c in cals if c is not None
+                              for m in c.estimated})  # fmt: skip
+            caveat = (
+                f"; estimated, not measured: {', '.join(guessed)} (their %MVC reads high)"
+                if guessed
+                else ""
+            )
             lines.append(
-                f"Region {region}: divided by the MVC step (calibration {which}); live, the "
-                "host divides by the patient's latest calibration."
+                f"Region {region}: divided by the MVC step (calibration {which}{caveat}); live, "
+                "the host divides by the patient's latest calibration."
             )
     return refs, lines

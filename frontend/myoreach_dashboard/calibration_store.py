@@ -3,9 +3,10 @@
 :func:`save_mvc_calibration` writes each muscle's MVC trial in the project's recording format
 (``mvc_<muscle>.npz``, label 0, force level 0, as ``synth-protocol`` writes MVC trials) into a
 fresh folder, registers each in the ``recordings`` table (kind ``mvc``) and the MVC vector in
-the ``calibrations`` table (what the REST API's ``/patients/{id}/calibrations`` lists), in one
-database transaction. A failure anywhere removes the folder and writes no row. Stopping the
-wizard midway never calls it: nothing half-done is stored.
+the ``calibrations`` table (what the REST API's ``/patients/{id}/calibrations`` lists; the
+skipped muscles' channels as ``estimated_channels``), in one database transaction. A failure
+anywhere removes the folder and writes no row. Stopping the wizard midway never calls it:
+nothing half-done is stored.
 """
 
 from __future__ import annotations
@@ -33,12 +34,14 @@ class CalibrationStoreError(ValueError):
 
 @dataclass(frozen=True)
 class StoredCalibration:
-    """A stored MVC calibration: its id, (11,) MVC [V], the trial files, when."""
+    """A stored MVC calibration: its id, (11,) MVC [V], the trial files, when, and the
+    channels whose MVC was estimated (skipped muscles)."""
 
     id: int
     mvc: NDArray[np.float64]
     files: tuple[Path, ...]
     created_at: datetime
+    estimated: tuple[str, ...] = ()
 
 
 def save_mvc_calibration(
@@ -95,11 +98,14 @@ def save_mvc_calibration(
                     )
                 )
             fs = next(iter(trials.values())).fs
+            estimated = tuple(m for m, ok in zip(CHANNEL_NAMES, result.measured, strict=True)
+                              if not ok)  # fmt: skip
             cal = Calibration(
                 patient_id=patient_id,
                 mvc=[float(v) for v in mvc],
                 channel_names=list(CHANNEL_NAMES),
                 fs=float(fs),
+                estimated_channels=list(estimated),
             )
             db.add(cal)
             db.commit()
@@ -108,14 +114,16 @@ def save_mvc_calibration(
             shutil.rmtree(tmp, ignore_errors=True)
             shutil.rmtree(final, ignore_errors=True)
             raise CalibrationStoreError(f"MVC calibration not stored: {e}") from e
-        return StoredCalibration(cal.id, mvc.copy(), files, cal.created_at)
+        return StoredCalibration(cal.id, mvc.copy(), files, cal.created_at, estimated)
 
 
 def latest_mvc(factory: sessionmaker[Session], patient_id: int) -> StoredCalibration | None:
     """The patient's newest MVC calibration over the 11 channels (``files`` empty), or None
     (:func:`myoreach.storage.calibrations.current_mvc`)."""
     cur = current_mvc(factory, patient_id)
-    return None if cur is None else StoredCalibration(cur.id, cur.mvc, (), cur.created_at)
+    if cur is None:
+        return None
+    return StoredCalibration(cur.id, cur.mvc, (), cur.created_at, cur.estimated)
 
 
 __all__ = [

@@ -118,6 +118,19 @@ def test_calibrations(clin: httpx.Client) -> None:
     assert r.status_code == 201
     cals = clin.get(f"/api/v1/patients/{pid}/calibrations").json()
     assert [c["mvc"] for c in cals] == [[1e-3, 2e-3]] and cals[0]["channel_names"] == names
+    assert cals[0]["estimated_channels"] == []  # all measured unless said otherwise
+    # estimated channels must be distinct names of the calibration's channels
+    for bad in (["deltoid"], ["triceps_brachii", "triceps_brachii"]):
+        body = {"mvc": [1e-3, 2e-3], "channel_names": names, "fs": 2000, "estimated_channels": bad}
+        assert (
+            "estimated_channels"
+            in _err(clin.post(f"/api/v1/patients/{pid}/calibrations", json=body), 422)["message"]
+        )
+    body = {"mvc": [1e-3, 4e-4], "channel_names": names, "fs": 2000,
+            "estimated_channels": ["triceps_brachii"]}  # fmt: skip
+    assert clin.post(f"/api/v1/patients/{pid}/calibrations", json=body).status_code == 201
+    cals = clin.get(f"/api/v1/patients/{pid}/calibrations").json()
+    assert len(cals) == 2 and cals[0]["estimated_channels"] == ["triceps_brachii"]
 
 
 def test_models_list_and_activate(live: LiveServer, clin: httpx.Client) -> None:

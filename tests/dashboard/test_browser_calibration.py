@@ -118,11 +118,17 @@ def test_wizard_trains_on_the_mvc_step_and_the_chain_uses_it(
         mvc_step_of_one_muscle(page)
         with app.session_factory() as db:
             cal = db.scalars(select(Calibration).where(Calibration.patient_id == pid)).one()
+        # the 10 skipped muscles are stored as estimated, and the results line says so
+        assert cal.estimated_channels == list(CHANNEL_NAMES[1:])
         page.get_by_role("button", name="Start protocol").click()
         page.get_by_text(re.compile(r"Saved protocol_M_10N_.*\.npz")).wait_for()
         page.get_by_role("button", name="Train models (L/M/R)").click()
         page.get_by_text(
-            re.compile(rf"Region M: divided by the MVC step \(calibration {cal.id}\)")
+            re.compile(
+                rf"Region M: divided by the MVC step \(calibration {cal.id}; estimated, not "
+                rf"measured: {', '.join(sorted(map(_label, CHANNEL_NAMES[1:])))} "
+                r"\(their %MVC reads high\)\)"
+            )
         ).wait_for()
         page.get_by_text(
             re.compile(r"Registered for the live host \(active\): M: model")

@@ -190,12 +190,16 @@ def test_store_writes_trials_and_calibration(trials, session_factory, patient, t
     got = latest_mvc(session_factory, patient)
     assert got is not None and got.id == stored.id
     np.testing.assert_allclose(got.mvc, res.mvc)
+    # the one muscle without a trial is stored, and read back, as estimated
+    skipped = tuple(m for m in CHANNEL_NAMES if m not in trials)
+    assert len(skipped) == 1 and stored.estimated == skipped and got.estimated == skipped
     with session_factory() as db:
         rows = db.scalars(select(RecordingRow).where(RecordingRow.kind == "mvc")).all()
         assert len(rows) == 10 and all(r.patient_id == patient for r in rows)
         assert {r.file_path for r in rows} == {str(f) for f in stored.files}
         cal = db.scalars(select(Calibration)).one()
         assert cal.channel_names == list(CHANNEL_NAMES) and cal.fs == EMG_FS
+        assert cal.estimated_channels == list(skipped)
 
 
 def test_store_failure_leaves_nothing(trials, session_factory, patient, tmp_path) -> None:

@@ -171,12 +171,12 @@ def test_runner_chain_moves_the_arm_by_the_classified_intent(
 # --- MVC normalisation of the wizard's models ----------------------------------------------
 
 
-def _calibration(cal_id: int, mvc) -> object:
+def _calibration(cal_id: int, mvc, estimated: tuple[str, ...] = ()) -> object:
     from datetime import UTC, datetime
 
     from myoreach_dashboard.calibration_store import StoredCalibration
 
-    return StoredCalibration(cal_id, np.asarray(mvc, float), (), datetime.now(UTC))
+    return StoredCalibration(cal_id, np.asarray(mvc, float), (), datetime.now(UTC), estimated)
 
 
 def test_mvc_plan_normalises_a_region_only_when_every_recording_has_a_calibration() -> None:
@@ -191,8 +191,18 @@ def test_mvc_plan_normalises_a_region_only_when_every_recording_has_a_calibratio
     np.testing.assert_array_equal(np.vstack(refs["L"]), np.vstack([a.mvc, b.mvc]))
     assert "calibration 3, 4" in lines[0] and lines[0].startswith("Region L")
     assert "1 of 2 recordings" in lines[1] and "1 of 1 recordings" in lines[2]
+    assert "estimated" not in lines[0]
     off, lines = mvc_plan(recs, cals, enabled=False)
     assert off == {} and all("normalisation off" in line for line in lines)
+    # a calibration with skipped muscles: the line names them (once, across recordings)
+    c = _calibration(5, np.full(11, 2e-4), ("triceps_brachii", "biceps_brachii"))
+    d = _calibration(6, np.full(11, 2e-4), ("biceps_brachii",))
+    _, lines = mvc_plan({"M": [rec, rec]}, {"M": [c, d]})
+    assert lines == [
+        "Region M: divided by the MVC step (calibration 5, 6; estimated, not measured: biceps "
+        "brachii, triceps brachii (their %MVC reads high)); live, the host divides by the "
+        "patient's latest calibration."
+    ]
 
 
 @pytest.fixture(scope="module")

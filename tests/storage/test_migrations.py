@@ -10,16 +10,18 @@ from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
-from sqlalchemy import inspect
+from sqlalchemy import inspect, select, text
 from typer.testing import CliRunner
 
 from myoreach.cli.main import app
 from myoreach.storage import (
     Base,
+    Calibration,
     alembic_config,
     current_revision,
     downgrade_database,
     make_engine,
+    make_session_factory,
     upgrade_database,
 )
 
@@ -111,3 +113,58 @@ def test_cli_upgrade_current_downgrade(tmp_path: Path) -> None:
     assert current_revision(url) is not None  # bad input changed nothing
     r = runner.invoke(app, ["db", "downgrade", "base", "--url", url])
     assert r.exit_code == 0 and current_revision(url) is None
+
+
+def test_0002_keeps_calibrations_and_marks_them_measured(tmp_path: Path) -> None:
+    """A calibration stored under 0001 survives 0002 with no estimated channel; 0002's column
+    round-trips; going back to 0001 keeps the row."""
+    url = f"sqlite:///{tmp_path / 'm2.db'}"
+    upgrade_database(url, "0001")
+    eng = make_engine(url)
+    try:
+        with eng.begin() as conn:
+            conn.execute(
+                text(
+                    "INSERT INTO patients (code, sex, affected_side, diagnosis, notes, created_at)"
+                    " VALUES ('P-OLD', 'unknown', 'none', '', '', '2026-12-01 10:00:00')"
+                )
+            )
+            conn.execute(
+                text(
+                    "INSERT INTO calibrations (patient_id, mvc, channel_names, fs, created_at)"
+                    " VALUES (1, '[0.0004, 0.0005]', '[\"a\", \"b\"]', 2000.0,"
+                    " '2026-12-01 10:05:00')"
+                )
+            )
+    finally:
+        eng.dispose()
+    upgrade_database(url)
+    eng = make_engine(url)
+    factory = make_session_factory(eng)
+    with factory() as db:
+        old = db.scalars(select(Calibration)).one()
+        assert (old.mvc, old.channel_names, old.estimated_channels) == (
+            [0.0004, 0.0005],
+            ["a", "b"],
+            [],
+        )
+        db.add(
+            Calibration(
+                patient_id=1, mvc=[1e-4, 2e-4], channel_names=["a", "b"], fs=2000.0,
+                estimated_channels=["b"],
+            )
+        )  # fmt: skip
+        db.commit()
+    with factory() as db:
+        new = db.scalars(select(Calibration).order_by(Calibration.id.desc())).first()
+        assert new is not None and new.estimated_channels == ["b"]
+    eng.dispose()
+    downgrade_database(url, "0001")
+    eng = make_engine(url)
+    try:
+        with eng.connect() as conn:
+            rows = conn.execute(text("SELECT mvc FROM calibrations ORDER BY id")).all()
+            cols = {c["name"] for c in inspect(conn).get_columns("calibrations")}
+    finally:
+        eng.dispose()
+    assert len(rows) == 2 and "estimated_channels" not in cols

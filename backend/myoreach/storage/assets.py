@@ -14,6 +14,7 @@ from sqlalchemy import (
     ForeignKey,
     Integer,
     String,
+    text,
 )
 from sqlalchemy.orm import Mapped, mapped_column
 
@@ -23,7 +24,9 @@ from myoreach.storage.base import Base, CreatedAtMixin, IdMixin
 class Calibration(IdMixin, CreatedAtMixin, Base):
     """Maximum voluntary contraction of each channel of one patient.
 
-    ``mvc`` is a list of n_channels floats [V], in the order of ``channel_names``.
+    ``mvc`` is a list of n_channels floats [V], in the order of ``channel_names``;
+    ``estimated_channels`` names the channels whose MVC was not measured but estimated (the
+    wizard's skipped muscles: a lower bound from their co-contraction in the other trials).
     """
 
     __tablename__ = "calibrations"
@@ -35,6 +38,9 @@ class Calibration(IdMixin, CreatedAtMixin, Base):
     mvc: Mapped[list[float]] = mapped_column(JSON)
     channel_names: Mapped[list[str]] = mapped_column(JSON)
     fs: Mapped[float] = mapped_column(Float)
+    estimated_channels: Mapped[list[str]] = mapped_column(
+        JSON, default=list, server_default=text("'[]'")
+    )
 
 
 class RecordingRow(IdMixin, CreatedAtMixin, Base):

@@ -23,11 +23,13 @@ class CurrentMvc:
         id: its ``calibrations`` row.
         mvc: (11,) MVC of each channel [V], order of ``CHANNEL_NAMES``.
         created_at: when it was stored (UTC).
+        estimated: the channels whose MVC was estimated, not measured (skipped muscles).
     """
 
     id: int
     mvc: NDArray[np.float64]
     created_at: datetime
+    estimated: tuple[str, ...] = ()
 
 
 def current_mvc(factory: sessionmaker[Session], patient_id: int) -> CurrentMvc | None:
@@ -41,5 +43,6 @@ def current_mvc(factory: sessionmaker[Session], patient_id: int) -> CurrentMvc |
         )
         for row in rows:
             if tuple(row.channel_names) == CHANNEL_NAMES:
-                return CurrentMvc(int(row.id), np.asarray(row.mvc, np.float64), row.created_at)
+                mvc = np.asarray(row.mvc, np.float64)
+                return CurrentMvc(int(row.id), mvc, row.created_at, tuple(row.estimated_channels))
     return None

@@ -121,6 +121,9 @@ def add_calibration(
     patient = patient_or_404(db, patient_id)
     if len(body.mvc) != len(body.channel_names):
         raise HTTPException(422, "mvc and channel_names must have the same length")
+    est = body.estimated_channels
+    if not set(est) <= set(body.channel_names) or len(set(est)) != len(est):
+        raise HTTPException(422, f"estimated_channels must be distinct channel names, got {est}")
     cal = Calibration(patient_id=patient.id, **body.model_dump())
     db.add(cal)
     db.commit()

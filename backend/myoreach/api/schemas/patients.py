@@ -78,11 +78,13 @@ class PatientOut(OutModel):
 
 
 class CalibrationIn(InModel):
-    """MVC of each channel [V], in the order of ``channel_names``; ``fs`` [Hz]."""
+    """MVC of each channel [V], in the order of ``channel_names``; ``fs`` [Hz];
+    ``estimated_channels``: the channels whose MVC was estimated, not measured (default none)."""
 
     mvc: list[float] = Field(min_length=1, max_length=64)
     channel_names: list[str] = Field(min_length=1, max_length=64)
     fs: float = Field(gt=0, le=1e6, allow_inf_nan=False)
+    estimated_channels: list[str] = Field(default_factory=list, max_length=64)
 
 
 class CalibrationOut(OutModel):
@@ -93,4 +95,5 @@ class CalibrationOut(OutModel):
     mvc: list[float]
     channel_names: list[str]
     fs: float
+    estimated_channels: list[str]
     created_at: UtcDatetime
