@@ -52,12 +52,14 @@ class RegionChoice:
         source: ``region`` (its own model), ``all-region`` (the patient's all-region model)
             or ``nearest`` (borrowed from the nearest region that has one).
         model_region: region the model was trained for (``None``: all regions).
+        mvc_normalised: the model takes MVC-normalised windows (its preprocessing record).
     """
 
     region: str
     model_id: int
     source: RegionSource
     model_region: str | None
+    mvc_normalised: bool = False
 
     @property
     def note(self) -> str:
@@ -216,13 +218,15 @@ class ModelRegistry:
         Raises:
             RegistryError: the patient has no active model at all.
         """
-        q = select(ClassifierModel.id, ClassifierModel.region).where(
-            ClassifierModel.active.is_(True), _patient_is(patient_id)
-        )
-        newest: dict[str | None, int] = {}
+        from myoreach_models.datasets.mvc_normalisation import needs_mvc
+
+        q = select(ClassifierModel.id, ClassifierModel.region, ClassifierModel.preprocessing)
+        q = q.where(ClassifierModel.active.is_(True), _patient_is(patient_id))
+        newest: dict[str | None, tuple[int, bool]] = {}
         with self._sessions() as s:
-            for model_id, region in s.execute(q.order_by(ClassifierModel.id.asc())):
-                newest[region] = int(model_id)  # ascending ids: the newest wins
+            for model_id, region, pre in s.execute(q.order_by(ClassifierModel.id.asc())):
+                # ascending ids: the newest wins
+                newest[region] = (int(model_id), needs_mvc(pre or {}))
         if not newest:
             raise RegistryError(
                 f"no active model for patient {patient_id} in any region (L, M, R or "
@@ -231,12 +235,12 @@ class ModelRegistry:
         out: dict[str, RegionChoice] = {}
         for r in REGIONS:
             if r in newest:
-                out[r] = RegionChoice(r, newest[r], "region", r)
+                out[r] = RegionChoice(r, newest[r][0], "region", r, newest[r][1])
             elif None in newest:
-                out[r] = RegionChoice(r, newest[None], "all-region", None)
+                out[r] = RegionChoice(r, newest[None][0], "all-region", None, newest[None][1])
             else:
                 near = next(n for n in NEAREST_REGIONS[r] if n in newest)
-                out[r] = RegionChoice(r, newest[near], "nearest", near)
+                out[r] = RegionChoice(r, newest[near][0], "nearest", near, newest[near][1])
         return out
 
     def spec(self, model_id: int) -> StreamSpec:

@@ -167,6 +167,32 @@ def test_pipelines_are_cached_by_model_ids(db) -> None:
     assert {d.cls for d in out} == {8}  # the new model decides
 
 
+def test_a_new_calibration_reloads_only_models_that_use_it(db) -> None:
+    """Raw-window models ignore the MVC calibration: a new one reuses the loaded set; a cache
+    miss reads each model's registry row once (resolve + load), not twice."""
+    from sqlalchemy import event
+
+    from myoreach.storage import Calibration
+
+    _, engine, registry = db
+    (pid,) = new_patients(engine, "P-RAW")
+    registry.register(model(IDENTITY), patient_id=pid)
+    pipelines = PatientPipelines(engine, registry.artifact_dir, HostConfig())
+    statements: list[str] = []
+    event.listen(engine, "before_cursor_execute",
+                 lambda *a: statements.append(a[2]))  # fmt: skip
+    first = pipelines.prepare(pid)
+    model_reads = [q for q in statements if "FROM classifier_models" in q]
+    assert not first.reused and first.models.calibration_id is None
+    assert len(model_reads) == 2  # resolve_regions' active rows, then load()'s one row
+    with make_session_factory(engine).begin() as s:
+        s.add(Calibration(patient_id=pid, mvc=[2e-4] * 11, channel_names=list(CHANNEL_NAMES),
+                          fs=EMG_FS))  # fmt: skip
+    again = pipelines.prepare(pid)
+    assert again.reused and pipelines.loads == 1 and again.models.calibration_id is None
+    assert all(c.mvc_normalised is False for c in again.models.choices.values())
+
+
 # ---------------------------------------------------------------- the real host process
 
 

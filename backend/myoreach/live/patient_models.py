@@ -87,7 +87,8 @@ class PatientModels:
         patient_id: the patient.
         choices: region → which model serves it and why.
         models: region → loaded classifier (a model serving several regions is shared).
-        calibration_id: the MVC calibration the models were loaded with (None: none stored).
+        calibration_id: the MVC calibration the models were loaded with (None: none stored,
+            or no model takes MVC-normalised windows).
     """
 
     patient_id: int
@@ -110,8 +111,10 @@ def cache_key(
     patient_id: int, choices: dict[str, RegionChoice], mvc: CurrentMvc | None = None
 ) -> tuple[int, ...]:
     """(patient, model id of L, M, R, MVC calibration id or -1): equal keys mean the same
-    loaded models."""
-    cal = -1 if mvc is None else mvc.id
+    loaded models. The calibration counts only when a model takes MVC-normalised windows, so a
+    new calibration does not reload models that do not use it."""
+    uses_mvc = any(c.mvc_normalised for c in choices.values())
+    cal = mvc.id if uses_mvc and mvc is not None else -1
     return (patient_id, *(choices[r].model_id for r in REGIONS), cal)
 
 
@@ -143,14 +146,14 @@ def _load(
     config: HostConfig,
     mvc: CurrentMvc | None,
 ) -> PatientModels:
-    from myoreach_models.datasets.mvc_normalisation import MVC_KEY, needs_mvc
+    from myoreach_models.datasets.mvc_normalisation import MVC_KEY
     from myoreach_models.registry import RegistryError
 
     stream = stream_of(config)
     loaded: dict[int, IntentModel] = {}
     for region, c in choices.items():
         if c.model_id not in loaded:
-            if not needs_mvc(registry.spec(c.model_id).preprocessing):
+            if not c.mvc_normalised:  # load() checks the row's preprocessing record again
                 loaded[c.model_id] = registry.load(c.model_id, **stream).classifier
             elif mvc is None:
                 raise RegistryError(
@@ -164,11 +167,12 @@ def _load(
                 loaded[c.model_id] = MvcScaledModel(clf, mvc.mvc)
         if c.source == "nearest":
             log.warning("patient %d: %s", patient_id, c.note)
+    uses_mvc = any(c.mvc_normalised for c in choices.values())
     return PatientModels(
         patient_id,
         dict(choices),
         {r: loaded[c.model_id] for r, c in choices.items()},
-        None if mvc is None else mvc.id,
+        mvc.id if uses_mvc and mvc is not None else None,
     )
 
 
