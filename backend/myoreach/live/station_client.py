@@ -126,7 +126,8 @@ class LiveStationClient:
 
     async def start_session(self, command: StartCommand) -> dict[str, Any]:
         """Announce the session and start its first trial, unless the robot reports a latched
-        stop for :data:`STOP_CHECK_S` (no robot state at all: no check, the robot refuses).
+        stop for :data:`STOP_CHECK_S` (no robot state at all: not checked here; a latched
+        robot refuses the ``session_start`` itself).
 
         Raises:
             StationUnavailableError: relay unreachable, or :data:`STOP_LATCHED`.
