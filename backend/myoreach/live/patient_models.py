@@ -107,15 +107,20 @@ class PatientModels:
         return [self.choices[r].note for r in REGIONS]
 
 
+def _calibration_used(choices: dict[str, RegionChoice], mvc: CurrentMvc | None) -> int | None:
+    """The id of ``mvc`` if a chosen model takes MVC-normalised windows, else None."""
+    uses_mvc = any(c.mvc_normalised for c in choices.values())
+    return mvc.id if uses_mvc and mvc is not None else None
+
+
 def cache_key(
     patient_id: int, choices: dict[str, RegionChoice], mvc: CurrentMvc | None = None
 ) -> tuple[int, ...]:
     """(patient, model id of L, M, R, MVC calibration id or -1): equal keys mean the same
     loaded models. The calibration counts only when a model takes MVC-normalised windows, so a
     new calibration does not reload models that do not use it."""
-    uses_mvc = any(c.mvc_normalised for c in choices.values())
-    cal = mvc.id if uses_mvc and mvc is not None else -1
-    return (patient_id, *(choices[r].model_id for r in REGIONS), cal)
+    cal = _calibration_used(choices, mvc)
+    return (patient_id, *(choices[r].model_id for r in REGIONS), -1 if cal is None else cal)
 
 
 def load_models(registry: ModelRegistry, patient_id: int, config: HostConfig) -> PatientModels:
@@ -167,12 +172,11 @@ def _load(
                 loaded[c.model_id] = MvcScaledModel(clf, mvc.mvc)
         if c.source == "nearest":
             log.warning("patient %d: %s", patient_id, c.note)
-    uses_mvc = any(c.mvc_normalised for c in choices.values())
     return PatientModels(
         patient_id,
         dict(choices),
         {r: loaded[c.model_id] for r, c in choices.items()},
-        mvc.id if uses_mvc and mvc is not None else None,
+        _calibration_used(choices, mvc),
     )
 
 
