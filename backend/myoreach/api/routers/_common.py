@@ -1,4 +1,5 @@
-"""Helpers shared by the routers: lookups that answer 404, pagination parameters."""
+"""Helpers shared by the routers: lookups that answer 404, pagination parameters, the
+station's 503 response."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from fastapi import HTTPException, Path, Query
 from sqlalchemy import Select, func, select
 from sqlalchemy.orm import Session
 
+from myoreach.api.errors import ErrorBody
 from myoreach.storage import Patient, TrainingSession
 
 T = TypeVar("T")
@@ -18,6 +20,10 @@ Limit = Annotated[int, Query(ge=1, le=200, description="Page size")]
 MAX_ID = 2**31 - 1
 PatientId = Annotated[int, Path(ge=1, le=MAX_ID, description="Patient id")]
 SessionId = Annotated[int, Path(ge=1, le=MAX_ID, description="Session id")]
+#: OpenAPI entry of the 503 a station command answers when no station takes it.
+UNAVAILABLE: dict[int | str, dict[str, Any]] = {
+    503: {"model": ErrorBody, "description": "No station connected"}
+}
 
 
 def get_or_404(db: Session, model: type[T], obj_id: int, what: str) -> T:

@@ -34,7 +34,13 @@ from myoreach.api.export import (
     iter_session_json,
     write_session_edf,
 )
-from myoreach.api.routers._common import MAX_ID, SessionId, patient_or_404, session_or_404
+from myoreach.api.routers._common import (
+    MAX_ID,
+    UNAVAILABLE,
+    SessionId,
+    patient_or_404,
+    session_or_404,
+)
 from myoreach.api.schemas.sessions import SessionCreate, SessionOut, TrialOut
 from myoreach.api.station import StartCommand, StationUnavailableError
 from myoreach.storage import SessionEvent, TrainingSession, Trial
@@ -45,9 +51,6 @@ _log = logging.getLogger("myoreach.api")
 _ENDED = ("completed", "stopped", "interrupted", "emergency_stopped")
 _CONFLICT: dict[int | str, dict[str, Any]] = {
     409: {"model": ErrorBody, "description": "Not allowed in the session's state"}
-}
-_UNAVAILABLE: dict[int | str, dict[str, Any]] = {
-    503: {"model": ErrorBody, "description": "No station connected"}
 }
 
 
@@ -91,7 +94,7 @@ def read_session(session_id: SessionId, db: DbSession, who: ReadPrincipal) -> Se
     return SessionOut.model_validate(session_or_404(db, session_id))
 
 
-@router.post("/{session_id}/start", responses={**_CONFLICT, **_UNAVAILABLE})
+@router.post("/{session_id}/start", responses={**_CONFLICT, **UNAVAILABLE})
 def start_session(
     session_id: SessionId, db: DbSession, who: WritePrincipal, station: StationDep
 ) -> SessionOut:

@@ -7,21 +7,17 @@ start anything. The reset is audited as ``estop_reset``.
 
 from __future__ import annotations
 
-from typing import Any
-
 import anyio.from_thread
 from fastapi import APIRouter, HTTPException
 from pydantic import BaseModel
 
 from myoreach.api.audit_log import record_audit
 from myoreach.api.deps import DbSession, StationDep, WritePrincipal
-from myoreach.api.errors import AUTH_ERRORS, ErrorBody
+from myoreach.api.errors import AUTH_ERRORS
+from myoreach.api.routers._common import UNAVAILABLE
 from myoreach.api.station import StationUnavailableError
 
 router = APIRouter(prefix="/station", tags=["station"], responses=AUTH_ERRORS)
-_UNAVAILABLE: dict[int | str, dict[str, Any]] = {
-    503: {"model": ErrorBody, "description": "No station connected"}
-}
 
 
 class EstopResetOut(BaseModel):
@@ -34,7 +30,7 @@ class EstopResetOut(BaseModel):
     robot_confirmed: bool
 
 
-@router.post("/estop-reset", responses=_UNAVAILABLE)
+@router.post("/estop-reset", responses=UNAVAILABLE)
 def reset_estop(db: DbSession, who: WritePrincipal, station: StationDep) -> EstopResetOut:
     """Clear the robot's latched emergency or protective stop (clinicians and admins). 503 when
     no station is connected; the attempt is audited either way."""
