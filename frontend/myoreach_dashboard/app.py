@@ -1,25 +1,38 @@
 """The clinician dashboard: a viser server with a log-in gate, per-tab state and idle logout.
 
 Every browser tab is a viser client with its own GUI and scene. Until a clinician logs in, a
-tab shows only the log-in form and the emergency-stop button; patient data and the live view
-are built per tab after log-in and torn down on log-out or idle timeout. One control thread
-steps the station at 60 Hz through the :class:`SessionRunner`; one UI thread pushes the live
-state to logged-in tabs and the patient screen at 10 Hz and enforces the idle timeout.
+tab shows only the log-in form, the emergency-stop button and the station's banner; patient
+data and the live view are built per tab after log-in and torn down on log-out or idle
+timeout. One control thread steps the station at 60 Hz through the session runner (on the
+live station, :class:`StationSessionRunner` mirroring the station's session service; in
+process, :class:`SessionRunner`); one UI thread pushes the live state to every tab and the
+patient screen at 10 Hz and enforces the idle timeout. A tab whose refresh fails is logged
+and skipped: the others keep refreshing.
+
+The banner on top of every tab (and the patient screen's message) says, in red, when an
+emergency or protective stop is latched, and when the station is degraded: a station
+process missing or restarting, or the dashboard's own link to it reconnecting.
 """
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from html import escape
 
+import numpy as np
 import viser
+from numpy.typing import NDArray
 from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.live.settings import LiveSettings
+from myoreach.live.station_health import read_health
 from myoreach.patient import ActivationGrid
 from myoreach.storage import make_engine, make_session_factory
+from myoreach.tasks import TaskPath
 from myoreach_dashboard.auth import ClientLogin, ClinicianAuthenticator
 from myoreach_dashboard.browser_script import install_browser_script
 from myoreach_dashboard.calibration import RegionModel
@@ -31,13 +44,13 @@ from myoreach_dashboard.patient_screen import PatientScreen
 from myoreach_dashboard.patient_view import PatientViewScene
 from myoreach_dashboard.patients_panel import PatientsPanel
 from myoreach_dashboard.records import PatientRecords
-from myoreach_dashboard.relay_link import RelayLink
 from myoreach_dashboard.relay_station import RelayStation
 from myoreach_dashboard.runner import SessionRunner
 from myoreach_dashboard.session_panel import EmgEnvelopeBuffer, SessionPanel
 from myoreach_dashboard.settings import DashboardSettings
 from myoreach_dashboard.sim_station import SimStation
-from myoreach_dashboard.station import LocalStation, StationView
+from myoreach_dashboard.station import LocalStation, StationState, StationView
+from myoreach_dashboard.station_runner import StationSessionRunner
 from myoreach_dashboard.ur5_scene import Ur5Scene
 from myoreach_models.registry import ModelRegistry
 from myoreach_sim.ur5_model import HANDLE_HEIGHT
@@ -46,6 +59,10 @@ from myoreach_sim.ur5_model import HANDLE_HEIGHT
 CONTROL_DT = 1.0 / 60.0
 #: Period of the GUI refresh [s].
 UI_DT = 0.1
+#: Period of the station health file's read [s].
+HEALTH_DT = 1.0
+
+_log = logging.getLogger("myoreach.dashboard")
 
 
 @dataclass
@@ -63,6 +80,8 @@ class ClientContext:
     arm: Ur5Scene | None = None
     path_name: str | None = None
     refreshed_session: int | None = None
+    banner: viser.GuiHtmlHandle | None = None
+    banner_html: str = ""
     lock: threading.Lock = field(default_factory=threading.Lock)
 
 
@@ -72,22 +91,20 @@ class DashboardApp:
     Args:
         settings: host, ports, idle timeout, database URL.
         session_factory: database sessions (default: from ``settings.database_url``).
-        station: the station to drive (default: ``settings.station``, in-process).
+        station: the station to drive (default: ``settings.station``: a
+            :class:`RelayStation` on the live station's relay, or an in-process one).
         grid: the virtual patient's activation grid (default: cached in ``data_dir``).
-        relay: the session-event link of relay mode (default: built from ``LiveSettings``
-            when ``settings.station == "relay"`` and no ``station`` is given).
 
     Raises:
-        RelayStationError, StationUnavailableError: relay mode without a station token.
+        RelayStationError: relay mode without a station token.
     """
 
     def __init__(
         self,
         settings: DashboardSettings,
         session_factory: sessionmaker[Session] | None = None,
-        station: StationView | None = None,
+        station: StationView | RelayStation | None = None,
         grid: ActivationGrid | None = None,
-        relay: RelayLink | None = None,
     ) -> None:
         self.settings = settings
         self.session_factory = session_factory or make_session_factory(
@@ -98,31 +115,29 @@ class DashboardApp:
         self.records = PatientRecords(self.session_factory)
         self.authenticator = ClinicianAuthenticator(self.session_factory, settings)
         if station is None and settings.station == "relay":
-            live = LiveSettings()
-            relay = relay or RelayLink.from_settings(live)
-            station = RelayStation.from_settings(live)
-        self.relay = relay
-        self.station: StationView = station or (
+            station = RelayStation.from_settings(LiveSettings())
+        self.station: StationView | RelayStation = station or (
             SimStation()
             if settings.station == "sim"
             else LocalStation(speed=settings.follower_speed)
         )
+        self.relay = self.station if isinstance(self.station, RelayStation) else None
         self.grid = grid or load_grid(settings.data_dir)
         # relay mode: the EMG, the classifier and the patient are the station's processes
         self.patient_emg = (
-            None if relay is not None else PatientEmg(self.grid, mains_hz=settings.mains_hz)
+            None if self.relay is not None else PatientEmg(self.grid, mains_hz=settings.mains_hz)
         )
-        self.runner = SessionRunner(
-            self.station,
-            self.records,
-            settings.trial_timeout_s,
-            patient=self.patient_emg,
-            patient_for=None if relay is not None else self._virtual_patient,
-            relay=relay,
-        )
+        self.runner: SessionRunner | StationSessionRunner
+        if isinstance(self.station, RelayStation):
+            self.runner = StationSessionRunner(self.station, self.records, settings.trial_timeout_s)
+        else:
+            self.runner = SessionRunner(
+                self.station, self.records, settings.trial_timeout_s,
+                patient=self.patient_emg, patient_for=self._virtual_patient,
+            )  # fmt: skip
         # in-process modes: the session's EMG is the virtual patient's, stored here (for
         # the EDF+ export); in relay mode the station's recorder stores it
-        self.emg_recorder = SessionEmgRecorder(self.records) if relay is None else None
+        self.emg_recorder = SessionEmgRecorder(self.records) if self.relay is None else None
         self.emg = EmgEnvelopeBuffer()
         self._emg_lock = threading.Lock()
         self._contexts: dict[int, ClientContext] = {}
@@ -132,6 +147,8 @@ class DashboardApp:
         self.server: viser.ViserServer | None = None
         self.patient_screen: PatientScreen | None = None
         self.loop_errors: deque[str] = deque(maxlen=20)
+        self._health_read = 0.0
+        self._health_line = ""
 
     def _virtual_patient(self, patient_id: int) -> PatientEmg:
         """The virtual stand-in of patient ``patient_id`` (seed = id, as in the calibration
@@ -194,7 +211,17 @@ class DashboardApp:
 
     def _add_estop(self, ctx: ClientContext) -> None:
         button = ctx.client.gui.add_button("EMERGENCY STOP", color="red", order=-100.0)
-        button.on_click(lambda _: self.runner.emergency_stop())
+        button.on_click(lambda _: self._emergency_stop())
+        ctx.banner = ctx.client.gui.add_html("", order=-99.0)
+        ctx.banner_html = ""
+
+    def _emergency_stop(self) -> None:
+        """The red button of every tab: never waits on a lock or the network."""
+        try:
+            self.runner.emergency_stop()
+        except Exception as e:  # shown on every tab; the station's own rules stop the arm
+            self.loop_errors.append(f"emergency stop: {e!r}")
+            _log.exception("emergency stop failed")
 
     def _show_login(self, ctx: ClientContext, notice: str) -> None:
         gui = ctx.client.gui
@@ -302,7 +329,8 @@ class DashboardApp:
                     self.emg_recorder.push(sid, state.emg)
             except Exception as e:  # keep the station loop alive; the error is shown
                 self.loop_errors.append(f"control: {e!r}")
-                self.runner.emergency_stop()
+                _log.exception("control loop")
+                self._emergency_stop()
             next_t += CONTROL_DT
             delay = next_t - time.monotonic()
             if delay < -1.0:  # far behind (machine stalled): do not try to catch up
@@ -313,8 +341,9 @@ class DashboardApp:
         while not self._stop.wait(UI_DT):
             try:
                 self._refresh()
-            except Exception as e:  # a closing tab must not stop the refresh of the others
+            except Exception as e:  # never stop refreshing
                 self.loop_errors.append(f"ui: {e!r}")
+                _log.exception("ui loop")
             self._store_emg()
 
     def _store_emg(self) -> None:
@@ -329,6 +358,35 @@ class DashboardApp:
         while rec.errors:
             self.loop_errors.append(f"emg: {rec.errors.pop(0)}")
 
+    def banner_html(self, safety: str) -> str:
+        """The banner every tab shows: a latched stop in red, a degraded station in amber;
+        empty when all is well."""
+        parts = []
+        if safety == "emergency_stop":
+            parts.append(
+                '<div style="background:#c62828;color:#fff;padding:8px;font-weight:700;'
+                'border-radius:4px">EMERGENCY STOP LATCHED: the arm holds. Check the patient, '
+                "then press Reset emergency stop (Session tab).</div>"
+            )
+        problem = self.station_problem()
+        if problem:
+            parts.append(
+                '<div style="background:#ff8f00;color:#000;padding:6px;border-radius:4px">'
+                f"Station degraded: {escape(problem)}</div>"
+            )
+        return "".join(parts)
+
+    def station_problem(self) -> str:
+        """What is wrong with the station now (empty: nothing): the runner's view (link,
+        missing processes) and the supervisor's health file (restarts, failures)."""
+        problem = self.runner.station_problem()
+        now = time.monotonic()
+        if now - self._health_read > HEALTH_DT:
+            self._health_read = now
+            h = read_health(self.settings.data_dir)
+            self._health_line = h.message if h.state in ("degraded", "failed") else ""
+        return "; ".join(x for x in (problem, self._health_line) if x)
+
     def _refresh(self) -> None:
         state = self.station.state()
         trail = list(self.runner.trail)
@@ -337,39 +395,17 @@ class DashboardApp:
             emg = self.emg.uplot_data()
         with self._contexts_lock:
             contexts = list(self._contexts.values())
+        banner = self.banner_html(state.safety)
         cue_text: str | None = None
         for ctx in contexts:
-            if ctx.login.expired():
-                self._logout(ctx, "Logged out after inactivity.")
+            try:
+                cue = self._refresh_tab(ctx, state, trail, path, emg, banner)
+            except Exception as e:  # one tab's failure never stops another's refresh
+                self.loop_errors.append(f"tab {ctx.client.client_id}: {e!r}")
+                _log.exception("refresh of tab %s", ctx.client.client_id)
                 continue
-            with ctx.lock:
-                if not ctx.login.logged_in or ctx.session is None or ctx.view is None:
-                    continue
-                with ctx.client.atomic():
-                    name = None if path is None else path.name
-                    if name != ctx.path_name:
-                        ctx.view.show_path(path)
-                        ctx.path_name = name
-                    ctx.view.update(state.handle_xy, trail)
-                    if ctx.arm is not None:
-                        ctx.arm.update(state.q)
-                    ctx.session.update(state, emg, ctx.patient_code)
-                if ctx.calibration is not None:
-                    ctx.calibration.update()
-                    cue = ctx.calibration.cue_text()
-                    if cue is not None:
-                        cue_text = cue
-                finished = self.runner.session_id if self.runner.status != "running" else None
-                plan = self.runner.plan
-                if (
-                    finished is not None
-                    and finished != ctx.refreshed_session
-                    and plan is not None
-                    and plan.patient_id == ctx.patient_id
-                    and ctx.patients is not None
-                ):
-                    ctx.refreshed_session = finished
-                    ctx.patients.show(plan.patient_id)
+            if cue is not None:
+                cue_text = cue
         if self.patient_screen is not None:
             message = {
                 "running": "Follow the blue path",
@@ -379,4 +415,51 @@ class DashboardApp:
             }.get(self.runner.status, "Please wait")
             if cue_text is not None and self.runner.status not in ("running", "paused"):
                 message = cue_text
+            if state.safety == "emergency_stop":
+                message = "STOPPED - please wait for your therapist"
             self.patient_screen.update(path, state.handle_xy, trail, message)
+
+    def _refresh_tab(
+        self,
+        ctx: ClientContext,
+        state: StationState,
+        trail: list[NDArray[np.float64]],
+        path: TaskPath | None,
+        emg: tuple[NDArray[np.float64], ...],
+        banner: str,
+    ) -> str | None:
+        """Refresh one tab; the calibration cue it shows, if any."""
+        if ctx.login.expired():
+            self._logout(ctx, "Logged out after inactivity.")
+            return None
+        with ctx.lock:
+            if ctx.banner is not None and banner != ctx.banner_html:
+                ctx.banner.content = banner
+                ctx.banner_html = banner
+            if not ctx.login.logged_in or ctx.session is None or ctx.view is None:
+                return None
+            with ctx.client.atomic():
+                name = None if path is None else path.name
+                if name != ctx.path_name:
+                    ctx.view.show_path(path)
+                    ctx.path_name = name
+                ctx.view.update(state.handle_xy, trail)
+                if ctx.arm is not None:
+                    ctx.arm.update(state.q)
+                ctx.session.update(state, emg, ctx.patient_code)
+            cue: str | None = None
+            if ctx.calibration is not None:
+                ctx.calibration.update()
+                cue = ctx.calibration.cue_text()
+            finished = self.runner.session_id if self.runner.status != "running" else None
+            plan = self.runner.plan
+            if (
+                finished is not None
+                and finished != ctx.refreshed_session
+                and plan is not None
+                and plan.patient_id == ctx.patient_id
+                and ctx.patients is not None
+            ):
+                ctx.refreshed_session = finished
+                ctx.patients.show(plan.patient_id)
+            return cue

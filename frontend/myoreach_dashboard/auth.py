@@ -17,9 +17,9 @@ from dataclasses import dataclass
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from myoreach.api.audit_log import record_audit
 from myoreach.api.security import LoginThrottle, Passwords, grant_scopes
 from myoreach.api.settings import ApiSettings
+from myoreach.services.audit import record_audit
 from myoreach.storage import User
 
 #: Scopes the dashboard needs: reading patients and running sessions.

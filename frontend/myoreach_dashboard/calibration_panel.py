@@ -95,7 +95,7 @@ class CalibrationPanel:
         grid: ActivationGrid,
         registry: ModelRegistry | None = None,
         on_trained: Callable[[list[RegionModel]], None] | None = None,
-        station: StationView | None = None,
+        station: StationView | RelayStation | None = None,
         session_factory: sessionmaker[Session] | None = None,
     ) -> None:
         self.records = records

@@ -4,8 +4,10 @@ In relay mode (``DashboardSettings.station == "relay"``, what ``myoreach up`` ru
 the station's sensor process's (``myoreach virtual-patient``), not an in-process patient. The
 wizard then
 
-- holds the arm still at the centre of the region (``reset`` to it, then ``pause``), so the
-  patient's hand is where the protocol puts it and the pushes stay isometric;
+- brings the arm to the centre of the region (``move_to``: the robot's own homing motion,
+  refused while a stop is latched); there it stays still (outside a pass the robot follows
+  no intent), so the patient's hand is where the protocol puts it and the pushes stay
+  isometric; the recording starts once the robot reports the handle there;
 - tells the virtual patient each cue through the dashboard's
   :class:`~myoreach_dashboard.relay_station.RelayStation`: ``manual_input`` with the cued
   class and the effort of the cued force level (``force / 25 N``), or, in the MVC step, a
@@ -73,8 +75,10 @@ class _RelayRecording:
         self._chunks: list[NDArray[np.float32]] = []
         self._n = 0
         self._closed = False
-        station.reset(np.asarray(REGION_HAND_XY[region], dtype=np.float64))
-        station.pause(True)
+        self._target = np.asarray(REGION_HAND_XY[region], dtype=np.float64)
+        self.at_position = False
+        """The robot reported the handle at the region's centre: the recording runs."""
+        station.move_to(self._target)
         recorder.start()
 
     @property
@@ -98,7 +102,14 @@ class _RelayRecording:
         return time.monotonic() - self.recorder.last_arrival > SILENCE_S
 
     def _receive(self) -> NDArray[np.float32]:
-        """New samples (trimmed to the recording's length); advances the clock."""
+        """New samples (trimmed to the recording's length); advances the clock. Nothing is
+        kept until the handle is at the region's centre."""
+        if not self.at_position:
+            if not self.station.arrived(self._target):
+                self.recorder.take()  # the hand is not where the protocol puts it yet
+                return np.zeros((0, N_CHANNELS), dtype=np.float32)
+            self.at_position = True
+            self.recorder.start()  # the recording's first sample is the first one there
         x = self.recorder.take()[: self._total - self._n]
         if x.shape[0]:
             self._chunks.append(x)
@@ -123,13 +134,12 @@ class _RelayRecording:
         return tail_quality(self.tail(), self.fs, self.mains_hz)
 
     def close(self) -> None:
-        """Stop: the patient rests (manual rest), the arm follows intents again, capture ends."""
+        """Stop: the patient rests (manual rest), the capture ends."""
         if self._closed:
             return
         self._closed = True
         self.recorder.stop()
         self.station.set_manual(0, 0.0)
-        self.station.pause(False)
 
 
 class RelayProtocolRun(_RelayRecording):

@@ -52,14 +52,13 @@ def serve(
         _fail(f"cannot open the database {settings.database_url}: {e}")
     if not migrated:
         _fail(f"database {settings.database_url} is not migrated: run `myoreach db upgrade`")
-    from myoreach_dashboard.relay_link import StationUnavailableError
     from myoreach_dashboard.relay_station import RelayStation, RelayStationError
 
     try:
         app = DashboardApp(settings)
         if isinstance(app.station, RelayStation):
             app.station.wait_connected(5.0)
-    except (RelayStationError, StationUnavailableError) as e:
+    except RelayStationError as e:
         _fail(f"relay mode: {e}")
     try:
         app.start()

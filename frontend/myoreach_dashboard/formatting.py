@@ -73,14 +73,25 @@ def patient_page(d: PatientDetail) -> str:
 
 
 def metrics_comparison(
-    current: dict[str, float], previous: Sequence[TrialRow], path: str, mode: str
+    current: dict[str, float],
+    previous: Sequence[TrialRow],
+    path: str,
+    mode: str,
+    status: str = "completed",
 ) -> str:
-    """This trial's metrics next to the mean of the previous trials on the same path and mode."""
-    prev = [t.metrics for t in previous if t.path == path and t.mode == mode and t.metrics]
+    """This pass's metrics (and its status, when not completed) next to the mean of the
+    previous *completed* passes on the same path and mode (a stopped or interrupted pass
+    says nothing about the patient's movement)."""
+    prev = [
+        t.metrics
+        for t in previous
+        if t.path == path and t.mode == mode and t.metrics and t.status == "completed"
+    ]
+    title = "**Pass metrics**" if status == "completed" else f"**Pass metrics ({status})**"
     lines = [
-        f"**Trial metrics** ({path}, {mode})",
+        f"{title} ({path}, {mode})",
         "",
-        f"| Metric | This trial | Previous mean (n={len(prev)}) |",
+        f"| Metric | This pass | Previous mean (n={len(prev)}) |",
         "|---|---|---|",
     ]
     for k in METRIC_NAMES:

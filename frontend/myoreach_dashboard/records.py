@@ -18,17 +18,19 @@ from sqlalchemy import func, insert, or_, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, selectinload, sessionmaker
 
-from myoreach.api.audit_log import record_audit
 from myoreach.api.export.csv_export import iter_session_csv
 from myoreach.api.export.edf_export import ExportError, edf_temp_file, write_session_edf
 from myoreach.api.export.json_export import iter_session_json
 from myoreach.api.progress import patient_progress
 from myoreach.api.schemas.progress import ProgressOut
 from myoreach.recording import Recording, save_recording
+from myoreach.services import sessions
+from myoreach.services.audit import record_audit
+from myoreach.services.sessions import SessionRuleError
 from myoreach.storage.assets import RecordingRow
 from myoreach.storage.emg_chunks import EmgChunkError, make_emg_chunk
 from myoreach.storage.people import SEXES, SIDES, ClinicalScore, Patient
-from myoreach.storage.sessions import TrainingSession, Trial, TrialMetrics
+from myoreach.storage.sessions import TrainingSession, Trial
 from myoreach.storage.timeseries import RobotSample
 
 #: Metric columns shown at the end of a trial and across sessions, in display order.
@@ -263,62 +265,79 @@ class PatientRecords:
         mode: str,
         path: str,
         actor: str = "dashboard",
+        passes: int = 1,
     ) -> int:
-        """Create a running session and return its id (audited as created and started)."""
-        with self._factory() as db:
-            if db.get(Patient, patient_id) is None:
-                raise RecordError(f"no patient with id {patient_id}")
-            s = TrainingSession(
-                patient_id=patient_id,
-                clinician_id=clinician_id,
-                mode=mode,
-                path=path,
-                status="running",
-                started_at=datetime.now(UTC),
-                station={"source": "myoreach_dashboard"},
-            )
-            db.add(s)
-            try:
-                db.commit()
-            except IntegrityError as e:
-                db.rollback()
-                raise RecordError(f"invalid session: {e.orig}") from e
-            record_audit(db, actor[:64], "session_create", f"session/{s.id}")
-            record_audit(db, actor[:64], "session_start", f"session/{s.id}")
-            return s.id
+        """Plan a session and start it at once (the in-process station takes it); its id.
+        Audited as created and started (:mod:`myoreach.services.sessions`).
 
-    def add_trial(
+        Raises:
+            RecordError: no such patient, or a bad plan; nothing is written.
+        """
+        with self._factory() as db:
+            try:
+                s = sessions.plan_session(
+                    db, patient_id=patient_id, clinician_id=clinician_id, mode=mode, path=path,
+                    passes=passes, station={"source": "myoreach_dashboard"}, actor=actor,
+                )  # fmt: skip
+                sessions.mark_running(db, s.id, actor=actor)
+            except SessionRuleError as e:
+                raise RecordError(str(e)) from e
+            return int(s.id)
+
+    def plan_session(
+        self,
+        patient_id: int,
+        clinician_id: int | None,
+        mode: str,
+        path: str,
+        actor: str,
+        passes: int = 1,
+    ) -> int:
+        """Plan a session for the live station (status ``planned``: the station's session
+        service starts it); its id.
+
+        Raises:
+            RecordError: no such patient, or a bad plan; nothing is written.
+        """
+        with self._factory() as db:
+            try:
+                s = sessions.plan_session(
+                    db, patient_id=patient_id, clinician_id=clinician_id, mode=mode, path=path,
+                    passes=passes, station={"source": "myoreach_dashboard"}, actor=actor,
+                )  # fmt: skip
+            except SessionRuleError as e:
+                raise RecordError(str(e)) from e
+            return int(s.id)
+
+    def begin_pass(self, session_id: int, index: int, path: str, t_start: float) -> None:
+        """Store pass ``index`` as running from session time ``t_start`` [s]."""
+        with self._factory() as db:
+            try:
+                sessions.begin_pass(db, session_id, index, path, t_start)
+            except SessionRuleError as e:
+                raise RecordError(str(e)) from e
+
+    def end_pass(
         self,
         session_id: int,
         index: int,
-        path: str,
-        started_at: datetime,
         status: str,
-        metrics: dict[str, float] | None,
-    ) -> None:
-        """Store a finished trial and, when given, its metrics (the TrialMetrics columns)."""
+        t_end: float,
+        reason: str,
+        t: NDArray[np.float64],
+        xy: NDArray[np.float64],
+    ) -> dict[str, float] | None:
+        """Store the pass's true status and its metrics scored from ``t`` (n,) [s] and
+        ``xy`` (n, 2) [m] (the services' one rule); the metrics, ``None`` if unscored."""
         with self._factory() as db:
-            trial = Trial(
-                session_id=session_id,
-                index=index,
-                path=path,
-                started_at=started_at,
-                ended_at=datetime.now(UTC),
-                status=status,
-            )
-            if metrics is not None:
-                trial.metrics = TrialMetrics(
-                    smoothness=metrics["smoothness"],
-                    range_deviation=metrics["range_deviation"],
-                    normalized_path_length=metrics["normalized_path_length"],
-                    sparc=metrics["sparc"],
-                    n_speed_peaks=int(metrics["n_speed_peaks"]),
-                    movement_time=metrics["movement_time"],
-                    mean_speed=metrics["mean_speed"],
-                    max_speed=metrics["max_speed"],
-                )
-            db.add(trial)
-            db.commit()
+            try:
+                out = sessions.end_pass(db, session_id, index, status, t_end=t_end,
+                                        reason=reason, t=t, xy=xy)  # fmt: skip
+            except SessionRuleError as e:
+                raise RecordError(str(e)) from e
+        if out.metrics is None:
+            return None
+        return {c: out.metrics[c] for c in sessions.SCORED_COLUMNS}
 
     def add_robot_samples(self, session_id: int, samples: Sequence[RobotSampleRow]) -> None:
         """Store handle samples of a session (``robot_samples`` table) in one insert."""
@@ -440,16 +459,21 @@ class PatientRecords:
                 db.rollback()
                 raise RecordError(f"EMG chunk {seq} of session {session_id}: {e.orig}") from e
 
-    def finish_session(self, session_id: int, status: str, actor: str = "dashboard") -> None:
-        """Set the final status (``completed``, ``stopped``, ``emergency_stopped``, ...); a
-        stop or emergency stop is audited as ``actor``."""
+    def audit(self, actor: str, action: str, target: str) -> None:
+        """Append one entry to the audit log (``actor`` did ``action`` to ``target``)."""
         with self._factory() as db:
-            s = db.get(TrainingSession, session_id)
-            if s is None:
-                raise RecordError(f"no session with id {session_id}")
-            s.status = status
-            s.ended_at = datetime.now(UTC)
-            db.commit()
+            record_audit(db, actor[:64], action, target)
+
+    def finish_session(
+        self, session_id: int, status: str, actor: str = "dashboard", reason: str = ""
+    ) -> None:
+        """End the session (once) with ``status`` (``completed``, ``stopped``,
+        ``emergency_stopped``, ...); a stop or emergency stop is audited as ``actor``."""
+        with self._factory() as db:
+            try:
+                sessions.finish_session(db, session_id, status, reason=reason)
+            except SessionRuleError as e:
+                raise RecordError(str(e)) from e
             action = {"stopped": "session_stop", "emergency_stopped": "session_emergency_stop"}
             if status in action:
                 record_audit(db, actor[:64], action[status], f"session/{session_id}")

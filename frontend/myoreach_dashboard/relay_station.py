@@ -1,26 +1,28 @@
-"""The dashboard's :class:`~myoreach_dashboard.station.StationView` over the live relay.
+"""The dashboard's view of the live station, and its commands, over the relay.
 
 :class:`RelayStation` is a relay peer of role ``dashboard`` running in its own thread (an
-asyncio loop holding one :class:`myoreach.live.peer.Peer`). It keeps the latest
-``robot.state`` (handle xy, joints q, mode, emergency stop, pause), the latest ``intent``
-(host classifier probabilities) and the latest ``emg`` chunk, and turns the dashboard's
-commands into messages:
+asyncio loop holding one :class:`myoreach.live.peer.Peer`). It keeps what the station
+reports: the latest ``robot.state`` (handle xy, joints q, mode, stops, pause, pass), the
+latest ``intent`` (host classifier probabilities), the latest ``emg`` chunk, the session
+service's :class:`~myoreach.live.protocol.SessionState` and stored pass results, the host's
+status, refusals and data gaps, and who is connected (presence). It turns the dashboard's
+commands into messages, all on that one link (so they reach the station in the order
+they were given):
 
+- ``start_session(...)``, ``stop_session``, ``pause`` / ``resume``: the station's session
+  service runs the session (passes, their ends, storing them);
+- ``emergency_stop``: an ``estop``, handed to the link's loop at once (no lock, no network
+  round trip); shown at once, and until the robot reports it. A robot's protective stop is
+  shown as an emergency stop too. Only ``reset_estop`` (or the API's reset) clears it, and
+  it moves nothing;
+- ``move_to(xy)``: the robot brings the handle there (a separate, deliberate motion);
 - ``set_intent(k)`` / ``set_manual(k, effort)``: a ``manual_input`` for the virtual patient
   ("be the patient"): its muscles push toward ``k``, its EMG goes through the host's
-  classifiers to the robot. The dashboard never commands the robot directly;
+  classifiers to the robot. The dashboard never commands the robot's motion directly;
   ``release_manual()`` gives the patient its own behaviour back (path following);
-- ``pause`` / ``reset``: ``pause``, ``resume`` and ``reset`` session events (the robot
-  process holds still / re-homes and clears its emergency stop);
 - ``request_mvc(muscle, k)``: a ``manual_input`` asking the patient for the MVC of one muscle
   (calibration wizard); ``emg_recorder()`` opens a lossless capture of every EMG sample
-  (:class:`~myoreach_dashboard.relay_emg.RelayEmgRecorder`) for the wizard's recordings;
-- ``emergency_stop``: an ``estop`` (latched by the robot); shown at once, and until the robot
-  reports it (then the robot's own flag is shown; a robot's protective stop is shown as an
-  emergency stop too). Only ``reset`` (or the API's emergency-stop reset) clears it.
-
-It also keeps the host's latest status (:meth:`RelayStation.host_status`: the session's
-patient models loading, ready, or the error that keeps the host from classifying).
+  (:class:`~myoreach_dashboard.relay_emg.RelayEmgRecorder`) for the wizard's recordings.
 
 The station runs in real time on the robot process: ``step(dt)`` does not advance anything,
 it returns the latest state.
@@ -29,16 +31,16 @@ it returns the latest state.
 from __future__ import annotations
 
 import contextlib
-import json
 import threading
 import time
+from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from myoreach.channels import CHANNEL_NAMES, N_CHANNELS, N_CLASSES
 from myoreach.live import protocol as p
-from myoreach.live.host_status import HOST_STATUS_KIND, HostStatus, decode_status
 from myoreach.live.peer import Peer
 from myoreach.live.settings import LiveSettings
 from myoreach.tasks import DEFAULT_WORKSPACE, WORKSPACE_CENTER, Workspace
@@ -48,21 +50,30 @@ from myoreach_dashboard.station import SafetyState, StationState, one_hot_probab
 
 #: Topics the dashboard receives.
 SUBSCRIPTIONS: tuple[str, ...] = (
-    "robot.state", "intent", "emg", "estop", "presence", "session.event",
+    "robot.state", "intent", "emg", "estop", "presence", "session.event", "trial.result",
 )  # fmt: skip
 
 #: A held manual direction is re-sent this often, so a restarted sensor picks it up [s].
 MANUAL_REFRESH_S = 0.5
-
-#: After :meth:`RelayStation.reset`, robot states older than the reset are ignored (the
-#: view shows the reset point at time 0) until one newer arrives or this long has passed [s].
-RESET_WAIT_S = 1.0
+#: The station processes the dashboard needs; one missing makes the station "degraded".
+STATION_ROLES: tuple[str, ...] = ("robot", "host", "sensor", "recorder")
+#: A handle within this distance of a target counts as there [m].
+ARRIVED_TOLERANCE = 0.003
 
 _MODES = ("open-loop", "closed-loop")
 
 
 class RelayStationError(RuntimeError):
     """The relay station cannot do what was asked (not connected, wrong robot mode)."""
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """A command a station process refused: what, why, for which session."""
+
+    session_id: int
+    command: str
+    reason: str
 
 
 class RelayStation:
@@ -73,8 +84,7 @@ class RelayStation:
         token: station token.
         effort: effort of the person's manual input, fraction of the maximum hand force [0, 1].
         timeout_s: relay silence after which the link counts as lost [s].
-        workspace: reset positions must lie inside it.
-        session_id: session the dashboard's events belong to (-1: none).
+        workspace: move targets must lie inside it.
     """
 
     def __init__(
@@ -83,9 +93,8 @@ class RelayStation:
         token: str,
         *,
         effort: float = 0.6,
-        timeout_s: float = 0.6,
+        timeout_s: float = 2.0,
         workspace: Workspace = DEFAULT_WORKSPACE,
-        session_id: int = -1,
     ) -> None:
         if not 0.0 <= effort <= 1.0:
             raise ValueError(f"effort must be in [0, 1], got {effort}")
@@ -93,7 +102,8 @@ class RelayStation:
         self._token = token
         self.effort = effort
         self.workspace = workspace
-        self.session_id = session_id
+        self.session_id = -1
+        """Session the dashboard's pause and resume belong to (-1: none)."""
         self._lock = threading.Lock()
         self._robot: p.RobotState | None = None
         self._q = np.zeros(6)
@@ -101,13 +111,16 @@ class RelayStation:
         self._classified = 0
         self._chunk = np.zeros((0, N_CHANNELS), dtype=np.float32)
         self._estop_latched = False
-        self._paused = False
+        self._rearming_until = 0.0
         self._manual: tuple[int, float] | None = None
         self._manual_sent = 0.0
-        self._resetting: tuple[float, float] | None = None
-        self._reset_xy = np.array(WORKSPACE_CENTER, dtype=np.float64)
         self.estops_seen = 0
-        self._host_status: tuple[int, HostStatus] | None = None
+        self._host_status: p.HostStatus | None = None
+        self._session: p.SessionState | None = None
+        self._session_end: p.SessionEnd | None = None
+        self._results: dict[int, list[p.TrialResult]] = {}
+        self.refusals: deque[Refusal] = deque(maxlen=32)
+        self.gaps: deque[p.DataGap] = deque(maxlen=64)
         self._peer = Peer(
             url, "dashboard", token, name="dashboard", subscribe=SUBSCRIPTIONS,
             timeout_s=timeout_s,
@@ -115,7 +128,7 @@ class RelayStation:
         self._link = PeerThread(self._peer, self._receive, name="relay-station")
 
     @classmethod
-    def from_settings(cls, settings: LiveSettings, **kw: float | int) -> RelayStation:
+    def from_settings(cls, settings: LiveSettings, effort: float = 0.6) -> RelayStation:
         """The relay station of ``settings`` (``MYOREACH_RELAY_*``, ``MYOREACH_STATION_TOKEN``).
 
         Raises:
@@ -124,7 +137,9 @@ class RelayStation:
         token = settings.station_token.get_secret_value()
         if not token:
             raise RelayStationError("no station token: set MYOREACH_STATION_TOKEN")
-        return cls(settings.relay_url, token, **kw)  # type: ignore[arg-type]
+        return cls(
+            settings.relay_url, token, effort=effort, timeout_s=settings.heartbeat_timeout_s
+        )
 
     # ------------------------------------------------------------ relay link
 
@@ -132,30 +147,39 @@ class RelayStation:
         while True:
             msg = await self._peer.recv()
             with self._lock:
-                if isinstance(msg, p.RobotState):
-                    if self._resetting is not None:
-                        t_before, deadline = self._resetting
-                        if msg.t_sim >= t_before and time.monotonic() < deadline:
-                            continue  # published before the robot re-homed
-                        self._resetting = None
-                    self._robot = msg
-                    if msg.estopped:  # confirmed: from now on the robot's own flag tells
-                        self._estop_latched = False
-                    if len(msg.q) == 6:
-                        self._q = np.asarray(msg.q, dtype=np.float64)
-                elif isinstance(msg, p.Intent) and len(msg.probabilities) == N_CLASSES:
-                    self._proba = np.asarray(msg.probabilities, dtype=np.float64)
-                    self._classified = msg.cls
-                elif isinstance(msg, p.EmgChunk) and msg.n_channels == N_CHANNELS:
-                    with contextlib.suppress(p.ProtocolError):
-                        self._chunk = msg.samples().copy()
-                elif isinstance(msg, p.Estop):
-                    self.estops_seen += 1
-                    self._estop_latched = True
-                elif isinstance(msg, p.SessionEvent) and msg.kind == HOST_STATUS_KIND:
-                    status = decode_status(msg.detail)
-                    if status is not None:
-                        self._host_status = (msg.session_id, status)
+                self._take(msg)
+
+    def _take(self, msg: p.Message) -> None:
+        """Keep what ``msg`` says (under the lock)."""
+        if isinstance(msg, p.RobotState):
+            self._robot = msg
+            if msg.estopped or msg.protective_stop:  # confirmed: the robot's flag tells now
+                self._estop_latched = False
+            if len(msg.q) == 6:
+                self._q = np.asarray(msg.q, dtype=np.float64)
+        elif isinstance(msg, p.Intent) and len(msg.probabilities) == N_CLASSES:
+            self._proba = np.asarray(msg.probabilities, dtype=np.float64)
+            self._classified = msg.cls
+        elif isinstance(msg, p.EmgChunk) and msg.n_channels == N_CHANNELS:
+            with contextlib.suppress(p.ProtocolError):
+                self._chunk = msg.samples().copy()
+        elif isinstance(msg, p.Estop):
+            self.estops_seen += 1
+            self._estop_latched = True
+        elif isinstance(msg, p.HostStatus):
+            self._host_status = msg
+        elif isinstance(msg, p.SessionState):
+            self._session = msg
+        elif isinstance(msg, p.SessionEnd):
+            self._session_end = msg
+        elif isinstance(msg, p.TrialResult):
+            results = self._results.setdefault(msg.session_id, [])
+            if all(r.trial != msg.trial for r in results):
+                results.append(msg)
+        elif isinstance(msg, p.CommandRefused):
+            self.refusals.append(Refusal(msg.session_id, msg.command, msg.reason))
+        elif isinstance(msg, p.DataGap):
+            self.gaps.append(msg)
 
     @property
     def failure(self) -> str:
@@ -188,11 +212,39 @@ class RelayStation:
         relay's presence notices."""
         return self._peer.alive(role)
 
-    def host_status(self) -> tuple[int, HostStatus] | None:
-        """(session id, status) of the host's latest status event, ``None`` before the first
-        (see :mod:`myoreach.live.host_status`)."""
+    def missing_roles(self) -> list[str]:
+        """Station processes not connected now (all of them while the link is down)."""
+        if not self.connected:
+            return list(STATION_ROLES)
+        return [r for r in STATION_ROLES if not self._peer.alive(r)]
+
+    def host_status(self) -> tuple[int, p.HostStatus] | None:
+        """(session id, status) of the host's latest status, ``None`` before the first."""
         with self._lock:
-            return self._host_status
+            st = self._host_status
+        return None if st is None else (st.session_id, st)
+
+    def session_state(self) -> p.SessionState | None:
+        """The session service's latest state (``None`` before the first)."""
+        with self._lock:
+            return self._session
+
+    def session_end(self) -> p.SessionEnd | None:
+        """The latest session end the station announced."""
+        with self._lock:
+            return self._session_end
+
+    def results(self, session_id: int) -> list[p.TrialResult]:
+        """The stored passes of ``session_id`` the station announced, in order."""
+        with self._lock:
+            return list(self._results.get(session_id, []))
+
+    def refusal_for(self, session_id: int, since: int = 0) -> Refusal | None:
+        """The first refusal for ``session_id`` among those after the first ``since``."""
+        for r in list(self.refusals)[since:]:
+            if r.session_id == session_id:
+                return r
+        return None
 
     def close(self) -> None:
         """Leave the relay and stop the thread (idempotent)."""
@@ -203,6 +255,34 @@ class RelayStation:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    # ------------------------------------------------------------ the session service
+
+    def start_session(
+        self,
+        session_id: int,
+        patient_id: int,
+        mode: p.Mode,
+        path: str,
+        passes: int,
+        by: str,
+        pass_timeout_s: float = 120.0,
+    ) -> None:
+        """Ask the station to run the planned session (it answers with its state); a pass
+        that has not reached the path's end after ``pass_timeout_s`` of running time ends
+        ``stopped`` [s]."""
+        if mode not in _MODES:
+            raise ValueError(f"mode must be open-loop or closed-loop, got {mode!r}")
+        with self._lock:
+            self._session_end = None
+        self._publish(p.StartSession(
+            session_id=session_id, patient_id=patient_id, mode=mode,
+            path=path, passes=passes, by=by[:64], pass_timeout_s=pass_timeout_s,
+        ))  # fmt: skip
+
+    def stop_session(self, session_id: int, by: str) -> None:
+        """The clinician's Stop (the running pass is stored ``stopped``)."""
+        self._publish(p.SessionStop(session_id=session_id, by=by[:64]))
 
     # ------------------------------------------------------------ StationView
 
@@ -218,22 +298,23 @@ class RelayStation:
         with self._lock:
             return self._classified
 
+    def robot(self) -> p.RobotState | None:
+        """The latest robot state."""
+        with self._lock:
+            return self._robot
+
     def state(self) -> StationState:
         """The latest state; ``intent`` is the class the robot's controller applies."""
         with self._lock:
             r = self._robot
-            # a protective (force) stop holds the arm like the e-stop and needs the same reset;
-            # while a reset is on its way the last robot state's flags are stale
-            robot_stop = (
-                r is not None and self._resetting is None and (r.estopped or r.protective_stop)
-            )
+            rearming = time.monotonic() < self._rearming_until
+            robot_stop = r is not None and not rearming and (r.estopped or r.protective_stop)
             estop = self._estop_latched or robot_stop
-            paused = self._paused or (r is not None and r.paused)
+            paused = r is not None and (r.paused or bool(r.held))
             safety: SafetyState = "emergency_stop" if estop else "paused" if paused else "ok"
-            waiting = r is None or self._resetting is not None
-            xy = self._reset_xy.copy() if waiting or r is None else np.array([r.x, r.y])
+            xy = np.array(WORKSPACE_CENTER if r is None else (r.x, r.y), dtype=np.float64)
             return StationState(
-                t=0.0 if waiting or r is None else r.t_sim,
+                t=0.0 if r is None else r.t_sim,
                 handle_xy=xy,
                 q=self._q.copy(),
                 intent=0 if r is None else r.intent_cls,
@@ -241,6 +322,14 @@ class RelayStation:
                 emg=self._chunk.copy(),
                 safety=safety,
             )
+
+    def arrived(self, xy: NDArray[np.float64], tolerance: float = ARRIVED_TOLERANCE) -> bool:
+        """The robot reports the handle at rest within ``tolerance`` [m] of ``xy``."""
+        with self._lock:
+            r = self._robot
+        if r is None or r.moving_to_start:
+            return False
+        return bool(np.hypot(r.x - xy[0], r.y - xy[1]) <= tolerance)
 
     def set_manual(self, direction: int, effort: float | None = None) -> None:
         """The person steering the virtual patient wants ``direction`` 0..8 with ``effort``
@@ -302,15 +391,13 @@ class RelayStation:
         return self.state()
 
     def pause(self, paused: bool) -> None:
-        """Ask the robot to hold still (``True``) or follow the classifier again."""
-        with self._lock:
-            self._paused = paused
-        kind = "pause" if paused else "resume"
-        self._publish(p.SessionEvent(session_id=self.session_id, kind=kind))
+        """Ask the robot (and the session service) to hold still, or to go on."""
+        sid = self.session_id
+        self._publish(p.Pause(session_id=sid, reason="paused from the dashboard") if paused
+                      else p.Resume(session_id=sid))  # fmt: skip
 
     def set_mode(self, mode: str) -> None:
-        """Check ``mode``; the robot switches to it at the session's ``session_start`` (whose
-        detail names the mode), provided the arm is at rest then.
+        """Check ``mode``; the robot switches to it when the session starts (at rest).
 
         Raises:
             ValueError: not a training mode.
@@ -319,26 +406,30 @@ class RelayStation:
             raise ValueError(f"mode must be open-loop or closed-loop, got {mode!r}")
 
     def emergency_stop(self) -> None:
-        """Publish an ``estop`` (the robot latches it) and show the stop at once."""
+        """Publish an ``estop`` (the robot latches it) and show the stop at once. Never waits
+        for a lock held by anything else than a state read, nor for the network."""
+        self._estop_latched = True  # a plain attribute write: no lock on the e-stop path
+        try:
+            self._link.publish(p.Estop(reason="dashboard emergency stop"))
+        except PeerThreadError as exc:
+            raise RelayStationError(f"the relay station is {exc}") from None
+
+    def reset_estop(self) -> None:
+        """Clear the robot's latched emergency or protective stop; the arm stays where it is.
+        Until the robot's next state, its stale stop flags are not shown."""
         with self._lock:
-            self._estop_latched = True
-        self._publish(p.Estop(reason="dashboard emergency stop"))
+            self._estop_latched = False
+            self._rearming_until = time.monotonic() + 0.5
+        self._publish(p.EstopReset(by="dashboard"))
 
-    def reset(self, xy: NDArray[np.float64] | None = None) -> None:
-        """Ask the robot to re-home at ``xy`` [m] (default centre) and clear its stops.
+    def move_to(self, xy: NDArray[np.float64] | None = None) -> None:
+        """Ask the robot to bring the handle to ``xy`` [m] (default: the workspace centre)
+        at its homing speed; it refuses while a stop is latched or a pass runs.
 
-        Until the robot reports the reset (its clock restarts), :meth:`state` shows the handle
-        at ``xy`` at time 0, so a runner starting a trial never sees the old position.
+        Raises:
+            ValueError: ``xy`` is not a point of the workspace.
         """
         target = np.array(WORKSPACE_CENTER if xy is None else xy, dtype=np.float64)
         if target.shape != (2,) or not self.workspace.contains(target):
-            raise ValueError(f"reset position must be a point in the workspace, got {xy}")
-        with self._lock:
-            self._estop_latched = False
-            self._paused = False
-            self._manual = None
-            self._reset_xy = target
-            t_before = 0.0 if self._robot is None else self._robot.t_sim
-            self._resetting = (t_before, time.monotonic() + RESET_WAIT_S)
-        detail = json.dumps({"x": float(target[0]), "y": float(target[1])})
-        self._publish(p.SessionEvent(session_id=self.session_id, kind="reset", detail=detail))
+            raise ValueError(f"the target must be a point in the workspace, got {xy}")
+        self._publish(p.MoveTo(x=float(target[0]), y=float(target[1]), by="dashboard"))

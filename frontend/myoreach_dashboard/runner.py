@@ -1,14 +1,21 @@
-"""Session runner: start, pause, stop and emergency-stop a training session on a station.
+"""Session runner of the in-process station: start, pause, stop and emergency-stop a
+training session without a live station (the one-process demonstration).
+
+On the live station (``myoreach up``) the station's own session service runs the passes and
+:class:`~myoreach_dashboard.station_runner.StationSessionRunner` only mirrors it; this
+runner does the same job itself, with the same rules (the services layer stores and scores
+every pass, :mod:`myoreach.services.sessions`).
 
 One session = ``n_trials`` passes over one path in one mode. Each :meth:`SessionRunner.tick`
 picks the intent (the ideal virtual patient following the path, the clinician/patient's
 manual direction, or that direction through the EMG chain: the virtual patient's sEMG →
 the host's pipeline → post-processed class), steps the station, records the handle, and at
-the end of a pass computes the trial metrics and stores them. The EMG of every tick is the
-virtual patient's (:class:`PatientEmg`) pushing in the direction it is steered (rest when no
-session runs); it replaces the station's (empty) EMG in the returned state. The caller owns
-the timing (the dashboard calls ``tick`` from one loop thread at 60 Hz); the runner itself
-never sleeps, so tests drive it directly.
+the end of a pass stores it with its true status and its metrics. The EMG of every tick is
+the virtual patient's (:class:`PatientEmg`) pushing in the direction it is steered (rest
+when no session runs); it replaces the station's (empty) EMG in the returned state. Robot
+samples are stored at seconds since the session start. The caller owns the timing (the
+dashboard calls ``tick`` from one loop thread at 60 Hz); the runner itself never sleeps, so
+tests drive it directly.
 """
 
 from __future__ import annotations
@@ -17,21 +24,18 @@ import threading
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from datetime import UTC, datetime
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from myoreach.api.export.rows import METRIC_COLUMNS
-from myoreach.live.host_status import HostStatus
-from myoreach.metrics import compute_metrics
+from myoreach.live import protocol as p
+from myoreach.services.sessions import SCORED_COLUMNS, score_pass
 from myoreach.tasks import PATH_NAMES, PathTracker, TaskPath, direction_class, get_path
 from myoreach_dashboard.calibration import MAX_FORCE
 from myoreach_dashboard.emg_chain import EmgChain
 from myoreach_dashboard.patient_emg import PatientEmg
 from myoreach_dashboard.records import PatientRecords, RobotSampleRow
-from myoreach_dashboard.relay_link import RelayLink, StationUnavailableError
 from myoreach_dashboard.station import StationState, StationView
 
 Mode = Literal["open-loop", "closed-loop"]
@@ -40,11 +44,8 @@ RunStatus = Literal["idle", "running", "paused", "finished", "emergency_stop"]
 
 MODES: tuple[Mode, ...] = ("open-loop", "closed-loop")
 INTENT_SOURCES: tuple[IntentSource, ...] = ("virtual", "manual", "chain")
-#: Columns of the storage's ``trial_metrics`` table filled from :func:`compute_metrics`
-#: (the export's metric columns but the classifier accuracy, which the trial does not give).
-TRIAL_METRIC_COLUMNS: tuple[str, ...] = tuple(
-    c for c in METRIC_COLUMNS if c != "classifier_accuracy"
-)
+#: Columns of the storage's ``trial_metrics`` table a pass fills (the services' rule).
+TRIAL_METRIC_COLUMNS: tuple[str, ...] = SCORED_COLUMNS
 #: Effort of the person steering through the EMG chain [N]: the wizard's default level.
 CHAIN_FORCE: float = 10.0
 #: Length of the cursor trail kept for display [samples].
@@ -54,17 +55,14 @@ TRAIL_SAMPLES: int = 600
 def trial_metrics(
     t: NDArray[np.float64], xy: NDArray[np.float64], path: TaskPath
 ) -> dict[str, float]:
-    """The ``trial_metrics`` columns of a pass (times (n,) [s], handle (n, 2) [m]).
+    """The ``trial_metrics`` columns of a pass (times (n,) [s], handle (n, 2) [m]), by the
+    services' one rule (:func:`myoreach.services.sessions.score_pass`).
 
     Empty when the pass cannot be scored: fewer than 3 samples, or the handle never moved
     (smoothness and SPARC undefined).
     """
-    try:
-        m = compute_metrics(t, xy, path)
-    except ValueError:
-        return {}
-    values = {name: float(getattr(m, name)) for name in TRIAL_METRIC_COLUMNS}
-    return values if all(np.isfinite(list(values.values()))) else {}
+    values = score_pass(t, xy, path)
+    return {} if values is None else {c: values[c] for c in TRIAL_METRIC_COLUMNS}
 
 
 class RunnerError(RuntimeError):
@@ -105,23 +103,16 @@ class TrialResult:
 
 
 class SessionRunner:
-    """Runs sessions on ``station`` and stores them through ``records``.
+    """Runs sessions on an in-process ``station`` and stores them through ``records``.
 
     Args:
         station: the station (in-process kinematic or MuJoCo, see :class:`StationView`).
-        records: where sessions and trial metrics are written.
+        records: where sessions, passes and robot samples are written.
         trial_timeout: a pass that has not reached the path's end after this long stops [s].
         patient: the virtual patient whose EMG the dashboard shows and the chain classifies
             (``None``: no EMG is synthesised here and the ``chain`` source is refused).
         patient_for: the virtual stand-in of a patient id, made at each session start (the
             same person the calibration wizard recorded); ``None`` keeps ``patient``.
-        relay: in relay mode, the link that announces sessions and trials to the station's
-            processes. Then the runner generates no intent (the host's classifier drives the
-            robot; ``manual``/``chain`` send the held direction as the virtual patient's
-            manual input, ``virtual`` leaves the patient its own behaviour) and stores no
-            trials or robot samples (the station recorder does); it still shows the metrics
-            of each pass computed from the robot states it saw. The host loads the session
-            patient's models at its start; :meth:`host_status` tells what it reported.
     """
 
     def __init__(
@@ -131,7 +122,6 @@ class SessionRunner:
         trial_timeout: float = 120.0,
         patient: PatientEmg | None = None,
         patient_for: Callable[[int], PatientEmg] | None = None,
-        relay: RelayLink | None = None,
     ) -> None:
         self.station = station
         self.records = records
@@ -145,34 +135,30 @@ class SessionRunner:
         self.trail: deque[NDArray[np.float64]] = deque(maxlen=TRAIL_SAMPLES)
         self.progress = 0.0
         self.manual_intent = 0
+        self.end_reason = ""
         self._tracker: PathTracker | None = None
         self._trial_index = 0
-        self._trial_started: datetime = datetime.now(UTC)
+        self._clock = 0.0
+        """Session time [s]: the sum of the ticks since the session started."""
         self._t: list[float] = []
         self._xy: list[NDArray[np.float64]] = []
         self._samples: list[RobotSampleRow] = []
         self.patient = patient
         self.patient_for = patient_for
-        self.relay = relay
         self.chain: EmgChain | None = None
-        self.relay_errors: deque[str] = deque(maxlen=20)
 
     def snapshot(self) -> tuple[RunStatus, int, float]:
         """(status, number of finished passes, progress of the current pass) read together."""
         with self._lock:
             return self.status, len(self.results), self.progress
 
-    def host_status(self) -> HostStatus | None:
-        """In relay mode, the host's latest status for the current session (its patient's
-        models loading, ready, or the error that keeps it from classifying: the arm rests);
-        ``None`` without relay, before a session, or before the host reported on it."""
-        getter = getattr(self.station, "host_status", None)
-        if self.relay is None or getter is None or self.session_id is None:
-            return None
-        got: tuple[int, HostStatus] | None = getter()
-        if got is None or got[0] != self.session_id:
-            return None
-        return got[1]
+    def host_status(self) -> p.HostStatus | None:
+        """The live host's status: none in-process (the chain runs here)."""
+        return None
+
+    def station_problem(self) -> str:
+        """Why the station cannot run a session now (empty: it can)."""
+        return ""
 
     # --- commands -------------------------------------------------------------------------
     def start(self, plan: SessionPlan) -> int:
@@ -183,7 +169,7 @@ class SessionRunner:
             if self.status == "emergency_stop" or self.station.state().safety == "emergency_stop":
                 raise RunnerError("emergency stop is latched; reset the station first")
             local_chain = self.chain is not None and self.patient is not None
-            if plan.source == "chain" and self.relay is None and not local_chain:
+            if plan.source == "chain" and not local_chain:
                 raise RunnerError("the EMG chain needs trained models (Calibration tab)")
             self.station.set_mode(plan.mode)
             if self.patient_for is not None:
@@ -191,18 +177,17 @@ class SessionRunner:
             if self.chain is not None:
                 self.chain = self.chain.fresh()
             self.session_id = self.records.start_session(
-                plan.patient_id, plan.clinician_id, plan.mode, plan.path, plan.actor
-            )
+                plan.patient_id, plan.clinician_id, plan.mode, plan.path, plan.actor,
+                passes=plan.n_trials,
+            )  # fmt: skip
             self.plan = plan
             self.path = get_path(plan.path)
             self.results = []
+            self.end_reason = ""
             self._trial_index = 0
+            self._clock = 0.0
             self.manual_intent = 0
-            if self.relay is not None and hasattr(self.station, "session_id"):
-                self.station.session_id = self.session_id  # its pause/reset events name it
             self._begin_trial()
-            if self.relay is not None:
-                self._start_on_relay(plan, self.session_id)
             self.status = "running"
             return self.session_id
 
@@ -230,37 +215,39 @@ class SessionRunner:
                 raise RunnerError(f"cannot stop: session is {self.status}")
             self.station.set_intent(0)
             self.station.pause(False)
-            self._end_trial("stopped")
-            self._finish("stopped")
+            assert self.plan is not None
+            self._end_trial("stopped", f"stopped by {self.plan.actor}")
+            self._finish("stopped", f"stopped by {self.plan.actor}")
 
     def emergency_stop(self) -> None:
-        """Latch the station's emergency stop; a running session ends ``emergency_stopped``.
-
-        In relay mode the station's e-stop is published at once; the interrupted trial end
-        and the session end follow from a background thread (after the robot confirms)."""
+        """Latch the station's emergency stop first (no lock), then end a running session:
+        the pass ``interrupted``, the session ``emergency_stopped``."""
+        self.station.emergency_stop()
         with self._lock:
-            self.station.emergency_stop()
             if self.status in ("running", "paused"):
-                self._end_trial("interrupted", announce=False)
-                self._finish("emergency_stopped", announce=False)
-                if self.relay is not None and self.session_id is not None:
-                    relay, sid = self.relay, self.session_id
-                    threading.Thread(
-                        target=self._relay_call,
-                        args=(lambda: relay.emergency_stop(sid),),
-                        name="dashboard-relay-estop",
-                        daemon=True,
-                    ).start()
+                self._end_trial("interrupted", "emergency stop")
+                self._finish("emergency_stopped", "emergency stop")
             self.status = "emergency_stop"
 
     def reset(self) -> None:
-        """Clear a latched emergency stop; the handle returns to the workspace centre."""
+        """Clear a latched emergency stop (the in-process station also re-centres the
+        handle)."""
         with self._lock:
             if self.status in ("running", "paused"):
                 raise RunnerError("cannot reset while a session runs")
             self.station.reset()
             self.trail.clear()
             self.status = "idle"
+
+    def move_home(self) -> None:
+        """Bring the handle back to the workspace centre (outside a session)."""
+        with self._lock:
+            if self.status in ("running", "paused"):
+                raise RunnerError("cannot move the arm while a session runs")
+            if self.station.state().safety == "emergency_stop":
+                raise RunnerError("the emergency stop is latched: reset it first")
+            self.station.reset()
+            self.trail.clear()
 
     def set_manual_intent(self, intent: int) -> None:
         """Direction 0..8 held by the person steering (used when the source is manual)."""
@@ -279,10 +266,7 @@ class SessionRunner:
                 self.progress = track.fraction
                 source = self.plan.source if self.plan is not None else "virtual"
                 proba: NDArray[np.float64] | None = None
-                if self.relay is not None:
-                    if source != "virtual":  # the person steers the station's patient
-                        self.station.set_intent(self.manual_intent)
-                elif source == "chain" and self.chain is not None:
+                if source == "chain" and self.chain is not None:
                     chunk = self._patient_chunk(self.manual_intent, xy, dt)
                     if chunk is not None:
                         self.chain.push(chunk, xy)
@@ -291,26 +275,29 @@ class SessionRunner:
                     intent = self.manual_intent
                 else:
                     intent = direction_class(track.target_xy - xy)
-                if self.relay is None:
-                    if chunk is None:
-                        chunk = self._patient_chunk(intent, xy, dt)
-                    self.station.set_intent(intent, proba)
+                if chunk is None:
+                    chunk = self._patient_chunk(intent, xy, dt)
+                self.station.set_intent(intent, proba)
             elif self.patient is not None:
                 chunk = self._patient_chunk(0, self.station.state().handle_xy, dt)
             state = self.station.step(dt)
             if chunk is not None:
                 state = replace(state, emg=chunk)
-            if self.status == "running" and (not self._t or state.t > self._t[-1]):
+            if self.status in ("running", "paused"):
+                self._clock += dt
+            if self.status == "running":
+                t = self._clock
                 self.trail.append(state.handle_xy)
-                self._t.append(state.t)
+                self._t.append(t)
                 self._xy.append(state.handle_xy)
                 x, y = (float(v) for v in state.handle_xy)
-                self._samples.append(RobotSampleRow(state.t, x, y, state.intent, state.safety))
+                self._samples.append(RobotSampleRow(t, x, y, state.intent, state.safety))
                 assert self._tracker is not None
                 done = self._tracker.update(state.handle_xy).done
                 timed_out = self._t[-1] - self._t[0] > self.trial_timeout
                 if done or timed_out:
-                    self._end_trial("completed" if done else "stopped")
+                    self._end_trial("completed" if done else "stopped",
+                                    "" if done else "timeout")  # fmt: skip
                     self._next_or_finish()
             return state
 
@@ -320,26 +307,6 @@ class SessionRunner:
             self.chain = chain
 
     # --- internals ------------------------------------------------------------------------
-    def _start_on_relay(self, plan: SessionPlan, sid: int) -> None:
-        """Announce the session to the station; on failure close it and raise RunnerError."""
-        assert self.relay is not None
-        if plan.source == "virtual" and hasattr(self.station, "release_manual"):
-            self.station.release_manual()  # the station's patient follows its own path
-        try:
-            self.relay.start_session(sid, plan.patient_id, plan.mode, plan.path)
-        except StationUnavailableError as e:
-            self.records.finish_session(sid, "interrupted", plan.actor)
-            self.status = "idle"
-            raise RunnerError(f"the station did not get the session: {e}") from e
-
-    def _relay_call(self, call: Callable[[], None]) -> None:
-        """Run a relay command; a failure is kept in :attr:`relay_errors` (the station's
-        own rules stop the arm when the dashboard goes quiet)."""
-        try:
-            call()
-        except StationUnavailableError as e:
-            self.relay_errors.append(str(e))
-
     def _patient_chunk(
         self, direction: int, xy: NDArray[np.float64], dt: float
     ) -> NDArray[np.float32] | None:
@@ -352,38 +319,23 @@ class SessionRunner:
         return self.patient.chunk_for(direction, effort, dt)
 
     def _begin_trial(self) -> None:
-        assert self.path is not None and self.plan is not None
+        assert self.path is not None and self.plan is not None and self.session_id is not None
         self.station.reset(self.path.start)
-        if self.relay is not None and self.session_id is not None and self._trial_index > 0:
-            relay, sid, i, name = self.relay, self.session_id, self._trial_index, self.plan.path
-            self._relay_call(lambda: relay.trial_start(sid, i, name))
+        self.records.begin_pass(self.session_id, self._trial_index, self.plan.path, self._clock)
         self._tracker = PathTracker(self.path)
-        self._trial_started = datetime.now(UTC)
         self._t, self._xy, self._samples = [], [], []
         self.trail.clear()
         self.progress = 0.0
 
-    def _end_trial(self, status: str, announce: bool = True) -> None:
+    def _end_trial(self, status: str, reason: str = "") -> None:
         assert self.path is not None and self.session_id is not None and self.plan is not None
-        metrics = trial_metrics(np.array(self._t), np.array(self._xy), self.path)
-        if self.relay is not None:  # the station recorder stores the trial and its samples
-            self._samples = []
-            if announce:
-                relay, sid = self.relay, self.session_id
-                self._relay_call(lambda: relay.trial_end(sid, status))
-            self.results.append(TrialResult(self._trial_index, status, metrics))
-            return
         self.records.add_robot_samples(self.session_id, self._samples)
         self._samples = []
-        self.records.add_trial(
-            self.session_id,
-            self._trial_index,
-            self.plan.path,
-            self._trial_started,
-            status,
-            metrics or None,
-        )
-        self.results.append(TrialResult(self._trial_index, status, metrics))
+        metrics = self.records.end_pass(
+            self.session_id, self._trial_index, status, self._clock, reason,
+            np.array(self._t), np.array(self._xy).reshape(-1, 2),
+        )  # fmt: skip
+        self.results.append(TrialResult(self._trial_index, status, metrics or {}))
 
     def _next_or_finish(self) -> None:
         assert self.plan is not None
@@ -392,13 +344,11 @@ class SessionRunner:
             self._begin_trial()
         else:
             self.station.set_intent(0)
-            self._finish("completed")
+            self._finish("completed", "")
 
-    def _finish(self, status: str, announce: bool = True) -> None:
+    def _finish(self, status: str, reason: str) -> None:
         assert self.session_id is not None and self.plan is not None
-        if self.relay is not None and announce:
-            relay, sid = self.relay, self.session_id
-            self._relay_call(lambda: relay.session_end(sid, status))
-        self.records.finish_session(self.session_id, status, self.plan.actor)
+        self.records.finish_session(self.session_id, status, self.plan.actor, reason=reason)
+        self.end_reason = reason
         self.status = "finished"
         self._tracker = None

@@ -1,4 +1,11 @@
-"""Session tab: mode, path, intent source, start/pause/stop, manual steering, live read-outs."""
+"""Session tab: mode, path, intent source, start/pause/stop, manual steering, live read-outs.
+
+The controls follow the session's state: the plan (mode, path, source, passes) and Start are
+enabled only when no session runs, Pause/Resume and Stop only while one does, Reset
+emergency stop only while a stop is latched, and the deliberate "Move arm to centre" (a
+motion, confirmed in a dialog) only when the arm is free. The metrics shown after a pass
+are the ones the station stored for it.
+"""
 
 from __future__ import annotations
 
@@ -15,6 +22,9 @@ from myoreach_dashboard.formatting import metrics_comparison, probabilities_bar
 from myoreach_dashboard.records import PatientRecords
 from myoreach_dashboard.runner import RunnerError, SessionPlan, SessionRunner
 from myoreach_dashboard.station import StationState
+from myoreach_dashboard.station_runner import StationSessionRunner
+
+Runner = SessionRunner | StationSessionRunner
 
 MODE_LABELS: dict[str, str] = {
     "open loop (isometric)": "open-loop",
@@ -64,10 +74,11 @@ class EmgEnvelopeBuffer:
         return (t, *(self.values[:, c].copy() for c in range(self.values.shape[1])))
 
 
-def host_status_text(runner: SessionRunner) -> str:
-    """Markdown line of the host's models for the runner's session (relay mode only): which
-    model serves each region, or the host's error in bold (no intents: the arm rests)."""
-    if runner.relay is None or runner.session_id is None:
+def host_status_text(runner: Runner) -> str:
+    """Markdown line of the host's models for the runner's session (live station only):
+    which model serves each region, or the host's error in bold (no intents: the arm
+    rests)."""
+    if not isinstance(runner, StationSessionRunner) or runner.session_id is None:
         return ""
     st = runner.host_status()
     if st is None:
@@ -97,7 +108,7 @@ class SessionPanel:
     def __init__(
         self,
         client: viser.ClientHandle,
-        runner: SessionRunner,
+        runner: Runner,
         records: PatientRecords,
         patient_id: Callable[[], int | None],
         clinician_id: int,
@@ -118,9 +129,15 @@ class SessionPanel:
         self.source = gui.add_dropdown("Intent source", options=tuple(SOURCE_LABELS))
         self.n_trials = gui.add_number("Trials", initial_value=1, min=1, max=20, step=1)
         self.start_button = gui.add_button("Start session", color="green", icon=None)
-        self.pause_button = gui.add_button("Pause / resume")
-        self.stop_button = gui.add_button("Stop session")
-        self.reset_button = gui.add_button("Reset emergency stop")
+        self.pause_button = gui.add_button("Pause / resume", disabled=True)
+        self.stop_button = gui.add_button("Stop session", disabled=True)
+        self.reset_button = gui.add_button(
+            "Reset emergency stop", disabled=True,
+            hint="Clears a latched emergency or protective stop; the arm does not move.",
+        )  # fmt: skip
+        self.home_button = gui.add_button(
+            "Move arm to centre", hint="Brings the handle to the workspace centre (asks first)."
+        )
         self.steer = gui.add_button_group("Steer", options=STEER_OPTIONS)
         self.message = gui.add_markdown("")
         self.host = gui.add_markdown("")
@@ -140,11 +157,52 @@ class SessionPanel:
             aspect=1.6,
         )
 
+        self._client = client
         self.start_button.on_click(lambda _: self._command(self._start))
         self.pause_button.on_click(lambda _: self._command(self._pause_resume))
         self.stop_button.on_click(lambda _: self._command(runner.stop))
         self.reset_button.on_click(lambda _: self._command(runner.reset))
+        self.home_button.on_click(lambda _: self._confirm_home())
         self.steer.on_click(lambda e: self._command(lambda: self._steer(e.target.value)))
+        self._plan_inputs = (self.mode, self.path, self.source, self.n_trials, self.start_button)
+
+    def _confirm_home(self) -> None:
+        """Moving the arm is a motion: the clinician confirms it in a dialog first."""
+        self._touch()
+        with self._client.gui.add_modal("Move the arm to the centre?") as modal:
+            self._client.gui.add_markdown(
+                "The robot will bring the handle to the workspace centre at its homing speed "
+                "(0.1 m/s). Make sure the patient's hand is free or relaxed on the handle."
+            )
+            go = self._client.gui.add_button("Move now", color="orange")
+            cancel = self._client.gui.add_button("Cancel")
+
+        def move(_: object) -> None:
+            modal.close()
+            self._command(self.runner.move_home)
+
+        go.on_click(move)
+        cancel.on_click(lambda _: modal.close())
+
+    def _enable(self, status: str, safety: str) -> None:
+        """Controls follow the session's state (see the module docstring)."""
+        active = status in ("running", "paused")
+        stopped = safety == "emergency_stop"
+        for handle in self._plan_inputs:
+            disabled = active or (handle is self.start_button and stopped)
+            if handle.disabled != disabled:
+                handle.disabled = disabled
+        for handle, disabled in (
+            (self.pause_button, not active),
+            (self.stop_button, not active),
+            (self.reset_button, active or not stopped),
+            (self.home_button, active or stopped),
+        ):
+            if handle.disabled != disabled:
+                handle.disabled = disabled
+        steering = active and self.source.value != "virtual patient"
+        if self.steer.visible != steering:
+            self.steer.visible = steering
 
     def _command(self, action: Callable[[], object]) -> None:
         self._touch()
@@ -193,11 +251,19 @@ class SessionPanel:
             f"Patient **{patient_code}**" if patient_code else "_No patient opened (Patients tab)._"
         )
         status, n_done, progress = r.snapshot()
+        self._enable(status, state.safety)
         self.host.content = host_status_text(r)
         x, y = state.handle_xy
         safety = "**EMERGENCY STOP**" if state.safety == "emergency_stop" else state.safety
+        why = ""
+        if isinstance(r, StationSessionRunner) and status == "paused" and r.pause_reason:
+            why = f" ({r.pause_reason})"
+        elif status == "finished" and r.end_reason:
+            why = f" ({r.end_reason})"
+        n_plan = r.plan.n_trials if r.plan is not None else 1
+        current = min(n_done + (status in ("running", "paused")), n_plan)
         self.status.content = (
-            f"Session: **{status}** · trial {n_done + (status == 'running')}"
+            f"Session: **{status}**{why} · pass {current} of {n_plan}"
             f" · progress {100 * progress:.0f} %  \n"
             f"Cursor x = {x:+.3f} m, y = {y:+.3f} m  \n"
             f"Intent: **{state.intent} {DIRECTION_NAMES[state.intent]}** · safety: {safety}  \n"
@@ -209,6 +275,7 @@ class SessionPanel:
             self._shown_results = len(r.results)
             detail = self.records.detail(r.plan.patient_id)
             previous = [t for t in detail.trials if t.session_id != r.session_id]
+            last = r.results[-1]
             self.metrics.content = metrics_comparison(
-                r.results[-1].metrics, previous, r.plan.path, r.plan.mode
+                last.metrics, previous, r.plan.path, r.plan.mode, last.status
             )

@@ -25,6 +25,7 @@ LIMIT_JOINT_ACCEL = "joint_accel"
 LIMIT_STALE_INTENT = "stale_intent"
 LIMIT_FORCE = "force"
 LIMIT_ESTOP = "estop"
+LIMIT_HOLD = "hold"
 LIMIT_SINGULARITY = "singularity"
 
 

@@ -21,7 +21,9 @@ from myoreach_sim.kinematics import HandleKinematics
 from myoreach_sim.safety import (
     LIMIT_ESTOP,
     LIMIT_FORCE,
+    LIMIT_HOLD,
     LIMIT_STALE_INTENT,
+    LimitedCommand,
     SafetyConfig,
     SafetyLimiter,
 )
@@ -51,6 +53,14 @@ HANDLE_ROTATION = np.diag([-1.0, 1.0, -1.0])
 
 #: Handle speed below which the arm counts as at rest [m/s].
 REST_SPEED = 1e-3
+#: Speed of a :meth:`RobotStation.move_to` motion [m/s] (well under the 0.25 m/s limit).
+MOVE_SPEED = 0.1
+#: Gain of the move's position servo [1/s]: speed toward the target per metre of distance.
+MOVE_GAIN = 3.0
+#: A move ends within this distance of its target, at rest [m].
+MOVE_TOLERANCE = 0.001
+#: Name of the move in the robot state's limits.
+LIMIT_MOVE = "move_to"
 
 
 class InvalidCommandError(ValueError):
@@ -151,6 +161,8 @@ class RobotStation:
         self._protective = False
         self._stale = False
         self._limits: frozenset[str] = frozenset()
+        self._move_target: np.ndarray | None = None
+        self._hold = False
         self._ft_x_prev = np.zeros(3)
         self._ft_y_prev = np.zeros(3)
         self._external_force = np.zeros(3)
@@ -232,7 +244,13 @@ class RobotStation:
         if stamp < self._intent_stamp:
             return  # out of order: an older message never overrides a newer one
         self._intent_stamp = stamp
-        if self._estop or self._protective or self.t - stamp > self.config.safety.intent_deadline:
+        if (
+            self._estop
+            or self._protective
+            or self._hold
+            or self._move_target is not None
+            or self.t - stamp > self.config.safety.intent_deadline
+        ):
             return
         self.controller.set_intent(
             self.t, int(cls), self.position[:2], None if intensity is None else float(intensity)
@@ -251,9 +269,55 @@ class RobotStation:
         self._external_until = self.t + float(duration)
 
     def estop(self) -> None:
-        """Emergency stop: decelerate to rest; latched until :meth:`reset_estop`."""
+        """Emergency stop: decelerate to rest; latched until :meth:`reset_estop`. A move in
+        progress is abandoned."""
         self._estop = True
+        self._move_target = None
         self.controller.reset()
+
+    def move_to(self, xy: tuple[float, float] | np.ndarray) -> None:
+        """Bring the handle to ``xy`` (2,) [m] in a straight line at :data:`MOVE_SPEED`
+        (slowing down on the last centimetres), through every safety limit; intents are
+        ignored until it is there (:attr:`moving` turns ``False``). The clock keeps running.
+
+        Raises:
+            InvalidCommandError: a stop is latched, or ``xy`` is not a point of the
+                workspace; nothing is changed.
+        """
+        target = np.asarray(xy, dtype=float)
+        if target.shape != (2,) or not np.all(np.isfinite(target)):
+            raise InvalidCommandError(f"move target must be a finite (x, y) [m], got {xy!r}")
+        if not self.config.safety.workspace.contains(target):
+            raise InvalidCommandError(f"move target {tuple(target)} is outside the workspace")
+        if self._estop or self._protective:
+            raise InvalidCommandError("move refused: an emergency or protective stop is latched")
+        self.controller.reset()
+        self._move_target = target
+
+    def set_hold(self, hold: bool) -> None:
+        """Hold the arm at rest (``True``): it decelerates at the stop deceleration, ignores
+        intents and abandons a move, until released (a pause, a lost station peer). Unlike
+        the emergency stop it is not latched: ``set_hold(False)`` releases it."""
+        if hold and not self._hold:
+            self._move_target = None
+            self.controller.reset()
+        self._hold = hold
+
+    @property
+    def held(self) -> bool:
+        """The arm is held at rest (:meth:`set_hold`)."""
+        return self._hold
+
+    def cancel_move(self) -> None:
+        """Abandon a move; the arm decelerates to rest where it is."""
+        if self._move_target is not None:
+            self._move_target = None
+            self.controller.reset()
+
+    @property
+    def moving(self) -> bool:
+        """A :meth:`move_to` motion is under way."""
+        return self._move_target is not None
 
     def reset_estop(self) -> None:
         """Clear a latched emergency stop and protective stop; the arm resumes at rest."""
@@ -313,6 +377,10 @@ class RobotStation:
             command = self.limiter.stop(LIMIT_ESTOP)
         elif self._protective:
             command = self.limiter.stop(LIMIT_FORCE)
+        elif self._hold:
+            command = self.limiter.stop(LIMIT_HOLD)
+        elif self._move_target is not None:
+            command = self._move_command()
         elif self._stale and math.isfinite(self._intent_stamp):
             if self.controller.intent != 0 or np.any(self.controller.virtual_force):
                 self.controller.reset()
@@ -324,6 +392,27 @@ class RobotStation:
         d.ctrl[:6] = command.q_dot
         d.ctrl[6:] = command.q_dot
         self._apply_hand_force()
+
+    def _move_command(self) -> LimitedCommand:
+        """One period of a :meth:`move_to` motion: a position servo on the handle's (x, y)
+        with the speed capped at :data:`MOVE_SPEED`, height and orientation held by the
+        controller's own terms, then every safety limit."""
+        assert self._move_target is not None
+        error = self._move_target - self.position[:2]
+        dist = float(np.hypot(*error))
+        speed = float(np.hypot(*self.velocity[:2]))
+        if dist < MOVE_TOLERANCE and speed < 5 * REST_SPEED:
+            self._move_target = None
+            self.controller.reset()
+            return self.limiter.stop(LIMIT_MOVE)
+        v = error * MOVE_GAIN
+        norm = float(np.hypot(*v))
+        if norm > MOVE_SPEED:
+            v *= MOVE_SPEED / norm
+        twist = self.controller.step(self.t, self.position, self.rotation, np.zeros(3))
+        twist[:2] = v
+        command = self.limiter.limit(twist, self.position[:2], self.jacobian)
+        return LimitedCommand(command.q_dot, command.limits | {LIMIT_MOVE})
 
     def _apply_hand_force(self) -> None:
         """Hand (and external) force at the grip point, as a wrench on the handle body."""
@@ -371,7 +460,7 @@ class RobotStation:
         """Snapshot of the station (see :class:`RobotState`)."""
         d = self.data
         ctrl = self.controller
-        stopped = self._estop or self._protective or self._stale
+        stopped = self._estop or self._protective or self._stale or self.moving or self._hold
         return RobotState(
             t=self.t,
             q=tuple(float(v) for v in d.qpos),
@@ -399,6 +488,7 @@ def _vec3(v: np.ndarray) -> tuple[float, float, float]:
 __all__ = [
     "CONTROL_DT",
     "HANDLE_LENGTH",
+    "MOVE_SPEED",
     "InvalidCommandError",
     "RobotStation",
     "StationConfig",

@@ -104,15 +104,26 @@ class RecordingStation:
         self.commands.append(("start", command))
         return {"station": "bench-1", "channel_names": ["a", "b"]}
 
-    async def stop_session(self, session_id: int) -> None:
+    async def stop_session(self, session_id: int, by: str) -> bool:
         self.commands.append(("stop", session_id))
+        return False  # it does not end sessions itself: the API does
 
-    async def emergency_stop(self, session_id: int) -> None:
+    async def emergency_stop(self, session_id: int, by: str) -> bool:
         self.commands.append(("estop", session_id))
+        return False
+
+    async def pause(self, session_id: int, by: str) -> None:
+        self.commands.append(("pause", session_id))
+
+    async def resume(self, session_id: int, by: str) -> None:
+        self.commands.append(("resume", session_id))
 
     async def reset_estop(self, by: str) -> bool:
         self.commands.append(("estop_reset", by))
         return True
+
+    async def move_to(self, x: float, y: float, by: str) -> None:
+        self.commands.append(("move_to", (x, y)))
 
 
 @pytest.fixture(scope="module")
@@ -146,6 +157,8 @@ def test_commands_are_forwarded_to_the_station(with_station) -> None:
         patient_id=pid,
         mode="open-loop",
         path="circle",
+        passes=1,
+        by="clin",
         options={"force_n": 4.0},
     )
     assert station.commands[1] == ("estop", s["id"])
@@ -183,3 +196,45 @@ def test_estop_reset_without_station_is_503_and_audited(
     [entry] = _audit(live, "estop_reset_failed")
     assert entry.actor == "clin" and "no station connected" in entry.detail["reason"]
     assert _audit(live, "estop_reset") == []
+
+
+def test_passes_are_planned_and_bounded(live: LiveServer, clin: httpx.Client) -> None:
+    pid = add_patient(live.db, "SES-PASSES")
+    assert _plan(clin, pid, passes=3)["planned_passes"] == 3
+    assert _plan(clin, pid)["planned_passes"] == 1
+    for bad in (0, 21, "two", 2.5):
+        r = clin.post("/api/v1/sessions",
+                      json={"patient_id": pid, "mode": "open-loop", "path": "circle",
+                            "passes": bad})  # fmt: skip
+        assert r.status_code == 422, (bad, r.text)
+    r = clin.post("/api/v1/sessions",
+                  json={"patient_id": pid, "mode": "open-loop", "path": "zigzag"})  # fmt: skip
+    assert r.status_code == 422 and "path must be one of" in r.json()["error"]["message"]
+
+
+def test_pause_and_resume_need_a_running_session_and_a_station(
+    live: LiveServer, clin: httpx.Client, with_station
+) -> None:
+    pid = add_patient(live.db, "SES-PAUSE")
+    s = _plan(clin, pid)
+    assert clin.post(f"/api/v1/sessions/{s['id']}/pause").status_code == 409
+    assert clin.post(f"/api/v1/sessions/{s['id']}/resume").status_code == 409
+    srv, station = with_station
+    pid2 = add_patient(srv.db, "SES-PAUSE-2")
+    with srv.client(srv.token("clin")) as c:
+        s2 = _plan(c, pid2)
+        assert c.post(f"/api/v1/sessions/{s2['id']}/start").status_code == 200
+        assert c.post(f"/api/v1/sessions/{s2['id']}/pause").status_code == 200
+        assert c.post(f"/api/v1/sessions/{s2['id']}/resume").status_code == 200
+        r = c.post("/api/v1/station/move-to", json={"x": 0.0, "y": -0.525})
+        assert r.status_code == 202
+        assert c.post("/api/v1/station/move-to", json={"x": 9.0, "y": 0}).status_code == 422
+    assert ("pause", s2["id"]) in station.commands and ("resume", s2["id"]) in station.commands
+    assert ("move_to", (0.0, -0.525)) in station.commands
+
+
+def test_health_reports_the_station(live: LiveServer) -> None:
+    with live.client() as c:
+        body = c.get("/api/v1/health").json()
+    assert body["status"] == "ok"
+    assert body["station"]["state"] == "unknown" and body["station"]["processes"] == {}

@@ -170,7 +170,7 @@ def test_login_session_metrics_patient_screen_and_emergency_stop(
     screen.screenshot(path=artifacts_dir / "04_patient_screen.png")
     screen.close()
 
-    page.get_by_text("Trial metrics").wait_for(timeout=90_000)
+    page.get_by_text("Pass metrics").wait_for(timeout=90_000)
     for label in ("Smoothness λs", "Range deviation λd", "Norm. path length λl", "SPARC"):
         assert page.get_by_role("cell", name=label).count() == 1
     page.screenshot(path=artifacts_dir / "05_trial_metrics.png")

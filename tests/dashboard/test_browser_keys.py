@@ -89,12 +89,9 @@ def test_masked_password_and_arrow_keys_steer_the_station(
     page.get_by_text("Session: running").wait_for()
     assert app.runner.manual_intent == 0
 
-    # a key typed into a field is the field's
-    field(page, "Trials").focus()
-    page.keyboard.press("ArrowUp")
-    time.sleep(0.5)
-    assert app.runner.manual_intent == 0
-    field(page, "Trials").blur()
+    # the plan cannot change mid-session: its fields are disabled (a key cannot reach them)
+    assert field(page, "Trials").is_disabled()
+    assert page.get_by_role("button", name="Start session").is_disabled()
 
     page.mouse.click(200, 600)  # focus on the 3D view, whose camera also listens to arrows
     (client,) = app.server.get_clients().values()  # type: ignore[union-attr]

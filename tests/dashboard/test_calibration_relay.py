@@ -59,7 +59,6 @@ def live_sensor(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
             ["robot-process", "--mode", "open-loop"],
             ["virtual-patient", "--path", "circle", "--wait-for-trial"],
         ],
-        env={"MYOREACH_HEARTBEAT_TIMEOUT_S": "1.0"},
     ) as url:  # fmt: skip
         yield url
 
@@ -105,8 +104,9 @@ def test_protocol_over_the_relay_records_the_sensor_emg_under_the_cues(
     n_phase = round(PHASE * EMG_FS)
     assert rec.emg.shape == (17 * n_phase, 11) and rec.emg.dtype == np.float32
     assert (rec.region, rec.force_level) == ("L", 25.0)
-    # the robot held the handle still at the centre of region L while the patient pushed
-    assert states and all(st.safety == "paused" for st in states)
+    # the robot brought the handle to the centre of region L and it stayed there, still,
+    # while the patient pushed (outside a pass the robot follows no intent)
+    assert states and all(st.safety == "ok" and st.intent == 0 for st in states)
     xy = np.array([st.handle_xy for st in states])
     np.testing.assert_allclose(xy, np.tile(REGION_HAND_XY["L"], (len(xy), 1)), atol=5e-3)
     # labels follow the cues, phase by phase
@@ -130,11 +130,6 @@ def test_protocol_over_the_relay_records_the_sensor_emg_under_the_cues(
     ratios = [float((rms[k] / rest).max()) for k in range(1, 17, 2)]
     print("push / rest rms, classes 1..8:", np.round(ratios, 1))
     assert min(ratios) > 1.5, ratios
-    # after the run the patient rests and the arm is no longer held
-    deadline = time.monotonic() + 5
-    while relay_station.state().safety != "ok":
-        assert time.monotonic() < deadline, relay_station.state().safety
-        time.sleep(0.05)
 
 
 @pytest.mark.slow

@@ -36,15 +36,15 @@ def test_relay_mode_without_a_station_token_exits_1_with_a_message(
 
 
 def test_relay_mode_app_drives_the_relay_station(tmp_path, db_url, monkeypatch) -> None:
-    """``station = "relay"``: the app builds the RelayStation and the RelayLink from
-    LiveSettings and the runner synthesises no EMG of its own."""
+    """``station = "relay"``: the app builds the RelayStation from LiveSettings, its runner
+    mirrors the station's session service and synthesises no EMG of its own."""
     from pydantic import SecretStr
 
     from myoreach.live.settings import LiveSettings
     from myoreach_dashboard.app import DashboardApp
-    from myoreach_dashboard.relay_link import RelayLink
     from myoreach_dashboard.relay_station import RelayStation
     from myoreach_dashboard.settings import DashboardSettings
+    from myoreach_dashboard.station_runner import StationSessionRunner
 
     from .conftest import free_port
 
@@ -53,8 +53,9 @@ def test_relay_mode_app_drives_the_relay_station(tmp_path, db_url, monkeypatch) 
     settings = DashboardSettings(data_dir=tmp_path, database_url=db_url, station="relay")
     app = DashboardApp(settings, grid=object())  # type: ignore[arg-type]
     try:
-        assert isinstance(app.station, RelayStation) and isinstance(app.relay, RelayLink)
+        assert isinstance(app.station, RelayStation) and app.relay is app.station
         assert app.station.url == LiveSettings(station_token=SecretStr("tok")).relay_url
-        assert app.runner.relay is app.relay and app.runner.patient is None
+        assert isinstance(app.runner, StationSessionRunner) and app.patient_emg is None
+        assert "link to the station is down" in app.station_problem()  # no relay there
     finally:
         app.station.close()

@@ -3,24 +3,39 @@
 from __future__ import annotations
 
 import json
-from datetime import UTC, date, datetime
+from datetime import date
 
+import numpy as np
 import pytest
 
 from myoreach.api.export.csv_export import csv_header
+from myoreach.services.sessions import score_pass
 from myoreach.storage import AuditEntry, Patient, RobotSample, TrainingSession
+from myoreach.tasks import get_path
 from myoreach_dashboard.records import PatientInput, PatientRecords, RecordError, RobotSampleRow
 
-METRICS = {
-    "smoothness": 0.8,
-    "range_deviation": 0.95,
-    "normalized_path_length": 1.02,
-    "sparc": -1.6,
-    "n_speed_peaks": 3.0,
-    "movement_time": 7.5,
-    "mean_speed": 0.08,
-    "max_speed": 0.1,
-}
+
+def _circle_pass() -> tuple[np.ndarray, np.ndarray]:
+    """A handle that goes once around the circle in 8 s, at 60 Hz: times (n,), xy (n, 2)."""
+    path = get_path("circle")
+    t = np.arange(0.0, 8.0, 1 / 60)
+    a = t / 8.0 * path.length
+    xy = np.column_stack([np.interp(a, path.arc, path.points[:, 0]),
+                          np.interp(a, path.arc, path.points[:, 1])])  # fmt: skip
+    return t, xy
+
+
+T, XY = _circle_pass()
+METRICS = score_pass(T, XY, get_path("circle"))
+assert METRICS is not None
+
+
+def _stored_pass(r: PatientRecords, sid: int, index: int, status: str, moved: bool) -> None:
+    r.begin_pass(sid, index, "circle", float(index) * 10.0)
+    if moved:
+        r.end_pass(sid, index, status, 8.0, "", T, XY)
+    else:  # the handle never moved: nothing can be scored
+        r.end_pass(sid, index, status, 1.0, "timeout", T[:60], np.repeat(XY[:1], 60, axis=0))
 
 
 def test_create_list_search(session_factory) -> None:
@@ -63,14 +78,14 @@ def test_detail_scores_sessions_and_metrics_round_trip(session_factory) -> None:
     r = PatientRecords(session_factory)
     pid = r.create_patient(PatientInput(code="P-9", age=50, height_cm=172.0)).id
     r.add_score(pid, "FMA-UE", 38.0, date(2026, 1, 5))
-    sid = r.start_session(pid, None, "open-loop", "circle")
-    r.add_trial(sid, 0, "circle", datetime.now(UTC), "completed", METRICS)
-    r.add_trial(sid, 1, "circle", datetime.now(UTC), "stopped", None)
+    sid = r.start_session(pid, None, "open-loop", "circle", passes=2)
+    _stored_pass(r, sid, 0, "completed", moved=True)
+    _stored_pass(r, sid, 1, "stopped", moved=False)
     r.finish_session(sid, "completed")
     d = r.detail(pid)
     assert d.patient.code == "P-9" and d.patient.n_sessions == 1 and d.height_cm == 172.0
     assert [(s.instrument, s.value) for s in d.scores] == [("FMA-UE", 38.0)]
-    assert [t.index for t in d.trials] == [0, 1]
+    assert [(t.index, t.status) for t in d.trials] == [(0, "completed"), (1, "stopped")]
     assert d.trials[0].metrics == {k: METRICS[k] for k in d.trials[0].metrics}
     assert set(d.trials[0].metrics) == {
         "smoothness",
@@ -105,7 +120,8 @@ def _session_with_samples(r: PatientRecords) -> tuple[int, int]:
             for k in range(5)
         ],
     )
-    r.add_trial(sid, 0, "sine1", datetime.now(UTC), "completed", METRICS)
+    r.begin_pass(sid, 0, "sine1", 0.0)
+    r.end_pass(sid, 0, "interrupted", 0.4, "emergency stop", None, None)  # the stored samples
     r.finish_session(sid, "emergency_stopped", actor="dr_ada")
     return pid, sid
 
@@ -118,7 +134,8 @@ def test_samples_are_stored_and_exported_in_the_api_formats(session_factory) -> 
     assert [(s.x, s.intent) for s in rows] == [(0.01 * k, 3) for k in range(5)]
     doc = json.loads(r.export_session(sid, "json", "dr_ada"))
     assert doc["session"]["id"] == sid and doc["session"]["mode"] == "closed-loop"
-    assert doc["trials"][0]["metrics"]["smoothness"] == METRICS["smoothness"]
+    assert doc["trials"][0]["status"] == "interrupted"
+    assert doc["trials"][0]["metrics"]["smoothness"] == pytest.approx(1 / 1.0, rel=0.2)
     text = r.export_session(sid, "csv", "dr_ada").decode()
     assert text.splitlines()[0].split(",") == csv_header()
     assert len(text.splitlines()) > 5
@@ -143,13 +160,20 @@ def test_actions_are_audited_like_the_api(session_factory) -> None:
     ]
 
 
-def test_progress_is_the_apis(session_factory) -> None:
+def test_progress_is_the_apis_and_counts_completed_passes_only(session_factory) -> None:
     r = PatientRecords(session_factory)
-    pid, _ = _session_with_samples(r)
+    pid, _ = _session_with_samples(r)  # its only pass was interrupted: not in the progress
+    assert r.progress(pid).series == []
+    sid = r.start_session(pid, None, "open-loop", "circle", passes=3)
+    _stored_pass(r, sid, 0, "completed", moved=True)
+    r.begin_pass(sid, 1, "circle", 10.0)
+    r.end_pass(sid, 1, "stopped", 12.0, "stopped by dr_ada", T[:120], XY[:120])
+    r.finish_session(sid, "stopped")
     p = r.progress(pid)
-    assert [(s.path, s.mode) for s in p.series] == [("sine1", "closed-loop")]
-    assert p.series[0].points[0].smoothness == METRICS["smoothness"]
-    assert r.session_ids(pid) == [p.series[0].points[0].session_id]
+    assert [(s.path, s.mode) for s in p.series] == [("circle", "open-loop")]
+    point = p.series[0].points[0]
+    assert point.n_trials == 1 and point.smoothness == METRICS["smoothness"]
+    assert r.session_ids(pid)[-1] == point.session_id
     with pytest.raises(RecordError):
         r.progress(pid + 100)
 

@@ -1,191 +1,192 @@
-"""The session runner in relay mode: a real relay on 127.0.0.1, the dashboard's
-RelayStation and RelayLink, and scripted robot/sensor peers that see what the station's
-processes would (session and trial events, manual input, e-stop)."""
+"""The dashboard's session controls on the live station, tried as a clinic uses them: real
+relay, robot, host, station recorder and virtual-patient processes; the dashboard's
+:class:`StationSessionRunner` over its :class:`RelayStation`.
+
+Sessions back to back with a Stop in pass 2; the e-stop pressed while a start is still
+waiting for the station; a dashboard that restarts mid-session and takes it over; a station
+that is not there."""
 
 from __future__ import annotations
 
-import asyncio
-import json
 import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from pydantic import SecretStr
+from sqlalchemy import select
 
-from myoreach.live import protocol as p
-from myoreach.live.peer import Peer
-from myoreach.live.relay import Relay
-from myoreach.live.settings import LiveSettings
-from myoreach.storage import TrainingSession, Trial
-from myoreach_dashboard.records import PatientInput, PatientRecords
-from myoreach_dashboard.relay_link import RelayLink, StationUnavailableError
+from myoreach.live.session_runner import prepare_station
+from myoreach.storage import TrainingSession, Trial, make_engine, make_session_factory
+from myoreach_dashboard.records import PatientRecords
 from myoreach_dashboard.relay_station import RelayStation
-from myoreach_dashboard.runner import RunnerError, SessionPlan, SessionRunner
+from myoreach_dashboard.runner import RunnerError, SessionPlan
+from myoreach_dashboard.station_runner import StationSessionRunner
+
+from .station_processes import station_processes
+
+pytestmark = pytest.mark.slow
 
 TOKEN = "station-secret"
 DT = 1.0 / 60.0
 
 
-class _Station:
-    """A relay plus a robot peer and a sensor peer, in a background event loop; every message
-    they receive is kept in :attr:`got`."""
-
-    def __init__(self, tmp: Path) -> None:
-        self.got: list[p.Message] = []
-        self.url = ""
-        self._loop = asyncio.new_event_loop()
-        self._ready = threading.Event()
-        self._thread = threading.Thread(
-            target=self._loop.run_until_complete, args=(self._main(tmp),), daemon=True
-        )
-        self._thread.start()
-        assert self._ready.wait(20.0), "relay did not start"
-
-    async def _main(self, tmp: Path) -> None:
-        self._stop = asyncio.Event()
-        settings = LiveSettings(
-            data_dir=tmp, relay_port=0, station_token=SecretStr(TOKEN), heartbeat_timeout_s=1.0
-        )
-        async with Relay(settings).running() as relay:
-            self.url = relay.url
-            self.robot = Peer(
-                relay.url, "robot", TOKEN, subscribe=["session.event", "estop"], timeout_s=1.0
-            )
-            sensor = Peer(relay.url, "sensor", TOKEN, subscribe=["patient.manual"], timeout_s=1.0)
-            tasks = [asyncio.create_task(x.run()) for x in (self.robot, sensor)]
-            for x in (self.robot, sensor):
-                await x.wait_connected()
-
-            async def collect(peer: Peer) -> None:
-                while True:
-                    self.got.append(await peer.recv())
-
-            tasks += [asyncio.create_task(collect(x)) for x in (self.robot, sensor)]
-            self._ready.set()
-            await self._stop.wait()
-            for t in tasks:
-                t.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
-
-    def robot_state(self, x: float, y: float, t: float, **kw: object) -> None:
-        msg = p.RobotState(x=x, y=y, t_sim=t, mode="open-loop", **kw)  # type: ignore[arg-type]
-        self._loop.call_soon_threadsafe(self.robot.publish, msg)
-
-    def events(self) -> list[tuple[str, str]]:
-        return [(m.kind, m.detail) for m in self.got if isinstance(m, p.SessionEvent)]
-
-    def wait_for(self, cond, timeout: float = 5.0) -> None:  # type: ignore[no-untyped-def]
-        deadline = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < deadline, f"not seen in time; got {self.events()}"
-            time.sleep(0.01)
-
-    def close(self) -> None:
-        self._loop.call_soon_threadsafe(self._stop.set)
-        self._thread.join(10.0)
-
-
-@pytest.fixture
-def station(tmp_path: Path) -> Iterator[_Station]:
-    s = _Station(tmp_path)
-    yield s
-    s.close()
-
-
-@pytest.fixture
-def relay_runner(station: _Station, session_factory) -> Iterator[SessionRunner]:
-    view = RelayStation(station.url, TOKEN, effort=0.5, timeout_s=1.0)
-    view.wait_connected()
-    runner = SessionRunner(
-        view,
-        PatientRecords(session_factory),
-        trial_timeout=30.0,
-        relay=RelayLink(station.url, TOKEN),
-    )
-    yield runner
-    view.close()
-
-
-def test_session_events_manual_input_and_no_local_storage(
-    station: _Station, relay_runner: SessionRunner, session_factory
-) -> None:
-    runner = relay_runner
-    pid = runner.records.create_patient(PatientInput(code="P-RELAY")).id
-    station.robot_state(0.1, -0.5, 5.0)  # the robot has been running for 5 s
-    station.wait_for(lambda: runner.station.state().t == 5.0)
-    sid = runner.start(SessionPlan(pid, None, "open-loop", "co-ptp", source="manual"))
-    station.wait_for(lambda: ("trial_start", "0:co-ptp") in station.events())
-    kinds = [k for k, _ in station.events()]
-    assert kinds.index("reset") < kinds.index("session_start") < kinds.index("trial_start")
-    start = next(d for k, d in station.events() if k == "session_start")
-    assert json.loads(start) == {"mode": "open-loop", "path": "co-ptp", "patient_id": pid}
-    assert all(
-        m.session_id == sid for m in station.got if isinstance(m, p.SessionEvent)
-    )  # the station's pause/reset events name the dashboard's session
-    # the person holds "right": a manual_input for the station's virtual patient, no intent
-    runner.set_manual_intent(3)
-    runner.tick(DT)
-    station.wait_for(lambda: any(isinstance(m, p.ManualInput) for m in station.got))
-    manual = next(m for m in station.got if isinstance(m, p.ManualInput))
-    assert (manual.direction, manual.effort, manual.enabled) == (3, 0.5, True)
-    # the robot re-homed (its clock restarts); its states are what the runner tracks
-    for i in range(1, 6):
-        station.robot_state(0.01 * i, -0.525, 0.1 * i, intent_cls=3)
-        want = 0.1 * i
-        station.wait_for(lambda w=want: runner.station.state().t == pytest.approx(w))
-        s = runner.tick(DT)
-        runner.tick(DT)  # same robot state twice: recorded once
-    assert s.intent == 3 and s.handle_xy[0] == pytest.approx(0.05)
-    assert list(runner._t) == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.4, 0.5])  # from the reset point
-    runner.stop()
-    station.wait_for(lambda: ("session_end", "stopped") in station.events())
-    kinds = [k for k, _ in station.events()]
-    assert kinds[-2:] == ["trial_end", "session_end"]
-    # the station recorder stores trials and samples; the dashboard only closes its session
-    with session_factory() as db:
-        assert db.query(Trial).filter_by(session_id=sid).count() == 0
-        assert db.get(TrainingSession, sid).status == "stopped"
-    assert runner.results[0].status == "stopped" and not runner.relay_errors
-
-
-def test_virtual_source_leaves_the_patient_its_behaviour_and_estop(
-    station: _Station, relay_runner: SessionRunner
-) -> None:
-    runner = relay_runner
-    pid = runner.records.create_patient(PatientInput(code="P-RELAY2")).id
-    runner.start(SessionPlan(pid, None, "open-loop", "circle", source="virtual"))
-    station.wait_for(lambda: ("trial_start", "0:circle") in station.events())
-    releases = [m for m in station.got if isinstance(m, p.ManualInput)]
-    assert [m.enabled for m in releases] == [False]  # released, never steered
-    for _ in range(5):
+def _until(runner: StationSessionRunner, cond, timeout: float = 60.0) -> None:  # type: ignore[no-untyped-def]
+    """Tick the runner (as the dashboard's control loop does) until ``cond()``."""
+    deadline = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < deadline, (runner.status, runner.trial_status, runner.results)
         runner.tick(DT)
-    assert [m.enabled for m in station.got if isinstance(m, p.ManualInput)] == [False]
-    runner.emergency_stop()
-    assert runner.station.state().safety == "emergency_stop"  # shown at once
-    station.wait_for(lambda: ("session_end", "emergency_stop") in station.events())
-    assert any(isinstance(m, p.Estop) for m in station.got)
-    assert ("trial_end", "interrupted") in station.events()
-    assert runner.status == "emergency_stop"
+        time.sleep(DT)
 
 
-def test_unreachable_relay_refuses_the_start_and_closes_the_session(session_factory) -> None:
-    from myoreach_dashboard.station import LocalStation
+@pytest.fixture(scope="module")
+def station_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, int]:
+    """Data dir with the virtual patient's grid and registered model (built once)."""
+    d = tmp_path_factory.mktemp("relay_mode")
+    db = f"sqlite:///{d / 'myoreach.db'}"
+    pid = prepare_station(d, db, lambda _m: None)
+    return d, db, pid
 
+
+@pytest.fixture(scope="module")
+def live(station_dir: tuple[Path, str, int]) -> Iterator[tuple[str, PatientRecords, int]]:
+    d, db, pid = station_dir
+    engine = make_engine(db)
+    with station_processes(
+        d, db, TOKEN,
+        [
+            ["robot-process", "--mode", "open-loop"],
+            ["host-process", "--patient-id", str(pid)],
+            ["recorder-process"],
+            ["virtual-patient", "--path", "circle", "--wait-for-trial"],
+        ],
+    ) as url:  # fmt: skip
+        yield url, PatientRecords(make_session_factory(engine)), pid
+    engine.dispose()
+
+
+def _runner(url: str, records: PatientRecords) -> tuple[RelayStation, StationSessionRunner]:
+    view = RelayStation(url, TOKEN)
+    view.wait_connected(10)
+    runner = StationSessionRunner(view, records, trial_timeout=90.0)
+    _until(runner, lambda: not runner.station_problem())
+    return view, runner
+
+
+def test_sessions_back_to_back_with_a_stop_in_pass_2(live) -> None:
+    """Three passes of the circle, stopped in pass 2; then two passes of sine 1 in closed
+    loop. The virtual patient follows every pass (its tracker restarts at each one), every
+    pass is stored with its true status, and what the runner shows is what is stored."""
+    url, records, pid = live
+    view, runner = _runner(url, records)
+    try:
+        first = runner.start(SessionPlan(pid, None, "open-loop", "circle", n_trials=3))
+        _until(runner, lambda: len(runner.results) == 1, 90)
+        _until(runner, lambda: runner.trial == 1 and runner.trial_status == "running"
+               and runner.progress > 0.15, 60)  # fmt: skip
+        runner.stop()
+        _until(runner, lambda: runner.status == "finished")
+        shown_first = list(runner.results)
+        second = runner.start(SessionPlan(pid, None, "closed-loop", "sine1", n_trials=2))
+        _until(runner, lambda: runner.status == "finished", 150)
+        shown_second = list(runner.results)
+    finally:
+        view.close()
+    assert [(r.index, r.status) for r in shown_first] == [(0, "completed"), (1, "stopped")]
+    assert [(r.index, r.status) for r in shown_second] == [(0, "completed"), (1, "completed")]
+    with records.session_factory() as db:
+        s1, s2 = db.get(TrainingSession, first), db.get(TrainingSession, second)
+        assert (s1.status, s2.status) == ("stopped", "completed")
+        assert s1.planned_passes == 3 and "stopped" in s1.end_reason
+        for shown, sid in ((shown_first, first), (shown_second, second)):
+            stored = {t.index: t for t in db.scalars(select(Trial).where(Trial.session_id == sid))}
+            for r in shown:  # one metric value everywhere
+                m = stored[r.index].metrics
+                assert stored[r.index].status == r.status
+                assert m is not None and m.smoothness == r.metrics["smoothness"]
+                assert m.range_deviation == r.metrics["range_deviation"]
+    # the virtual patient followed the second pass of the session too (its tracker was reset)
+    assert shown_second[1].metrics["normalized_path_length"] > 0.5
+
+
+def test_the_estop_does_not_wait_for_a_start_in_progress(live) -> None:
+    """A start waits (in its own thread, as a viser callback does) for the station; the
+    e-stop pressed meanwhile is sent at once and the session ends emergency-stopped."""
+    url, records, pid = live
+    view, runner = _runner(url, records)
+    errors: list[BaseException] = []
+
+    def start() -> None:
+        try:
+            runner.start(SessionPlan(pid, None, "open-loop", "circle", n_trials=2))
+        except BaseException as exc:
+            errors.append(exc)
+
+    try:
+        thread = threading.Thread(target=start)
+        thread.start()
+        time.sleep(0.01)
+        t0 = time.monotonic()
+        runner.emergency_stop()
+        took = time.monotonic() - t0
+        thread.join(10)
+        _until(runner, lambda: view.session_end() is not None
+               and runner.status == "emergency_stop", 20)  # fmt: skip
+        end = view.session_end()
+        with pytest.raises(RunnerError, match="emergency stop"):
+            runner.start(SessionPlan(pid, None, "open-loop", "circle"))
+        runner.reset()
+        _until(runner, lambda: view.state().safety == "ok", 10)
+    finally:
+        view.close()
+    assert took < 0.05  # no lock, no network round trip
+    # the e-stop reached the robot after the session started (emergency-stopped), or before
+    # (the robot refuses a session while its stop is latched): never a running session
+    assert end is not None
+    assert end.status == "emergency_stopped" or (
+        end.status == "interrupted" and "latched" in end.reason
+    ), end
+    assert not errors or "emergency" in str(errors[0])
+
+
+def test_a_restarted_dashboard_takes_over_the_paused_session(live) -> None:
+    url, records, pid = live
+    view, runner = _runner(url, records)
+    try:
+        sid = runner.start(SessionPlan(pid, None, "open-loop", "circle", n_trials=2))
+        _until(runner, lambda: runner.trial_status == "running")
+    finally:
+        view.close()  # the dashboard process dies: the station pauses the session
+    view2, runner2 = _runner(url, records)
+    try:
+        _until(runner2, lambda: runner2.session_id == sid and runner2.status == "paused", 20)
+        assert "dashboard" in runner2.pause_reason
+        runner2.resume()
+        _until(runner2, lambda: runner2.status == "running", 10)
+        runner2.stop()
+        _until(runner2, lambda: runner2.status == "finished", 20)
+    finally:
+        view2.close()
+    with records.session_factory() as db:
+        assert db.get(TrainingSession, sid).status == "stopped"
+
+
+def test_no_station_refuses_the_start_and_writes_nothing(session_factory) -> None:
     from .conftest import free_port
 
-    url = f"ws://127.0.0.1:{free_port()}/"
-    runner = SessionRunner(
-        LocalStation(), PatientRecords(session_factory), relay=RelayLink(url, TOKEN, 0.5)
-    )
-    pid = runner.records.create_patient(PatientInput(code="P-OFF")).id
-    with pytest.raises(RunnerError, match="did not get the session"):
-        runner.start(SessionPlan(pid, None, "open-loop", "circle"))
-    assert runner.status == "idle"
+    records = PatientRecords(session_factory)
+    from myoreach_dashboard.records import PatientInput
+
+    pid = records.create_patient(PatientInput(code="P-OFF")).id
+    view = RelayStation(f"ws://127.0.0.1:{free_port()}/", TOKEN)
+    try:
+        runner = StationSessionRunner(view, records)
+        assert "link to the station is down" in runner.station_problem()
+        with pytest.raises(RunnerError, match="cannot run a session"):
+            runner.start(SessionPlan(pid, None, "open-loop", "circle"))
+        assert runner.status == "idle"
+    finally:
+        view.close()
     with session_factory() as db:
-        assert [r.status for r in db.query(TrainingSession).filter_by(patient_id=pid)] == [
-            "interrupted"
-        ]
-    with pytest.raises(StationUnavailableError, match="station token"):
-        RelayLink.from_settings(LiveSettings(station_token=SecretStr("")))
+        assert db.query(TrainingSession).filter_by(patient_id=pid).count() == 0

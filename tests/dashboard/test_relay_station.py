@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import json
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -25,7 +24,6 @@ from myoreach_dashboard.relay_station import RelayStation, RelayStationError
 from .station_processes import station_processes
 
 TOKEN = "station-secret"
-LENIENT = {"MYOREACH_HEARTBEAT_TIMEOUT_S": "1.0"}
 
 
 def _settings(tmp: Path) -> LiveSettings:
@@ -90,10 +88,13 @@ def test_round_trip_state_and_commands(tmp_path):
                 st.release_manual()
                 out["release"] = await _next(sensor, p.ManualInput)
                 st.pause(True)
-                out["pause"] = await _next(robot, p.SessionEvent)
+                out["pause"] = await _next(robot, p.Pause)
+                robot.publish(p.RobotState(x=0.05, y=-0.5, paused=True, t_sim=1.5,
+                                           mode="open-loop"))  # fmt: skip
+                await asyncio.to_thread(_until, lambda: st.state().t == 1.5)
                 out["paused_view"] = st.state().safety
                 st.pause(False)
-                out["resume"] = await _next(robot, p.SessionEvent)
+                out["resume"] = await _next(robot, p.Resume)
                 st.emergency_stop()
                 out["estop_view"] = st.state().safety
                 out["estop"] = await _next(robot, p.Estop)
@@ -114,9 +115,11 @@ def test_round_trip_state_and_commands(tmp_path):
                 await asyncio.to_thread(_until, lambda: st.state().t == 3.5)
                 out["protective_view"] = st.state().safety
                 st.emergency_stop()
-                st.reset(np.array([0.1, -0.5]))
-                out["reset"] = await _next(robot, p.SessionEvent)
+                st.reset_estop()
+                out["reset"] = await _next(robot, p.EstopReset)
                 out["reset_view"] = st.state().safety
+                st.move_to(np.array([0.1, -0.5]))
+                out["move"] = await _next(robot, p.MoveTo)
                 st.set_mode("closed-loop")  # the robot switches at the session_start
                 st.set_mode("open-loop")
             finally:
@@ -138,13 +141,13 @@ def test_round_trip_state_and_commands(tmp_path):
     m2 = out["manual2"]
     assert (m2.direction, m2.effort) == (7, pytest.approx(0.5))
     assert out["release"].enabled is False
-    assert out["pause"].kind == "pause" and out["resume"].kind == "resume"
+    assert isinstance(out["pause"], p.Pause) and isinstance(out["resume"], p.Resume)
     assert out["paused_view"] == "paused"
     assert out["estop_view"] == "emergency_stop"  # shown before the robot confirms
     assert out["estop"].reason == "dashboard emergency stop"
     assert out["confirmed_view"] == "emergency_stop" and out["rearmed_view"] == "ok"
-    assert out["reset"].kind == "reset"
-    assert json.loads(out["reset"].detail) == {"x": 0.1, "y": -0.5}
+    assert isinstance(out["reset"], p.EstopReset)  # a reset moves nothing: no target in it
+    assert (out["move"].x, out["move"].y) == (0.1, -0.5)  # a move is its own command
     assert out["protective_view"] == "emergency_stop"
     assert out["reset_view"] == "ok"  # the last robot state (a stop) predates the reset
 
@@ -157,7 +160,7 @@ def test_bad_commands_are_refused(tmp_path):
         with pytest.raises(ValueError, match="effort"):
             st.set_manual(1, 1.5)
         with pytest.raises(ValueError, match="workspace"):
-            st.reset(np.array([5.0, 0.0]))
+            st.move_to(np.array([5.0, 0.0]))
         with pytest.raises(ValueError, match="mode"):
             st.set_mode("fast")
         with pytest.raises(ValueError, match="dt"):
@@ -199,8 +202,11 @@ def test_manual_input_message_applies_to_the_patient():
 
 
 @pytest.mark.slow
-def test_pause_estop_and_reset_on_the_real_robot(tmp_path):
-    """The robot process holds still while paused, latches the e-stop, re-homes on reset."""
+def test_pause_estop_reset_and_move_on_the_real_robot(tmp_path):
+    """In a pass, the robot process holds still while paused and follows again on resume;
+    it latches the e-stop; the reset clears it without motion; a move is a motion of its
+    own that ends where asked."""
+    from myoreach.live.robot_service import STATION_RECORDER_NAME
     from myoreach_sim.kinematics import HandleKinematics
     from myoreach_sim.station import RobotStation
 
@@ -209,10 +215,12 @@ def test_pause_estop_and_reset_on_the_real_robot(tmp_path):
     async def go() -> dict[str, object]:
         out: dict[str, object] = {}
         async with Relay(_settings(tmp_path)).running() as relay, asyncio.TaskGroup() as tg:
-            robot = Peer(relay.url, "robot", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=0.6)
-            host = Peer(relay.url, "host", TOKEN, timeout_s=0.6)
-            links = [tg.create_task(x.run()) for x in (robot, host)]
-            for x in (robot, host):
+            robot = Peer(relay.url, "robot", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=1.0)
+            host = Peer(relay.url, "host", TOKEN, timeout_s=1.0)
+            conductor = Peer(relay.url, "recorder", TOKEN, name=STATION_RECORDER_NAME,
+                             timeout_s=1.0)  # fmt: skip
+            links = [tg.create_task(x.run()) for x in (robot, host, conductor)]
+            for x in (robot, host, conductor):
                 await x.wait_connected()
             serving = tg.create_task(RobotService(robot, station).run())
             st = await asyncio.to_thread(RelayStation, relay.url, TOKEN)
@@ -224,10 +232,16 @@ def test_pause_estop_and_reset_on_the_real_robot(tmp_path):
                         host.publish(p.Intent(cls=3, probabilities=[], intensity=0.6))
                         await asyncio.sleep(0.025)
 
-                await asyncio.sleep(0.3)
+                await asyncio.to_thread(_until, lambda: st.robot() is not None)
+                here = st.state().handle_xy
+                conductor.publish(p.SessionStart(session_id=1, patient_id=1))
+                conductor.publish(p.TrialStart(session_id=1, index=0, path="circle",
+                                               start_x=float(here[0]), start_y=float(here[1])))
+                await asyncio.to_thread(_until, lambda: st.robot().trial == 0)
+                st.session_id = 1
                 out["start"] = st.state()
                 st.pause(True)
-                await asyncio.sleep(0.1)
+                await asyncio.to_thread(_until, lambda: st.robot().paused)
                 await push(0.6)
                 out["paused"] = st.state()
                 st.pause(False)
@@ -239,11 +253,14 @@ def test_pause_estop_and_reset_on_the_real_robot(tmp_path):
                 await push(0.5)
                 await asyncio.sleep(0.2)
                 out["stopped"] = st.state()
-                st.reset(np.array([-0.1, -0.5]))
-                out["just_reset"] = st.state()
+                st.reset_estop()
                 await asyncio.to_thread(_until, lambda: not station.estopped)
                 await asyncio.sleep(0.3)
                 out["reset"] = st.state()
+                st.move_to(np.array([-0.1, -0.5]))
+                target = np.array([-0.1, -0.5])
+                await asyncio.to_thread(_until, lambda: st.arrived(target), 15)
+                out["home"] = st.state()
             finally:
                 st.close()
             for t in [*links, serving]:
@@ -251,22 +268,20 @@ def test_pause_estop_and_reset_on_the_real_robot(tmp_path):
         return out
 
     out = asyncio.run(go())
-    start, paused, moved, stopped, reset = (
-        out[k] for k in ("start", "paused", "moved", "stopped", "reset")
+    start, paused, moved, stopped, reset, home = (
+        out[k] for k in ("start", "paused", "moved", "stopped", "reset", "home")
     )
     assert paused.safety == "paused"
     assert abs(paused.handle_xy[0] - start.handle_xy[0]) < 2e-3  # held still while paused
     assert moved.handle_xy[0] - start.handle_xy[0] > 0.01  # intent 3 = +x once resumed
     assert stopped.safety == "emergency_stop" and stopped.intent == 0
-    just = out["just_reset"]
-    assert just.t == 0.0  # the old position is never shown after a reset
-    np.testing.assert_allclose(just.handle_xy, [-0.1, -0.5])
-    assert 0.0 < reset.t < 2.0  # the robot's clock restarted and its states are shown again
-    np.testing.assert_allclose(reset.handle_xy, [-0.1, -0.5], atol=3e-3)
     assert reset.safety == "ok"
+    np.testing.assert_allclose(reset.handle_xy, stopped.handle_xy, atol=1e-3)  # no motion
+    assert reset.t > stopped.t  # the clock runs on: never restarted
+    np.testing.assert_allclose(home.handle_xy, [-0.1, -0.5], atol=3e-3)
     # the joints the robot reports put the handle where it says it is
-    position, _rotation = HandleKinematics().pose(reset.q)
-    np.testing.assert_allclose(position[:2], reset.handle_xy, atol=3e-3)
+    position, _rotation = HandleKinematics().pose(home.q)
+    np.testing.assert_allclose(position[:2], home.handle_xy, atol=3e-3)
 
 
 # ---------------------------------------------------------------- end to end
@@ -283,52 +298,67 @@ def station_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, in
 
 @pytest.fixture
 def live_station(station_dir: tuple[Path, str, int]) -> Iterator[str]:
-    """Relay, robot, host and virtual patient as real processes; yields the relay URL."""
+    """Relay, robot, host, station recorder and virtual patient as real processes; yields
+    the relay URL."""
     d, db, pid = station_dir
     with station_processes(
         d, db, TOKEN,
         [
             ["robot-process", "--mode", "open-loop"],
             ["host-process", "--patient-id", str(pid)],
+            ["recorder-process"],
             ["virtual-patient", "--path", "circle", "--wait-for-trial"],
         ],
-        env=LENIENT,
     ) as url:  # fmt: skip
         yield url
 
 
 @pytest.mark.slow
-def test_be_the_patient_end_to_end(live_station: str):
-    """Manual direction → virtual patient's EMG → host classifier → robot: the handle moves
-    the way the person steers."""
-    with RelayStation(live_station, TOKEN, effort=0.7, timeout_s=1.0) as st:
+def test_be_the_patient_end_to_end(live_station: str, station_dir: tuple[Path, str, int]):
+    """A session with the manual source: the person's direction → the virtual patient's
+    EMG → the host's classifier → the robot, in a pass: the handle moves the way the person
+    steers."""
+    from myoreach.storage import make_engine, make_session_factory
+    from myoreach_dashboard.records import PatientRecords
+    from myoreach_dashboard.runner import SessionPlan
+    from myoreach_dashboard.station_runner import StationSessionRunner
+
+    _, db, pid = station_dir
+    engine = make_engine(db)
+    records = PatientRecords(make_session_factory(engine))
+    with RelayStation(live_station, TOKEN, effort=0.7) as st:
         st.wait_connected(10)
-        _until(lambda: st.state().t > 0.2, 60)  # the robot publishes its state
-        _until(lambda: all(st.peer_alive(r) for r in ("robot", "host", "sensor")), 60)
-        time.sleep(0.5)
+        runner = StationSessionRunner(st, records)
+        _until(lambda: not runner.station_problem(), 60)
+        sid = runner.start(SessionPlan(pid, None, "open-loop", "circle", source="manual"))
+        _until(lambda: runner.tick(0.02) is not None and runner.trial_status == "running", 60)
         start = st.state()
         t0 = time.monotonic()
-        st.set_manual(3)  # right: +x
+        runner.set_manual_intent(3)  # right: +x
         deadline = t0 + 20
         t_1cm = None
         while time.monotonic() < deadline and st.state().handle_xy[0] - start.handle_xy[0] < 0.03:
             if t_1cm is None and st.state().handle_xy[0] - start.handle_xy[0] >= 0.01:
                 t_1cm = time.monotonic() - t0
-            st.set_manual(3)
+            runner.tick(0.02)
             time.sleep(0.02)
         t_3cm = time.monotonic() - t0
         right = st.state()
         assert st.state().emg.shape[1] == 11  # the patient's EMG reaches the dashboard
         t1 = time.monotonic()
-        st.set_manual(7)  # left: -x
+        runner.set_manual_intent(7)  # left: -x
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and right.handle_xy[0] - st.state().handle_xy[0] < 0.03:
-            st.set_manual(7)
-            time.sleep(0.05)
+            runner.tick(0.02)
+            time.sleep(0.02)
         t_back = time.monotonic() - t1
         left = st.state()
-        st.emergency_stop()
+        runner.emergency_stop()
         _until(lambda: st.state().intent == 0, 5)
+        _until(lambda: runner.tick(0.02) is not None and runner.session_id == sid
+               and st.session_end() is not None, 10)  # fmt: skip
+        end = st.session_end()
+    engine.dispose()
     dx_right = right.handle_xy[0] - start.handle_xy[0]
     dx_left = left.handle_xy[0] - right.handle_xy[0]
     dy_right = right.handle_xy[1] - start.handle_xy[1]
@@ -339,3 +369,4 @@ def test_be_the_patient_end_to_end(live_station: str):
     assert dx_left <= -0.03, dx_left
     # it went sideways, not mostly forward/back
     assert abs(dy_right) < abs(dx_right)
+    assert end is not None and end.session_id == sid and end.status == "emergency_stopped"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -244,3 +246,64 @@ def test_runner_emg_is_the_virtual_patient_pushing_the_applied_intent(
     assert max(names.values()) > 3
     # class 3 (right) is abductor / external-rotator work (docs/virtual_patient.md)
     assert names["middle_deltoid"] > names["pectoralis_major"]
+
+
+def test_robot_samples_share_one_time_base_across_passes_and_stops_keep_their_status(
+    runner: SessionRunner, patient_id: int, session_factory
+) -> None:
+    """The in-process station restarts its clock at each pass (a re-home): the stored samples
+    are still in seconds since the session start, increasing, and each pass's own times
+    bracket them; a stopped pass is stored ``stopped`` and kept out of the progress."""
+    from sqlalchemy import select
+
+    from myoreach.storage import RobotSample
+
+    sid = runner.start(SessionPlan(patient_id, None, "open-loop", "circle", n_trials=3))
+    while len(runner.results) < 1:
+        runner.tick(DT)
+    for _ in range(60):
+        runner.tick(DT)
+    runner.stop()
+    with session_factory() as db:
+        t = [v for (v,) in db.execute(select(RobotSample.t).where(RobotSample.session_id == sid)
+                                      .order_by(RobotSample.id))]  # fmt: skip
+        trials = db.query(Trial).filter_by(session_id=sid).order_by(Trial.index).all()
+        assert [tr.status for tr in trials] == ["completed", "stopped"]
+        assert trials[1].metrics is not None  # the stopped pass is scored
+        assert trials[0].t_start == 0.0 < trials[0].t_end <= trials[1].t_start < trials[1].t_end
+    assert t[0] > 0 and all(b > a for a, b in itertools.pairwise(t))
+    assert t[-1] == pytest.approx(trials[1].t_end, abs=DT)
+    p = runner.records.progress(patient_id)
+    assert [pt.n_trials for s in p.series for pt in s.points if pt.session_id == sid] == [1]
+
+
+def test_the_emergency_stop_does_not_wait_for_the_runner_lock(
+    runner: SessionRunner, patient_id: int
+) -> None:
+    """Whatever holds the runner (a start, a slow database), the station's e-stop is latched
+    at once; the runner's own bookkeeping follows."""
+    import threading
+    import time
+
+    runner.start(SessionPlan(patient_id, None, "open-loop", "circle"))
+    entered = threading.Event()
+    release = threading.Event()
+
+    def hold() -> None:
+        with runner._lock:
+            entered.set()
+            release.wait(5)
+
+    holder = threading.Thread(target=hold)
+    holder.start()
+    entered.wait(5)
+    done = threading.Event()
+    threading.Thread(target=lambda: (runner.emergency_stop(), done.set())).start()
+    deadline = time.monotonic() + 2
+    while runner.station.state().safety != "emergency_stop":
+        assert time.monotonic() < deadline, "the e-stop waited for the lock"
+        time.sleep(0.001)
+    assert not done.is_set()  # the bookkeeping still waits; the arm does not
+    release.set()
+    holder.join(5)
+    assert done.wait(5) and runner.status == "emergency_stop"

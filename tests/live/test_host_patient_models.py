@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import asyncio
 import functools
-import json
 import logging
 import os
 import subprocess
@@ -24,7 +23,6 @@ from sqlalchemy import Engine
 from myoreach.channels import CHANNEL_NAMES, EMG_FS
 from myoreach.live import protocol as p
 from myoreach.live.host_pipeline import HostConfig
-from myoreach.live.host_status import HOST_STATUS_KIND, HostStatus, decode_status
 from myoreach.live.patient_models import PatientPipelines, stream_of
 from myoreach.live.peer import Peer
 from myoreach.live.relay import Relay
@@ -207,19 +205,13 @@ class Collector:
         while True:
             self.got.append(await self.peer.recv())
 
-    def statuses(self, sid: int) -> list[HostStatus]:
-        out = []
-        for m in self.got:
-            if isinstance(m, p.SessionEvent) and m.kind == HOST_STATUS_KIND and m.session_id == sid:
-                status = decode_status(m.detail)
-                assert status is not None, m.detail
-                out.append(status)
-        return out
+    def statuses(self, sid: int) -> list[p.HostStatus]:
+        return [m for m in self.got if isinstance(m, p.HostStatus) and m.session_id == sid]
 
     def stats(self, sid: int) -> dict | None:
         for m in self.got:
-            if isinstance(m, p.SessionEvent) and m.kind == "host_stats" and m.session_id == sid:
-                return json.loads(m.detail)
+            if isinstance(m, p.PeerStats) and m.role == "host" and m.session_id == sid:
+                return dict(m.counters)
         return None
 
     async def until(self, cond, timeout: float = 30.0) -> None:  # type: ignore[no-untyped-def]
@@ -228,22 +220,28 @@ class Collector:
                 await asyncio.sleep(0.01)
 
 
-async def run_session(sensor: Peer, seen: Collector, sid: int, detail: dict) -> tuple:
-    """session_start → host status → the steady EMG → session_end → host_stats; returns
-    (final status, intents of the session, host counters, session_start → status [s])."""
+async def run_session(
+    relay: Relay, sensor: Peer, seen: Collector, sid: int, patient_id: int | None
+) -> tuple:
+    """session_start → host status → the steady EMG → session_end → host stats; returns
+    (final status, intents of the session, host counters, session_start → status [s]).
+    The session messages come from the collector's peer (it plays the session service)."""
     mark = len(seen.got)
     t0 = time.monotonic()
-    sensor.publish(p.SessionEvent(session_id=sid, kind="session_start", detail=json.dumps(detail)))
+    seen.peer.publish(p.SessionStart(session_id=sid, patient_id=patient_id))
     await seen.until(lambda: any(s.state != "loading" for s in seen.statuses(sid)))
     t_status = time.monotonic() - t0
     status = seen.statuses(sid)[-1]
     x = steady_emg(N_STREAM, seed=sid)
+    n_before = relay.counters.frames_in
     for s in range(0, N_STREAM, CHUNK):
         chunk = p.EmgChunk.from_array(
             x[s : s + CHUNK], source="test", fs=EMG_FS, first_index=s, t_first=s / EMG_FS
         )
         sensor.publish(chunk)
-    sensor.publish(p.SessionEvent(session_id=sid, kind="session_end"))
+    # the end goes after every chunk of the session (another link: wait for the relay)
+    await seen.until(lambda: relay.counters.frames_in >= n_before + N_STREAM // CHUNK)
+    seen.peer.publish(p.SessionEnd(session_id=sid, status="completed"))
     await seen.until(lambda: seen.stats(sid) is not None)  # after every chunk of the session
     intents = [m for m in seen.got[mark:] if isinstance(m, p.Intent)]
     stats = seen.stats(sid)
@@ -266,7 +264,6 @@ def test_sessions_alternate_between_patients_on_a_real_host(db, tmp_path, live_s
                 "MYOREACH_DATABASE_URL": url,
                 "MYOREACH_RELAY_PORT": str(relay.port),
                 "MYOREACH_STATION_TOKEN": TOKEN,
-                "MYOREACH_HEARTBEAT_TIMEOUT_S": "1.0",
             }
             host = subprocess.Popen(
                 [sys.executable, "-m", "myoreach.live", "host-process", "--patient-id", str(pa)],
@@ -281,17 +278,16 @@ def test_sessions_alternate_between_patients_on_a_real_host(db, tmp_path, live_s
                 await sensor.wait_connected()
                 await rec.wait_connected()
                 await seen.until(lambda: rec.alive("host"), timeout=60)
-                start = {"mode": "open-loop", "path": "circle"}
                 out = []
-                out.append(await run_session(sensor, seen, 1, {**start, "patient_id": pa}))
-                out.append(await run_session(sensor, seen, 2, {**start, "patient_id": pb}))
-                out.append(await run_session(sensor, seen, 3, {**start, "patient_id": pa}))
+                out.append(await run_session(relay, sensor, seen, 1, pa))
+                out.append(await run_session(relay, sensor, seen, 2, pb))
+                out.append(await run_session(relay, sensor, seen, 3, pa))
                 # the clinician retrains patient A while the host runs
                 a2 = await asyncio.to_thread(registry.register, model(SHIFT2), patient_id=pa)
-                out.append(await run_session(sensor, seen, 4, {**start, "patient_id": pa}))
-                out.append(await run_session(sensor, seen, 5, {**start, "patient_id": pc}))
-                out.append(await run_session(sensor, seen, 6, start))  # names no patient
-                out.append(await run_session(sensor, seen, 7, {**start, "patient_id": pb}))
+                out.append(await run_session(relay, sensor, seen, 4, pa))
+                out.append(await run_session(relay, sensor, seen, 5, pc))
+                out.append(await run_session(relay, sensor, seen, 6, None))  # names no patient
+                out.append(await run_session(relay, sensor, seen, 7, pb))
                 out.append(a2)
                 loading = [seen.statuses(sid)[0].state for sid in range(1, 8)]
                 out.append(loading)
@@ -343,30 +339,46 @@ def test_sessions_alternate_between_patients_on_a_real_host(db, tmp_path, live_s
 
 
 class _HostStation:
-    """A relay and an in-process HostService (per-session patient models) in a background
-    event loop, as the dashboard's runner sees them over 127.0.0.1."""
+    """A relay, an in-process HostService (per-session patient models), the station
+    recorder (the session service), the robot and a (silent) sensor in a background event
+    loop, as the dashboard's runner sees them over 127.0.0.1."""
 
-    def __init__(self, settings: LiveSettings, patients: PatientPipelines) -> None:
+    def __init__(self, settings: LiveSettings, patients: PatientPipelines, factory) -> None:
         self.url = ""
         self._loop = asyncio.new_event_loop()
         self._ready = threading.Event()
         self._thread = threading.Thread(
-            target=self._loop.run_until_complete, args=(self._main(settings, patients),),
-            daemon=True,
+            target=self._loop.run_until_complete,
+            args=(self._main(settings, patients, factory),), daemon=True,
         )  # fmt: skip
         self._thread.start()
-        assert self._ready.wait(20.0), "relay did not start"
+        assert self._ready.wait(30.0), "station did not start"
 
-    async def _main(self, settings: LiveSettings, patients: PatientPipelines) -> None:
+    async def _main(self, settings: LiveSettings, patients: PatientPipelines, factory) -> None:
         from myoreach.live.host_service import SUBSCRIPTIONS, HostService
+        from myoreach.live.recorder import StationRecorder
+        from myoreach.live.robot_service import SUBSCRIPTIONS as ROBOT_TOPICS
+        from myoreach.live.robot_service import RobotService
+        from myoreach_sim.station import RobotStation
+
+        from .scripted import recorder_peer
 
         self._stop = asyncio.Event()
         async with Relay(settings).running() as relay:
             self.url = relay.url
-            peer = Peer(relay.url, "host", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=1.0)
+            peer = Peer(relay.url, "host", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=2.0)
             self.service = HostService(peer, patients=patients)
-            tasks = [asyncio.create_task(x) for x in (peer.run(), self.service.run())]
-            await peer.wait_connected()
+            robot = Peer(relay.url, "robot", TOKEN, subscribe=ROBOT_TOPICS, timeout_s=2.0)
+            sensor = Peer(relay.url, "sensor", TOKEN, timeout_s=2.0)
+            rp = recorder_peer(relay)
+            station = await asyncio.to_thread(RobotStation)
+            tasks = [asyncio.create_task(x) for x in (
+                peer.run(), self.service.run(), robot.run(), sensor.run(), rp.run(),
+                RobotService(robot, station).run(),
+                StationRecorder(rp, factory, station_id="t").run(),
+            )]  # fmt: skip
+            for x in (peer, robot, sensor, rp):
+                await x.wait_connected()
             self._ready.set()
             await self._stop.wait()
             for t in tasks:
@@ -387,23 +399,25 @@ def _until(cond, timeout: float = 20.0) -> None:  # type: ignore[no-untyped-def]
 
 def test_dashboard_runner_shows_the_host_status(db, live_settings) -> None:
     from myoreach_dashboard.records import PatientInput, PatientRecords
-    from myoreach_dashboard.relay_link import RelayLink
     from myoreach_dashboard.relay_station import RelayStation
-    from myoreach_dashboard.runner import SessionPlan, SessionRunner
+    from myoreach_dashboard.runner import SessionPlan
     from myoreach_dashboard.session_panel import host_status_text
+    from myoreach_dashboard.station_runner import StationSessionRunner
 
     _, engine, registry = db
-    records = PatientRecords(make_session_factory(engine))
+    factory = make_session_factory(engine)
+    records = PatientRecords(factory)
     trained = records.create_patient(PatientInput(code="P-TRAINED")).id
     fresh = records.create_patient(PatientInput(code="P-FRESH")).id
     only_r = registry.register(model(IDENTITY), patient_id=trained, region="R")
     patients = PatientPipelines(engine, registry.artifact_dir, HostConfig())
     settings = live_settings.model_copy(update={"station_token": SecretStr(TOKEN)})
-    station = _HostStation(settings, patients)
-    view = RelayStation(station.url, TOKEN, timeout_s=1.0)
+    station = _HostStation(settings, patients, factory)
+    view = RelayStation(station.url, TOKEN, timeout_s=2.0)
     try:
         view.wait_connected()
-        runner = SessionRunner(view, records, relay=RelayLink(station.url, TOKEN))
+        runner = StationSessionRunner(view, records)
+        _until(lambda: not runner.station_problem())
         assert host_status_text(runner) == ""  # no session yet
         sid = runner.start(SessionPlan(fresh, None, "open-loop", "circle", source="manual"))
         _until(lambda: runner.host_status() is not None and runner.host_status().state == "error")
@@ -411,7 +425,9 @@ def test_dashboard_runner_shows_the_host_status(db, live_settings) -> None:
         assert text.startswith("**Classifier not running:") and "calibration wizard" in text
         assert f"no active model for patient {fresh}" in text and f"session {sid}" in text
         assert station.service.pipeline is None  # no intents for this session
-        runner.stop()
+        # the station's session service ends a session whose classifier cannot run
+        _until(lambda: runner.tick(1 / 60) is not None and runner.status == "finished")
+        assert "classifier cannot run" in runner.end_reason
 
         sid2 = runner.start(SessionPlan(trained, None, "open-loop", "circle", source="manual"))
         assert runner.host_status() is None or runner.host_status().state != "error"
@@ -421,11 +437,13 @@ def test_dashboard_runner_shows_the_host_status(db, live_settings) -> None:
         assert "nearest region R" in text  # L and M borrow R's model: the clinician sees it
         assert view.host_status()[0] == sid2 and station.service.patient_id == trained
         # a dashboard that joins (or reconnects) during the session is told the status too
-        with RelayStation(station.url, TOKEN, timeout_s=1.0) as late:
+        with RelayStation(station.url, TOKEN, timeout_s=2.0) as late:
             late.wait_connected()
             _until(lambda: late.host_status() is not None)
             assert late.host_status() == view.host_status()
+        runner.tick(1 / 60)
         runner.stop()
+        _until(lambda: runner.tick(1 / 60) is not None and runner.status == "finished")
     finally:
         view.close()
         station.close()
@@ -459,10 +477,11 @@ def test_host_main_without_preload_rests_until_a_session(db, tmp_path, live_sett
                     sensor.publish(p.EmgChunk.from_array(
                         x[s : s + CHUNK], source="t", fs=EMG_FS, first_index=s, t_first=0.0
                     ))  # fmt: skip
-                sensor.publish(p.SessionEvent(session_id=0, kind="session_end"))
+                await seen.until(lambda: relay.counters.frames_in >= N_STREAM // CHUNK)
+                rec.publish(p.SessionEnd(session_id=0, status="completed"))
                 await seen.until(lambda: seen.stats(0) is not None)
                 before = [m for m in seen.got if isinstance(m, p.Intent)]
-                session = await run_session(sensor, seen, 1, {"patient_id": pid})
+                session = await run_session(relay, sensor, seen, 1, pid)
                 return before, seen.stats(0), session
             finally:
                 for t in tasks:

@@ -1,4 +1,4 @@
-"""Subscriber queue policies of the relay."""
+"""Subscriber queue policies of the relay: bounded, never waiting, urgent topics first."""
 
 from __future__ import annotations
 
@@ -6,88 +6,89 @@ import asyncio
 
 import pytest
 
-from myoreach.live.queues import OutboundQueue, QueueClosedError
+from myoreach.live.queues import URGENT_TOPICS, OutboundQueue, QueueClosedError
+
+
+def _drain(q: OutboundQueue) -> list[bytes]:
+    out = []
+    while (frame := q.get_nowait()) is not None:
+        out.append(frame)
+    return out
 
 
 def test_latest_wins_keeps_one_frame_per_topic():
-    async def go():
-        q = OutboundQueue("latest", 8)
-        for i in range(5):
-            await q.put("robot.state", b"s%d" % i)
-        await q.put("intent", b"i0")
-        await q.put_control(b"hb")
-        out = [await q.get() for _ in range(3)]
-        return out, q.dropped, len(q)
-
-    out, dropped, left = asyncio.run(go())
-    assert out == [b"hb", b"s4", b"i0"]  # control first, then topics in arrival order
-    assert dropped == 4 and left == 0
+    q = OutboundQueue("latest", 8)
+    for i in range(5):
+        q.put("robot.state", b"s%d" % i)
+    q.put("intent", b"i0")
+    q.put_control(b"hb")
+    assert _drain(q) == [b"hb", b"s4", b"i0"]  # control first, then topics in arrival order
+    assert q.dropped == 4 and len(q) == 0
 
 
 def test_drop_oldest_bounded():
-    async def go():
-        q = OutboundQueue("drop_oldest", 3)
-        for i in range(5):
-            await q.put("emg", bytes([i]))
-        return [await q.get() for _ in range(3)], q.dropped
-
-    out, dropped = asyncio.run(go())
-    assert out == [b"\x02", b"\x03", b"\x04"] and dropped == 2
+    q = OutboundQueue("drop_oldest", 3)
+    for i in range(5):
+        q.put("emg", bytes([i]))
+    assert _drain(q) == [b"\x02", b"\x03", b"\x04"] and q.dropped == 2
 
 
-def test_lossless_applies_backpressure_and_loses_nothing():
-    async def go():
-        q = OutboundQueue("lossless", 2)
-        await q.put("emg", b"a")
-        await q.put("emg", b"b")
-        blocked = asyncio.create_task(q.put("emg", b"c"))
-        await asyncio.sleep(0.02)
-        was_blocked = not blocked.done()
-        first = await q.get()
-        await asyncio.wait_for(blocked, 1.0)
-        rest = [await q.get(), await q.get()]
-        return was_blocked, [first, *rest], q.dropped
-
-    was_blocked, out, dropped = asyncio.run(go())
-    assert was_blocked
-    assert out == [b"a", b"b", b"c"] and dropped == 0
+def test_urgent_topics_go_ahead_of_a_full_bulk_queue_in_order():
+    """An e-stop and the commands that hold the arm never wait behind bulk data."""
+    assert "estop" in URGENT_TOPICS
+    q = OutboundQueue("drop_oldest", 4)
+    for i in range(4):
+        q.put("emg", b"e%d" % i)
+    q.put("intent", b"i0")  # the FIFO is full: the oldest EMG goes
+    q.put("session.event", b"pause", urgent=True)
+    q.put("estop", b"stop")
+    q.put_control(b"hb")
+    assert _drain(q) == [b"hb", b"pause", b"stop", b"e1", b"e2", b"e3", b"i0"]
+    assert q.dropped == 1
 
 
-def test_close_releases_waiting_producer():
-    async def go():
-        q = OutboundQueue("lossless", 1)
-        await q.put("emg", b"a")
-        blocked = asyncio.create_task(q.put("emg", b"b"))
+def test_put_never_waits_and_get_waits_for_a_frame():
+    async def go() -> tuple[bool, bytes]:
+        q = OutboundQueue("drop_oldest", 1)
+        getter = asyncio.create_task(q.get())
         await asyncio.sleep(0.01)
-        await q.close()
+        waiting = not getter.done()
+        for i in range(1000):  # a publisher far faster than the subscriber: no await at all
+            q.put("emg", b"%d" % i)
+        return waiting, await asyncio.wait_for(getter, 1.0)
+
+    waiting, frame = asyncio.run(go())
+    assert waiting and frame in (b"0", b"999")
+
+
+def test_close_releases_a_waiting_consumer_and_refuses_producers():
+    async def go() -> None:
+        q = OutboundQueue("drop_oldest", 1)
+        getter = asyncio.create_task(q.get())
+        await asyncio.sleep(0.01)
+        q.close()
         with pytest.raises(QueueClosedError):
-            await asyncio.wait_for(blocked, 1.0)
+            await asyncio.wait_for(getter, 1.0)
         with pytest.raises(QueueClosedError):
-            await q.get()
+            q.put("emg", b"a")
+        q.put_control(b"hb")  # a control frame to a closed queue is dropped silently
+        with pytest.raises(QueueClosedError):
+            q.get_nowait()
 
     asyncio.run(go())
 
 
-def test_bad_maxsize():
+def test_bad_maxsize_or_policy():
     with pytest.raises(ValueError, match="maxsize"):
-        OutboundQueue("lossless", 0)
+        OutboundQueue("drop_oldest", 0)
+    with pytest.raises(ValueError, match="policy"):
+        OutboundQueue("lossless", 4)  # type: ignore[arg-type]
 
 
 def test_topic_policy_overrides_role_policy():
-    async def go():
-        q = OutboundQueue("drop_oldest", 2, {"robot.state": "latest", "emg": "lossless"})
-        for i in range(3):
-            await q.put("robot.state", b"s%d" % i)
-        await q.put("emg", b"e0")
-        await q.put("emg", b"e1")
-        blocked = asyncio.create_task(q.put("emg", b"e2"))
-        await asyncio.sleep(0.01)
-        was_blocked = not blocked.done()
-        out = [await q.get() for _ in range(2)]
-        await asyncio.wait_for(blocked, 1.0)
-        out += [await q.get() for _ in range(2)]
-        return was_blocked, out
-
-    was_blocked, out = asyncio.run(go())
-    assert was_blocked
-    assert out == [b"e0", b"e1", b"e2", b"s2"]
+    q = OutboundQueue("drop_oldest", 2, {"robot.state": "latest"})
+    for i in range(3):
+        q.put("robot.state", b"s%d" % i)
+    for i in range(3):
+        q.put("emg", b"e%d" % i)
+    assert _drain(q) == [b"e1", b"e2", b"s2"]

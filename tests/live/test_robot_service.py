@@ -1,9 +1,13 @@
-"""Robot process wrapper over real sockets: intents move the arm, a lost host means rest, a
-latched stop outlives a new session and only a reset clears it."""
+"""Robot process wrapper over real sockets, tried as a clinic would break it: the arm follows
+intents only during a pass, after the robot brought the handle to the pass's start; a lost
+host or station recorder holds it at rest; a latched stop outlives a new session and only
+its own reset clears it, without motion; a move is its own, refused, command."""
 
 from __future__ import annotations
 
 import asyncio
+import itertools
+import math
 
 import numpy as np
 import pytest
@@ -11,12 +15,21 @@ import pytest
 from myoreach.live import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.live.relay import Relay
-from myoreach.live.robot_service import SUBSCRIPTIONS, RobotService
+from myoreach.live.robot_service import (
+    START_REFUSED,
+    STATION_RECORDER_NAME,
+    SUBSCRIPTIONS,
+    RobotService,
+)
+from myoreach_sim.station import MOVE_SPEED
 
 from .conftest import TOKEN
 
+pytestmark = pytest.mark.slow
+
 
 async def latest_state(peer: Peer, timeout: float = 5.0) -> p.RobotState:
+    """The newest robot state waiting in ``peer``'s inbox (waits for one if none)."""
     state = None
     async with asyncio.timeout(timeout):
         while state is None or (m := peer.recv_nowait()) is not None:
@@ -27,167 +40,275 @@ async def latest_state(peer: Peer, timeout: float = 5.0) -> p.RobotState:
     return state
 
 
-@pytest.mark.slow
-def test_intents_move_the_robot_and_lost_host_is_rest(live_settings):
+async def state_where(peer: Peer, pred, timeout: float = 10.0) -> tuple[p.RobotState, list]:
+    """The first robot state ``pred`` accepts, and every state seen before it."""
+    seen = []
+    async with asyncio.timeout(timeout):
+        while True:
+            m = await peer.recv()
+            if isinstance(m, p.RobotState):
+                seen.append(m)
+                if pred(m):
+                    return m, seen
+
+
+async def refusal(peer: Peer, command: str, timeout: float = 5.0) -> p.CommandRefused:
+    async with asyncio.timeout(timeout):
+        while True:
+            m = await peer.recv()
+            if isinstance(m, p.CommandRefused) and m.command == command:
+                return m
+
+
+async def push(host: Peer, cls: int = 3, n: int = 24) -> None:
+    for _ in range(n):
+        host.publish(p.Intent(cls=cls, probabilities=[], intensity=0.5))
+        await asyncio.sleep(0.025)
+
+
+class Station:
+    """A relay, the robot service and the peers a test plays (host, conductor, dashboard)."""
+
+    def __init__(self, relay: Relay, station: object, tg: asyncio.TaskGroup) -> None:
+        self.robot = Peer(relay.url, "robot", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=1.0)
+        self.host = Peer(relay.url, "host", TOKEN, timeout_s=1.0, reconnect=False)
+        # plays the station recorder's session service (role recorder, its name)
+        self.conductor = Peer(relay.url, "recorder", TOKEN, name=STATION_RECORDER_NAME,
+                              subscribe=["session.event"], timeout_s=1.0,
+                              reconnect=False)  # fmt: skip
+        self.dash = Peer(relay.url, "dashboard", TOKEN, subscribe=["robot.state"],
+                         timeout_s=1.0)  # fmt: skip
+        self.api = Peer(relay.url, "api", TOKEN, subscribe=["session.event"], timeout_s=1.0)
+        self.tasks = {
+            name: tg.create_task(peer.run())
+            for name, peer in (("robot", self.robot), ("host", self.host),
+                               ("conductor", self.conductor), ("dash", self.dash),
+                               ("api", self.api))
+        }  # fmt: skip
+        self.service = RobotService(self.robot, station)  # type: ignore[arg-type]
+        self.tasks["service"] = tg.create_task(self.service.run())
+
+    async def ready(self) -> None:
+        for peer in (self.robot, self.host, self.conductor, self.dash, self.api):
+            await peer.wait_connected()
+
+    def start(self, sid: int, mode: str = "open-loop") -> None:
+        self.conductor.publish(p.SessionStart(session_id=sid, patient_id=1, mode=mode,
+                                              path="circle"))  # fmt: skip
+
+    def trial(self, sid: int, index: int, xy: tuple[float, float]) -> None:
+        self.conductor.publish(p.TrialStart(session_id=sid, index=index, path="circle",
+                                            start_x=xy[0], start_y=xy[1]))  # fmt: skip
+
+    def stop(self) -> None:
+        for t in self.tasks.values():
+            t.cancel()
+
+
+def test_intents_move_the_arm_only_during_a_pass_and_a_lost_host_holds_it(live_settings):
     from myoreach_sim.station import RobotStation
 
     station = RobotStation()
 
     async def go():
         async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
-            robot = Peer(relay.url, "robot", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=0.6)
-            host = Peer(relay.url, "host", TOKEN, timeout_s=0.6, reconnect=False)
-            dash = Peer(relay.url, "dashboard", TOKEN, subscribe=["robot.state"], timeout_s=0.6)
-            links = [tg.create_task(x.run()) for x in (robot, dash)]
-            host_link = tg.create_task(host.run())
-            for x in (robot, host, dash):
-                await x.wait_connected()
-            service = RobotService(robot, station)
-            serving = tg.create_task(service.run())
-            start = await latest_state(dash)
-            # push right (+x, class 3) for 0.8 s at the host's 40 Hz
-            for _ in range(32):
-                host.publish(p.Intent(cls=3, probabilities=[], intensity=0.5))
-                await asyncio.sleep(0.025)
-            moving = await latest_state(dash)
-            host_link.cancel()  # the host process dies
-            await asyncio.sleep(0.5)
-            after = await latest_state(dash)
-            dash.publish(p.Estop(reason="test"))
+            st = Station(relay, station, tg)
+            await st.ready()
+            start = await latest_state(st.dash)
+            await push(st.host, n=16)  # no session, no pass: the classifier moves nothing
+            idle = await latest_state(st.dash)
+            st.start(5)
             await asyncio.sleep(0.2)
-            stopped = await latest_state(dash)
-            for t in [*links, serving]:
-                t.cancel()
-            return start, moving, after, stopped, service.counters
+            target = (start.x + 0.05, start.y)
+            st.trial(5, 0, target)
+            at_start, moving_states = await state_where(st.dash, lambda m: m.trial == 0)
+            await push(st.host, n=32)  # right (+x, class 3) for 0.8 s at the host's 40 Hz
+            pushed = await latest_state(st.dash)
+            st.tasks["host"].cancel()  # the host process dies
+            t_lost = p.now()
+            rest, _ = await state_where(
+                st.dash, lambda m: m.t_mono > t_lost and math.hypot(m.vx, m.vy) < 1e-3
+            )
+            rest_after_s = rest.t_mono - t_lost
+            held = await latest_state(st.dash)
+            st.dash.publish(p.Estop(reason="test"))
+            stopped, _ = await state_where(st.dash, lambda m: m.estopped)
+            st.stop()
+            return start, idle, at_start, moving_states, pushed, rest_after_s, held, stopped, \
+                st.service.counters
 
-    start, moving, after, stopped, c = asyncio.run(go())
-    assert moving.x > start.x + 0.003  # moved right
-    assert abs(moving.y - start.y) < 0.5 * (moving.x - start.x)
-    assert moving.intent_cls == 3 and moving.intent_seq >= 0
-    assert c.intents_received == 32 and c.intents_applied >= 30
+    start, idle, at_start, moving, pushed, rest_after_s, held, stopped, c = asyncio.run(go())
+    assert abs(idle.x - start.x) < 1e-3 and idle.intent_cls == 0
+    assert c.intents_outside_pass >= 16
+    # the robot brought the handle to the pass's start at its homing speed, then took the pass
+    assert any(m.moving_to_start for m in moving)
+    assert max(math.hypot(m.vx, m.vy) for m in moving) <= 1.05 * MOVE_SPEED
+    assert abs(at_start.x - (start.x + 0.05)) < 2e-3 and not at_start.moving_to_start
+    assert pushed.x > at_start.x + 0.003  # moved right
+    assert abs(pushed.y - at_start.y) < 0.5 * (pushed.x - at_start.x)
+    assert pushed.intent_cls == 3 and pushed.intent_seq >= 0
     assert c.host_lost == 1
-    assert after.intent_cls == 0  # rest once the host is gone
-    assert abs(after.vx) < 0.01
+    assert rest_after_s <= 0.3  # at rest within 0.3 s of the host's death
+    assert held.held and held.trial == -1 and held.intent_cls == 0
     assert stopped.estopped
 
 
-@pytest.mark.slow
-def test_session_start_switches_the_training_mode_at_rest(live_settings):
-    import json
+def test_a_lost_station_recorder_holds_the_arm_until_the_next_session(live_settings):
+    from myoreach_sim.station import RobotStation
 
+    station = RobotStation()
+
+    async def go():
+        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
+            st = Station(relay, station, tg)
+            await st.ready()
+            start = await latest_state(st.dash)
+            st.start(6)
+            st.trial(6, 0, (start.x, start.y))
+            await state_where(st.dash, lambda m: m.trial == 0)
+            await push(st.host, n=8)
+            st.tasks["conductor"].cancel()  # the recorder (the session service) dies
+            held, _ = await state_where(st.dash, lambda m: bool(m.held))
+            await push(st.host, n=16)  # the classifier keeps pushing: nothing moves
+            still = await latest_state(st.dash)
+            st.stop()
+            return held, still
+
+    held, still = asyncio.run(go())
+    assert "recorder" in held.held and held.trial == -1
+    assert math.hypot(still.vx, still.vy) < 1e-3 and still.held
+
+
+def test_a_new_session_does_not_clear_a_latched_stop_only_a_reset_does(live_settings):
+    """ISO 13850: while the e-stop is latched a session start, a pass and a move are refused
+    and the arm stays stopped; ``estop_reset`` clears the stop without moving the arm or
+    restarting its clock; then a pass moves it again. A force spike latches a protective
+    stop that behaves the same."""
+    from myoreach_sim.station import RobotStation
+
+    station = RobotStation()
+
+    async def go():
+        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
+            st = Station(relay, station, tg)
+            await st.ready()
+            st.dash.publish(p.Estop(reason="test"))
+            await state_where(st.dash, lambda m: m.estopped)
+            st.start(9)
+            refused = await refusal(st.api, "session_start")
+            st.api.publish(p.MoveTo(x=0.05, y=-0.525, by="test"))
+            refused_move = await refusal(st.api, "move_to")
+            await push(st.host)  # the patient pushes: nothing moves
+            latched = await latest_state(st.dash)
+            st.api.publish(p.EstopReset(by="test"))
+            cleared, _ = await state_where(st.dash, lambda m: not m.estopped)
+            st.start(10)
+            st.trial(10, 0, (cleared.x, cleared.y))
+            await state_where(st.dash, lambda m: m.trial == 0)
+            await push(st.host)
+            moving = await latest_state(st.dash)
+            st.api.publish(p.MoveTo(x=0.0, y=-0.525, by="test"))  # a move during a pass
+            refused_busy = await refusal(st.api, "move_to")
+            # a force spike on the handle latches a protective stop: reported, and it too
+            # survives a new session
+            station.apply_external_force(np.array([60.0, 0.0, 0.0]), 0.05)
+            await push(st.host, n=12)
+            force_stop, _ = await state_where(st.dash, lambda m: m.protective_stop)
+            st.start(11)
+            refused_force = await refusal(st.api, "session_start")
+            st.api.publish(p.EstopReset(by="test"))
+            force_cleared, _ = await state_where(st.dash, lambda m: not m.protective_stop)
+            st.stop()
+            return refused, refused_move, latched, cleared, moving, refused_busy, (
+                force_stop, refused_force, force_cleared)  # fmt: skip
+
+    refused, refused_move, latched, cleared, moving, refused_busy, force = asyncio.run(go())
+    assert refused.session_id == 9 and refused.reason == START_REFUSED
+    assert "latched" in refused_move.reason
+    assert latched.estopped and latched.intent_cls == 0 and abs(latched.vx) < 1e-3
+    assert not cleared.estopped and not cleared.protective_stop
+    assert abs(cleared.x - latched.x) < 1e-4 and abs(cleared.y - latched.y) < 1e-4  # no motion
+    assert cleared.t_sim > latched.t_sim  # nor a clock restart
+    assert moving.x > cleared.x + 0.003 and moving.intent_cls == 3
+    assert "pass" in refused_busy.reason
+    force_stop, refused_force, force_cleared = force
+    assert force_stop.protective_stop and not force_stop.estopped
+    assert refused_force.session_id == 11
+    assert not force_cleared.protective_stop
+
+
+def test_session_start_switches_the_mode_once_at_rest_and_the_clock_never_restarts(
+    live_settings,
+):
     from myoreach_sim.station import RobotStation
 
     station = RobotStation()  # open loop
 
     async def go():
         async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
-            robot = Peer(relay.url, "robot", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=0.6)
-            api = Peer(relay.url, "api", TOKEN, subscribe=["session.event"], timeout_s=0.6)
-            dash = Peer(relay.url, "dashboard", TOKEN, subscribe=["robot.state"], timeout_s=0.6)
-            links = [tg.create_task(x.run()) for x in (robot, api, dash)]
-            for x in (robot, api, dash):
-                await x.wait_connected()
-            serving = tg.create_task(RobotService(robot, station).run())
-            before = await latest_state(dash)
-            detail = json.dumps({"mode": "closed-loop", "path": "circle", "patient_id": 1})
-            api.publish(p.SessionEvent(session_id=7, kind="session_start", detail=detail))
-            api.publish(p.SessionEvent(session_id=7, kind="trial_start", detail="0:circle"))
-            await asyncio.sleep(0.3)
-            after = await latest_state(dash)
-            bogus = json.dumps({"mode": "sideways"})
-            api.publish(p.SessionEvent(session_id=8, kind="session_start", detail=bogus))
-            refused = None
+            st = Station(relay, station, tg)
+            await st.ready()
+            before = await latest_state(st.dash)
+            st.start(7, mode="closed-loop")
+            after, _ = await state_where(st.dash, lambda m: m.mode == "closed-loop")
+            st.trial(7, 0, (before.x + 0.1, before.y))  # a 0.1 m move to the start
+            at_start, states = await state_where(st.dash, lambda m: m.trial == 0)
+            st.conductor.publish(p.TrialEnd(session_id=7, index=0, status="completed"))
+            ended, _ = await state_where(st.dash, lambda m: m.trial == -1)
+            st.conductor.publish(p.SessionEnd(session_id=7, status="completed"))
+            stats = None
             async with asyncio.timeout(5):
-                while refused is None:
-                    m = await api.recv()
-                    if isinstance(m, p.SessionEvent) and m.kind == "mode_refused":
-                        refused = m
-            still = await latest_state(dash)
-            for t in [*links, serving]:
-                t.cancel()
-            return before, after, refused, still
+                while stats is None:
+                    m = await st.api.recv()
+                    if isinstance(m, p.PeerStats) and m.role == "robot":
+                        stats = m
+            st.stop()
+            return before, after, at_start, states, ended, stats
 
-    before, after, refused, still = asyncio.run(go())
-    assert before.mode == "open-loop"
-    assert after.mode == "closed-loop"
-    assert refused.session_id == 8 and "mode must be" in refused.detail
-    assert still.mode == "closed-loop"  # a refused mode changes nothing
+    before, after, at_start, states, ended, stats = asyncio.run(go())
+    assert before.mode == "open-loop" and after.mode == "closed-loop"
+    t = [m.t_sim for m in states]
+    assert all(b > a for a, b in itertools.pairwise(t))  # one clock, never restarted
+    assert all(abs((m.t_state - m.t_sim) - (states[0].t_state - states[0].t_sim)) < 1e-9
+               for m in states)  # fmt: skip
+    assert abs(at_start.x - (before.x + 0.1)) < 2e-3
+    assert ended.trial == -1
+    assert stats.session_id == 7 and "intents_applied" in stats.counters
 
 
-@pytest.mark.slow
-def test_a_new_session_does_not_clear_a_latched_stop_only_a_reset_does(live_settings):
-    """ISO 13850: a session_start while the e-stop is latched is refused and the arm stays
-    stopped; ``estop_reset`` clears the stop without moving the arm; intents move it again."""
-    import json
+def test_the_arm_rests_within_0_3_s_when_the_relay_dies(live_settings):
+    """Nobody can watch through a dead relay: the station's own state is sampled here, in
+    the robot's process, while the relay goes away mid-pass."""
+    import time
 
     from myoreach_sim.station import RobotStation
 
     station = RobotStation()
 
-    async def refusal(api: Peer) -> p.SessionEvent:
-        async with asyncio.timeout(5):
-            while True:
-                m = await api.recv()
-                if isinstance(m, p.SessionEvent) and m.kind == "start_refused":
-                    return m
-
-    async def push_right(host: Peer, n: int = 24) -> None:
-        for _ in range(n):
-            host.publish(p.Intent(cls=3, probabilities=[], intensity=0.5))
-            await asyncio.sleep(0.025)
-
     async def go():
-        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
-            robot = Peer(relay.url, "robot", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=0.6)
-            host = Peer(relay.url, "host", TOKEN, timeout_s=0.6)
-            api = Peer(relay.url, "api", TOKEN, subscribe=["session.event"], timeout_s=0.6)
-            dash = Peer(relay.url, "dashboard", TOKEN, subscribe=["robot.state"], timeout_s=0.6)
-            links = [tg.create_task(x.run()) for x in (robot, host, api, dash)]
-            for x in (robot, host, api, dash):
-                await x.wait_connected()
-            serving = tg.create_task(RobotService(robot, station).run())
-            dash.publish(p.Estop(reason="test"))
-            await asyncio.sleep(0.2)
-            detail = json.dumps({"mode": "open-loop", "path": "circle", "patient_id": 1})
-            api.publish(p.SessionEvent(session_id=9, kind="session_start", detail=detail))
-            refused = await refusal(api)
-            await push_right(host)  # the patient pushes: nothing moves
-            latched = await latest_state(dash)
-            api.publish(p.SessionEvent(session_id=0, kind="estop_reset", detail="{}"))
-            await asyncio.sleep(0.2)
-            cleared = await latest_state(dash)
-            api.publish(p.SessionEvent(session_id=10, kind="session_start", detail=detail))
-            await push_right(host)
-            moving = await latest_state(dash)
-            again = api.recv_nowait()
-            while again is not None and not (
-                isinstance(again, p.SessionEvent) and again.kind == "start_refused"
-            ):
-                again = api.recv_nowait()
-            # a force spike on the handle latches a protective stop: reported, and it too
-            # survives a new session
-            station.apply_external_force(np.array([60.0, 0.0, 0.0]), 0.05)
-            await push_right(host, 12)
-            force_stop = await latest_state(dash)
-            api.publish(p.SessionEvent(session_id=11, kind="session_start", detail=detail))
-            refused_force = await refusal(api)
-            api.publish(p.SessionEvent(session_id=0, kind="estop_reset", detail="{}"))
-            await asyncio.sleep(0.2)
-            force_cleared = await latest_state(dash)
-            for t in [*links, serving]:
-                t.cancel()
-            return refused, latched, cleared, moving, again, (force_stop, refused_force,
-                                                               force_cleared)  # fmt: skip
+        relay = Relay(live_settings)
+        async with relay.running(), asyncio.TaskGroup() as tg:
+            st = Station(relay, station, tg)
+            await st.ready()
+            start = await latest_state(st.dash)
+            st.start(12)
+            st.trial(12, 0, (start.x, start.y))
+            await state_where(st.dash, lambda m: m.trial == 0)
+            pushing = tg.create_task(push(st.host, n=400))
+            await asyncio.sleep(1.0)
+            assert station.state().speed > 0.02  # moving when the relay dies
+            t0 = time.monotonic()
+            await relay.stop()
+            rest_after = None
+            while time.monotonic() - t0 < 2.0:
+                if rest_after is None and station.state().speed < 1e-3:
+                    rest_after = time.monotonic() - t0
+                await asyncio.sleep(0.005)
+            pushing.cancel()
+            held = st.service.held
+            st.stop()
+            return rest_after, held
 
-    refused, latched, cleared, moving, again, force = asyncio.run(go())
-    assert refused.session_id == 9 and "latched" in refused.detail
-    assert latched.estopped and latched.intent_cls == 0 and abs(latched.vx) < 1e-3
-    assert not cleared.estopped and not cleared.protective_stop
-    assert abs(cleared.x - latched.x) < 1e-4 and abs(cleared.y - latched.y) < 1e-4  # no motion
-    assert cleared.t_sim > latched.t_sim  # nor a clock restart
-    assert moving.x > cleared.x + 0.003 and moving.intent_cls == 3
-    assert again is None  # the second session_start was accepted
-    force_stop, refused_force, force_cleared = force
-    assert force_stop.protective_stop and not force_stop.estopped
-    assert refused_force.session_id == 11
-    assert not force_cleared.protective_stop
+    rest_after, held = asyncio.run(go())
+    assert rest_after is not None and rest_after <= 0.3, rest_after
+    assert "relay" in held

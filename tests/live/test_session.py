@@ -19,9 +19,8 @@ from myoreach.live import protocol as p
 from myoreach.live.session_runner import SessionRequest, free_port, run_session
 from myoreach.storage import TrainingSession
 
-#: A loaded CI machine (2 cores, every engineer's suite) can stall a process's event loop past
-#: the 150 ms default; the heartbeat timeout itself is tested in test_relay.py.
-LENIENT = {"MYOREACH_HEARTBEAT_TIMEOUT_S": "1.0"}
+#: The station's defaults (heartbeat timeout 2 s) are set for a loaded machine already.
+LENIENT: dict[str, str] = {}
 
 
 @pytest.fixture(scope="module")
@@ -58,22 +57,25 @@ def test_session_json_contract(data_dir):
     assert r.returncode == 0, r.stderr
     report = json.loads(r.stdout)
     print(json.dumps(report, indent=1))
-    assert report["status"] == "completed"
-    assert report["emg_samples_expected"] == 6000
-    assert report["emg_samples_recorded"] == 6000  # nothing lost on the way to the database
-    assert report["host"]["gaps"] == 0 and report["host"]["samples"] == 6000
-    # one intent per 50-sample increment once the first 450-sample window is full
-    assert report["intents_sent"] == (6000 - 450) // 50 + 1
-    assert report["intents_recorded"] == report["intents_sent"]
-    # intents older than the robot's 200 ms deadline are (rightly) not applied on a loaded machine
-    assert 0.5 * report["intents_sent"] <= report["intents_applied"] <= report["intents_sent"]
-    assert report["frames_rejected"] == 0
+    assert report["status"] == "completed" and report["pass_status"] == "completed"
+    # nothing lost on the way to the database: the stored EMG spans exactly its samples
+    assert report["emg_samples_recorded"] == report["emg_samples_spanned"] >= 6000
+    assert report["data_gaps"] == 0 and report["recorder"]["emg_gaps"] == 0
+    assert report["host"]["gaps"] == 0
+    # the host's intents of the session are stored (a few may cross its start or end)
+    assert abs(report["intents_recorded"] - report["intents_sent"]) <= 3
+    # the robot applies intents during the pass only (3 s of the host's 40 per second);
+    # intents older than the 200 ms deadline are (rightly) not applied on a loaded machine
+    assert 0.5 * 3 * 40 <= report["intents_applied"] <= report["intents_sent"]
+    assert report["frames_rejected"] == 0 and report["journal_lost"] == 0
+    assert report["peer_link_losses"] == 0
     lat = report["latency_ms"]
     assert 0 < lat["p50"] <= lat["p99"]
     m = report["metrics"]
     for key in ("smoothness", "range_deviation", "normalized_path_length"):
         assert key in m
     assert 0 < m["range_deviation"] <= 1 and m["trajectory_length"] > 0.01  # the arm moved
+    assert m["duration"] == pytest.approx(3.0, abs=0.1)
     engine = create_engine(db)
     with engine.connect() as c:
         status = c.scalar(
@@ -125,7 +127,7 @@ def test_bad_frames_and_crashed_host_during_a_session(data_dir):
     started = asyncio.Event()
 
     def say(msg: str) -> None:
-        if msg.startswith("trial:"):
+        if msg.startswith("pass:"):
             started.set()
 
     async def killer() -> None:
@@ -153,9 +155,11 @@ def test_bad_frames_and_crashed_host_during_a_session(data_dir):
     assert codes == ["unauthenticated", "malformed", "oversized", "version"]
     assert report["frames_rejected"] == 4
     assert report["status"] == "interrupted"
-    assert "host" in report["lost_processes"]
-    assert 0 < report["intents_recorded"] < (8000 - 450) // 50 + 1
-    assert report["emg_samples_recorded"] == 8000  # the sensor and recorder kept going
+    assert "host" in report["lost_processes"] and "host" in report["end_reason"]
+    assert report["intents_recorded"] > 0
+    # what was streamed until the session ended is all there
+    assert report["emg_samples_recorded"] == report["emg_samples_spanned"] > 0
+    assert report["data_gaps"] == 0
     engine = create_engine(db)
     with engine.connect() as c:
         status = c.scalar(

@@ -1,111 +1,133 @@
-"""The API's live station client over a real relay, with the station recorder."""
+"""The API's live station client over a real relay, with the real station recorder (its
+session service) and scripted robot, host and sensor peers."""
 
 from __future__ import annotations
 
 import asyncio
 
-import numpy as np
 import pytest
 from sqlalchemy import func, select
 
 from myoreach.api.station import StartCommand, StationUnavailableError
 from myoreach.live import protocol as p
-from myoreach.live.peer import Peer
-from myoreach.live.recorder import SUBSCRIPTIONS, StationRecorder, create_session
+from myoreach.live.recorder import StationRecorder
 from myoreach.live.relay import Relay
 from myoreach.live.station_client import LiveStationClient
+from myoreach.services import sessions as services
 from myoreach.storage import (
     EmgChunk,
+    Patient,
     SessionEvent,
+    TrainingSession,
     make_engine,
     make_session_factory,
     upgrade_database,
 )
 
 from .conftest import TOKEN
+from .scripted import ScriptedStation, recorder_peer
 
 
-def test_commands_reach_the_station_and_sessions_are_recorded(live_settings, tmp_path):
+@pytest.fixture
+def factory(tmp_path):
     url = f"sqlite:///{tmp_path / 'st.db'}"
     upgrade_database(url)
     engine = make_engine(url)
-    factory = make_session_factory(engine)
-    sid = create_session(factory, "P-1", "open-loop", "circle")
+    f = make_session_factory(engine)
+    with f() as db:
+        db.add(Patient(code="P-1"))
+        db.commit()
+    yield f
+    engine.dispose()
+
+
+def plan(factory, passes: int = 2) -> int:
+    with factory() as db:
+        return int(services.plan_session(db, patient_id=1, clinician_id=None, mode="open-loop",
+                                         path="circle", passes=passes, actor="t").id)  # fmt: skip
+
+
+def test_start_waits_for_the_station_and_an_estop_ends_the_session(live_settings, factory):
+    sid, busy = plan(factory), plan(factory)
 
     async def go():
         async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
             client = LiveStationClient(relay.url, TOKEN)
-            sensor = Peer(relay.url, "sensor", TOKEN, timeout_s=0.6)
-            robot = Peer(
-                relay.url, "robot", TOKEN, subscribe=["estop", "session.event"], timeout_s=0.6
-            )
-            rp = Peer(
-                relay.url, "recorder", TOKEN, subscribe=SUBSCRIPTIONS, timeout_s=0.6, lossless=True
-            )
-            links = [tg.create_task(x.run()) for x in (sensor, robot, rp)]
-            for x in (sensor, robot, rp):
-                await x.wait_connected()
-            recorder = StationRecorder(rp, factory, batch_s=0.05)
-            rec = tg.create_task(recorder.run())
-            chunk = p.EmgChunk.from_array(
-                np.ones((50, 11)), source="t", fs=2000.0, first_index=0, t_first=0.0
-            )
-            sensor.publish(chunk)  # before any session: not recorded
-            await sensor.drain()
-            await asyncio.sleep(0.1)
-            info = await client.start_session(StartCommand(sid, 1, "open-loop", "circle"))
-            kinds = []
-            async with asyncio.timeout(5):
-                while len(kinds) < 2:
-                    m = await robot.recv()
-                    if isinstance(m, p.SessionEvent):
-                        kinds.append(m.kind)
-            for i in range(3):
-                sensor.publish(
-                    p.EmgChunk.from_array(
-                        np.ones((50, 11)) * i,
-                        source="t",
-                        fs=2000.0,
-                        first_index=50 * i,
-                        t_first=0.0,
-                    )
-                )
-            await sensor.drain()
-            await asyncio.sleep(0.1)
-            await client.emergency_stop(sid)
-            estop = await asyncio.wait_for(robot.recv(), 5)
-            await client.stop_session(sid)
-            async with asyncio.timeout(10):
-                while recorder.current is not None:
-                    await asyncio.sleep(0.02)
-            rec.cancel()
-            for t in links:
+            st = ScriptedStation(relay, tg)
+            rp = recorder_peer(relay)
+            recorder = StationRecorder(rp, factory, station_id="t", batch_s=0.05)
+            tasks = [tg.create_task(rp.run()), tg.create_task(recorder.run())]
+            await st.ready()
+            await rp.wait_connected()
+            info = await client.start_session(StartCommand(sid, 1, "open-loop", "circle",
+                                                           passes=2, by="dr_ada"))  # fmt: skip
+            with factory() as db:
+                running = db.get(TrainingSession, sid).status  # marked by the station
+            await st.until(p.SessionState, lambda m: m.trial_status == "running")
+            with pytest.raises(StationUnavailableError, match=r"refused.*is running"):
+                await client.start_session(StartCommand(busy, 1, "open-loop", "circle"))
+            ended = await client.emergency_stop(sid, "dr_ada")
+            st.stop()
+            for t in tasks:
                 t.cancel()
-            return info, kinds, estop, recorder.sessions
+            return info, running, ended
 
-    info, kinds, estop, sessions = asyncio.run(go())
-    assert info["path"] == "circle" and info["relay"].startswith("ws://127.0.0.1:")
-    assert kinds == ["session_start", "trial_start"]
-    assert isinstance(estop, p.Estop)
-    assert sessions == [sid]
+    info, running, ended = asyncio.run(go())
+    assert info["relay"].startswith("ws://127.0.0.1:")
+    assert running == "running" and ended
     with factory() as db:
-        n = db.scalar(select(func.count()).select_from(EmgChunk).where(EmgChunk.session_id == sid))
-        events = db.scalars(
-            select(SessionEvent.kind)
-            .where(SessionEvent.session_id == sid)
-            .order_by(SessionEvent.id)
-        ).all()
-    engine.dispose()
-    assert n == 3
-    assert events == ["session_start", "trial_start", "trial_end", "session_end"]
+        s = db.get(TrainingSession, sid)
+        assert s.status == "emergency_stopped" and s.trials[0].status == "interrupted"
+        assert db.get(TrainingSession, busy).status == "planned"
+        assert db.scalar(select(func.count()).select_from(EmgChunk)
+                         .where(EmgChunk.session_id == sid)) > 0  # fmt: skip
+        rows = db.execute(select(SessionEvent.kind, SessionEvent.t).where(
+            SessionEvent.session_id == sid).order_by(SessionEvent.t, SessionEvent.id)).all()
+        kinds = [k for k, _ in rows]
+    assert "estop" in kinds and kinds[-1] == "session_end", [f"{k}@{t:.4f}" for k, t in rows]
 
 
-def test_unreachable_or_refused_station(live_settings):
+def test_stop_returns_once_the_station_ended_the_session(live_settings, factory):
+    sid = plan(factory)
+
+    async def go():
+        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
+            client = LiveStationClient(relay.url, TOKEN)
+            st = ScriptedStation(relay, tg)
+            rp = recorder_peer(relay)
+            recorder = StationRecorder(rp, factory, station_id="t", batch_s=0.05)
+            tasks = [tg.create_task(rp.run()), tg.create_task(recorder.run())]
+            await st.ready()
+            await rp.wait_connected()
+            await client.start_session(StartCommand(sid, 1, "open-loop", "circle", passes=2))
+            await st.until(p.SessionState, lambda m: m.trial_status == "running")
+            ended = await client.stop_session(sid, "dr_ada")
+            with factory() as db:
+                status = db.get(TrainingSession, sid).status
+            st.stop()
+            for t in tasks:
+                t.cancel()
+            return ended, status
+
+    ended, status = asyncio.run(go())
+    assert ended and status == "stopped"
+
+
+def test_unreachable_refused_or_unanswered_station(live_settings, factory):
+    sid = plan(factory)
+
     async def go():
         with pytest.raises(StationUnavailableError, match="unreachable"):
-            await LiveStationClient("ws://127.0.0.1:9", TOKEN, timeout_s=0.5).stop_session(1)
+            await LiveStationClient("ws://127.0.0.1:9", TOKEN, timeout_s=0.5).stop_session(1, "x")
         async with Relay(live_settings).running() as relay:
             with pytest.raises(StationUnavailableError, match="refused"):
-                await LiveStationClient(relay.url, "wrong").stop_session(1)
+                await LiveStationClient(relay.url, "wrong").stop_session(1, "x")
+            # a station without its recorder (the session service) takes no session
+            with pytest.raises(StationUnavailableError, match="did not accept"):
+                await LiveStationClient(relay.url, TOKEN).start_session(
+                    StartCommand(sid, 1, "open-loop", "circle")
+                )
 
     asyncio.run(go())
+    with factory() as db:
+        assert db.get(TrainingSession, sid).status == "planned"

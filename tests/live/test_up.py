@@ -32,12 +32,11 @@ from myoreach.storage import (
 
 PASSWORD = "a-long-password"
 TOKEN = "up-test-token"
-#: Cheap password hashing and a lenient heartbeat timeout on a loaded 2-core CI machine.
+#: Cheap password hashing on a loaded 2-core CI machine.
 ENV = {
     "MYOREACH_ARGON2_TIME_COST": "1",
     "MYOREACH_ARGON2_MEMORY_KIB": "1024",
     "MYOREACH_ARGON2_PARALLELISM": "1",
-    "MYOREACH_HEARTBEAT_TIMEOUT_S": "1.0",
 }
 
 
@@ -162,9 +161,12 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
         r = api.post("/api/v1/auth/token", data={"username": "dr.lee", "password": PASSWORD})
         assert r.status_code == 200, r.text
         api.headers["Authorization"] = f"Bearer {r.json()['access_token']}"
-        r = api.post("/api/v1/patients", json={"code": "P001"})
-        assert r.status_code == 201, r.text
-        body = {"patient_id": r.json()["id"], "mode": "open-loop", "path": "circle"}
+        # the virtual patient has its trained models (a patient without any: the station
+        # ends the session at once, "the classifier cannot run")
+        r = api.get("/api/v1/patients")
+        assert r.status_code == 200, r.text
+        (vp,) = [x for x in r.json()["items"] if x["code"] == "VIRTUAL-1"]
+        body = {"patient_id": vp["id"], "mode": "open-loop", "path": "circle"}
         sid = api.post("/api/v1/sessions", json=body).json()["id"]
         r = api.post(f"/api/v1/sessions/{sid}/start")
         assert r.status_code == 200, r.text

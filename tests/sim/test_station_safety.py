@@ -338,3 +338,68 @@ def test_mode_switches_between_sessions_only_at_rest():
         station.step_until(station.t + 0.025)
     assert station.position[0] > x0 + 0.02  # closed loop moves right on the new force
     station.set_mode(Mode.CLOSED_LOOP)  # same mode: no-op even while moving
+
+
+def test_move_to_goes_straight_at_the_homing_speed_and_ignores_intents_meanwhile():
+    from myoreach_sim.station import MOVE_SPEED
+
+    station = RobotStation()
+    start = np.array(station.position[:2])
+    target = np.array([-0.2, -0.45])
+    station.move_to(target)
+    states = []
+    while station.moving and station.t < 20:
+        station.submit_intent(3, station.t)  # the classifier pushes right: ignored
+        station.step_until(station.t + 0.008)
+        states.append(station.state())
+    assert not station.moving and station.t < 8
+    assert np.hypot(*(np.array(station.position[:2]) - target)) < 2e-3
+    speeds = [s.speed for s in states]
+    assert max(speeds) <= 1.05 * MOVE_SPEED  # never near the 0.25 m/s limit
+    assert all(s.intent == 0 for s in states)
+    # straight line: every point stays near the segment start -> target
+    d = target - start
+    normal = np.array([-d[1], d[0]]) / np.hypot(*d)
+    assert max(abs(float(np.dot(np.array(s.position[:2]) - start, normal))) for s in states) < 3e-3
+    assert all(s.t > 0 for s in states) and states[-1].t > states[0].t  # the clock runs on
+
+
+def test_move_to_is_refused_outside_the_workspace_and_while_a_stop_is_latched():
+    station = RobotStation()
+    for bad in ((0.5, -0.525), (0.0, -0.2), (float("nan"), -0.5), (0.0,)):
+        with pytest.raises(InvalidCommandError):
+            station.move_to(bad)  # type: ignore[arg-type]
+        assert not station.moving
+    station.estop()
+    with pytest.raises(InvalidCommandError, match="latched"):
+        station.move_to((0.1, -0.525))
+    assert not station.moving
+
+
+def test_an_estop_or_a_hold_during_a_move_stops_it_at_once():
+    for interrupt in ("estop", "hold"):
+        station = RobotStation()
+        station.move_to((0.2, -0.525))
+        idle(station, 0.8)
+        assert station.state().speed > 0.05
+        if interrupt == "estop":
+            station.estop()
+        else:
+            station.set_hold(True)
+        after = idle(station, 0.2)
+        assert not station.moving
+        assert all(s.speed < 1e-3 for s in after[-5:]), interrupt  # rest within 0.2 s
+        station.submit_intent(3, station.t)
+        assert all(s.speed < 1e-3 for s in idle(station, 0.3)), interrupt
+
+
+def test_a_hold_ignores_intents_until_released_and_is_not_latched():
+    station = RobotStation()
+    drive(station, 3, 0.8)
+    station.set_hold(True)
+    held = drive(station, 3, 0.5)
+    assert held[-1].speed < 1e-3 and held[-1].intent == 0
+    assert "hold" in held[-1].limits
+    station.set_hold(False)
+    moving = drive(station, 3, 1.0)
+    assert moving[-1].speed > 0.05 and not station.estopped

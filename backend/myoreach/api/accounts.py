@@ -15,9 +15,9 @@ from pathlib import Path
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from myoreach.api.audit_log import record_audit
 from myoreach.api.security import Passwords
 from myoreach.api.settings import ApiSettings
+from myoreach.services.audit import record_audit
 from myoreach.storage import USER_ROLES, User
 
 MIN_PASSWORD_LEN = 10

@@ -13,6 +13,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from myoreach.api.schemas.progress import MetricTrend, ProgressOut, ProgressPoint, ProgressSeries
+from myoreach.services.sessions import completed_filter
 from myoreach.storage import TrainingSession, Trial, TrialMetrics
 
 #: Metrics of the progress view, and whether a larger value is better.
@@ -55,7 +56,11 @@ def metric_trend(name: str, dates: list[datetime], values: list[float | None]) -
 
 
 def patient_progress(db: Session, patient_id: int) -> ProgressOut:
-    """Session means of the trial metrics of ``patient_id``, grouped by (path, mode)."""
+    """Session means of the trial metrics of ``patient_id``, grouped by (path, mode).
+
+    Only completed passes enter the means (:func:`myoreach.services.sessions.
+    completed_filter`): a stopped or interrupted pass says nothing about the patient's
+    movement, and would show a false decline."""
     when = func.coalesce(TrainingSession.started_at, TrainingSession.created_at)
     rows = db.execute(
         select(
@@ -68,7 +73,7 @@ def patient_progress(db: Session, patient_id: int) -> ProgressOut:
         )
         .join(Trial, Trial.session_id == TrainingSession.id)
         .join(TrialMetrics, TrialMetrics.trial_id == Trial.id)
-        .where(TrainingSession.patient_id == patient_id)
+        .where(TrainingSession.patient_id == patient_id, completed_filter())
         .group_by(TrainingSession.id, TrainingSession.path, TrainingSession.mode, when)
         .order_by(when, TrainingSession.id)
     ).all()

@@ -239,15 +239,12 @@ def host(
         _fail(f"patient {patient_id}: {exc}" if patient_id is not None else str(exc))
 
 
-def recorder(
-    session_id: Annotated[
-        int | None, typer.Option(help="Session row to record under (default: every session).")
-    ] = None,
-) -> None:
-    """Run the recorder of one session, or of every session started through the API."""
+def recorder() -> None:
+    """Run the station recorder: it runs and records every session the API or the dashboard
+    starts (one at a time)."""
     from myoreach.live.processes import recorder_main, run_until_signal
 
-    run_until_signal(recorder_main(_settings_or_exit(), session_id))
+    run_until_signal(recorder_main(_settings_or_exit()))
 
 
 def virtual_patient(
@@ -387,6 +384,59 @@ def bench_host_cmd(
     )
 
 
+def bench_soak_cmd(
+    minutes: Annotated[
+        float, typer.Option(min=0.1, max=600.0, help="Session length [min].")
+    ] = 10.0,
+    load: Annotated[
+        int | None, typer.Option(min=0, help="Busy-loop processes (default: 5 per core).")
+    ] = None,
+    mode: Annotated[str, typer.Option(help="open-loop or closed-loop.")] = "closed-loop",
+    path: Annotated[str, typer.Option(help="circle, co-ptp, sine1 or sine2.")] = "circle",
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+) -> None:
+    """One long session through the real processes on a machine kept busy: link losses,
+    latency p50/p99, EMG sent vs stored, memory growth of each process."""
+    import json
+    import os
+
+    from myoreach.live.soak import run_soak
+    from myoreach.settings import Settings
+    from myoreach.tasks import PATH_NAMES
+
+    if mode not in MODES:
+        _fail(f"--mode must be one of {', '.join(MODES)}, got {mode!r}", code=2)
+    if path not in PATH_NAMES:
+        _fail(f"--path must be one of {', '.join(PATH_NAMES)}, got {path!r}", code=2)
+    n = 5 * (os.cpu_count() or 1) if load is None else load
+    base = Settings()
+
+    def say(m: str) -> None:
+        _err.print(f"[dim]{m}[/dim]")
+
+    say(f"soak: {minutes:g} min of {mode} {path}, {n} busy-loop processes on "
+        f"{os.cpu_count()} cores")  # fmt: skip
+    r = asyncio.run(run_soak(minutes, n, mode, path, base.ensure_data_dir(),
+                             base.database_url, say))  # fmt: skip
+    if as_json:
+        typer.echo(json.dumps(r))
+        return
+    lat = r["latency_ms"]
+    typer.echo(f"session {r['session_id']}: {r['status']} (pass {r['pass_status']}), "
+               f"{r['minutes']:g} min under {r['load_processes']} busy processes")
+    typer.echo(f"peer link losses: {r['peer_link_losses']}  relay peer timeouts: "
+               f"{r['relay_peers_timed_out']}  journal frames lost: {r['journal_lost']}")
+    typer.echo(f"latency sensor -> robot: p50 {lat['p50']:.1f} ms, p99 {lat['p99']:.1f} ms "
+               "(intent deadline 200 ms)")
+    typer.echo(f"EMG samples: sent {r['emg_samples_sent']}, stored {r['emg_samples_stored']} "
+               f"(spanning {r['emg_samples_spanned']}), gaps {r['data_gaps']}, host gaps "
+               f"{r['host_gaps']}")
+    typer.echo(f"intents: sent {r['intents_sent']}, applied {r['intents_applied']}")
+    for role, m in sorted(r["memory"].items()):
+        typer.echo(f"memory {role:9s} {m['start_mib']:7.1f} -> {m['end_mib']:7.1f} MiB "
+                   f"({m['growth_mib']:+.1f})")  # fmt: skip
+
+
 def add_live_commands(app: typer.Typer) -> None:
     """Add the live station's commands (not the benchmarks) to ``app``."""
     app.command("relay")(relay)
@@ -404,6 +454,7 @@ def register(app: typer.Typer) -> None:
     add_live_commands(app)
     bench_app.command("relay")(bench_relay_cmd)
     bench_app.command("host")(bench_host_cmd)
+    bench_app.command("soak")(bench_soak_cmd)
     from myoreach.live.patient_models_bench import bench_host_switch_cmd
 
     bench_app.command("host-switch")(bench_host_switch_cmd)

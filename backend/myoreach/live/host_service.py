@@ -8,22 +8,21 @@ work leaves the event loop); the decisions are published as
 monotonic time it finished, starting with ``emg_sent`` (the sensor's stamp of the chunk).
 
 Per-session patient models: given :class:`~myoreach.live.patient_models.PatientPipelines`,
-the host takes the patient of each ``session_start`` (its detail's ``patient_id``) and
+the host takes the patient of each ``session_start`` (its ``patient_id``) and
 builds that session's pipeline on the patient's active models, in a worker thread, reusing
 models already loaded when the set of model ids is unchanged (so a model the wizard
 activated is used from the next session on, without a restart). From the ``session_start``
 until the models are in, and for the whole session when they cannot be loaded (no trained
 model, a model that does not fit the stream) or the event names no patient, the host emits
 no intent (the robot rests) and never the previous patient's; it says so in ``host_status``
-events (:mod:`myoreach.live.host_status`), repeated when a dashboard joins. Without
-``session_start`` (a station started for one patient) the pipeline given at construction
-serves every chunk.
+messages (:class:`~myoreach.live.protocol.HostStatus`), repeated when a dashboard joins.
+Without ``session_start`` (a station started for one patient) the pipeline given at
+construction serves every chunk.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
 import time
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING
@@ -32,7 +31,6 @@ from myoreach.channels import EMG_FS, N_CHANNELS
 from myoreach.live import protocol as p
 from myoreach.live.emg_source import ChunkError, validate_chunk
 from myoreach.live.host_pipeline import IntentPipeline
-from myoreach.live.host_status import HOST_STATUS_KIND, HostStatus, encode_status
 from myoreach.live.peer import Peer
 
 if TYPE_CHECKING:
@@ -108,7 +106,7 @@ class HostService:
         self.patient_id = patient_id if pipeline is not None else None
         self.n_channels = pipeline.n_channels if pipeline is not None else n_channels
         self.session_id = -1
-        self.status: HostStatus | None = None
+        self.status: p.HostStatus | None = None
         self.counters = HostCounters()
         self._next_index: int | None = None
         self._cursor: tuple[float, float] | None = None
@@ -126,7 +124,7 @@ class HostService:
                         self.pipeline.set_cursor(self._cursor)
                 elif isinstance(msg, p.EmgChunk):
                     await self.handle_chunk(msg)
-                elif isinstance(msg, p.SessionEvent):
+                elif isinstance(msg, p.SessionStart | p.SessionEnd):
                     self._session_event(msg)
                 elif isinstance(msg, p.PeerStatus) and msg.alive and msg.role == "dashboard":
                     self._repeat_status()
@@ -139,13 +137,13 @@ class HostService:
         if self.status is not None:
             self.publish_status(self.status)
 
-    def _session_event(self, msg: p.SessionEvent) -> None:
-        if msg.kind == "session_start" and self.patients is not None:
-            self.start_session(msg.session_id, patient_of(msg.detail))
-        elif msg.kind == "session_end":
-            detail = json.dumps(asdict(self.counters))
-            self.peer.publish(p.SessionEvent(session_id=msg.session_id, kind="host_stats",
-                                             detail=detail))  # fmt: skip
+    def _session_event(self, msg: p.SessionStart | p.SessionEnd) -> None:
+        if isinstance(msg, p.SessionStart):
+            if self.patients is not None:
+                self.start_session(msg.session_id, msg.patient_id)
+        else:
+            self.peer.publish(p.PeerStats(session_id=msg.session_id, role="host",
+                                          counters=asdict(self.counters)))  # fmt: skip
 
     def start_session(self, session_id: int, patient_id: int | None) -> None:
         """Stop classifying at once and load ``patient_id``'s models for ``session_id`` in
@@ -160,13 +158,13 @@ class HostService:
             self._loading = None
         if patient_id is None:
             self.counters.model_errors += 1
-            self.publish_status(HostStatus(
+            self.publish_status(p.HostStatus(
                 state="error", patient_id=None,
                 message=f"session {session_id} names no patient: no intents (the arm rests)",
             ))  # fmt: skip
             return
         self.counters.sessions += 1
-        self.publish_status(HostStatus(
+        self.publish_status(p.HostStatus(
             state="loading", patient_id=patient_id,
             message=f"loading patient {patient_id}'s models (the arm rests until then)",
         ))  # fmt: skip
@@ -182,7 +180,7 @@ class HostService:
             if generation == self._generation:  # and the host keeps serving the station
                 self.counters.model_errors += 1
                 self.counters.last_error = str(exc)
-                self.publish_status(HostStatus(
+                self.publish_status(p.HostStatus(
                     state="error", patient_id=patient_id,
                     message=f"session {session_id}, patient {patient_id}: cannot use the "
                     f"patient's models: {exc}. No intents (the arm rests).",
@@ -204,18 +202,20 @@ class HostService:
         self.pipeline = prepared.pipeline
         self.patient_id = patient_id
         ids = prepared.models.model_ids
-        self.publish_status(HostStatus(
+        self.publish_status(p.HostStatus(
             state="ready", patient_id=patient_id,
             message=f"patient {patient_id}'s models: "
             + ", ".join(f"{r} {ids[r]}" for r in sorted(ids)),
             models=ids, notes=prepared.models.notes,
         ))  # fmt: skip
 
-    def publish_status(self, status: HostStatus) -> None:
-        """Publish ``status`` as a ``host_status`` event of the current session."""
+    def publish_status(self, status: p.HostStatus) -> None:
+        """Publish ``status`` (for the current session)."""
+        status.session_id = self.session_id
+        status.message = status.message[:2000]  # the protocol's bound on a text line
+        status.notes = [n[:2000] for n in status.notes[:16]]
         self.status = status
-        self.peer.publish(p.SessionEvent(session_id=self.session_id, kind=HOST_STATUS_KIND,
-                                         detail=encode_status(status)))  # fmt: skip
+        self.peer.publish(status)
 
     async def handle_chunk(self, msg: p.EmgChunk) -> None:
         """Check, classify and publish the intents of one chunk (refused chunks are counted)."""
@@ -260,13 +260,3 @@ class HostService:
                 )
             )
             c.intents += 1
-
-
-def patient_of(detail: str) -> int | None:
-    """The ``patient_id`` of a ``session_start`` detail (JSON), ``None`` if it names none."""
-    try:
-        info = json.loads(detail) if detail else {}
-    except ValueError:
-        return None
-    pid = info.get("patient_id") if isinstance(info, dict) else None
-    return pid if isinstance(pid, int) and not isinstance(pid, bool) else None

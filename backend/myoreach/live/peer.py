@@ -4,8 +4,14 @@
 caller's task group) connects, authenticates, sends heartbeats every ``heartbeat_s`` and
 watches the relay's: after ``timeout_s`` of silence the link counts as lost, the connection
 is dropped and re-established with backoff. Frames published while the link is down wait in
-a bounded outbox (oldest dropped first), so a peer that reconnects resumes where it was;
-sequence numbers keep increasing across reconnections.
+a bounded outbox (oldest dropped first, counted), so a peer that reconnects resumes where it
+was; sequence numbers keep increasing across reconnections.
+
+A ``lossless`` peer (the recorder) reads the relay's journal: each frame arrives wrapped with
+its journal number, and after a link loss the peer asks the relay to resend everything after
+the last number it received. What the relay no longer holds arrives as a
+:class:`~myoreach.live.protocol.JournalGap` in the inbox, like a message, so the consumer
+records the loss; a relay restart (another epoch) is reported the same way.
 """
 
 from __future__ import annotations
@@ -23,6 +29,9 @@ from myoreach.live import protocol as p
 
 _BACKOFF_MIN_S: Final[float] = 0.05
 _BACKOFF_MAX_S: Final[float] = 1.0
+#: Defaults of a peer's heartbeat interval and silence timeout [s] (see LiveSettings).
+DEFAULT_HEARTBEAT_S: Final[float] = 0.2
+DEFAULT_TIMEOUT_S: Final[float] = 2.0
 
 
 class PeerAuthError(RuntimeError):
@@ -39,13 +48,15 @@ class Peer:
         name: free-form name shown in presence notices.
         subscribe: topics to receive.
         heartbeat_s: heartbeat interval [s].
-        timeout_s: relay silence after which the link is considered lost [s].
+        timeout_s: relay silence after which the link is considered lost [s]; also asked
+            of the relay as this peer's own silence timeout.
         outbox_size: frames kept while disconnected.
-        inbox_size: received messages kept until :meth:`recv` takes them (oldest dropped).
+        inbox_size: received messages kept until :meth:`recv` takes them (oldest dropped,
+            unless ``lossless``).
         reconnect: re-establish a lost link (else :meth:`run` returns when the link is lost).
         max_frame_bytes: largest frame accepted from the relay [bytes].
-        lossless: when the inbox is full, stop reading (TCP backpressure up to the relay's
-            lossless queue) instead of dropping the oldest message (the recorder).
+        lossless: read the relay's journal and resume after a link loss (see the module
+            docstring); a full inbox stops reading instead of dropping.
     """
 
     def __init__(
@@ -56,8 +67,8 @@ class Peer:
         *,
         name: str = "",
         subscribe: Iterable[str] = (),
-        heartbeat_s: float = 0.05,
-        timeout_s: float = 0.15,
+        heartbeat_s: float = DEFAULT_HEARTBEAT_S,
+        timeout_s: float = DEFAULT_TIMEOUT_S,
         outbox_size: int = 4096,
         inbox_size: int = 4096,
         reconnect: bool = True,
@@ -78,6 +89,7 @@ class Peer:
         self._outbox: deque[bytes] = deque(maxlen=outbox_size)
         self._inbox: asyncio.Queue[p.Message] = asyncio.Queue(maxsize=inbox_size)
         self._wake = asyncio.Event()
+        self._sent = asyncio.Event()
         self._beat_due = False
         self._connected = asyncio.Event()
         self._ws: ClientConnection | None = None
@@ -85,6 +97,12 @@ class Peer:
         self.connections = 0
         self.inbox_dropped = 0
         self.outbox_dropped = 0
+        self.epoch = ""
+        """Epoch of the relay this peer is (or was last) connected to."""
+        self.last_rseq = -1
+        """Lossless peers: journal number of the last frame received."""
+        self.journal_gaps = 0
+        """Lossless peers: journal frames reported lost."""
         self.errors: deque[p.ErrorReply] = deque(maxlen=256)
         self.presence: dict[int, p.PeerStatus] = {}
 
@@ -122,7 +140,7 @@ class Peer:
         self._wake.set()
 
     async def recv(self) -> p.Message:
-        """Next received message (data messages and error replies)."""
+        """Next received message (data messages, error replies, journal gaps)."""
         return await self._inbox.get()
 
     def recv_nowait(self) -> p.Message | None:
@@ -132,9 +150,13 @@ class Peer:
         except asyncio.QueueEmpty:
             return None
 
-    def alive(self, role: str) -> bool:
-        """Whether a peer of ``role`` is connected, from ``presence`` notices (subscribe it)."""
-        return any(s.alive and s.role == role for s in self.presence.values())
+    def alive(self, role: str, name: str | None = None) -> bool:
+        """Whether a peer of ``role`` (and ``name``, if given) is connected, from
+        ``presence`` notices (subscribe it)."""
+        return any(
+            s.alive and s.role == role and (name is None or s.name == name)
+            for s in self.presence.values()
+        )
 
     async def subscribe(self, topics: Iterable[str]) -> None:
         """Replace the subscribed topics (kept across reconnections)."""
@@ -142,10 +164,15 @@ class Peer:
         self.publish(p.Subscribe(topics=self.topics))
 
     async def drain(self, timeout: float = 5.0) -> None:
-        """Wait until the outbox is empty (everything handed to the socket)."""
+        """Wait until the outbox is empty (everything handed to the socket).
+
+        Raises:
+            TimeoutError: frames still wait after ``timeout`` [s].
+        """
         async with asyncio.timeout(timeout):
             while self._outbox:
-                await asyncio.sleep(0.005)
+                self._sent.clear()
+                await self._sent.wait()
 
     # ------------------------------------------------------------ connection loop
 
@@ -164,7 +191,7 @@ class Peer:
                     ping_interval=None,
                     compression=None,
                     close_timeout=0.5,
-                    open_timeout=2.0,
+                    open_timeout=max(2.0, self.timeout_s),
                 ) as ws:
                     await self._handshake(ws)
                     backoff = _BACKOFF_MIN_S
@@ -186,6 +213,9 @@ class Peer:
             name=self.name,
             subscribe=self.topics,
             timeout_s=self.timeout_s,
+            journal=self.lossless,
+            resume_epoch=self.epoch if self.lossless else "",
+            resume_after=self.last_rseq if self.lossless else -1,
         )
         await ws.send(p.encode(self.stamp(hello)))
         async with asyncio.timeout(max(2.0, 10 * self.timeout_s)):
@@ -196,6 +226,15 @@ class Peer:
             raise PeerAuthError(f"relay refused {self.role} peer: {msg.code}: {msg.detail}")
         if not isinstance(msg, p.Welcome):
             raise PeerAuthError(f"expected welcome from relay, got {msg!r}")
+        resumed = self.lossless and msg.epoch == self.epoch and self.last_rseq >= 0
+        if self.lossless and self.epoch and msg.epoch != self.epoch and self.last_rseq >= 0:
+            # the relay restarted: whatever it held for us is gone; say so in the inbox
+            await self._deliver(p.JournalGap(first=self.last_rseq + 1, last=self.last_rseq + 1,
+                                             reason="epoch", t_mono=p.now()))  # fmt: skip
+            self.last_rseq = -1
+        if not resumed:
+            self.presence = {}  # the relay announces every connected peer to a new link
+        self.epoch = msg.epoch
         self.peer_id = msg.peer_id
         self.connections += 1
         self._ws = ws
@@ -222,21 +261,30 @@ class Peer:
                 continue
             try:
                 msg = p.decode(frame)
+                if isinstance(msg, p.Journaled):
+                    self.last_rseq = msg.rseq
+                    msg = p.decode(msg.frame)
             except p.ProtocolError:
                 continue
             if isinstance(msg, p.Heartbeat):
                 continue
+            if isinstance(msg, p.JournalGap):
+                self.journal_gaps += msg.last - msg.first + 1
+                self.last_rseq = max(self.last_rseq, msg.last)
             if isinstance(msg, p.ErrorReply):
                 self.errors.append(msg)
             if isinstance(msg, p.PeerStatus):
                 self.presence[msg.peer_id] = msg
-            if self.lossless:
-                await self._inbox.put(msg)
-                continue
-            if self._inbox.full():
-                self._inbox.get_nowait()
-                self.inbox_dropped += 1
-            self._inbox.put_nowait(msg)
+            await self._deliver(msg)
+
+    async def _deliver(self, msg: p.Message) -> None:
+        if self.lossless:
+            await self._inbox.put(msg)
+            return
+        if self._inbox.full():
+            self._inbox.get_nowait()
+            self.inbox_dropped += 1
+        self._inbox.put_nowait(msg)
 
     async def _writer(self, ws: ClientConnection) -> None:
         try:
@@ -256,6 +304,8 @@ class Peer:
                 except BaseException:
                     self._outbox.appendleft(frame)  # resent on the next connection
                     raise
+            if not self._outbox:
+                self._sent.set()
             if not self._beat_due and not self._outbox:
                 self._wake.clear()
                 await self._wake.wait()

@@ -19,7 +19,7 @@ from myoreach.live.peer import Peer
 from myoreach.live.settings import LiveSettings
 
 #: Silence timeout the recorder asks the relay for [s] (it is not safety-critical).
-RECORDER_TIMEOUT_S = 2.0
+RECORDER_TIMEOUT_S = 5.0
 
 
 def run_until_signal(main: Coroutine[Any, Any, None]) -> None:
@@ -114,11 +114,14 @@ async def virtual_sensor_main(
 ) -> None:
     """The virtual patient's EMG, reacting to the robot state, streamed to the relay.
 
-    With ``wait_for_trial`` it starts at the first ``trial_start`` event (or the first
-    ``manual_input``) and stops after ``duration`` [s] (else it streams at once); then it
-    publishes an ``emg_done`` event with the number of samples sent. A ``manual_input``
-    message (a person steering from the dashboard) overrides the patient's behaviour until
-    one with ``enabled=False`` arrives.
+    The patient follows each pass: at a ``trial_start`` it takes the pass's path and starts
+    following it once the robot reports the pass (the handle is at the start); at the pass's
+    end, the session's stop or end it rests. Without ``wait_for_trial`` it streams at once
+    and follows ``path`` from the start; with it, it starts streaming at the first
+    ``trial_start`` (or the first ``manual_input``). With ``duration`` [s] it stops after
+    that long and publishes an ``emg_done`` with the number of samples sent. A
+    ``manual_input`` message (a person steering from the dashboard) overrides the patient's
+    behaviour until one with ``enabled=False`` arrives.
     """
     from myoreach.live.sensor import stream_source
     from myoreach.live.virtual_source import VirtualPatientSource, load_or_build_grid
@@ -129,30 +132,54 @@ async def virtual_sensor_main(
     grid = await asyncio.to_thread(load_or_build_grid, grid_cache(settings))
     manual = ManualInput(enabled=False)
     patient = VirtualPatient(
-        path=get_path(path), grid=grid, mains_hz=settings.mains_hz, manual=manual
+        path=None if wait_for_trial else get_path(path),
+        grid=grid,
+        mains_hz=settings.mains_hz,
+        manual=manual,
     )
     source = VirtualPatientSource(patient, duration=duration)
     peer = make_peer(settings, "sensor", SENSOR_SUBSCRIPTIONS, name="virtual")
     started = asyncio.Event()
     session_id = -1
+    #: the pass the patient waits to start following: (index, path name)
+    waiting: tuple[int, str] | None = None
     if not wait_for_trial:
         started.set()
 
     async def follow() -> None:
-        nonlocal session_id
+        nonlocal session_id, waiting
         while True:
             msg = await peer.recv()
             if isinstance(msg, p.RobotState):
                 source.set_robot_state((msg.x, msg.y), (msg.vx, msg.vy), msg.t_sim)
-            elif isinstance(msg, p.SessionEvent) and msg.kind == "trial_start":
+                if waiting is not None and msg.trial == waiting[0]:
+                    patient.set_path(get_path(waiting[1]))
+                    waiting = None
+            elif isinstance(msg, p.TrialStart):
                 session_id = msg.session_id
+                try:
+                    get_path(msg.path)
+                except ValueError as exc:
+                    peer.publish(p.CommandRefused(session_id=session_id, command="trial_start",
+                                                  reason=str(exc)[:2000]))  # fmt: skip
+                    continue
+                patient.rest()
+                waiting = (msg.index, msg.path)
                 started.set()
+            elif isinstance(msg, p.TrialEnd | p.SessionStop | p.SessionEnd):
+                if msg.session_id == session_id:
+                    patient.rest()
+                    waiting = None
+                if isinstance(msg, p.SessionEnd):  # what was sent, for the EMG's accounting
+                    counters = {"samples_sent": source.samples_generated, "fs": source.fs}
+                    peer.publish(p.PeerStats(session_id=msg.session_id, role="sensor",
+                                             counters=counters))  # fmt: skip
             elif isinstance(msg, p.ManualInput):
                 try:
                     apply_manual_input(manual, msg)
                 except PatientInputError as exc:
-                    peer.publish(p.SessionEvent(session_id=session_id, kind="manual_refused",
-                                                detail=str(exc)))  # fmt: skip
+                    peer.publish(p.CommandRefused(session_id=session_id, command="manual_input",
+                                                  reason=str(exc)[:2000]))  # fmt: skip
                     continue
                 started.set()
 
@@ -161,7 +188,7 @@ async def virtual_sensor_main(
         follower = tg.create_task(follow())
         await started.wait()
         sent = await stream_source(source, peer, chunk_samples=50, realtime=True)
-        peer.publish(p.SessionEvent(session_id=session_id, kind="emg_done", detail=str(sent)))
+        peer.publish(p.EmgDone(session_id=session_id, samples=sent))
         await peer.drain()
         follower.cancel()
         await asyncio.Future()  # stay connected until stopped
@@ -191,21 +218,20 @@ def grid_cache(settings: LiveSettings) -> Path:
     return settings.data_dir / "cache" / "activation_grid.npy"
 
 
-async def recorder_main(settings: LiveSettings, session_id: int | None) -> None:
-    """The recorder of one session, or (``None``) of every session the API starts."""
-    from myoreach.live.recorder import SUBSCRIPTIONS, Recorder, StationRecorder
+async def recorder_main(settings: LiveSettings) -> None:
+    """The station recorder: runs and records every session the API or the dashboard starts
+    (see :class:`~myoreach.live.recorder.StationRecorder`)."""
+    from myoreach.live.recorder import SUBSCRIPTIONS, StationRecorder
+    from myoreach.live.robot_service import STATION_RECORDER_NAME
     from myoreach.storage import make_engine, make_session_factory
 
     engine = make_engine(settings.database_url)
     factory = make_session_factory(engine)
-    peer = make_peer(settings, "recorder", SUBSCRIPTIONS, name="recorder", lossless=True)
-    # a link loss drops what the relay had queued for the recorder: ride out load spikes
+    peer = make_peer(settings, "recorder", SUBSCRIPTIONS, name=STATION_RECORDER_NAME,
+                     lossless=True)  # fmt: skip
+    # not safety-critical, and it resumes from the relay's journal: ride out load spikes
     peer.timeout_s = max(peer.timeout_s, RECORDER_TIMEOUT_S)
-    recorder: Recorder | StationRecorder = (
-        StationRecorder(peer, factory)
-        if session_id is None
-        else Recorder(peer, factory, session_id)
-    )
+    recorder = StationRecorder(peer, factory, station_id=settings.station_id)
     try:
         async with asyncio.TaskGroup() as tg:
             tg.create_task(peer.run())

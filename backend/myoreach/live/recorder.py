@@ -1,39 +1,39 @@
-"""The recorder: everything a session streams goes to the database as it arrives.
+"""The station recorder: runs each session (its :mod:`~myoreach.live.conductor`) and records
+everything it streams, as it arrives.
 
-Raw EMG chunks, robot states, intents and session events are buffered and written in
-batches (every ``batch_s`` or ``batch_rows``), each batch one transaction in a worker thread
-(off the event loop), so a crash of any process loses at most the last unwritten batch of
-the recorder and nothing that was committed. At a ``trial_end`` event the trial's metrics
-(:func:`myoreach.metrics.compute_metrics`, Eq. 16–19 and more) are computed from the robot
-states of the trial, stored and published on ``trial.result``. A station peer (sensor,
-host, robot) lost during the session marks it ``interrupted``.
+It reads the relay's journal (a ``lossless`` peer): no publisher ever waits for it, and
+after a link loss it resumes from the last frame it received; frames the journal no longer
+held are stored as a gap (``data_gap`` event) instead of vanishing. Raw EMG chunks, robot
+states, intents and session messages are buffered (:class:`~myoreach.live.recording.
+SessionRecording`) and written in batches (every ``batch_s`` or ``batch_rows``), each batch
+one transaction in a worker thread, so a crash of any process loses at most the recorder's
+last unwritten batch and nothing that was committed.
+
+A ``start_session`` request starts a session when no other runs and its row is planned (it
+is marked running through the services layer); the conductor then runs its passes and
+ends it. A failing message (a database error, a bug) is logged and skipped: it never
+takes the recorder, hence the station, down. At start-up the recorder closes, as
+``interrupted`` with their open pass stored, the sessions of its station that a crash left
+running (:func:`myoreach.services.sessions.close_abandoned`).
 """
 
 from __future__ import annotations
 
 import asyncio
-import math
-import time
+import logging
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict
 from typing import Any, Final
 
 import numpy as np
 from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.live import protocol as p
+from myoreach.live.conductor import STATION_ROLES, SessionConductor
 from myoreach.live.peer import Peer
-from myoreach.storage import (
-    IntentRow,
-    Patient,
-    RobotSample,
-    TrainingSession,
-    Trial,
-    TrialMetrics,
-    make_emg_chunk,
-    utcnow,
-)
-from myoreach.storage import SessionEvent as SessionEventRow
+from myoreach.live.recording import SessionRecording, event_payload
+from myoreach.services import sessions as services
+from myoreach.services.sessions import PassOutcome, SessionRuleError
 
 SUBSCRIPTIONS: Final[tuple[str, ...]] = (
     "emg",
@@ -41,59 +41,112 @@ SUBSCRIPTIONS: Final[tuple[str, ...]] = (
     "robot.state",
     "session.event",
     "presence",
+    "estop",
 )
-#: Roles whose loss interrupts a running session.
-STATION_ROLES: Final[frozenset[str]] = frozenset({"sensor", "host", "robot"})
+#: Messages stored as session events, by the ``kind`` of their row.
+_EVENT_KINDS: Final[dict[type[p.Message], str]] = {
+    p.SessionStop: "session_stop",
+    p.Pause: "pause",
+    p.Resume: "resume",
+    p.EstopReset: "estop_reset",
+    p.MoveTo: "move_to",
+    p.Estop: "estop",
+    p.HostStatus: "host_status",
+    p.CommandRefused: "command_refused",
+    p.PeerStats: "peer_stats",
+    p.EmgDone: "emg_done",
+    p.SessionStart: "session_start",
+    p.TrialStart: "trial_start",
+    p.TrialEnd: "trial_end",
+    p.SessionEnd: "session_end",
+    p.TrialResult: "trial_result",
+    p.DataGap: "data_gap",
+}
+
+#: Roles whose loss is stored with the session (the API's short links come and go).
+_WATCHED_ROLES: Final[frozenset[str]] = STATION_ROLES | {"dashboard", "recorder"}
+
+_log = logging.getLogger("myoreach.recorder")
 
 
-@dataclass
-class RecorderCounters:
-    """Rows written so far."""
+class _ServicesStore:
+    """The conductor's :class:`~myoreach.live.conductor.PassStore`: the services layer,
+    in worker threads, after the session's buffered rows are written. A failing write is
+    logged and counted, never raised: the conductor still ends the pass and the session."""
 
-    emg_chunks: int = 0
-    emg_samples: int = 0
-    robot_samples: int = 0
-    intents: int = 0
-    events: int = 0
-    batches: int = 0
-    lost_peers: list[str] = field(default_factory=list)
+    def __init__(
+        self,
+        factory: sessionmaker[Session],
+        recording: SessionRecording,
+        on_error: Callable[[], None],
+    ) -> None:
+        self.factory = factory
+        self.recording = recording
+        self._on_error = on_error
+
+    async def begin_pass(self, session_id: int, index: int, path: str, t_start: float) -> None:
+        try:
+            await asyncio.to_thread(
+                self._call, services.begin_pass, session_id, index, path, t_start
+            )
+        except Exception:
+            self._failed(f"session {session_id}: pass {index} not begun")
+
+    async def end_pass(
+        self,
+        session_id: int,
+        index: int,
+        status: str,
+        t_end: float,
+        reason: str,
+        trajectory: tuple[list[float], list[tuple[float, float]]],
+    ) -> PassOutcome:
+        t = np.asarray(trajectory[0], dtype=np.float64)
+        xy = np.asarray(trajectory[1], dtype=np.float64).reshape(-1, 2)
+
+        def store(db: Session) -> PassOutcome:
+            return services.end_pass(db, session_id, index, status, t_end=t_end, reason=reason,
+                                     t=t, xy=xy)  # fmt: skip
+
+        try:
+            await self.recording.flush()
+            return await asyncio.to_thread(self._run, store)
+        except Exception:  # e.g. the pass already ended, or the database refuses
+            self._failed(f"session {session_id}: pass {index} not stored")
+            return PassOutcome(index, status, None)
+
+    async def finish(self, session_id: int, status: str, reason: str) -> None:
+        try:
+            await self.recording.flush()
+            await asyncio.to_thread(
+                self._call, services.finish_session, session_id, status, reason=reason
+            )
+        except Exception:
+            self._failed(f"session {session_id}: end ({status}) not stored")
+
+    def _failed(self, what: str) -> None:
+        self._on_error()
+        _log.exception("recorder: %s", what)
+
+    def _run(self, fn: Callable[[Session], PassOutcome]) -> PassOutcome:
+        with self.factory() as db:
+            return fn(db)
+
+    def _call(self, fn: Callable[..., object], *args: Any, **kwargs: Any) -> None:
+        with self.factory() as db:
+            fn(db, *args, **kwargs)
 
 
-def create_session(factory: sessionmaker[Session], patient_code: str, mode: str, path: str) -> int:
-    """Insert a running training session (and the patient if new); return its id."""
-    with factory.begin() as db:
-        patient = db.query(Patient).filter_by(code=patient_code).one_or_none()
-        if patient is None:
-            patient = Patient(code=patient_code, notes="created by myoreach session")
-            db.add(patient)
-            db.flush()
-        row = TrainingSession(
-            patient_id=patient.id, mode=mode, path=path, status="running", started_at=utcnow()
-        )
-        db.add(row)
-        db.flush()
-        return int(row.id)
-
-
-def finish_session(factory: sessionmaker[Session], session_id: int, status: str) -> None:
-    """Set the final status (``completed``, ``interrupted``...) and end time of a session."""
-    with factory.begin() as db:
-        row = db.get(TrainingSession, session_id)
-        if row is None:
-            raise ValueError(f"no session {session_id}")
-        row.status = status
-        row.ended_at = utcnow()
-
-
-class Recorder:
-    """Records one session from ``peer`` (role ``recorder``, lossless, :data:`SUBSCRIPTIONS`).
+class StationRecorder:
+    """The recorder of a station that runs many sessions, one at a time.
 
     Args:
-        peer: the recorder's relay peer.
+        peer: the recorder's relay peer (role ``recorder``, ``lossless``,
+            :data:`SUBSCRIPTIONS`).
         factory: SQLAlchemy session factory of the database.
-        session_id: the ``sessions`` row to record under.
-        path_lookup: path name → :class:`myoreach.tasks.TaskPath` (for the metrics).
-        batch_s: longest time a received row waits before it is written [s].
+        station_id: this station's name in the sessions it records.
+        batch_s: longest time a received row waits before it is written [s]; also the
+            period of the session state's publication.
         batch_rows: rows that trigger a write at once.
     """
 
@@ -101,226 +154,233 @@ class Recorder:
         self,
         peer: Peer,
         factory: sessionmaker[Session],
-        session_id: int,
-        path_lookup: Callable[[str], Any] | None = None,
+        station_id: str = "main",
         batch_s: float = 0.2,
         batch_rows: int = 500,
     ) -> None:
         self.peer = peer
         self.factory = factory
-        self.session_id = session_id
+        self.station_id = station_id
         self.batch_s = batch_s
         self.batch_rows = batch_rows
-        self.counters = RecorderCounters()
-        self.interrupted = False
-        self.results: list[p.TrialResult] = []
-        self._rows: list[Any] = []
-        self._chunk_seq = 0
-        self._trial: tuple[int, str, list[tuple[float, float, float]]] | None = None
-        self._path_lookup = path_lookup or _default_path_lookup
-        self._flush_lock = asyncio.Lock()
+        self.recording: SessionRecording | None = None
+        self.conductor: SessionConductor | None = None
+        self.sessions: list[int] = []
+        self.closed_at_start: list[int] = []
+        self.errors = 0
+        self.last_state: p.SessionState | None = None
+        self._pending_end: p.SessionEnd | None = None
+        self._serial = asyncio.Lock()
+        """Messages and the periodic checks reach the conductor one at a time."""
+
+    # ------------------------------------------------------------ lifecycle
 
     async def run(self) -> None:
-        """Record until cancelled; a task group owns the inbox and the periodic writer."""
+        """Close what a crash left running, then record until cancelled."""
+        self.closed_at_start = await asyncio.to_thread(self._close_abandoned)
+        for sid in self.closed_at_start:
+            self.peer.publish(p.SessionEnd(session_id=sid, status="interrupted",
+                                           reason=ABANDONED_REASON))  # fmt: skip
         try:
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(self._inbox())
                 tg.create_task(self._periodic())
         finally:
-            await asyncio.shield(self.flush())
+            await asyncio.shield(self._shut_down())
+
+    async def _shut_down(self) -> None:
+        """The recorder is stopped (the station shuts down): a running session ends
+        ``interrupted`` with its open pass stored, and everything buffered is written."""
+        cond = self.conductor
+        try:
+            if cond is not None and cond.active:
+                await cond.abort("the station was stopped while the session ran")
+                await self._after(cond)
+            if self.recording is not None:
+                await self.recording.flush()
+        except Exception:
+            _log.exception("recorder: shutting down")
+
+    def _close_abandoned(self) -> list[int]:
+        with self.factory() as db:
+            return services.close_abandoned(db, reason=ABANDONED_REASON,
+                                            station_id=self.station_id)  # fmt: skip
 
     async def _periodic(self) -> None:
         while True:
             await asyncio.sleep(self.batch_s)
-            await self.flush()
+            try:
+                async with self._serial:
+                    if self.conductor is not None:
+                        await self.conductor.tick()
+                        self._publish_state()
+                        await self._after(self.conductor)
+                if self.recording is not None:
+                    await self.recording.flush()
+            except Exception:  # a failing write is logged; the recorder goes on
+                self.errors += 1
+                _log.exception("recorder: periodic write failed")
 
     async def _inbox(self) -> None:
         while True:
             msg = await self.peer.recv()
-            await self.handle(msg)
-            if len(self._rows) >= self.batch_rows:
-                await self.flush()
+            try:
+                async with self._serial:
+                    await self.handle(msg)
+            except Exception:  # one bad message never takes the recorder down
+                self.errors += 1
+                _log.exception("recorder: %s not handled", type(msg).__name__)
+
+    # ------------------------------------------------------------ messages
 
     async def handle(self, msg: p.Message) -> None:
-        """Turn one message into rows (written at the next flush)."""
-        sid = self.session_id
-        c = self.counters
+        """Route one message to the running session's recording and conductor."""
+        if isinstance(msg, p.StartSession):
+            await self._start(msg)
+            return
+        if isinstance(msg, p.PeerStatus) and msg.alive and msg.role == "dashboard":
+            self._publish_state()  # a (re)joining dashboard learns where the session stands
+        rec, cond = self.recording, self.conductor
+        if isinstance(msg, p.JournalGap):
+            self._journal_gap(msg)
+            return
+        if rec is None or cond is None:
+            return
         if isinstance(msg, p.EmgChunk):
-            self._rows.append(
-                make_emg_chunk(
-                    msg.samples(), seq=self._chunk_seq, t0=msg.t_first, fs=msg.fs, session_id=sid
-                )
-            )
-            self._chunk_seq += 1
-            c.emg_chunks += 1
-            c.emg_samples += msg.n_samples
+            for gap in rec.add_emg(msg):
+                self.peer.publish(gap)
         elif isinstance(msg, p.RobotState):
-            self._rows.append(
-                RobotSample(
-                    session_id=sid, t=msg.t_sim, x=msg.x, y=msg.y, vx=msg.vx, vy=msg.vy,
-                    fx=msg.fx, fy=msg.fy, intent=msg.intent_cls,
-                    safety_state="estop" if msg.estopped else "ok",
-                )
-            )  # fmt: skip
-            c.robot_samples += 1
-            if self._trial is not None:
-                self._trial[2].append((msg.t_sim, msg.x, msg.y))
+            rec.add_robot(msg)
+            await cond.on_robot_state(msg)
         elif isinstance(msg, p.Intent):
-            self._rows.append(
-                IntentRow(
-                    session_id=sid, t=msg.t_mono, intent_class=msg.cls,
-                    probabilities=msg.probabilities, intensity=msg.intensity,
-                )
-            )  # fmt: skip
-            c.intents += 1
-        elif isinstance(msg, p.SessionEvent) and msg.session_id == sid:
-            self._event(msg.kind, {"detail": msg.detail, "seq": msg.seq})
-            if msg.kind == "trial_start":
-                self._trial = (int(msg.detail.split(":")[0] or 0), _path_of(msg.detail), [])
-            elif msg.kind == "trial_end" and self._trial is not None:
-                await self.flush()
-                await self._finish_trial(interrupted=msg.detail == "interrupted")
-        elif isinstance(msg, p.PeerStatus) and not msg.alive and msg.role in STATION_ROLES:
-            c.lost_peers.append(f"{msg.role}:{msg.name}")
-            self.interrupted = True
-            self._event("peer_lost", {"role": msg.role, "name": msg.name})
+            rec.add_intent(msg)
+        elif isinstance(msg, p.PeerStatus):
+            if not msg.alive and msg.role in _WATCHED_ROLES:
+                rec.add_event("peer_lost", {"role": msg.role, "name": msg.name},
+                              rec.session_time(msg.t_mono))  # fmt: skip
+                await cond.on_peer_lost(msg.role, msg.name, msg.t_mono)
+        elif type(msg) in _EVENT_KINDS and _session_of(msg) in (cond.session_id, -1):
+            rec.add_message(_EVENT_KINDS[type(msg)], msg)
+            await self._to_conductor(cond, msg)
+        await self._after(cond)
+        if self.recording is rec and len(rec) >= self.batch_rows:
+            await rec.flush()
 
-    def _event(self, kind: str, payload: dict[str, Any]) -> None:
-        self._rows.append(
-            SessionEventRow(session_id=self.session_id, t=time.monotonic(), kind=kind,
-                            payload=payload)
-        )  # fmt: skip
-        self.counters.events += 1
+    async def _to_conductor(self, cond: SessionConductor, msg: p.Message) -> None:
+        if isinstance(msg, p.Estop):
+            await cond.on_estop(msg.reason, msg.t_mono)
+        elif isinstance(msg, p.SessionStop):
+            await cond.on_stop(msg.by, msg.t_mono)
+        elif isinstance(msg, p.Pause):
+            cond.on_pause(True, msg.reason)
+        elif isinstance(msg, p.Resume):
+            cond.on_pause(False)
+        elif isinstance(msg, p.HostStatus):
+            await cond.on_host_status(msg)
+        elif isinstance(msg, p.CommandRefused):
+            await cond.on_refused(msg)
 
-    async def flush(self) -> None:
-        """Write the buffered rows now (one transaction, in a worker thread)."""
-        async with self._flush_lock:
-            rows, self._rows = self._rows, []
-            if rows:
-                await asyncio.to_thread(self._write, rows)
-                self.counters.batches += 1
+    def _journal_gap(self, msg: p.JournalGap) -> None:
+        """Frames of the station were lost on the way to the recorder: store and say so."""
+        rec = self.recording
+        if rec is None:
+            return
+        t = rec.session_time(p.now())
+        gap = p.DataGap(session_id=rec.session_id, stream="journal", n_samples=-1, t=max(0.0, t))
+        rec.add_event("data_gap", {**event_payload(gap), "journal_first": msg.first,
+                                   "journal_last": msg.last, "reason": msg.reason},
+                      max(0.0, t))  # fmt: skip
+        self.peer.publish(gap)
 
-    def _write(self, rows: list[Any]) -> None:
-        with self.factory.begin() as db:
-            db.add_all(rows)
-
-    async def _finish_trial(self, interrupted: bool = False) -> None:
-        assert self._trial is not None
-        index, path_name, samples = self._trial
-        self._trial = None
-        status = "interrupted" if interrupted else "completed"
-        result = await asyncio.to_thread(self._store_trial, index, path_name, samples, status)
-        if result is not None:
-            self.results.append(result)
-            self.peer.publish(result)
-
-    def _store_trial(
-        self,
-        index: int,
-        path_name: str,
-        samples: list[tuple[float, float, float]],
-        status: str = "completed",
-    ) -> p.TrialResult | None:
-        from myoreach.metrics import compute_metrics
-
-        arr = np.asarray(samples, dtype=np.float64).reshape(-1, 3)
-        # keep strictly increasing times (duplicates can come from a restarted robot)
-        if arr.shape[0]:
-            arr = arr[np.concatenate([[True], np.diff(arr[:, 0]) > 0])]
-        with self.factory.begin() as db:
-            trial = Trial(session_id=self.session_id, index=index, path=path_name,
-                          status=status, ended_at=utcnow())  # fmt: skip
-            db.add(trial)
-            db.flush()
-            if arr.shape[0] < 3:
-                trial.status = "interrupted"
-                return None
-            m = compute_metrics(arr[:, 0], arr[:, 1:], self._path_lookup(path_name))
-            db.add(
-                TrialMetrics(
-                    trial_id=trial.id,
-                    smoothness=_finite(m.smoothness),
-                    range_deviation=m.range_deviation,
-                    normalized_path_length=m.normalized_path_length,
-                    sparc=_finite(m.sparc),
-                    n_speed_peaks=m.n_speed_peaks,
-                    movement_time=m.movement_time,
-                    mean_speed=m.mean_speed,
-                    max_speed=m.max_speed,
-                    extra={"range_error": m.range_error, "duration": m.duration,
-                           "trajectory_length": m.trajectory_length,
-                           "rms_distance": m.rms_distance, "n_samples": m.n_samples},
-                )
-            )  # fmt: skip
-        metrics = {k: float(v) for k, v in m.as_dict().items() if isinstance(v, int | float)}
-        return p.TrialResult(session_id=self.session_id, trial=index, metrics=metrics)
-
-
-def _finite(v: float) -> float:
-    return 0.0 if math.isnan(v) else v
-
-
-def _path_of(detail: str) -> str:
-    """``"<trial>:<path>"`` → path name."""
-    return detail.split(":", 1)[1] if ":" in detail else detail
-
-
-def _default_path_lookup(name: str) -> Any:
-    from myoreach.tasks import get_path
-
-    return get_path(name)
-
-
-class StationRecorder:
-    """The recorder of a station that runs many sessions (``myoreach up``).
-
-    Records nothing until a ``session_start`` event names a session; from then on every
-    message goes to that session's :class:`Recorder`, until ``session_end`` (or the next
-    ``session_start``).
-    """
-
-    def __init__(self, peer: Peer, factory: sessionmaker[Session], batch_s: float = 0.2) -> None:
-        self.peer = peer
-        self.factory = factory
-        self.batch_s = batch_s
-        self.current: Recorder | None = None
-        self.sessions: list[int] = []
-
-    async def run(self) -> None:
-        """Record until cancelled."""
+    async def _start(self, msg: p.StartSession) -> None:
+        sid = msg.session_id
+        if self.conductor is not None and self.conductor.active:
+            self.peer.publish(p.CommandRefused(
+                session_id=sid, command="start_session", by=msg.by,
+                reason=f"session {self.conductor.session_id} is running on this station",
+            ))  # fmt: skip
+            return
         try:
-            async with asyncio.TaskGroup() as tg:
-                tg.create_task(self._inbox())
-                tg.create_task(self._periodic())
-        finally:
-            if self.current is not None:
-                await asyncio.shield(self.current.flush())
+            await asyncio.to_thread(self._mark_started, msg)
+        except SessionRuleError as exc:
+            self.peer.publish(p.CommandRefused(session_id=sid, command="start_session",
+                                               by=msg.by, reason=str(exc)))  # fmt: skip
+            return
+        plan = p.SessionStart(**{f: getattr(msg, f) for f in msg.__struct_fields__
+                                 if f not in ("v", "t_mono", "seq")})  # fmt: skip
+        self.peer.publish(plan)  # stamps plan.t_mono: the session's time 0
+        rec = SessionRecording(self.factory, sid, plan.t_mono)
+        rec.add_event("session_start", event_payload(plan), 0.0)
+        store = _ServicesStore(self.factory, rec, self._count_error)
+        cond = SessionConductor(plan, store, self._publish_recorded,
+                                lambda: self.peer.alive("host"))  # fmt: skip
+        self.recording, self.conductor = rec, cond
+        self.sessions.append(sid)
+        await cond.start()
+        self._publish_state()
+        await self._after(cond)
 
-    async def _periodic(self) -> None:
-        while True:
-            await asyncio.sleep(self.batch_s)
-            if self.current is not None:
-                await self.current.flush()
+    def _count_error(self) -> None:
+        self.errors += 1
 
-    async def _inbox(self) -> None:
-        while True:
-            msg = await self.peer.recv()
-            if isinstance(msg, p.SessionEvent) and msg.kind == "session_start":
-                if self.current is not None:
-                    await self.current.flush()
-                self.current = Recorder(
-                    self.peer, self.factory, msg.session_id, batch_s=self.batch_s
-                )
-                self.sessions.append(msg.session_id)
-            if self.current is None:
-                continue
-            await self.current.handle(msg)
-            if len(self.current._rows) >= self.current.batch_rows:
-                await self.current.flush()
-            if (
-                isinstance(msg, p.SessionEvent)
-                and msg.kind == "session_end"
-                and msg.session_id == self.current.session_id
-            ):
-                await self.current.flush()
-                self.current = None
+    def _mark_started(self, msg: p.StartSession) -> None:
+        with self.factory() as db:
+            services.mark_running(db, msg.session_id, actor=msg.by or "station",
+                                  station={"station_id": self.station_id})  # fmt: skip
+
+    def _publish_recorded(self, msg: p.Message) -> None:
+        """Publish a conductor's message and store it with the session; the session's end
+        is published only once everything of the session is written (:meth:`_after`)."""
+        if isinstance(msg, p.SessionEnd):
+            self._pending_end = msg
+            return
+        self.peer.publish(msg)
+        rec = self.recording
+        kind = _EVENT_KINDS.get(type(msg))
+        if rec is not None and kind is not None:
+            rec.add_message(kind, msg)
+
+    def _publish_state(self) -> None:
+        cond = self.conductor
+        state = cond.state() if cond is not None else self.last_state
+        if state is None:
+            return
+        self.last_state = state
+        self.peer.publish(state)
+
+    async def _after(self, cond: SessionConductor) -> None:
+        """Once the conductor ended its session: write the rest (its end event included),
+        then announce the end and the counts, so whoever sees the end can read it all."""
+        if cond.active or cond is not self.conductor or self.recording is None:
+            return
+        rec = self.recording
+        self.recording = None
+        self.conductor = None
+        end, self._pending_end = self._pending_end, None
+        if end is not None:
+            self.peer.stamp(end)
+            rec.add_message("session_end", end)
+        try:
+            await rec.flush()
+        except Exception:  # what could not be written is lost; the next session is not
+            self.errors += 1
+            _log.exception("recorder: the last rows of session %s not written", cond.session_id)
+        self.last_state = cond.state()
+        self.peer.publish(self.last_state)
+        if end is not None:
+            self.peer.publish_frame(p.encode(end))  # stamped above: its time is the row's
+        counters = {**asdict(rec.counters), "errors": self.errors,
+                    "journal_gaps": self.peer.journal_gaps}  # fmt: skip
+        self.peer.publish(p.PeerStats(session_id=cond.session_id, role="recorder",
+                                      counters=counters))  # fmt: skip
+
+
+#: End reason of a session a crash left running.
+ABANDONED_REASON: Final[str] = (
+    "the station stopped or its recorder restarted while the session ran"
+)
+
+
+def _session_of(msg: p.Message) -> int:
+    sid = getattr(msg, "session_id", -1)
+    return sid if isinstance(sid, int) else -1

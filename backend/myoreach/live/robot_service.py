@@ -1,30 +1,45 @@
 """The robot process: a :class:`myoreach_sim.station.RobotStation` behind a relay peer.
 
-The station runs in real time on the monotonic clock: every ``tick_s`` the intents received
-since the last tick are handed to the station and it is stepped (500 Hz control) up to now,
-in a worker thread so the event loop keeps serving heartbeats. An intent's ``t_mono`` (when
-the host produced it) becomes its station stamp, so the station's own deadline turns an
-intent that arrives late into rest. A lost host (its ``presence`` notice, or the relay link
-itself going down) is treated as rest at once; an ``estop`` message latches the station's
-emergency stop. The state is published on ``robot.state`` at ``state_hz``.
+The station runs in real time on the monotonic clock: every ``tick_s`` the commands and
+intents received since the last tick are handed to the station and it is stepped (500 Hz
+control) up to now, in a worker thread so the event loop keeps serving heartbeats. The
+station's clock never restarts while the process runs, so the state's ``t_state`` (the
+monotonic time a state refers to) is one time base with every other process's. An
+intent's ``t_mono`` (when the host produced it) becomes its station stamp, so the station's
+own deadline turns an intent that arrives late into rest. The state is published on
+``robot.state`` at ``state_hz``.
 
-Session events from the dashboard: ``pause`` holds the arm at rest (intents ignored) until
-``resume``; ``reset`` (detail ``{"x": .., "y": ..}`` [m], optional) puts the arm at rest at
-that point and clears a latched emergency or protective stop. ``estop_reset`` (the API's
-``POST /api/v1/station/estop-reset``) clears the stops without moving the arm or its clock.
+The arm follows intents only while a pass runs: between :class:`~myoreach.live.protocol.
+TrialStart` (once the handle has been brought to the pass's start, the state's ``trial``
+names the pass) and :class:`~myoreach.live.protocol.TrialEnd` (or the session's end or
+stop). Outside a pass it rests, whatever the classifier says.
 
-A latched stop is cleared only by those two deliberate resets (ISO 13850: resetting an
-emergency stop is its own action, and starting is another). A ``session_start`` never clears
-it: while a stop is latched the robot answers ``start_refused`` and the arm stays stopped.
-A ``session_start`` switches the station to the session's training mode (its detail's
-``mode``) if the arm is at rest; otherwise the robot answers ``mode_refused``.
+Every safety rule lives here, after the controller:
+
+- ``estop`` latches the emergency stop; a force above the limit latches the protective
+  stop. Only :class:`~myoreach.live.protocol.EstopReset` clears them, and it moves nothing
+  (ISO 13850: resetting is its own action, and starting is another). While a stop is
+  latched, a session start, a pass start and a move are refused
+  (:class:`~myoreach.live.protocol.CommandRefused`).
+- A lost host (its ``presence`` notice, or the relay link itself going down) is rest at
+  once. During a session, losing the host, the station recorder or the relay link *holds*
+  the arm at rest (``held`` in the state, intents ignored) until the next session start:
+  that session is interrupted (the recorder closes it).
+- :class:`~myoreach.live.protocol.Pause` holds the arm at rest until ``Resume``.
+- :class:`~myoreach.live.protocol.MoveTo` brings the handle to a point at the station's
+  homing speed (refused while a stop is latched or a pass runs).
+
+A :class:`~myoreach.live.protocol.SessionStart` switches the station to the session's mode
+once the arm is at rest (it waits up to :data:`MODE_WAIT_S` for the arm to settle, then
+refuses with ``command = "mode"``).
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
 import time
+from collections import deque
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any, Final
 
@@ -34,13 +49,21 @@ from myoreach.live import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.tasks import PathTracker, get_path
 from myoreach_sim.controller import Mode
-from myoreach_sim.station import InvalidCommandError, RobotStation
+from myoreach_sim.station import MOVE_TOLERANCE, InvalidCommandError, RobotStation
 
 SUBSCRIPTIONS: tuple[str, ...] = ("intent", "estop", "presence", "session.event")
-#: Detail of the robot's ``start_refused`` answer to a ``session_start`` while a stop is latched.
+#: Name of the station's recorder peer (its loss during a session holds the arm).
+STATION_RECORDER_NAME: Final[str] = "station-recorder"
+#: Why a session start (or a pass, or a move) is refused while a stop is latched.
 START_REFUSED: Final[str] = (
     "the robot's emergency or protective stop is latched: reset it before starting a session"
 )
+#: Longest wait for the arm to come to rest before a session's mode switch is refused [s].
+MODE_WAIT_S: Final[float] = 3.0
+
+#: A command the worker thread applies to the station: ``(done, reply)``; not done = try
+#: again next tick (and keep the commands after it waiting).
+_Command = Callable[[RobotStation], tuple[bool, p.Message | None]]
 
 
 @dataclass
@@ -51,7 +74,9 @@ class RobotCounters:
     intents_applied: int = 0
     intents_stale: int = 0
     intents_invalid: int = 0
+    intents_outside_pass: int = 0
     host_lost: int = 0
+    holds: int = 0
     states_published: int = 0
     latency_ms: list[float] = field(default_factory=list)
     """Per applied intent: EMG chunk sent by the sensor -> intent handed to the controller."""
@@ -66,6 +91,17 @@ class RobotCounters:
             "p99": float(np.percentile(lat, 99)) if lat.size else None,
         }
         return out
+
+
+@dataclass
+class _Pass:
+    """The pass the robot runs (or moves to the start of)."""
+
+    session_id: int
+    index: int
+    hand: PathTracker | None
+    start: tuple[float, float]
+    started: bool = False
 
 
 class RobotService:
@@ -88,29 +124,34 @@ class RobotService:
         self.counters = RobotCounters()
         self._t0 = time.monotonic() - station.t
         self._pending: list[tuple[int, float, float, int, float]] = []
-        self._hand: PathTracker | None = None
+        self._commands: deque[_Command] = deque()
+        self._urgent: deque[_Command] = deque()
+        """Commands applied before any other, never kept waiting (e-stop, hold)."""
+        self._link_up = False
         self._rest_now = False
-        self._estop = False
         self._paused = False
-        self._reset: tuple[float, float] | None = None
-        self._reset_due = False
-        self._rearm_due = False
-        self._start_due: int | None = None  # session id of a session_start to check
-        self._start_refused: int | None = None
-        # training mode asked for by the last session_start: (session id, mode)
-        self._mode_due: tuple[int, str] | None = None
-        self._mode_refused: tuple[int, str] | None = None
+        self.session_id = -1
+        self.held = ""
+        self._pass: _Pass | None = None
         self.last_intent_seq = -1
 
     def station_time(self, t_mono: float) -> float:
         """Station clock [s] of a monotonic time [s]."""
         return t_mono - self._t0
 
+    @property
+    def trial(self) -> int:
+        """Index of the pass being run (-1: none, or the handle is still moving to its start)."""
+        run = self._pass
+        return run.index if run is not None and run.started else -1
+
     async def run(self) -> None:
         """Serve until cancelled (a task group owns the inbox and control loops)."""
         async with asyncio.TaskGroup() as tg:
             tg.create_task(self._inbox())
             tg.create_task(self._control())
+
+    # ------------------------------------------------------------ inbox (event loop)
 
     async def _inbox(self) -> None:
         deadline = self.station.config.safety.intent_deadline
@@ -125,80 +166,183 @@ class RobotService:
                 sent = msg.stamps.get("emg_sent", msg.t_mono)
                 self._pending.append((msg.cls, stamp, msg.intensity, msg.seq, sent))
             elif isinstance(msg, p.Estop):
-                self._estop = True
-            elif isinstance(msg, p.SessionEvent):
-                self._session_event(msg)
-            elif (
-                isinstance(msg, p.PeerStatus)
-                and msg.role == "host"
-                and not msg.alive
-                and not self.peer.alive("host")
-            ):
-                c.host_lost += 1
-                self._rest_now = True
+                self._estop()
+            elif isinstance(msg, p.PeerStatus) and not msg.alive:
+                self._peer_lost(msg)
+            else:
+                self._session_message(msg)
 
-    def _session_event(self, msg: p.SessionEvent) -> None:
-        """Closed loop: the simulated hand follows the trial's path; answer stats requests."""
-        if msg.kind == "session_start":
-            self._start_due = msg.session_id
-            mode = _session_mode(msg.detail)
-            if mode is not None:
-                self._mode_due = (msg.session_id, mode)
-        elif msg.kind == "trial_start":  # the hand follows the path in closed loop
-            name = msg.detail.split(":", 1)[-1]
+    def _estop(self) -> None:
+        """Latch the e-stop at the next tick, ahead of every other waiting command."""
+
+        def latch(st: RobotStation) -> tuple[bool, p.Message | None]:
+            st.estop()
+            self._pass = None
+            return True, None
+
+        self._urgent.append(latch)
+
+    def _peer_lost(self, msg: p.PeerStatus) -> None:
+        if msg.role == "host" and not self.peer.alive("host"):
+            self.counters.host_lost += 1
+            self._rest_now = True
+            self._hold("the host (classifier) was lost")
+        elif msg.role == "recorder" and msg.name == STATION_RECORDER_NAME:
+            self._hold("the station recorder was lost")
+
+    def _hold(self, reason: str) -> None:
+        """During a session: rest and ignore intents until the next session start."""
+        self._rest_now = True
+
+        def hold(st: RobotStation) -> tuple[bool, p.Message | None]:
+            if self.session_id >= 0 and not self.held:
+                self.held = reason
+                self.counters.holds += 1
+                _stop_pass(self, st)
+            return True, None
+
+        self._urgent.append(hold)
+
+    def _session_message(self, msg: p.Message) -> None:
+        cmd: _Command | None = None
+        if isinstance(msg, p.SessionStart):
+            cmd = self._start_command(msg)
+        elif isinstance(msg, p.TrialStart):
+            cmd = self._trial_command(msg)
+        elif isinstance(msg, p.TrialEnd | p.SessionStop | p.SessionEnd):
+            cmd = self._end_command(msg)
+            self._rest_now = True
+        elif isinstance(msg, p.Pause | p.Resume):
+            paused = isinstance(msg, p.Pause)
+
+            def pause(st: RobotStation) -> tuple[bool, p.Message | None]:
+                self._paused = paused
+                return True, None
+
+            cmd = pause
+        elif isinstance(msg, p.EstopReset):
+            cmd = _rearm
+        elif isinstance(msg, p.MoveTo):
+            cmd = self._move_command(msg)
+        if cmd is not None:
+            self._commands.append(cmd)
+
+    # ------------------------------------------------------------ commands (worker thread)
+
+    def _start_command(self, msg: p.SessionStart) -> _Command:
+        deadline = time.monotonic() + MODE_WAIT_S
+
+        def start(st: RobotStation) -> tuple[bool, p.Message | None]:
+            if st.estopped or st.protective_stop:
+                return True, p.CommandRefused(
+                    session_id=msg.session_id, command="session_start", reason=START_REFUSED
+                )
             try:
-                self._hand = PathTracker(get_path(name))
+                st.set_mode(msg.mode)
+            except InvalidCommandError as exc:
+                if time.monotonic() < deadline:
+                    return False, None  # the arm is still settling: try again next tick
+                return True, p.CommandRefused(
+                    session_id=msg.session_id, command="mode", reason=str(exc)
+                )
+            self.session_id = msg.session_id
+            self.held = ""
+            self._paused = False
+            self._pass = None
+            return True, None
+
+        return start
+
+    def _trial_command(self, msg: p.TrialStart) -> _Command:
+        def trial(st: RobotStation) -> tuple[bool, p.Message | None]:
+            if msg.session_id != self.session_id:
+                return True, None  # the session ended meanwhile
+            refused = START_REFUSED if st.estopped or st.protective_stop else self.held
+            if refused:
+                return True, p.CommandRefused(
+                    session_id=msg.session_id, command="trial_start", reason=refused
+                )
+            try:
+                st.move_to((msg.start_x, msg.start_y))
+            except InvalidCommandError as exc:
+                return True, p.CommandRefused(
+                    session_id=msg.session_id, command="trial_start", reason=str(exc)
+                )
+            try:
+                hand = PathTracker(get_path(msg.path))
             except ValueError:
-                self._hand = None
-        elif msg.kind == "trial_end":
-            self._hand = None
-        elif msg.kind in ("pause", "resume"):
-            self._paused = msg.kind == "pause"
-        elif msg.kind == "estop_reset":
-            self._rearm_due = True
-        elif msg.kind == "reset":
-            self._reset = _reset_point(msg.detail)
-            self._reset_due = True
-        elif msg.kind == "session_end":
-            detail = json.dumps(self.counters.summary())
-            self.peer.publish(p.SessionEvent(session_id=msg.session_id, kind="robot_stats",
-                                             detail=detail))  # fmt: skip
+                hand = None
+            self._pass = _Pass(msg.session_id, msg.index, hand, (msg.start_x, msg.start_y))
+            return True, None
+
+        return trial
+
+    def _end_command(self, msg: p.TrialEnd | p.SessionStop | p.SessionEnd) -> _Command:
+        def end(st: RobotStation) -> tuple[bool, p.Message | None]:
+            if msg.session_id != self.session_id:
+                return True, None
+            run = self._pass
+            if not isinstance(msg, p.TrialEnd) or (run is not None and run.index == msg.index):
+                _stop_pass(self, st)  # a stop rests at once; the recorder's ends follow
+            if not isinstance(msg, p.SessionEnd):
+                return True, None
+            self.session_id = -1
+            self.held = ""
+            self._paused = False
+            stats = p.PeerStats(
+                session_id=msg.session_id, role="robot", counters=self.counters.summary()
+            )
+            return True, stats
+
+        return end
+
+    def _move_command(self, msg: p.MoveTo) -> _Command:
+        def move(st: RobotStation) -> tuple[bool, p.Message | None]:
+            if self._pass is not None:
+                return True, p.CommandRefused(
+                    session_id=self.session_id, command="move_to", by=msg.by,
+                    reason="a pass is running: stop the session first",
+                )  # fmt: skip
+            try:
+                st.move_to((msg.x, msg.y))
+            except InvalidCommandError as exc:
+                return True, p.CommandRefused(command="move_to", reason=str(exc), by=msg.by)
+            return True, None
+
+        return move
 
     def _advance(
         self,
+        commands: list[_Command],
         pending: list[tuple[int, float, float, int, float]],
         rest: bool,
-        estop: bool,
         t: float,
-        reset: tuple[bool, tuple[float, float] | None] | None = None,
-        rearm: bool = False,
-        mode: tuple[int, str] | None = None,
-        start: int | None = None,
-    ) -> None:
-        """Worker thread: apply commands, then step the station to ``t`` [s]."""
+    ) -> tuple[list[_Command], list[p.Message]]:
+        """Worker thread: apply commands (in order; a waiting one keeps the rest waiting),
+        then the intents of a running pass, then step the station to ``t`` [s]; returns the
+        commands still waiting and the replies to publish."""
         st = self.station
         c = self.counters
-        if rearm:
-            st.reset_estop()
-        if mode is not None:
-            try:
-                st.set_mode(mode[1])  # the session's mode (only at rest)
-            except InvalidCommandError as exc:
-                self._mode_refused = (mode[0], str(exc))
-        if reset is not None:
-            try:
-                st.reset(reset[1])
-            except ValueError:
-                st.reset()
-            st.reset_estop()
-            self._t0 = time.monotonic() - st.t
-            t = self.station_time(time.monotonic())
-            pending = []  # stamped on the old clock
-        if estop:
-            st.estop()
-        if start is not None and (st.estopped or st.protective_stop):
-            self._start_refused = start  # a new session does not clear a stop
-        if self._paused:
+        replies: list[p.Message] = []
+        while commands:
+            done, reply = commands[0](st)
+            if reply is not None:
+                replies.append(reply)
+            if not done:
+                break
+            commands.pop(0)
+        st.set_hold(bool(self.held) or self._paused)
+        run = self._pass
+        if run is not None and not run.started and not st.moving:
+            free = not (st.estopped or st.protective_stop or st.held)
+            off = float(np.hypot(*(np.asarray(run.start) - st.position[:2])))
+            if free and off > 2 * MOVE_TOLERANCE:  # a hold interrupted the move: go on
+                st.move_to(run.start)
+            else:
+                run.started = free
+        following = run is not None and run.started and not self._paused and not self.held
+        if not following:
+            c.intents_outside_pass += len(pending)
             pending = []
             rest = True
         for cls, stamp, intensity, seq, sent in pending:
@@ -211,42 +355,39 @@ class RobotService:
                 c.intents_applied += 1
                 c.latency_ms.append((time.monotonic() - sent) * 1e3)
                 self.last_intent_seq = seq
-        if rest:
+        if rest and not st.moving:
             st.submit_intent(0, st.t)
-        if self._hand is not None and st.config.mode is Mode.CLOSED_LOOP:
-            xy = np.asarray(st.position[:2], dtype=float)
-            target = self._hand.update(xy).target_xy - xy
-            norm = float(np.hypot(*target))
-            st.set_patient_direction(target / norm if norm > 1e-6 else np.zeros(2))
+        if following and run is not None and run.hand is not None:
+            if st.config.mode is Mode.CLOSED_LOOP:
+                xy = np.asarray(st.position[:2], dtype=float)
+                target = run.hand.update(xy).target_xy - xy
+                norm = float(np.hypot(*target))
+                st.set_patient_direction(target / norm if norm > 1e-6 else np.zeros(2))
+        elif not st.moving:
+            st.set_patient_direction(np.zeros(2))
         st.step_until(t)
+        return commands, replies
 
     async def _control(self) -> None:
         period = 1.0 / self.state_hz
         next_state = time.monotonic()
         while True:
             pending, self._pending = self._pending, []
+            if self._link_up and not self.peer.connected:
+                self._hold("the link to the relay was lost")
+            self._link_up = self.peer.connected
+            commands = [*self._urgent, *self._commands]
+            self._urgent.clear()
+            self._commands.clear()
             rest = self._rest_now or not self.peer.connected
             self._rest_now = False
-            estop, self._estop = self._estop, False
-            reset = (True, self._reset) if self._reset_due else None
-            self._reset_due = False
-            rearm, self._rearm_due = self._rearm_due, False
-            mode, self._mode_due = self._mode_due, None
-            start, self._start_due = self._start_due, None
             now = time.monotonic()
-            t = self.station_time(now)
-            await asyncio.to_thread(
-                self._advance, pending, rest, estop, t, reset, rearm, mode, start
+            waiting, replies = await asyncio.to_thread(
+                self._advance, commands, pending, rest, self.station_time(now)
             )
-            if self._start_refused is not None:
-                sid, self._start_refused = self._start_refused, None
-                self.peer.publish(
-                    p.SessionEvent(session_id=sid, kind="start_refused", detail=START_REFUSED)
-                )
-            if self._mode_refused is not None:
-                sid, why = self._mode_refused
-                self._mode_refused = None
-                self.peer.publish(p.SessionEvent(session_id=sid, kind="mode_refused", detail=why))
+            self._commands.extendleft(reversed(waiting))
+            for reply in replies:
+                self.peer.publish(reply)
             if now >= next_state:
                 self.publish_state()
                 next_state += period
@@ -271,28 +412,27 @@ class RobotService:
                 intent_cls=s.intent,
                 intent_seq=self.last_intent_seq,
                 t_sim=s.t,
+                t_state=self._t0 + s.t,
                 q=[float(v) for v in s.q[:6]],
                 paused=self._paused,
+                trial=self.trial,
+                moving_to_start=self.station.moving,
+                held=self.held,
+                limits=list(s.limits),
             )
         )
         self.counters.states_published += 1
 
 
-def _reset_point(detail: str) -> tuple[float, float] | None:
-    """The ``(x, y)`` [m] of a ``reset`` event's JSON detail, ``None`` if absent or bad."""
-    try:
-        d = json.loads(detail) if detail else {}
-        xy = (float(d["x"]), float(d["y"]))
-    except (ValueError, KeyError, TypeError):
-        return None
-    return xy if all(np.isfinite(xy)) else None
+def _stop_pass(service: RobotService, st: RobotStation) -> None:
+    """Worker thread: no pass any more; a move to its start is abandoned, the hand is idle."""
+    if service._pass is not None and st.moving:
+        st.cancel_move()
+    service._pass = None
+    st.set_patient_direction(np.zeros(2))
 
 
-def _session_mode(detail: str) -> str | None:
-    """The training mode named in a ``session_start`` detail (JSON with ``mode``), if any."""
-    try:
-        info = json.loads(detail)
-    except ValueError:
-        return None
-    mode = info.get("mode") if isinstance(info, dict) else None
-    return mode if isinstance(mode, str) else None
+def _rearm(st: RobotStation) -> tuple[bool, p.Message | None]:
+    """Clear a latched emergency or protective stop (the arm stays where it is)."""
+    st.reset_estop()
+    return True, None

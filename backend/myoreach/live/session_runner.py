@@ -1,19 +1,19 @@
 """One complete session through the real processes and sockets (``myoreach session``).
 
-The runner prepares the database (migrations, a session row for the virtual patient, the
-patient's registered model: trained once if missing), starts relay, robot, host, recorder and
-virtual-patient sensor as separate processes, joins the relay itself (role ``api``),
-announces the session (``session_start`` with mode, path and patient) and waits for the host
-to report the patient's models ready, starts the trial, lets it run for ``duration`` seconds,
-ends it, collects the trial metrics and the processes' counters, stops everything and
-returns one JSON-able report.
+The runner prepares the database (migrations, the virtual patient and its registered model:
+trained once if missing) and plans a one-pass session through the services layer, starts
+relay, robot, host, station recorder and virtual-patient sensor as separate processes,
+joins the relay itself (role ``api``) and asks the station to run the session with a pass
+of ``duration`` seconds. The station's session service (in the recorder) waits for the
+host's models, brings the handle to the path's start, runs the pass, stores it and ends the
+session; the runner waits for that end, collects the pass's metrics and the processes'
+counters, stops everything and returns one JSON-able report.
 """
 
 from __future__ import annotations
 
 import asyncio
 import itertools
-import json
 import secrets
 import socket
 import time
@@ -25,16 +25,13 @@ from typing import Any
 import numpy as np
 from sqlalchemy import func, select
 
-from myoreach.channels import EMG_FS
 from myoreach.live import protocol as p
-from myoreach.live.host_status import HOST_STATUS_KIND, HostStatus, decode_status
+from myoreach.live.conductor import HOST_READY_S, START_WAIT_S
 from myoreach.live.peer import Peer
 from myoreach.live.settings import LiveSettings
 from myoreach.live.supervisor import ChildStartError, Supervisor
 
 STATION_ROLES = ("robot", "host", "recorder", "sensor")
-#: Longest wait for the host to load the session's patient models [s].
-HOST_READY_TIMEOUT_S = 60.0
 
 
 class SessionError(RuntimeError):
@@ -48,7 +45,7 @@ class SessionRequest:
     Attributes:
         mode: ``open-loop`` or ``closed-loop``.
         path: task path name.
-        duration: trial duration [s].
+        duration: duration of the pass [s].
         database_url: SQLAlchemy URL of the database.
         data_dir: directory of models, caches and logs.
         relay_port: port of the session's relay (``None``: a free one).
@@ -71,16 +68,24 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def prepare_station(data_dir: Path, database_url: str, say: Callable[[str], None]) -> int:
-    """Migrate the database and make sure the virtual patient has a registered model.
+def prepare_station(
+    data_dir: Path,
+    database_url: str,
+    say: Callable[[str], None],
+    close_running: bool = False,
+) -> int:
+    """Migrate the database and make sure the virtual patient has a registered model; with
+    ``close_running``, close the sessions a crash left running (a station starting up).
 
     Returns:
         The virtual patient's id.
     """
     from myoreach.live.host_pipeline import HostConfig
     from myoreach.live.processes import grid_cache
+    from myoreach.live.recorder import ABANDONED_REASON
     from myoreach.live.virtual_model import VIRTUAL_PATIENT_CODE, ensure_virtual_model
     from myoreach.live.virtual_source import load_or_build_grid
+    from myoreach.services.sessions import close_abandoned
     from myoreach.signal import PreprocessConfig
     from myoreach.storage import Patient, make_engine, make_session_factory, upgrade_database
 
@@ -89,6 +94,11 @@ def prepare_station(data_dir: Path, database_url: str, say: Callable[[str], None
     engine = make_engine(database_url)
     try:
         factory = make_session_factory(engine)
+        if close_running:
+            with factory() as db:
+                closed = close_abandoned(db, reason=ABANDONED_REASON)
+            if closed:
+                say(f"closed {len(closed)} session(s) left running: {closed} (interrupted)")
         with factory.begin() as db:
             patient = db.scalars(select(Patient).filter_by(code=VIRTUAL_PATIENT_CODE)).first()
             if patient is None:
@@ -107,16 +117,17 @@ def prepare_station(data_dir: Path, database_url: str, say: Callable[[str], None
 
 
 def prepare(req: SessionRequest, say: Callable[[str], None]) -> tuple[int, int]:
-    """:func:`prepare_station`, then a running session row; returns (session, patient) ids."""
-    from myoreach.live.recorder import create_session
-    from myoreach.live.virtual_model import VIRTUAL_PATIENT_CODE
+    """:func:`prepare_station`, then a planned one-pass session; returns (session, patient)."""
+    from myoreach.services.sessions import plan_session
     from myoreach.storage import make_engine, make_session_factory
 
     patient_id = prepare_station(req.data_dir, req.database_url, say)
     engine = make_engine(req.database_url)
     try:
-        factory = make_session_factory(engine)
-        session_id = create_session(factory, VIRTUAL_PATIENT_CODE, req.mode, req.path)
+        with make_session_factory(engine)() as db:
+            s = plan_session(db, patient_id=patient_id, clinician_id=None, mode=req.mode,
+                             path=req.path, passes=1, actor="myoreach session")  # fmt: skip
+            session_id = int(s.id)
     finally:
         engine.dispose()
     return session_id, patient_id
@@ -132,20 +143,20 @@ async def run_session(req: SessionRequest, say: Callable[[str], None]) -> dict[s
         "MYOREACH_DATABASE_URL": req.database_url,
         "MYOREACH_RELAY_PORT": str(port),
         "MYOREACH_STATION_TOKEN": token,
+        "MYOREACH_STATION_ID": f"session-{session_id}",
     }
     sup = Supervisor(req.data_dir / "logs" / f"session_{session_id:06d}", env)
-    status = "interrupted"
+    report: dict[str, Any] = {}
     try:
         say("starting relay, robot, host, recorder, virtual patient")
         await sup.start("relay", ["relay"], ready_line="relay listening")
         await sup.start("robot", ["robot-process", "--mode", req.mode])
         await sup.start("host", ["host-process", "--patient-id", str(patient_id)])
-        await sup.start("recorder", ["recorder-process", "--session-id", str(session_id)])
-        await sup.start("sensor", ["virtual-patient", "--path", req.path, "--duration",
-                                   str(req.duration), "--wait-for-trial"])  # fmt: skip
+        await sup.start("recorder", ["recorder-process"])
+        await sup.start("sensor", ["virtual-patient", "--path", req.path, "--wait-for-trial"])
         try:
             url = f"ws://127.0.0.1:{port}"
-            report, status = await _drive(req, (session_id, patient_id), sup, url, token, say)
+            report = await _drive(req, (session_id, patient_id), sup, url, token, say)
         except BaseExceptionGroup as group:  # from the task group: report the first reason
             match, _ = group.split((SessionError, TimeoutError))
             if match is None:
@@ -156,10 +167,8 @@ async def run_session(req: SessionRequest, say: Callable[[str], None]) -> dict[s
         raise SessionError(str(exc)) from exc
     finally:
         await sup.stop_all(order=("sensor", "host", "robot", "recorder", "relay"))
-        await asyncio.to_thread(_finish, req.database_url, session_id, status)
-    report.update(await asyncio.to_thread(_db_counts, req.database_url, session_id))
-    report["status"] = status
-    report["emg_samples_expected"] = round(req.duration * EMG_FS)
+        await asyncio.to_thread(_close_if_open, req.database_url, session_id)
+    report.update(await asyncio.to_thread(_db_report, req.database_url, session_id))
     return report
 
 
@@ -170,12 +179,12 @@ async def _drive(
     url: str,
     token: str,
     say: Callable[[str], None],
-) -> tuple[dict[str, Any], str]:
+) -> dict[str, Any]:
     session_id, patient_id = ids
     topics = ["presence", "relay.stats", "trial.result", "session.event", "intent"]
     # the runner is not safety-critical: a lenient timeout keeps its view through load spikes
-    peer = Peer(url, "api", token, name="session-runner", subscribe=topics, timeout_s=2.0)
-    seen = _Seen()
+    peer = Peer(url, "api", token, name="session-runner", subscribe=topics, timeout_s=5.0)
+    seen = _Seen(session_id)
     async with asyncio.TaskGroup() as tg:
         link = tg.create_task(peer.run())
         collector = tg.create_task(seen.collect(peer))
@@ -184,90 +193,44 @@ async def _drive(
             say("waiting for the station's processes")
             async with asyncio.timeout(120):
                 while not all(peer.alive(r) for r in STATION_ROLES):
-                    if sup.died():
-                        child = sup.died()[0]
-                        raise SessionError(
-                            f"{child.name} exited during start-up: {child.last_line()}"
-                            f" (log: {child.log_path})"
-                        )
+                    _raise_if_died(sup, "during start-up")
                     await asyncio.sleep(0.05)
-            info = {"mode": req.mode, "path": req.path, "patient_id": patient_id}
-            peer.publish(p.SessionEvent(session_id=session_id, kind="session_start",
-                                        detail=json.dumps(info)))  # fmt: skip
-            await _host_ready(seen, session_id, sup, say)
-            say(f"trial: {req.path}, {req.mode}, {req.duration:g} s")
-            seen.started = True
-            peer.publish(p.SessionEvent(session_id=session_id, kind="trial_start",
-                                        detail=f"0:{req.path}"))  # fmt: skip
-            watch = asyncio.ensure_future(sup.watch())
-            done, _ = await asyncio.wait({watch}, timeout=req.duration)
-            # the sensor may lag behind the wall clock under load; wait for its last sample
-            # even when another child died (what it streams is still recorded)
+            peer.publish(p.StartSession(
+                session_id=session_id, patient_id=patient_id, mode=req.mode,  # type: ignore[arg-type]
+                path=req.path, passes=1, pass_duration_s=req.duration, by="myoreach session",
+            ))  # fmt: skip
+            say(f"pass: {req.path}, {req.mode}, {req.duration:g} s (after the host's models "
+                "are in and the handle is at the start)")  # fmt: skip
+            limit = HOST_READY_S + START_WAIT_S + req.duration + 30.0
+            async with asyncio.timeout(limit):
+                while seen.end is None:
+                    if seen.refused is not None:
+                        raise SessionError(f"the station refused the session: {seen.refused}")
+                    if sup.died() and not peer.alive("recorder"):
+                        _raise_if_died(sup, "during the session")
+                    await asyncio.sleep(0.05)
+            # the host and the robot answer the session's end with their counters
             with _ignore_timeout():
-                async with asyncio.timeout(15):
-                    while seen.emg_done is None and peer.alive("sensor"):
-                        await asyncio.sleep(0.05)
-            await asyncio.sleep(0.3)  # the last windows reach the robot
-            interrupted = bool(done) or watch.done()
-            if not interrupted:
-                watch.cancel()
-            peer.publish(p.SessionEvent(session_id=session_id, kind="trial_end",
-                                        detail=f"0:{req.path}"))  # fmt: skip
-            with _ignore_timeout():
-                async with asyncio.timeout(15):
-                    while seen.result is None and peer.alive("recorder"):
-                        await asyncio.sleep(0.05)
-            peer.publish(p.SessionEvent(session_id=session_id, kind="session_end"))
-            with _ignore_timeout():
-                async with asyncio.timeout(20):  # the host answers after its EMG backlog
+                async with asyncio.timeout(10):
                     while any(
-                        peer.alive(role) and f"{role}_stats" not in seen.stats
-                        for role in ("host", "robot")
+                        peer.alive(role) and role not in seen.stats
+                        for role in ("host", "robot", "recorder", "sensor")
                     ):
                         await asyncio.sleep(0.05)
-            # the recorder may lag behind (backpressure after a crash): let it catch up
-            with _ignore_timeout():
-                async with asyncio.timeout(15):
-                    while seen.emg_done is not None and peer.alive("recorder"):
-                        counts = await asyncio.to_thread(_db_counts, req.database_url, session_id)
-                        if counts["emg_samples_recorded"] >= seen.emg_done:
-                            break
-                        await asyncio.sleep(0.2)
             await asyncio.sleep(1.1)  # one more relay stats period
         finally:
             collector.cancel()
             link.cancel()
-    # a peer that lost its link and came back (heartbeat timeout under load) is not a crash
     lost = sorted({r for r in seen.lost if not peer.alive(r)} | {c.name for c in sup.died()})
-    status = "interrupted" if (interrupted or lost) else "completed"
-    return seen.report(lost), status
+    return seen.report(lost)
 
 
-async def _host_ready(
-    seen: _Seen, session_id: int, sup: Supervisor, say: Callable[[str], None]
-) -> None:
-    """Wait for the host's ``ready`` status of the session.
-
-    Raises:
-        SessionError: the host reports an error, dies, or is not ready in time.
-    """
-    say("waiting for the host to load the patient's models")
-    try:
-        async with asyncio.timeout(HOST_READY_TIMEOUT_S):
-            while True:
-                status = seen.host_status.get(session_id)
-                if status is not None and status.state == "error":
-                    raise SessionError(f"host: {status.message}")
-                if status is not None and status.state == "ready":
-                    return
-                if sup.died():
-                    child = sup.died()[0]
-                    raise SessionError(f"{child.name} exited: {child.last_line()}")
-                await asyncio.sleep(0.02)
-    except TimeoutError as exc:
+def _raise_if_died(sup: Supervisor, when: str) -> None:
+    if sup.died():
+        child = sup.died()[0]
         raise SessionError(
-            f"the host did not load the patient's models in {HOST_READY_TIMEOUT_S:g} s"
-        ) from exc
+            f"{child.name} exited {when}: {child.last_line()} (log: {child.log_path})"
+        )
 
 
 class _ignore_timeout:  # noqa: N801
@@ -281,35 +244,38 @@ class _ignore_timeout:  # noqa: N801
 class _Seen:
     """What the runner's peer saw during the session."""
 
-    def __init__(self) -> None:
+    def __init__(self, session_id: int) -> None:
+        self.session_id = session_id
         self.result: p.TrialResult | None = None
+        self.end: p.SessionEnd | None = None
+        self.refused: str | None = None
         self.stats: dict[str, dict[str, Any]] = {}
         self.relay: p.RelayStats | None = None
         self.intents = 0
         self.stage_ms: dict[str, list[float]] = {}
         self.lost: list[str] = []
-        self.emg_done: int | None = None
         self.reconnects = 0
-        self.started = False
-        self.host_status: dict[int, HostStatus] = {}
+        self.gaps: list[p.DataGap] = []
 
     async def collect(self, peer: Peer) -> None:
         from myoreach.live.host_service import STAGES
 
+        sid = self.session_id
         while True:
             m = await peer.recv()
-            if isinstance(m, p.TrialResult):
+            if isinstance(m, p.TrialResult) and m.session_id == sid:
                 self.result = m
+            elif isinstance(m, p.SessionEnd) and m.session_id == sid:
+                self.end = m
+            elif isinstance(m, p.CommandRefused) and m.session_id == sid:
+                if m.command == "start_session":
+                    self.refused = m.reason
             elif isinstance(m, p.RelayStats):
                 self.relay = m
-            elif isinstance(m, p.SessionEvent) and m.kind == HOST_STATUS_KIND:
-                status = decode_status(m.detail)
-                if status is not None:
-                    self.host_status[m.session_id] = status
-            elif isinstance(m, p.SessionEvent) and m.kind == "emg_done":
-                self.emg_done = int(m.detail)
-            elif isinstance(m, p.SessionEvent) and m.kind.endswith("_stats"):
-                self.stats[m.kind] = json.loads(m.detail)
+            elif isinstance(m, p.PeerStats) and m.session_id == sid:
+                self.stats[m.role] = dict(m.counters)
+            elif isinstance(m, p.DataGap) and m.session_id == sid:
+                self.gaps.append(m)
             elif isinstance(m, p.Intent):
                 self.intents += 1
                 for a, b in itertools.pairwise(STAGES):
@@ -321,21 +287,24 @@ class _Seen:
                     (time.monotonic() - m.stamps.get("published", m.t_mono)) * 1e3
                 )
             elif isinstance(m, p.PeerStatus) and not m.alive and m.role in STATION_ROLES:
-                if self.started:
-                    self.lost.append(m.role)
+                self.lost.append(m.role)
                 self.reconnects += 1
 
     def report(self, lost: list[str]) -> dict[str, Any]:
-        host = self.stats.get("host_stats", {})
-        robot = self.stats.get("robot_stats", {})
+        host = self.stats.get("host", {})
+        robot = self.stats.get("robot", {})
         lat = robot.get("latency_ms", {})
         return {
             "metrics": dict(self.result.metrics) if self.result else None,
+            "pass_status": self.result.status if self.result else None,
+            "end_reason": self.end.reason if self.end else "the session did not end",
             "intents_sent": host.get("intents"),
             "intents_received_by_runner": self.intents,
             "intents_applied": robot.get("intents_applied"),
             "frames_rejected": self.relay.frames_rejected if self.relay else None,
             "frames_dropped": self.relay.frames_dropped if self.relay else None,
+            "journal_lost": self.relay.journal_lost if self.relay else None,
+            "relay_peers_timed_out": self.relay.peers_timed_out if self.relay else None,
             "latency_ms": {"p50": lat.get("p50"), "p99": lat.get("p99"),
                            "from": "sensor sends EMG chunk -> robot applies intent"},
             "stage_latency_ms": {
@@ -344,33 +313,54 @@ class _Seen:
             },
             "host": host,
             "robot": {k: v for k, v in robot.items() if k != "latency_ms"},
+            "recorder": self.stats.get("recorder", {}),
+            "sensor": self.stats.get("sensor", {}),
+            "data_gaps": len(self.gaps),
             "lost_processes": lost,
             "peer_link_losses": self.reconnects,
         }  # fmt: skip
 
 
-def _finish(url: str, session_id: int, status: str) -> None:
-    from myoreach.live.recorder import finish_session
+def _close_if_open(url: str, session_id: int) -> None:
+    """A session the station could not end (it crashed) is closed as interrupted."""
+    from myoreach.services.sessions import finish_session
     from myoreach.storage import make_engine, make_session_factory
 
     engine = make_engine(url)
     try:
-        finish_session(make_session_factory(engine), session_id, status)
+        with make_session_factory(engine)() as db:
+            finish_session(db, session_id, "interrupted",
+                           reason="the session's processes stopped before it ended")  # fmt: skip
     finally:
         engine.dispose()
 
 
-def _db_counts(url: str, session_id: int) -> dict[str, Any]:
-    from myoreach.storage import EmgChunk, IntentRow, RobotSample, make_engine
+def _db_report(url: str, session_id: int) -> dict[str, Any]:
+    """What the database holds of the session: status, rows, and the EMG's span."""
+    from myoreach.storage import (
+        EmgChunk,
+        IntentRow,
+        RobotSample,
+        TrainingSession,
+        make_engine,
+    )
 
     engine = make_engine(url)
     try:
         with engine.connect() as c:
-            emg = c.scalar(
-                select(func.coalesce(func.sum(EmgChunk.n_samples), 0)).where(
-                    EmgChunk.session_id == session_id
+            status, reason = c.execute(
+                select(TrainingSession.status, TrainingSession.end_reason).where(
+                    TrainingSession.id == session_id
                 )
-            )
+            ).one()
+            emg, first, last, fs = c.execute(
+                select(
+                    func.coalesce(func.sum(EmgChunk.n_samples), 0),
+                    func.min(EmgChunk.t0),
+                    func.max(EmgChunk.t0 + EmgChunk.n_samples / EmgChunk.fs),
+                    func.max(EmgChunk.fs),
+                ).where(EmgChunk.session_id == session_id)
+            ).one()
             robot = c.scalar(
                 select(func.count())
                 .select_from(RobotSample)
@@ -383,9 +373,13 @@ def _db_counts(url: str, session_id: int) -> dict[str, Any]:
             )
     finally:
         engine.dispose()
+    span = 0 if first is None else round((last - first) * fs)
     return {
         "session_id": session_id,
+        "status": status,
+        "session_end_reason": reason,
         "emg_samples_recorded": int(emg or 0),
+        "emg_samples_spanned": int(span),
         "robot_samples_recorded": int(robot or 0),
         "intents_recorded": int(intents or 0),
     }

@@ -1,9 +1,12 @@
 """``myoreach up``: the whole station, each piece its own supervised process.
 
 Relay, robot, host, virtual patient, station recorder, API and dashboard are started in that
-order; the
-supervisor prints where to open the dashboard and how to log in, then waits. Ctrl-C (or a
-child that dies) stops every child cleanly, the station's peers first.
+order; the supervisor prints where to open the dashboard and how to log in, then keeps them
+running: a child that dies is restarted with back-off, within a restart budget (past it the
+station reports itself ``failed`` and the other children keep running). The station's
+health is written to ``<data_dir>/run/station.json`` for the API's health endpoint and the
+dashboard. Sessions a crash left running are closed (``interrupted``) at start-up. Ctrl-C
+(or SIGTERM) stops every child cleanly, the station's peers first.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from pathlib import Path
 
 from myoreach.api.accounts import FIRST_ADMIN_PASSWORD_FILE
 from myoreach.live.settings import LiveSettings
+from myoreach.live.station_health import ChildHealth, write_health
 from myoreach.live.supervisor import Supervisor
 
 
@@ -72,16 +76,18 @@ def _first_admin(s: LiveSettings) -> str | None:
 
 
 async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
-    """Bring the station up and supervise it until cancelled or a child dies.
+    """Bring the station up and supervise it until cancelled.
 
     Returns:
-        Why it stopped (``"interrupted"`` or ``"<child> exited"``).
+        Why it stopped (``"interrupted"``).
     """
     from myoreach.live.session_runner import prepare_station
 
     s = plan.settings
     s.ensure_data_dir()
-    patient_id = await asyncio.to_thread(prepare_station, s.data_dir, s.database_url, say)
+    patient_id = await asyncio.to_thread(
+        prepare_station, s.data_dir, s.database_url, say, close_running=True
+    )
     first_password = await asyncio.to_thread(_first_admin, s)
     token = s.station_token.get_secret_value() or secrets.token_urlsafe(16)
     env = {
@@ -89,17 +95,21 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
         "MYOREACH_DATABASE_URL": s.database_url,
         "MYOREACH_RELAY_PORT": str(s.relay_port),
         "MYOREACH_STATION_TOKEN": token,
+        "MYOREACH_STATION_ID": s.station_id,
         "MYOREACH_API_PORT": str(plan.api_port),
         "MYOREACH_DASHBOARD_PORT": str(plan.dashboard_port),
         "MYOREACH_STATION": "relay",  # the dashboard drives this station, not one in-process
     }
-    sup = Supervisor(s.data_dir / "logs" / "station", env)
+
+    def health(children: dict[str, ChildHealth]) -> None:
+        write_health(s.data_dir, children)
+
+    sup = Supervisor(s.data_dir / "logs" / "station", env, on_change=health, say=say)
     root = myoreach_command()
-    reason = "interrupted"
     try:
         say("starting relay")
         await sup.start("relay", ["relay"], ready_line="relay listening")
-        say("starting robot, host, virtual patient")
+        say("starting robot, host, virtual patient, recorder")
         await sup.start("robot", ["robot-process", "--mode", plan.mode])
         # each session's patient comes with its session_start; the virtual patient's models
         # are preloaded (first session without a wait, lazy imports warmed)
@@ -123,14 +133,16 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
             "log in with a clinician account; create one with\n"
             "  myoreach user create --username NAME --role clinician --password-stdin"
         )
-        say(f"logs: {sup.log_dir}; Ctrl-C stops everything")
-        died = await sup.watch()
-        reason = f"{died.name} exited (code {died.returncode}); see {died.log_path}"
+        say(f"logs: {sup.log_dir}; health: {s.data_dir / 'run' / 'station.json'}; "
+            "Ctrl-C stops everything")  # fmt: skip
+        await sup.supervise()
     finally:
+        # the recorder first: it closes a running session as stopped with the station
         await sup.stop_all(
-            order=("sensor", "host", "robot", "recorder", "dashboard", "api", "relay")
+            order=("recorder", "sensor", "host", "robot", "dashboard", "api", "relay")
         )
-    return reason
+        health(sup.health())
+    return "interrupted"
 
 
 async def run_up_until_signal(plan: UpPlan, say: Callable[[str], None]) -> str | None:
@@ -138,7 +150,9 @@ async def run_up_until_signal(plan: UpPlan, say: Callable[[str], None]) -> str |
 
     The handlers are installed explicitly: a process started in the background by a
     non-interactive shell inherits SIGINT *ignored*, and Python then never raises
-    KeyboardInterrupt.
+    KeyboardInterrupt. Only the first signal counts: a second one (an impatient Ctrl-C, or
+    ``timeout`` forwarding its own SIGTERM) must not cancel the shutdown itself, which
+    would leave children running.
 
     Returns:
         Why the station stopped, or ``None`` when a signal stopped it.
@@ -146,8 +160,18 @@ async def run_up_until_signal(plan: UpPlan, say: Callable[[str], None]) -> str |
     loop = asyncio.get_running_loop()
     task = asyncio.ensure_future(run_up(plan, say))
     signals = (signal.SIGINT, signal.SIGTERM)
+    stopping = False
+
+    def stop() -> None:
+        nonlocal stopping
+        if stopping:
+            say("already stopping the station's processes")
+            return
+        stopping = True
+        task.cancel()
+
     for sig in signals:
-        loop.add_signal_handler(sig, task.cancel)
+        loop.add_signal_handler(sig, stop)
     try:
         return await task
     except asyncio.CancelledError:

@@ -1,8 +1,14 @@
-"""Start the station's processes, watch them, and stop them all cleanly.
+"""Start the station's processes, keep them running, and stop them all cleanly.
 
 Each child runs ``python -m myoreach.live ...`` in its own process group (so a Ctrl-C in the
 terminal reaches the supervisor only, which then stops the children in order: SIGTERM, then
 SIGKILL after ``grace_s``). Child output goes to one log file per child.
+
+:meth:`Supervisor.supervise` restarts a child that dies, after a back-off that doubles with
+each death (:class:`RestartPolicy`), within a restart budget: a child that dies more often
+than that in the policy's window is given up (``failed``) and the others keep running.
+Every change is reported to a callback (``myoreach up`` writes the station's health file,
+:mod:`myoreach.live.station_health`, which the API and the dashboard read).
 """
 
 from __future__ import annotations
@@ -12,9 +18,13 @@ import contextlib
 import os
 import signal
 import sys
-from collections.abc import Mapping, Sequence
+import time
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from myoreach.live.station_health import REFRESH_S, ChildHealth, ChildState
 
 #: Longest wait for a stopped child's remaining output [s].
 DRAIN_TIMEOUT_S = 2.0
@@ -22,6 +32,33 @@ DRAIN_TIMEOUT_S = 2.0
 
 class ChildStartError(RuntimeError):
     """A child process did not come up."""
+
+
+@dataclass(frozen=True)
+class RestartPolicy:
+    """When a dead child is started again.
+
+    Attributes:
+        max_restarts: restarts allowed within ``window_s``; one more death gives it up.
+        window_s: the budget's window [s].
+        backoff_min_s: wait before the first restart [s]; doubles with each recent death.
+        backoff_max_s: longest wait [s].
+    """
+
+    max_restarts: int = 5
+    window_s: float = 600.0
+    backoff_min_s: float = 0.5
+    backoff_max_s: float = 10.0
+
+
+@dataclass(frozen=True)
+class ChildSpec:
+    """How a child is started (kept to start it again)."""
+
+    args: tuple[str, ...]
+    ready_line: str | None
+    timeout: float
+    command: tuple[str, ...] | None
 
 
 @dataclass
@@ -37,6 +74,21 @@ class Child:
     drain: asyncio.Task[None] | None = None
     """Copies the child's stdout to its log after the ready line (a full pipe would block
     the child); owned by the supervisor, ended in :meth:`Supervisor.stop`."""
+    spec: ChildSpec | None = None
+    state: ChildState = "running"
+    restarts: int = 0
+    last_exit: int | None = None
+    last_error: str = ""
+    deaths: deque[float] = field(default_factory=deque)
+    """Monotonic times of its recent deaths (for the restart budget)."""
+
+    def health(self) -> ChildHealth:
+        """What the station's health file says of this child."""
+        running = self.state == "running" and self.returncode is None
+        return ChildHealth(
+            state=self.state, pid=self.proc.pid if running else 0, restarts=self.restarts,
+            last_exit=self.last_exit, last_error=self.last_error[:500],
+        )  # fmt: skip
 
     def last_line(self) -> str:
         """Last non-empty line of the child's log (its error, usually)."""
@@ -66,6 +118,11 @@ class Supervisor:
     env: Mapping[str, str]
     grace_s: float = 5.0
     children: dict[str, Child] = field(default_factory=dict)
+    policy: RestartPolicy = field(default_factory=RestartPolicy)
+    on_change: Callable[[dict[str, ChildHealth]], None] | None = None
+    """Called with every child's health whenever one starts, dies, restarts or gives up."""
+    say: Callable[[str], None] | None = None
+    """Where the supervisor reports deaths and restarts (the terminal)."""
 
     async def start(
         self,
@@ -81,11 +138,18 @@ class Supervisor:
         Raises:
             ChildStartError: the child exited, or the line did not come within ``timeout`` [s].
         """
+        spec = ChildSpec(tuple(args), ready_line, timeout, tuple(command) if command else None)
+        return await self._launch(name, spec, fresh_log=True)
+
+    async def _launch(self, name: str, spec: ChildSpec, fresh_log: bool) -> Child:
+        """Start one child by its spec (a restart appends to its log)."""
+        ready_line, timeout = spec.ready_line, spec.timeout
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log_path = self.log_dir / f"{name}.log"
-        base = list(command) if command else [sys.executable, "-m", "myoreach.live"]
-        argv = [*base, *args]
-        log_path.write_bytes(b"")
+        base = list(spec.command) if spec.command else [sys.executable, "-m", "myoreach.live"]
+        argv = [*base, *spec.args]
+        if fresh_log:
+            log_path.write_bytes(b"")
         # append mode for the child too, so its stderr and the copied stdout never overwrite
         log = log_path.open("ab")
         proc = await asyncio.create_subprocess_exec(
@@ -96,7 +160,11 @@ class Supervisor:
             start_new_session=True,
         )
         log.close()
-        child = Child(name, argv, proc, log_path)
+        child = Child(name, argv, proc, log_path, spec=spec)
+        old = self.children.get(name)
+        if old is not None:
+            child.restarts, child.deaths = old.restarts, old.deaths
+            child.last_exit, child.last_error = old.last_exit, old.last_error
         self.children[name] = child
         if ready_line:
             assert proc.stdout is not None
@@ -139,10 +207,73 @@ class Supervisor:
                 if not child.expected_exit:
                     return child
 
+    def health(self) -> dict[str, ChildHealth]:
+        """Every child's health, by name."""
+        return {n: c.health() for n, c in self.children.items()}
+
+    def _changed(self) -> None:
+        if self.on_change is not None:
+            self.on_change(self.health())
+
+    def _say(self, text: str) -> None:
+        if self.say is not None:
+            self.say(text)
+
+    async def supervise(self, refresh_s: float = REFRESH_S) -> None:
+        """Keep every child running until cancelled (see the module docstring); report the
+        children's health every ``refresh_s`` [s] even when nothing changes (a reader
+        tells a live supervisor from a dead one by it)."""
+        self._changed()
+        async with asyncio.TaskGroup() as tg:
+            for name in list(self.children):
+                tg.create_task(self._keep(name), name=f"supervise-{name}")
+            while True:
+                await asyncio.sleep(refresh_s)
+                self._changed()
+
+    async def _keep(self, name: str) -> None:
+        """Restart ``name`` whenever it dies, within the restart budget."""
+        pol = self.policy
+        while True:
+            child = self.children[name]
+            code = await child.proc.wait()
+            if child.expected_exit:
+                return
+            if child.drain is not None:
+                with contextlib.suppress(TimeoutError, OSError):
+                    await asyncio.wait_for(child.drain, DRAIN_TIMEOUT_S)
+                child.drain.cancel()
+            now = time.monotonic()
+            child.deaths.append(now)
+            while child.deaths and now - child.deaths[0] > pol.window_s:
+                child.deaths.popleft()
+            child.last_exit = code
+            child.last_error = child.last_line()
+            if len(child.deaths) > pol.max_restarts:
+                child.state = "failed"
+                self._changed()
+                self._say(f"{name} exited (code {code}) {len(child.deaths)} times in "
+                          f"{pol.window_s:g} s: not restarted; see {child.log_path}")  # fmt: skip
+                return
+            child.state = "restarting"
+            self._changed()
+            wait = min(pol.backoff_max_s, pol.backoff_min_s * 2 ** (len(child.deaths) - 1))
+            self._say(f"{name} exited (code {code}): restarting in {wait:g} s")
+            await asyncio.sleep(wait)
+            assert child.spec is not None
+            try:
+                new = await self._launch(name, child.spec, fresh_log=False)
+            except ChildStartError as exc:
+                self._say(f"{name} did not come back: {exc}")
+                continue  # its exit is seen at the top of the loop
+            new.restarts = child.restarts + 1
+            self._changed()
+
     async def stop(self, name: str) -> int | None:
         """Stop one child: SIGTERM to its group, SIGKILL after the grace time."""
         child = self.children[name]
         child.expected_exit = True
+        child.state = "stopped"
         if child.returncode is None:
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(child.proc.pid, signal.SIGTERM)

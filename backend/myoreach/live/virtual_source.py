@@ -47,6 +47,11 @@ class VirtualPatientSource:
         self._n = 0
 
     @property
+    def samples_generated(self) -> int:
+        """Samples handed out so far (the index of the next one)."""
+        return self._n
+
+    @property
     def exhausted(self) -> bool:
         """The requested duration has been produced."""
         return self._limit is not None and self._n >= self._limit

@@ -156,11 +156,17 @@ class VirtualPatient:
         self._tracker = PathTracker(path)
         self._target = None
 
+    def rest(self) -> None:
+        """Stop following the path or target and rest (until :meth:`set_path` or
+        :meth:`set_target`); the force decays with the usual offset dynamics."""
+        self._tracker = None
+        self._target = None
+        self._wanted = 0
+
     def set_target(self, xy: npt.ArrayLike | None) -> None:
         """Head for the point ``xy`` (2,) [m] instead of a path (``None``: rest)."""
         if xy is None:
-            self._target = None
-            self._wanted = 0
+            self.rest()
             return
         p = np.asarray(xy, dtype=np.float64)
         if p.shape != (2,) or not np.all(np.isfinite(p)):

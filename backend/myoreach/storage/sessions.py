@@ -14,6 +14,7 @@ from sqlalchemy import (
     Index,
     Integer,
     String,
+    text,
 )
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
@@ -36,7 +37,9 @@ class TrainingSession(IdMixin, CreatedAtMixin, Base):
     """One training session of a patient on a station, following one path in one mode.
 
     ``path`` names the task path (e.g. ``"circle"``, ``"co-ptp"``, ``"sine1"``, ``"sine2"``);
-    ``station`` holds free station information (host name, robot, software versions).
+    ``planned_passes`` is the number of passes over it the session was planned with;
+    ``end_reason`` says why it ended as it did (empty for a completed session); ``station``
+    holds free station information (station id, relay, software versions).
     """
 
     __tablename__ = "sessions"
@@ -57,6 +60,8 @@ class TrainingSession(IdMixin, CreatedAtMixin, Base):
     ended_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     status: Mapped[str] = mapped_column(String(24), default="planned")
     station: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    planned_passes: Mapped[int] = mapped_column(Integer, default=1, server_default=text("1"))
+    end_reason: Mapped[str] = mapped_column(String(255), default="", server_default=text("''"))
 
     trials: Mapped[list[Trial]] = relationship(
         back_populates="session", cascade="all, delete-orphan", order_by="Trial.index"
@@ -64,7 +69,12 @@ class TrainingSession(IdMixin, CreatedAtMixin, Base):
 
 
 class Trial(IdMixin, Base):
-    """One pass over the path within a session; ``index`` counts from 0."""
+    """One pass over the path within a session; ``index`` counts from 0.
+
+    ``t_start`` and ``t_end`` are the pass's start and end in seconds since the session start
+    (the time base of the session's time series; ``None`` for rows stored before they were
+    kept); ``end_reason`` says why it ended as it did (``timeout``, ``stopped by dr_ada``...).
+    """
 
     __tablename__ = "trials"
     __table_args__ = (
@@ -78,6 +88,9 @@ class Trial(IdMixin, Base):
     started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     ended_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     status: Mapped[str] = mapped_column(String(16), default="running")
+    t_start: Mapped[float | None] = mapped_column(Float)
+    t_end: Mapped[float | None] = mapped_column(Float)
+    end_reason: Mapped[str] = mapped_column(String(255), default="", server_default=text("''"))
 
     session: Mapped[TrainingSession] = relationship(back_populates="trials")
     metrics: Mapped[TrialMetrics | None] = relationship(

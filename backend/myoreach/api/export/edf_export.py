@@ -3,9 +3,16 @@
 Signals: one per EMG channel, labelled with the muscle name (at most 16 characters, see
 :func:`edf_label`), physical unit µV, 1-s data records (shorter when many annotations need
 room), 16-bit samples scaled to each channel's range. Annotations: changes of the
-classified intent, trial starts and ends, and the session events. The file is written to a
-temporary file in two passes over the EMG chunks (range, then samples), each holding one
-page of chunks and one data record in memory, then streamed to the client and deleted.
+classified intent, pass starts and ends, and the session events, at their session times.
+
+The samples keep their true times: each stored chunk is placed at its ``t0`` (seconds since
+the session start, on the sample clock), so EMG the recorder never received (a gap it
+stored) is a stretch of zeros in the file, announced by an annotation with its onset and
+duration ("EMG not recorded: N samples"), and every annotation after it stays on time.
+
+The file is written to a temporary file in two passes over the EMG chunks (range, then
+samples), each holding one page of chunks and one data record in memory, then streamed to
+the client and deleted.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from sqlalchemy.orm import Session
 
 from myoreach.api.export.rows import iter_events, iter_intents, session_trials
 from myoreach.channels import CHANNEL_NAMES
-from myoreach.storage import TrainingSession, iter_emg_chunks
+from myoreach.storage import TrainingSession, Trial, iter_emg_chunks
 from myoreach.tasks import DIRECTION_NAMES
 
 #: EDF label length limit [characters].
@@ -73,11 +80,35 @@ def session_channel_names(session: TrainingSession, n_channels: int) -> list[str
 @dataclass
 class _Scan:
     n_samples: int
+    """Samples per channel on the file's timeline (recorded + gaps)."""
     n_channels: int
     fs: float
     t0: float
     lo: np.ndarray
     hi: np.ndarray
+    gaps: list[tuple[float, int]]
+    """(onset [s] from the first sample, samples missing) of each gap."""
+
+
+def _placed(
+    db: Session, session_id: int, batch: int
+) -> Iterator[tuple[int, np.ndarray, int]]:
+    """(samples missing before it, its samples, block seq) of each chunk on the timeline
+    that starts at the first chunk's ``t0``: a chunk whose ``t0`` lies later than the
+    previous one's end follows a gap; samples overlapping the previous chunk are dropped."""
+    pos = 0
+    t_first: float | None = None
+    fs = 0.0
+    for block in iter_emg_chunks(db, session_id=session_id, batch=batch):
+        if t_first is None:
+            t_first, fs = block.t0, block.fs
+        start = round((block.t0 - t_first) * fs) if fs > 0 else pos
+        data = block.data
+        if start < pos:
+            data = data[pos - start :]
+            start = pos
+        yield start - pos, data, block.seq
+        pos = start + data.shape[0]
 
 
 def _scan(db: Session, session_id: int, batch: int) -> _Scan:
@@ -86,21 +117,35 @@ def _scan(db: Session, session_id: int, batch: int) -> _Scan:
     fs = 0.0
     t0 = 0.0
     lo = hi = np.zeros(0)
-    for block in iter_emg_chunks(db, session_id=session_id, batch=batch):
-        if n == 0:
-            n_channels, fs, t0 = block.data.shape[1], block.fs, block.t0
-            lo = np.full(n_channels, np.inf)
-            hi = np.full(n_channels, -np.inf)
-        elif block.data.shape[1] != n_channels or block.fs != fs:
-            raise ExportError(f"EMG chunk {block.seq} changes channel count or rate")
-        np.minimum(lo, block.data.min(axis=0), out=lo)
-        np.maximum(hi, block.data.max(axis=0), out=hi)
-        n += block.data.shape[0]
-    if n == 0:
+    gaps: list[tuple[float, int]] = []
+    first = True
+    for block in iter_emg_chunks(db, session_id=session_id, batch=1):
+        n_channels, fs, t0 = block.data.shape[1], block.fs, block.t0
+        break
+    else:
         raise ExportError("no EMG recorded for this session")
     if fs != round(fs):
         raise ExportError(f"EDF export needs an integer sampling rate, got {fs} Hz")
-    return _Scan(n, n_channels, fs, t0, lo, hi)
+    lo = np.full(n_channels, np.inf)
+    hi = np.full(n_channels, -np.inf)
+    for missing, data, seq in _placed(db, session_id, batch):
+        if data.shape[1] != n_channels:
+            raise ExportError(f"EMG chunk {seq} changes the channel count")
+        if missing and not first:
+            gaps.append((n / fs, missing))
+        first = False
+        n += missing
+        if data.shape[0]:
+            np.minimum(lo, data.min(axis=0), out=lo)
+            np.maximum(hi, data.max(axis=0), out=hi)
+        n += data.shape[0]
+    for block in iter_emg_chunks(db, session_id=session_id, batch=batch):
+        if block.fs != fs:
+            raise ExportError(f"EMG chunk {block.seq} changes the sampling rate")
+    if gaps:
+        np.minimum(lo, 0.0, out=lo)  # the zeros written for the gaps
+        np.maximum(hi, 0.0, out=hi)
+    return _Scan(n, n_channels, fs, t0, lo, hi, gaps)
 
 
 def _physical_range(lo_v: float, hi_v: float) -> tuple[int, int]:
@@ -112,32 +157,62 @@ def _physical_range(lo_v: float, hi_v: float) -> tuple[int, int]:
     return lo, hi
 
 
+def event_text(kind: str, payload: object) -> str:
+    """One line for an event: the kind, then what says most about it (pass index, status,
+    reason...)."""
+    d = payload if isinstance(payload, dict) else {}
+    if kind in ("trial_start", "trial_end", "trial_result") and "index" in d:
+        extra = d.get("status") or d.get("path") or ""
+        return f"{kind} {d['index']} {extra}".strip()
+    parts = [f"event {kind}"]
+    for key in ("status", "state", "command", "reason", "detail", "role", "by"):
+        value = d.get(key)
+        if isinstance(value, str | int) and not isinstance(value, bool) and value != "":
+            parts.append(str(value))
+    return " ".join(parts)[:_MAX_ANNOTATION_CHARS]
+
+
+def _trial_times(session: TrainingSession, trial: Trial) -> list[tuple[float, str]]:
+    """The pass's start and end in session time [s]: its own (``t_start``, ``t_end``), or,
+    for rows stored before those were kept, its wall-clock times from the session's start."""
+    out = []
+    for t, at, what in (
+        (trial.t_start, trial.started_at, "start"),
+        (trial.t_end, trial.ended_at, "end"),
+    ):
+        if t is not None:
+            out.append((t, what))
+        elif at is not None and session.started_at is not None:
+            out.append(((at - session.started_at).total_seconds(), what))
+    return out
+
+
 def _annotations(
-    db: Session, session: TrainingSession, t0: float, duration: float, page: int
-) -> list[tuple[float, str]]:
-    """(onset [s] from the first EMG sample, text), inside the recording, by onset."""
-    out: list[tuple[float, str]] = []
+    db: Session, session: TrainingSession, scan: _Scan, duration: float, page: int
+) -> list[tuple[float, float, str]]:
+    """(onset [s] from the first EMG sample, duration [s] or -1, text), inside the
+    recording, by onset."""
+    t0 = scan.t0
+    out: list[tuple[float, float, str]] = []
     last_class: int | None = None
     for t, cls, *_ in iter_intents(db, session.id, page):
         if cls != last_class:
             name = DIRECTION_NAMES[cls] if 0 <= cls < len(DIRECTION_NAMES) else str(cls)
-            out.append((t - t0, f"intent {cls} {name}"))
+            out.append((t - t0, -1.0, f"intent {cls} {name}"))
             last_class = cls
     trial_events = False
     for t, kind, payload in iter_events(db, session.id, page):
-        detail = payload.get("detail") if isinstance(payload, dict) else None
-        text = f"event {kind}" + (f" {detail}" if isinstance(detail, str) and detail else "")
-        out.append((t - t0, text[:_MAX_ANNOTATION_CHARS]))
+        if kind == "data_gap":
+            continue  # the gaps of the file itself are annotated from the samples below
+        out.append((t - t0, -1.0, event_text(kind, payload)))
         trial_events |= kind in ("trial_start", "trial_end")
-    # Trial rows carry wall-clock datetimes; use them only when the event stream (on the
-    # EMG's clock) has no trial boundaries of its own.
-    if session.started_at is not None and not trial_events:
-        start = session.started_at
+    if not trial_events:  # rows stored without pass events: the passes' own times
         for trial in session_trials(db, session.id):
-            for at, what in ((trial.started_at, "start"), (trial.ended_at, "end")):
-                if at is not None:
-                    out.append(((at - start).total_seconds() - t0, f"trial {trial.index} {what}"))
-    return sorted((o, s) for o, s in out if 0.0 <= o < duration)
+            for at, what in _trial_times(session, trial):
+                out.append((at - t0, -1.0, f"trial {trial.index} {what}"))
+    for onset, missing in scan.gaps:
+        out.append((onset, missing / scan.fs, f"EMG not recorded: {missing} samples"))
+    return sorted(a for a in out if 0.0 <= a[0] < duration)
 
 
 def write_session_edf(
@@ -156,7 +231,7 @@ def write_session_edf(
     if len(set(labels)) != len(labels):
         labels = [f"{lab[:12]}_{i}" for i, lab in enumerate(labels)]
     # Annotation onsets are kept to the 1-s grid's length; shorter records only add room.
-    annotations = _annotations(db, session, scan.t0, math.ceil(scan.n_samples / fs), page)
+    annotations = _annotations(db, session, scan, math.ceil(scan.n_samples / fs), page)
     record_s, n_annot_signals = _record_layout(fs, scan.n_samples, len(annotations))
     spr = round(fs * record_s)
     n_records = math.ceil(scan.n_samples / spr)
@@ -164,7 +239,7 @@ def write_session_edf(
     if len(annotations) > capacity:
         annotations = [
             *annotations[: capacity - 1],
-            (annotations[capacity - 1][0], "annotations truncated"),
+            (annotations[capacity - 1][0], -1.0, "annotations truncated"),
         ]
     headers: list[dict[str, str | int | float | None]] = []
     for ch, label in enumerate(labels):
@@ -196,22 +271,25 @@ def write_session_edf(
         writer.setEquipment("MyoReach")
         record = np.zeros((spr, scan.n_channels), dtype=np.float64)
         fill = 0
-        for block in iter_emg_chunks(db, session_id=session.id, batch=batch):
-            data = block.data
-            pos = 0
-            while pos < data.shape[0]:
-                take = min(spr - fill, data.shape[0] - pos)
-                record[fill : fill + take] = data[pos : pos + take]
-                fill += take
-                pos += take
-                if fill == spr:
-                    _write_record(writer, record)
-                    fill = 0
+        for missing, data, _ in _placed(db, session.id, batch):
+            for part in (missing, data):
+                n = part if isinstance(part, int) else part.shape[0]
+                pos = 0
+                while pos < n:  # a gap is written as zeros, one record at a time
+                    take = min(spr - fill, n - pos)
+                    record[fill : fill + take] = 0.0 if isinstance(part, int) else (
+                        part[pos : pos + take]
+                    )
+                    fill += take
+                    pos += take
+                    if fill == spr:
+                        _write_record(writer, record)
+                        fill = 0
         if fill:
             record[fill:] = 0.0
             _write_record(writer, record)
-        for onset, text in annotations:
-            writer.writeAnnotation(onset, -1, text)
+        for onset, duration, text in annotations:
+            writer.writeAnnotation(onset, duration, text)
     finally:
         writer.close()
     return scan.n_samples

@@ -11,7 +11,6 @@ from fastapi.security import OAuth2PasswordRequestForm
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from myoreach.api.audit_log import record_audit
 from myoreach.api.deps import SettingsDep, get_session_factory
 from myoreach.api.errors import ErrorBody
 from myoreach.api.schemas.auth import TokenOut
@@ -21,6 +20,7 @@ from myoreach.api.security import (
     create_access_token,
     grant_scopes,
 )
+from myoreach.services.audit import record_audit
 from myoreach.storage import User
 
 router = APIRouter(tags=["auth"])

@@ -7,12 +7,12 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Path, Query
 from sqlalchemy import select
 
-from myoreach.api.audit_log import record_audit
 from myoreach.api.deps import DbSession, ReadPrincipal, WritePrincipal
 from myoreach.api.errors import AUTH_ERRORS
 from myoreach.api.routers._common import MAX_ID, Limit, Offset, get_or_404, paginate
 from myoreach.api.schemas.common import Page
 from myoreach.api.schemas.models import ClassifierModelOut
+from myoreach.services.audit import record_audit
 from myoreach.storage import ClassifierModel, activate_classifier
 
 router = APIRouter(prefix="/models", tags=["models"], responses=AUTH_ERRORS)

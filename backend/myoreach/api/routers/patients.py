@@ -6,7 +6,6 @@ from fastapi import APIRouter, HTTPException, Response
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 
-from myoreach.api.audit_log import record_audit
 from myoreach.api.deps import DbSession, ReadPrincipal, WritePrincipal
 from myoreach.api.errors import AUTH_ERRORS, ErrorBody
 from myoreach.api.progress import patient_progress, progress_png
@@ -23,6 +22,7 @@ from myoreach.api.schemas.patients import (
 )
 from myoreach.api.schemas.progress import ProgressOut
 from myoreach.api.schemas.sessions import SessionOut
+from myoreach.services.audit import record_audit
 from myoreach.storage import Calibration, ClinicalScore, Patient, TrainingSession
 
 router = APIRouter(prefix="/patients", tags=["patients"], responses=AUTH_ERRORS)

@@ -1,13 +1,16 @@
-"""``/api/v1/sessions``: plan, read, start, stop and emergency-stop sessions; trials; export.
+"""``/api/v1/sessions``: plan, read, start, stop, pause, resume and emergency-stop sessions;
+passes (trials); export.
 
-Every command is first recorded (session row and a ``session_events`` row), then forwarded
-to the station through :class:`myoreach.api.station.StationClient`.
+The rules (which status may follow which, how a pass is scored) are the services layer's
+(:mod:`myoreach.services.sessions`); the router validates the request, calls the service or
+forwards the command to the station through :class:`myoreach.api.station.StationClient`,
+and answers. The station's session service runs a started session's passes and ends it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
-from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
 import anyio.from_thread
@@ -16,7 +19,6 @@ from fastapi.responses import FileResponse, StreamingResponse
 from sqlalchemy import select
 from starlette.background import BackgroundTask
 
-from myoreach.api.audit_log import record_audit
 from myoreach.api.deps import (
     DbSession,
     ExportPrincipal,
@@ -38,53 +40,45 @@ from myoreach.api.routers._common import (
     MAX_ID,
     UNAVAILABLE,
     SessionId,
-    patient_or_404,
     session_or_404,
 )
 from myoreach.api.schemas.sessions import SessionCreate, SessionOut, TrialOut
 from myoreach.api.station import StartCommand, StationUnavailableError
-from myoreach.storage import SessionEvent, TrainingSession, Trial
+from myoreach.services import sessions as services
+from myoreach.services.audit import record_audit
+from myoreach.services.sessions import ENDED_STATUSES, SessionRuleError
+from myoreach.storage import TrainingSession, Trial
 
 router = APIRouter(prefix="/sessions", tags=["sessions"], responses=AUTH_ERRORS)
 _log = logging.getLogger("myoreach.api")
 
-_ENDED = ("completed", "stopped", "interrupted", "emergency_stopped")
 _CONFLICT: dict[int | str, dict[str, Any]] = {
     409: {"model": ErrorBody, "description": "Not allowed in the session's state"}
 }
+_HTTP_STATUS = {"invalid": 422, "not_found": 404, "conflict": 409}
 
 
-def _now() -> datetime:
-    return datetime.now(UTC)
+def _http(exc: SessionRuleError) -> HTTPException:
+    return HTTPException(_HTTP_STATUS[exc.kind], str(exc))
 
 
-def _elapsed(s: TrainingSession) -> float:
-    """Seconds since the session started (0 before it started)."""
-    if s.started_at is None:
-        return 0.0
-    start = s.started_at if s.started_at.tzinfo else s.started_at.replace(tzinfo=UTC)
-    return max(0.0, (_now() - start).total_seconds())
-
-
-def _event(s: TrainingSession, kind: str, payload: dict[str, Any]) -> SessionEvent:
-    return SessionEvent(session_id=s.id, t=_elapsed(s), kind=kind, payload=payload)
+def _fresh(db: DbSession, session_id: int) -> SessionOut:
+    """The session as stored now (the station's session service writes it too)."""
+    db.expire_all()
+    return SessionOut.model_validate(session_or_404(db, session_id))
 
 
 @router.post("", status_code=201)
 def create_session(body: SessionCreate, db: DbSession, who: WritePrincipal) -> SessionOut:
-    """Plan a session (status ``planned``) for a patient, mode and path."""
-    patient_or_404(db, body.patient_id)
-    s = TrainingSession(
-        patient_id=body.patient_id,
-        clinician_id=who.user_id,
-        mode=body.mode,
-        path=body.path,
-        status="planned",
-        station={"options": body.options},
-    )
-    db.add(s)
-    db.commit()
-    record_audit(db, who.username, "session_create", f"session/{s.id}")
+    """Plan a session (status ``planned``) for a patient: mode, path and number of passes."""
+    try:
+        s = services.plan_session(
+            db, patient_id=body.patient_id, clinician_id=who.user_id, mode=body.mode,
+            path=body.path, passes=body.passes, station={"options": body.options},
+            actor=who.username,
+        )  # fmt: skip
+    except SessionRuleError as exc:
+        raise _http(exc) from None
     return SessionOut.model_validate(s)
 
 
@@ -98,55 +92,58 @@ def read_session(session_id: SessionId, db: DbSession, who: ReadPrincipal) -> Se
 def start_session(
     session_id: SessionId, db: DbSession, who: WritePrincipal, station: StationDep
 ) -> SessionOut:
-    """Start a planned session on the station. 503 when no station is connected (the
-    session stays ``planned``; the attempt is kept as a session event)."""
-    s = session_or_404(db, session_id)
-    if s.status != "planned":
-        raise HTTPException(409, f"session is {s.status}, only a planned session can start")
-    db.add(_event(s, "start_requested", {"by": who.username}))
-    db.commit()
+    """Start a planned session on the station; it runs its passes and ends by itself. 503
+    when no station takes it (the session stays ``planned``; the attempt is kept as a session
+    event)."""
+    session_or_404(db, session_id)
+    try:
+        s = services.check_startable(db, session_id)
+    except SessionRuleError as exc:
+        raise _http(exc) from None
+    services.add_event(db, s.id, "start_requested", {"by": who.username})
     command = StartCommand(
-        session_id=s.id,
-        patient_id=s.patient_id,
-        mode=s.mode,
-        path=s.path,
-        options=dict(s.station.get("options", {})),
-    )
+        session_id=s.id, patient_id=s.patient_id, mode=s.mode, path=s.path,
+        passes=s.planned_passes, by=who.username,
+        options=dict((s.station or {}).get("options", {})),
+    )  # fmt: skip
     try:
         info = anyio.from_thread.run(station.start_session, command)
     except StationUnavailableError as exc:
-        db.add(_event(s, "start_failed", {"reason": str(exc)}))
-        db.commit()
+        services.add_event(db, s.id, "start_failed", {"reason": str(exc)})
         raise HTTPException(503, str(exc)) from None
-    s.status = "running"
-    s.started_at = _now()
-    s.station = {**s.station, **info}
-    db.add(_event(s, "started", {}))
-    db.commit()
-    record_audit(db, who.username, "session_start", f"session/{s.id}")
-    return SessionOut.model_validate(s)
+    db.expire_all()
+    with contextlib.suppress(SessionRuleError):  # the station may have ended it already
+        services.mark_running(db, session_id, actor=who.username, station=info)
+    return _fresh(db, session_id)
+
+
+def _end_here(db: DbSession, session_id: int, status: str, reason: str) -> None:
+    """End the session in the database when no station did it."""
+    db.expire_all()
+    services.finish_session(db, session_id, status, reason=reason)
 
 
 @router.post("/{session_id}/stop", responses=_CONFLICT)
 def stop_session(
     session_id: SessionId, db: DbSession, who: WritePrincipal, station: StationDep
 ) -> SessionOut:
-    """Stop a planned or running session: marked ``stopped`` whether or not a station
-    answers."""
+    """Stop a planned or running session: the running pass is stored ``stopped`` with its
+    metrics, the session ``stopped``, whether or not a station answers."""
     s = session_or_404(db, session_id)
-    if s.status in _ENDED:
+    if s.status in ENDED_STATUSES:
         raise HTTPException(409, f"session already {s.status}")
-    s.status = "stopped"
-    s.ended_at = _now()
-    db.add(_event(s, "stop_requested", {"by": who.username}))
-    db.commit()
-    try:
-        anyio.from_thread.run(station.stop_session, s.id)
-    except StationUnavailableError as exc:
-        db.add(_event(s, "station_unreachable", {"command": "stop", "reason": str(exc)}))
-        db.commit()
+    services.add_event(db, s.id, "stop_requested", {"by": who.username})
     record_audit(db, who.username, "session_stop", f"session/{s.id}")
-    return SessionOut.model_validate(s)
+    ended = False
+    if s.status == "running":
+        try:
+            ended = anyio.from_thread.run(station.stop_session, s.id, who.username)
+        except StationUnavailableError as exc:
+            services.add_event(db, s.id, "station_unreachable",
+                               {"command": "stop", "reason": str(exc)})  # fmt: skip
+    if not ended:
+        _end_here(db, s.id, "stopped", f"stopped by {who.username}")
+    return _fresh(db, session_id)
 
 
 @router.post("/{session_id}/emergency-stop")
@@ -154,21 +151,60 @@ def emergency_stop(
     session_id: SessionId, db: DbSession, who: ReadPrincipal, station: StationDep
 ) -> SessionOut:
     """Emergency stop (any authenticated user may press it). Always forwarded to the
-    station; a session not yet ended is marked ``emergency_stopped``."""
+    station first; a session not yet ended is marked ``emergency_stopped`` (its running pass
+    ``interrupted``)."""
     s = session_or_404(db, session_id)
-    if s.status not in _ENDED:
-        s.status = "emergency_stopped"
-        s.ended_at = _now()
-    db.add(_event(s, "emergency_stop", {"by": who.username}))
-    db.commit()
+    ended = False
     try:
-        anyio.from_thread.run(station.emergency_stop, s.id)
+        ended = anyio.from_thread.run(station.emergency_stop, s.id, who.username)
     except StationUnavailableError as exc:
         _log.warning("emergency stop of a session not forwarded: %s", exc)
-        db.add(_event(s, "station_unreachable", {"command": "emergency_stop", "reason": str(exc)}))
-        db.commit()
+        services.add_event(db, s.id, "emergency_stop", {"by": who.username})
+        services.add_event(db, s.id, "station_unreachable",
+                           {"command": "emergency_stop", "reason": str(exc)})  # fmt: skip
+    else:
+        services.add_event(db, s.id, "emergency_stop", {"by": who.username})
     record_audit(db, who.username, "session_emergency_stop", f"session/{s.id}")
-    return SessionOut.model_validate(s)
+    if not ended:
+        db.expire_all()
+        if session_or_404(db, session_id).status not in ENDED_STATUSES:
+            _end_here(db, s.id, "emergency_stopped", f"emergency stop by {who.username}")
+    return _fresh(db, session_id)
+
+
+def _running_or_409(db: DbSession, session_id: int) -> TrainingSession:
+    s = session_or_404(db, session_id)
+    if s.status != "running":
+        raise HTTPException(409, f"session is {s.status}, not running")
+    return s
+
+
+@router.post("/{session_id}/pause", responses={**_CONFLICT, **UNAVAILABLE})
+def pause_session(
+    session_id: SessionId, db: DbSession, who: WritePrincipal, station: StationDep
+) -> SessionOut:
+    """Pause a running session: the arm holds still and the pass's clock stops."""
+    s = _running_or_409(db, session_id)
+    try:
+        anyio.from_thread.run(station.pause, s.id, who.username)
+    except StationUnavailableError as exc:
+        raise HTTPException(503, str(exc)) from None
+    record_audit(db, who.username, "session_pause", f"session/{s.id}")
+    return _fresh(db, session_id)
+
+
+@router.post("/{session_id}/resume", responses={**_CONFLICT, **UNAVAILABLE})
+def resume_session(
+    session_id: SessionId, db: DbSession, who: WritePrincipal, station: StationDep
+) -> SessionOut:
+    """Resume a paused session (also one the station paused when its dashboard was lost)."""
+    s = _running_or_409(db, session_id)
+    try:
+        anyio.from_thread.run(station.resume, s.id, who.username)
+    except StationUnavailableError as exc:
+        raise HTTPException(503, str(exc)) from None
+    record_audit(db, who.username, "session_resume", f"session/{s.id}")
+    return _fresh(db, session_id)
 
 
 @router.get("/{session_id}/trials")

@@ -12,11 +12,13 @@ Mode = Literal["open-loop", "closed-loop"]
 
 
 class SessionCreate(InModel):
-    """Plan a session for a patient: mode and task path (e.g. circle, co-ptp, sine1)."""
+    """Plan a session for a patient: mode, task path (circle, co-ptp, sine1, sine2) and the
+    number of passes over it."""
 
     patient_id: int = Field(ge=1)
     mode: Mode
     path: str = Field(pattern=r"^[a-z0-9_-]{1,64}$", examples=["circle"])
+    passes: int = Field(default=1, ge=1, le=20, description="Passes over the path")
     options: dict[str, str | int | float | bool] = Field(default_factory=dict, max_length=32)
 
 
@@ -29,6 +31,8 @@ class SessionOut(OutModel):
     mode: str
     path: str
     status: str
+    planned_passes: int
+    end_reason: str
     started_at: UtcDatetime | None
     ended_at: UtcDatetime | None
     created_at: UtcDatetime
@@ -51,12 +55,16 @@ class TrialMetricsOut(OutModel):
 
 
 class TrialOut(OutModel):
-    """A trial with its metrics (None while running)."""
+    """A pass (trial) with its true status and its metrics (None while running, or when the
+    pass could not be scored). ``t_start``, ``t_end``: seconds since the session start."""
 
     id: int
     index: int
     path: str
     status: str
+    end_reason: str
     started_at: UtcDatetime | None
     ended_at: UtcDatetime | None
+    t_start: float | None
+    t_end: float | None
     metrics: TrialMetricsOut | None

@@ -1,4 +1,4 @@
-"""Writing to and reading the append-only audit log from the API."""
+"""The append-only audit log: every service that changes or exports patient data writes here."""
 
 from __future__ import annotations
 

@@ -1,0 +1,150 @@
+"""``myoreach bench soak``: a long closed-loop session through the real processes, on a
+machine kept busy on purpose, and what it cost.
+
+:class:`LoadGenerator` starts ``n`` busy-loop processes (bounded: each stops by itself after
+its deadline, even if nobody stops it), the station's processes run a session as
+``myoreach session`` does (:func:`myoreach.live.session_runner.run_session`), and a
+:class:`MemoryProbe` samples every station process's resident memory. The report gives the
+peer link losses, the end-to-end latency (sensor sends an EMG chunk → the robot applies the
+intent), the EMG the sensor sent against the EMG stored, and each process's memory growth.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import multiprocessing as mp
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Final
+
+import psutil
+
+from myoreach.live.session_runner import SessionRequest, run_session
+
+#: Processes of the station, by the sub-command in their command line.
+ROLES: Final[dict[str, str]] = {
+    "relay": "relay",
+    "robot-process": "robot",
+    "host-process": "host",
+    "recorder-process": "recorder",
+    "virtual-patient": "sensor",
+}
+
+
+def _spin(deadline: float) -> None:
+    """Burn one core until ``deadline`` (monotonic [s])."""
+    x = 0
+    while time.monotonic() < deadline:
+        x += 1
+
+
+class LoadGenerator:
+    """``n`` busy-loop processes for at most ``max_s`` [s] (a context manager).
+
+    Args:
+        n: processes (each keeps one core busy).
+        max_s: each stops by itself after this long [s].
+    """
+
+    def __init__(self, n: int, max_s: float) -> None:
+        if n < 0 or not max_s > 0:
+            raise ValueError("n must be >= 0 and max_s > 0")
+        self.n = n
+        self.max_s = max_s
+        self._procs: list[mp.process.BaseProcess] = []
+
+    def __enter__(self) -> LoadGenerator:
+        ctx = mp.get_context("spawn")
+        deadline = time.monotonic() + self.max_s
+        for _ in range(self.n):
+            proc = ctx.Process(target=_spin, args=(deadline,), daemon=True)
+            proc.start()
+            self._procs.append(proc)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for proc in self._procs:
+            proc.terminate()
+        for proc in self._procs:
+            proc.join(5)
+        self._procs = []
+
+
+@dataclass
+class MemoryProbe:
+    """Resident memory of this process's station children, sampled every ``period_s``."""
+
+    period_s: float = 5.0
+    samples: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
+    """role → [(monotonic time [s], RSS [MiB])]."""
+
+    async def run(self) -> None:
+        me = psutil.Process()
+        while True:
+            now = time.monotonic()
+            for child in me.children(recursive=True):
+                try:
+                    cmd = " ".join(child.cmdline())
+                    rss = child.memory_info().rss / 2**20
+                except (psutil.NoSuchProcess, psutil.AccessDenied):
+                    continue
+                role = next((r for k, r in ROLES.items() if f" {k}" in f" {cmd} "), None)
+                if role is not None:
+                    self.samples.setdefault(role, []).append((now, rss))
+            await asyncio.sleep(self.period_s)
+
+    def growth(self, warm_up_s: float) -> dict[str, dict[str, float]]:
+        """Per role: RSS after ``warm_up_s`` [s], at the end, and the growth [MiB]."""
+        out = {}
+        for role, xs in self.samples.items():
+            t0 = xs[0][0]
+            settled = [m for t, m in xs if t - t0 >= warm_up_s] or [xs[-1][1]]
+            out[role] = {"start_mib": settled[0], "end_mib": settled[-1],
+                         "growth_mib": settled[-1] - settled[0]}  # fmt: skip
+        return out
+
+
+async def run_soak(
+    minutes: float,
+    load: int,
+    mode: str,
+    path: str,
+    data_dir: Path,
+    database_url: str,
+    say: Callable[[str], None],
+) -> dict[str, Any]:
+    """One session of ``minutes`` under ``load`` busy processes; the soak's figures."""
+    seconds = 60.0 * minutes
+    req = SessionRequest(mode=mode, path=path, duration=seconds, database_url=database_url,
+                         data_dir=data_dir)  # fmt: skip
+    probe = MemoryProbe(period_s=max(1.0, min(10.0, seconds / 30)))
+    with LoadGenerator(load, seconds + 600.0):
+        sampling = asyncio.create_task(probe.run())
+        try:
+            report = await run_session(req, say)
+        finally:
+            sampling.cancel()
+    sent = report.get("sensor", {}).get("samples_sent")
+    lat = report.get("latency_ms", {})
+    return {
+        "minutes": minutes,
+        "load_processes": load,
+        "status": report.get("status"),
+        "pass_status": report.get("pass_status"),
+        "peer_link_losses": report.get("peer_link_losses"),
+        "relay_peers_timed_out": report.get("relay_peers_timed_out"),
+        "journal_lost": report.get("journal_lost"),
+        "latency_ms": {"p50": lat.get("p50"), "p99": lat.get("p99")},
+        "emg_samples_sent": sent,
+        "emg_samples_stored": report.get("emg_samples_recorded"),
+        "emg_samples_spanned": report.get("emg_samples_spanned"),
+        "data_gaps": report.get("data_gaps"),
+        "host_gaps": report.get("host", {}).get("gaps"),
+        "intents_applied": report.get("intents_applied"),
+        "intents_sent": report.get("intents_sent"),
+        "memory": probe.growth(warm_up_s=min(30.0, seconds / 4)),
+        "session_id": report.get("session_id"),
+        "metrics": report.get("metrics"),
+    }

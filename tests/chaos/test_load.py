@@ -1,0 +1,43 @@
+"""A closed-loop session on a machine kept busy on purpose (five busy-loop processes per
+core, started and stopped by the test): no spurious link loss, no EMG lost, every intent on
+time. The 10-minute version is ``myoreach bench soak --minutes 10``."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+
+import pytest
+
+from myoreach.live.soak import LoadGenerator, run_soak
+
+pytestmark = pytest.mark.slow
+
+
+def test_load_generator_is_bounded() -> None:
+    import time
+
+    import psutil
+
+    with LoadGenerator(2, max_s=1.0) as load:
+        pids = [proc.pid for proc in load._procs]
+        assert all(psutil.pid_exists(pid) for pid in pids)
+        time.sleep(1.5)  # past its deadline each process stops by itself
+        assert all(not proc.is_alive() for proc in load._procs)
+    with pytest.raises(ValueError):
+        LoadGenerator(-1, 1.0)
+
+
+def test_a_session_under_full_load_loses_no_link_and_no_emg(tmp_path) -> None:
+    load = 5 * (os.cpu_count() or 1)
+    db = f"sqlite:///{tmp_path / 'soak.db'}"
+    r = asyncio.run(run_soak(1.0, load, "closed-loop", "circle", tmp_path, db, lambda _m: None))
+    print(r)
+    assert r["status"] == "completed" and r["pass_status"] == "completed"
+    assert r["peer_link_losses"] == 0 and r["relay_peers_timed_out"] == 0
+    assert r["journal_lost"] == 0 and r["data_gaps"] == 0 and r["host_gaps"] == 0
+    assert r["emg_samples_stored"] == r["emg_samples_spanned"] >= 60 * 2000
+    # what the sensor sent after the recorder closed the session (a chunk or two) aside
+    assert 0 <= r["emg_samples_sent"] - r["emg_samples_stored"] <= 200
+    assert r["latency_ms"]["p99"] < 200.0  # inside the robot's intent deadline
+    assert r["intents_applied"] >= 0.9 * 60 * 40
