@@ -384,7 +384,8 @@ class DashboardApp:
         if now - self._health_read > HEALTH_DT:
             self._health_read = now
             h = read_health(self.settings.data_dir)
-            self._health_line = h.message if h.state in ("degraded", "failed") else ""
+            line = h.message if h.state in ("degraded", "failed") else ""
+            self._health_line = line.removeprefix("station degraded: ")
         return "; ".join(x for x in (problem, self._health_line) if x)
 
     def _refresh(self) -> None:
@@ -415,8 +416,13 @@ class DashboardApp:
             }.get(self.runner.status, "Please wait")
             if cue_text is not None and self.runner.status not in ("running", "paused"):
                 message = cue_text
-            if state.safety == "emergency_stop":
+            stopped = state.safety == "emergency_stop"
+            if stopped:
                 message = "STOPPED - please wait for your therapist"
+            self.patient_screen.set_alarm(
+                "The robot is stopped. Please let go of the handle and wait for your therapist."
+                if stopped else None
+            )  # fmt: skip
             self.patient_screen.update(path, state.handle_xy, trail, message)
 
     def _refresh_tab(

@@ -2,10 +2,13 @@
 
 It shows no patient data: the camera looks straight down on the workspace (forward, +y, at
 the top of the screen, as the patient sees the table), with large markers and no controls.
+While an emergency or protective stop is latched, a red banner that cannot be dismissed
+says so on every patient-screen tab (:meth:`PatientScreen.set_alarm`).
 """
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 
 import numpy as np
@@ -39,19 +42,47 @@ class PatientScreen:
         )
         self.message = "Please wait"
         self._path_name: str | None = None
+        self.alarm: str | None = None
+        self._alarms: dict[int, viser.NotificationHandle] = {}
+        self._alarm_lock = threading.Lock()
         self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
 
     @property
     def port(self) -> int:
         """The TCP port it listens on."""
         return self.server.get_port()
 
-    @staticmethod
-    def _on_connect(client: viser.ClientHandle) -> None:
+    def _on_connect(self, client: viser.ClientHandle) -> None:
         cx, cy = (float(v) for v in WORKSPACE_CENTER)
         client.camera.up_direction = (0.0, 1.0, 0.0)
         client.camera.position = (cx, cy, CAMERA_HEIGHT)
         client.camera.look_at = (cx, cy, 0.0)
+        with self._alarm_lock:
+            if self.alarm is not None:
+                self._show_alarm(client, self.alarm)
+
+    def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        with self._alarm_lock:
+            self._alarms.pop(client.client_id, None)
+
+    def _show_alarm(self, client: viser.ClientHandle, text: str) -> None:
+        self._alarms[client.client_id] = client.add_notification(
+            "STOPPED", text, with_close_button=False, auto_close=False, color="red"
+        )
+
+    def set_alarm(self, text: str | None) -> None:
+        """Show ``text`` in a red banner on every tab (``None``: take it away)."""
+        with self._alarm_lock:
+            if text == self.alarm:
+                return
+            self.alarm = text
+            for handle in self._alarms.values():
+                handle.remove()
+            self._alarms = {}
+            if text is not None:
+                for client in self.server.get_clients().values():
+                    self._show_alarm(client, text)
 
     def update(
         self,

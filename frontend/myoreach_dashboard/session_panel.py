@@ -121,7 +121,8 @@ class SessionPanel:
         self._clinician_id = clinician_id
         self._actor = actor
         self._touch = touch
-        self._shown_results = -1
+        self._shown: tuple[int | None, int] = (None, 0)
+        """(session id, passes) whose metrics are shown; a new session's replace them."""
         gui = client.gui
         self.patient_label = gui.add_markdown("_No patient opened (Patients tab)._")
         self.mode = gui.add_dropdown("Mode", options=tuple(MODE_LABELS))
@@ -226,7 +227,6 @@ class SessionPanel:
             source=SOURCE_LABELS[self.source.value],  # type: ignore[arg-type]
             actor=self._actor,
         )
-        self._shown_results = 0
         self.metrics.content = ""
         self.runner.start(plan)
 
@@ -260,6 +260,13 @@ class SessionPanel:
             why = f" ({r.pause_reason})"
         elif status == "finished" and r.end_reason:
             why = f" ({r.end_reason})"
+        gaps = r.gaps() if isinstance(r, StationSessionRunner) else []
+        gap_line = ""
+        if gaps:
+            lost = sum(g.duration_s for g in gaps)
+            gap_line = (f"  \n**Data not recorded: {len(gaps)} gap(s), {lost:.2f} s of EMG** "
+                        f"(last at t = {gaps[-1].t:.1f} s; stored with the session and marked "
+                        "in its export)")  # fmt: skip
         n_plan = r.plan.n_trials if r.plan is not None else 1
         current = min(n_done + (status in ("running", "paused")), n_plan)
         self.status.content = (
@@ -267,12 +274,13 @@ class SessionPanel:
             f" · progress {100 * progress:.0f} %  \n"
             f"Cursor x = {x:+.3f} m, y = {y:+.3f} m  \n"
             f"Intent: **{state.intent} {DIRECTION_NAMES[state.intent]}** · safety: {safety}  \n"
-            f"Joints q [rad]: {' '.join(f'{v:+.2f}' for v in state.q)}"
+            f"Joints q [rad]: {' '.join(f'{v:+.2f}' for v in state.q)}{gap_line}"
         )
         self.probabilities.content = probabilities_bar(state.probabilities, state.intent)
         self.emg_plot.data = emg
-        if self._shown_results >= 0 and len(r.results) > self._shown_results and r.plan:
-            self._shown_results = len(r.results)
+        shown = (r.session_id, len(r.results))
+        if r.results and shown != self._shown and r.plan:
+            self._shown = shown
             detail = self.records.detail(r.plan.patient_id)
             previous = [t for t in detail.trials if t.session_id != r.session_id]
             last = r.results[-1]

@@ -87,6 +87,12 @@ class StationSessionRunner:
             return None
         return got[1]
 
+    def gaps(self) -> list[p.DataGap]:
+        """The data gaps the station stored for this session (EMG that went missing)."""
+        if self.session_id is None:
+            return []
+        return [g for g in self.station.gaps if g.session_id == self.session_id]
+
     def station_problem(self) -> str:
         """Why the station cannot run a session now (empty: it can): its link is down or a
         station process is missing."""

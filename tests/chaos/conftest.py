@@ -228,39 +228,44 @@ def station(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UpStation]:
             lines.put(raw.decode(errors="replace").rstrip())
 
     threading.Thread(target=read, daemon=True).start()
-    deadline = time.monotonic() + 400
-    while not any("Ctrl-C stops everything" in x for x in seen):
-        assert proc.poll() is None, "\n".join(seen)
-        assert time.monotonic() < deadline, "\n".join(seen)
-        with contextlib.suppress(queue.Empty):
-            seen.append(lines.get(timeout=0.5))
-    children = psutil.Process(proc.pid).children(recursive=True)
-    made = subprocess.run(
-        [script, "user", "create", "--username", "dr.chaos", "--role", "clinician",
-         "--password-stdin"],
-        input=PASSWORD + "\n", text=True, capture_output=True, env=env, timeout=60,
-    )  # fmt: skip
-    assert made.returncode == 0, made.stderr
-    api = httpx.Client(base_url=f"http://127.0.0.1:{api_port}", timeout=30)
-    _log_in(api, "dr.chaos", PASSWORD)
-    patients = api.get("/api/v1/patients").json()["items"]
-    (vp,) = [x for x in patients if x["code"] == "VIRTUAL-1"]
-    watcher = Watcher(f"ws://127.0.0.1:{relay_port}")
-    up = UpStation(proc, data, db, api, f"http://127.0.0.1:{dash_port}/",
-                   f"http://127.0.0.1:{screen_port}/", f"ws://127.0.0.1:{relay_port}",
-                   vp["id"], watcher, seen)  # fmt: skip
+    up: UpStation | None = None
+    children: list[psutil.Process] = []
+    try:  # also when the start-up fails: never leave a station behind
+        deadline = time.monotonic() + 400
+        while not any("Ctrl-C stops everything" in x for x in seen):
+            assert proc.poll() is None, "\n".join(seen)
+            assert time.monotonic() < deadline, "\n".join(seen)
+            with contextlib.suppress(queue.Empty):
+                seen.append(lines.get(timeout=0.5))
+        children = psutil.Process(proc.pid).children(recursive=True)
+        made = subprocess.run(
+            [script, "user", "create", "--username", "dr.chaos", "--role", "clinician",
+             "--password-stdin"],
+            input=PASSWORD + "\n", text=True, capture_output=True, env=env, timeout=60,
+        )  # fmt: skip
+        assert made.returncode == 0, made.stderr
+        api = httpx.Client(base_url=f"http://127.0.0.1:{api_port}", timeout=30)
+        _log_in(api, "dr.chaos", PASSWORD)
+        patients = api.get("/api/v1/patients").json()["items"]
+        (vp,) = [x for x in patients if x["code"] == "VIRTUAL-1"]
+        watcher = Watcher(f"ws://127.0.0.1:{relay_port}")
+        up = UpStation(proc, data, db, api, f"http://127.0.0.1:{dash_port}/",
+                       f"http://127.0.0.1:{screen_port}/", f"ws://127.0.0.1:{relay_port}",
+                       vp["id"], watcher, seen)  # fmt: skip
 
-    def drain() -> None:  # keep the supervisor's lines for failure messages
-        while True:
-            seen.append(lines.get())
+        def drain() -> None:  # keep the supervisor's lines for failure messages
+            while True:
+                seen.append(lines.get())
 
-    threading.Thread(target=drain, daemon=True).start()
-    try:
+        threading.Thread(target=drain, daemon=True).start()
         up.wait_ok(120)
         yield up
     finally:
-        watcher.close()
-        api.close()
+        if up is not None:
+            up.watcher.close()
+            up.api.close()
+        if not children and proc.poll() is None:
+            children = psutil.Process(proc.pid).children(recursive=True)
         proc.send_signal(signal.SIGINT)
         try:
             proc.wait(90)
@@ -277,3 +282,14 @@ def fresh_login(station: UpStation) -> UpStation:
     _log_in(station.api, "dr.chaos", PASSWORD)
     station.wait_ok()
     return station
+
+
+def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config,
+                                  items: list[pytest.Item]) -> None:
+    """The one ``myoreach up`` serves the tests that use it; they run last, so the station
+    is stopped before anything else runs and the other chaos tests run on a machine that
+    is busy only with what they start themselves."""
+    def uses_station(item: pytest.Item) -> bool:
+        return "station" in getattr(item, "fixturenames", ())
+
+    items.sort(key=uses_station)  # stable: every other test keeps its place

@@ -75,6 +75,7 @@ def test_two_sessions_with_a_stop_in_pass_2_then_estop_banner_reset_and_degraded
     artifacts = Path(__file__).resolve().parents[2] / "test-artifacts" / "chaos"
     artifacts.mkdir(parents=True, exist_ok=True)
     page = open_session_tab(browser, st)
+    choose(page, "Path", "co-ptp")  # long passes: a headless software-GL page reacts slowly
     field(page, "Trials").fill("3")
     field(page, "Trials").press("Tab")
     page.get_by_role("button", name="Start session").click()
@@ -84,21 +85,24 @@ def test_two_sessions_with_a_stop_in_pass_2_then_estop_banner_reset_and_degraded
     assert page.get_by_role("button", name="Move arm to centre").is_disabled()
     assert not page.get_by_role("button", name="Stop session").is_disabled()
     sid = max(st.watcher.session)
+    page.get_by_text("Pass metrics").wait_for()  # pass 1 ended: its stored metrics are shown
+    page.get_by_text(re.compile(r"pass 2 of 3")).wait_for()
     until(lambda: (s := st.watcher.session.get(sid)) and s.trial == 1
           and s.trial_status == "running" and s.progress > 0.15, 120,
           "pass 2 does not run")  # fmt: skip
-    page.get_by_text("Pass metrics").wait_for()
-    page.get_by_text(re.compile(r"pass 2 of 3")).wait_for()
-    page.get_by_role("button", name="Stop session").click()
+    stop = page.get_by_role("button", name="Stop session")
+    assert stop.is_enabled()
+    stop.click(force=True)  # a real click; Playwright's stability polling takes seconds here
     page.get_by_text("Session: finished").wait_for()
-    page.get_by_text("Pass metrics (stopped)").wait_for()
     page.screenshot(path=artifacts / "01_stopped_in_pass_2.png")
+    page.get_by_text("Pass metrics (stopped)").wait_for()
     trials = st.trials(sid)
     assert [(t["index"], t["status"]) for t in trials] == [(0, "completed"), (1, "stopped")]
     assert st.session_row(sid)["status"] == "stopped"
 
     # the second session of the morning, right after: closed loop, one pass to its end
     choose(page, "Mode", "closed loop (isotonic)")
+    choose(page, "Path", "circle")
     field(page, "Trials").fill("1")
     field(page, "Trials").press("Tab")
     page.get_by_role("button", name="Start session").click()
@@ -108,7 +112,9 @@ def test_two_sessions_with_a_stop_in_pass_2_then_estop_banner_reset_and_degraded
     page.get_by_text("Session: finished").wait_for(timeout=150_000)
     assert st.session_row(sid2)["status"] == "completed"
     assert [t["status"] for t in st.trials(sid2)] == ["completed"]
-    # the previous mean counts completed passes only: 1 of the circle in open loop
+    # the new session's stored metrics replace the last session's, next to the previous
+    # mean of the completed passes of the same path and mode only
+    page.get_by_text("(circle, closed-loop)").wait_for()
     page.get_by_text(re.compile(r"Previous mean \(n=\d+\)")).wait_for()
 
     # an e-stop from one tab: a red banner on every tab and on the patient screen
@@ -118,13 +124,14 @@ def test_two_sessions_with_a_stop_in_pass_2_then_estop_banner_reset_and_degraded
     page.get_by_role("button", name="EMERGENCY STOP", exact=True).click()
     for p in (page, other):
         p.get_by_text("EMERGENCY STOP LATCHED").wait_for()
-    screen.get_by_text("STOPPED").first.wait_for()
+    screen.get_by_text("STOPPED", exact=True).wait_for()  # a red banner, not dismissable
     page.screenshot(path=artifacts / "02_estop_banner.png")
     assert page.get_by_role("button", name="Start session").is_disabled()
     before = cursor(page)
     page.get_by_role("button", name="Reset emergency stop").click()
     page.get_by_text("EMERGENCY STOP LATCHED").wait_for(state="detached")
     other.get_by_text("EMERGENCY STOP LATCHED").wait_for(state="detached")
+    screen.get_by_text("STOPPED", exact=True).wait_for(state="detached")
     assert cursor(page) == pytest.approx(before, abs=1e-3)  # the reset moved nothing
 
     # a crashed host: the tabs say the station is degraded until it is back

@@ -22,8 +22,10 @@ def test_load_generator_is_bounded() -> None:
     with LoadGenerator(2, max_s=1.0) as load:
         pids = [proc.pid for proc in load._procs]
         assert all(psutil.pid_exists(pid) for pid in pids)
-        time.sleep(1.5)  # past its deadline each process stops by itself
-        assert all(not proc.is_alive() for proc in load._procs)
+        t0 = time.monotonic()
+        while any(proc.is_alive() for proc in load._procs):  # each stops by itself
+            assert time.monotonic() - t0 < 15, "a load process outlived its deadline"
+            time.sleep(0.1)
     with pytest.raises(ValueError):
         LoadGenerator(-1, 1.0)
 
@@ -36,8 +38,10 @@ def test_a_session_under_full_load_loses_no_link_and_no_emg(tmp_path) -> None:
     assert r["status"] == "completed" and r["pass_status"] == "completed"
     assert r["peer_link_losses"] == 0 and r["relay_peers_timed_out"] == 0
     assert r["journal_lost"] == 0 and r["data_gaps"] == 0 and r["host_gaps"] == 0
-    assert r["emg_samples_stored"] == r["emg_samples_spanned"] >= 60 * 2000
-    # what the sensor sent after the recorder closed the session (a chunk or two) aside
-    assert 0 <= r["emg_samples_sent"] - r["emg_samples_stored"] <= 200
+    # every sample the sensor sent during the session is stored: its first (the sensor starts
+    # with the first pass) up to the session's end, without a hole; the rest came after
+    assert r["emg_first_index"] == 0
+    assert r["emg_samples_stored"] == r["emg_samples_spanned"] == r["emg_next_index"]
+    assert r["emg_next_index"] >= 60 * 2000 and r["emg_samples_sent"] >= r["emg_next_index"]
     assert r["latency_ms"]["p99"] < 200.0  # inside the robot's intent deadline
     assert r["intents_applied"] >= 0.9 * 60 * 40

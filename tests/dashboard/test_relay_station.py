@@ -370,3 +370,22 @@ def test_be_the_patient_end_to_end(live_station: str, station_dir: tuple[Path, s
     # it went sideways, not mostly forward/back
     assert abs(dy_right) < abs(dx_right)
     assert end is not None and end.session_id == sid and end.status == "emergency_stopped"
+
+
+def test_the_runner_names_the_data_gaps_of_its_session(session_factory):
+    """A gap the station's recorder announced is listed for its session only."""
+    from myoreach_dashboard.records import PatientRecords
+    from myoreach_dashboard.station_runner import StationSessionRunner
+
+    st = RelayStation("ws://127.0.0.1:9", TOKEN)
+    try:
+        runner = StationSessionRunner(st, PatientRecords(session_factory))
+        assert runner.gaps() == []
+        for sid in (4, 5):
+            st._take(p.DataGap(session_id=sid, stream="emg", first_index=100, n_samples=300,
+                               t=2.0, duration_s=0.15))  # fmt: skip
+        runner.session_id = 5
+        (gap,) = runner.gaps()
+        assert (gap.session_id, gap.n_samples) == (5, 300)
+    finally:
+        st.close()

@@ -216,8 +216,14 @@ def test_the_host_and_the_robot_have_a_bounded_time_to_answer():
         await cond.on_host_status(p.HostStatus(session_id=3, state="error", patient_id=1,
                                                message="no trained model"))  # fmt: skip
         results["error"] = store.finished[-1]
-        cond, store, _, clock = make(host=False)
+        cond, store, out, clock = make(host=False)  # no host yet: it has time to join
         await cond.start()
+        assert cond.active and "connect" in cond.state().trial_status
+        cond.on_peer_joined("host")  # a (restarted) host joins: it is told of the session
+        assert isinstance(out[-1], p.SessionStart) and out[-1].session_id == 3
+        assert out[-1].t_mono == 1000.0 and cond.t0 == 1000.0  # the copy; time 0 unchanged
+        clock.t += HOST_READY_S + 1
+        await cond.tick()
         results["nohost"] = store.finished[-1]
         cond, store, _, clock = make()
         await cond.on_host_status(p.HostStatus(session_id=3, state="ready", patient_id=1,
@@ -234,7 +240,7 @@ def test_the_host_and_the_robot_have_a_bounded_time_to_answer():
     r = asyncio.run(go())
     assert r["host"][0] == "interrupted" and "not ready" in r["host"][1]
     assert r["error"][0] == "interrupted" and "no trained model" in r["error"][1]
-    assert r["nohost"][0] == "interrupted" and "no host" in r["nohost"][1]
+    assert r["nohost"][0] == "interrupted" and "not ready" in r["nohost"][1]
     (status, why), pass_status = r["start"]
     assert status == "interrupted" and "start" in why and pass_status == "interrupted"
     assert r["refused"][0] == "interrupted" and "stop latched" in r["refused"][1]

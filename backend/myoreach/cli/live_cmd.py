@@ -330,7 +330,8 @@ def up(
 
     plan = UpPlan(LiveSettings(), mode, path, api_port, dashboard_port)
     try:
-        reason = asyncio.run(run_up_until_signal(plan, lambda m: _err.print(m)))
+        # whole lines (no wrapping at the terminal's width): they are read by people and logs
+        reason = asyncio.run(run_up_until_signal(plan, lambda m: _err.print(m, soft_wrap=True)))
     except KeyboardInterrupt:
         reason = None
     except (UpError, ChildStartError) as exc:
@@ -429,8 +430,10 @@ def bench_soak_cmd(
     typer.echo(f"latency sensor -> robot: p50 {lat['p50']:.1f} ms, p99 {lat['p99']:.1f} ms "
                "(intent deadline 200 ms)")
     typer.echo(f"EMG samples: sent {r['emg_samples_sent']}, stored {r['emg_samples_stored']} "
-               f"(spanning {r['emg_samples_spanned']}), gaps {r['data_gaps']}, host gaps "
-               f"{r['host_gaps']}")
+               f"= source samples {r['emg_first_index']}..{r['emg_next_index']} (spanning "
+               f"{r['emg_samples_spanned']}), gaps {r['data_gaps']}, host gaps "
+               f"{r['host_gaps']}; sent after the session ended: "
+               f"{(r['emg_samples_sent'] or 0) - (r['emg_next_index'] or 0)}")
     typer.echo(f"intents: sent {r['intents_sent']}, applied {r['intents_applied']}")
     for role, m in sorted(r["memory"].items()):
         typer.echo(f"memory {role:9s} {m['start_mib']:7.1f} -> {m['end_mib']:7.1f} MiB "

@@ -34,6 +34,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Final, Literal, Protocol
 
+import msgspec
+
 from myoreach.live import protocol as p
 from myoreach.services.sessions import PassOutcome
 from myoreach.tasks import PathTracker, TaskPath, get_path
@@ -169,9 +171,15 @@ class SessionConductor:
     # ------------------------------------------------------------ inputs
 
     async def start(self) -> None:
-        """The session begins: wait for the host (or fail at once without one)."""
+        """The session begins: wait for the host's models (a host that is not connected yet,
+        e.g. restarting, has :data:`HOST_READY_S` to join and load them)."""
         if not self._host_alive():
-            await self._end_session("interrupted", "no host (classifier) is connected")
+            self.trial_status = "waiting for the classifier to connect"
+
+    def on_peer_joined(self, role: str) -> None:
+        """A host that joins while the session waits for one is told of the session."""
+        if role == "host" and self.phase == "waiting_host" and self.active:
+            self._publish(msgspec.structs.replace(self.plan))  # a copy: the plan keeps time 0
 
     async def on_host_status(self, msg: p.HostStatus) -> None:
         """The host's models for this session: ready starts the first pass."""

@@ -37,6 +37,16 @@ def run_until_signal(main: Coroutine[Any, Any, None]) -> None:
         asyncio.run(wrapper())
 
 
+#: The line a station process prints once it is on the relay (the supervisor waits for it).
+READY_LINE = "on the relay"
+
+
+async def say_ready(peer: Peer) -> None:
+    """Print :data:`READY_LINE` once ``peer`` is connected (the supervisor's readiness)."""
+    await peer.wait_connected(timeout=3600.0)
+    print(f"{peer.role} {READY_LINE}", flush=True)
+
+
 def make_peer(settings: LiveSettings, role: p.Role, topics: tuple[str, ...], **kw: Any) -> Peer:
     """A peer of ``role`` for the relay of ``settings``."""
     return Peer(
@@ -61,6 +71,7 @@ async def robot_main(settings: LiveSettings, mode: str) -> None:
     service = RobotService(peer, station)
     async with asyncio.TaskGroup() as tg:
         tg.create_task(peer.run())
+        tg.create_task(say_ready(peer))
         tg.create_task(service.run())
 
 
@@ -95,6 +106,7 @@ async def host_main(settings: LiveSettings, patient_id: int | None = None) -> No
     try:
         async with asyncio.TaskGroup() as tg:
             tg.create_task(peer.run())
+            tg.create_task(say_ready(peer))
             tg.create_task(service.run())
     finally:
         engine.dispose()
@@ -185,6 +197,7 @@ async def virtual_sensor_main(
 
     async with asyncio.TaskGroup() as tg:
         tg.create_task(peer.run())
+        tg.create_task(say_ready(peer))
         follower = tg.create_task(follow())
         await started.wait()
         sent = await stream_source(source, peer, chunk_samples=50, realtime=True)
@@ -235,6 +248,7 @@ async def recorder_main(settings: LiveSettings) -> None:
     try:
         async with asyncio.TaskGroup() as tg:
             tg.create_task(peer.run())
+            tg.create_task(say_ready(peer))
             tg.create_task(recorder.run())
     finally:
         engine.dispose()

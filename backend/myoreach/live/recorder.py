@@ -255,7 +255,9 @@ class StationRecorder:
         elif isinstance(msg, p.Intent):
             rec.add_intent(msg)
         elif isinstance(msg, p.PeerStatus):
-            if not msg.alive and msg.role in _WATCHED_ROLES:
+            if msg.alive:
+                cond.on_peer_joined(msg.role)
+            elif msg.role in _WATCHED_ROLES:
                 rec.add_event("peer_lost", {"role": msg.role, "name": msg.name},
                               rec.session_time(msg.t_mono))  # fmt: skip
                 await cond.on_peer_lost(msg.role, msg.name, msg.t_mono)

@@ -46,6 +46,10 @@ class RecordingCounters:
     """Messages that could not become rows (a malformed EMG payload)."""
     duplicates: int = 0
     """EMG chunks received twice (kept once)."""
+    emg_first_index: int = -1
+    """The source's index of the first stored sample (-1: none yet)."""
+    emg_next_index: int = -1
+    """The source's index after the last stored sample."""
 
 
 @dataclass
@@ -147,6 +151,9 @@ class SessionRecording:
             )
         t_first = clock.time_of(msg.first_index)
         clock.next_index = msg.first_index + n
+        if self.counters.emg_first_index < 0:
+            self.counters.emg_first_index = msg.first_index
+        self.counters.emg_next_index = clock.next_index
         self._rows.append(
             make_emg_chunk(samples, seq=self._chunk_seq, t0=t_first, fs=msg.fs,
                            session_id=self.session_id)

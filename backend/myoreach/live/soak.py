@@ -6,7 +6,9 @@ its deadline, even if nobody stops it), the station's processes run a session as
 ``myoreach session`` does (:func:`myoreach.live.session_runner.run_session`), and a
 :class:`MemoryProbe` samples every station process's resident memory. The report gives the
 peer link losses, the end-to-end latency (sensor sends an EMG chunk → the robot applies the
-intent), the EMG the sensor sent against the EMG stored, and each process's memory growth.
+intent), the EMG the sensor sent against the EMG stored (by the source's sample indices:
+the stored range, and what was sent after the session ended), and each process's memory
+growth.
 """
 
 from __future__ import annotations
@@ -127,6 +129,7 @@ async def run_soak(
         finally:
             sampling.cancel()
     sent = report.get("sensor", {}).get("samples_sent")
+    rec = report.get("recorder", {})
     lat = report.get("latency_ms", {})
     return {
         "minutes": minutes,
@@ -140,6 +143,8 @@ async def run_soak(
         "emg_samples_sent": sent,
         "emg_samples_stored": report.get("emg_samples_recorded"),
         "emg_samples_spanned": report.get("emg_samples_spanned"),
+        "emg_first_index": rec.get("emg_first_index"),
+        "emg_next_index": rec.get("emg_next_index"),
         "data_gaps": report.get("data_gaps"),
         "host_gaps": report.get("host", {}).get("gaps"),
         "intents_applied": report.get("intents_applied"),

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from myoreach.api.accounts import FIRST_ADMIN_PASSWORD_FILE
+from myoreach.live.processes import READY_LINE
 from myoreach.live.settings import LiveSettings
 from myoreach.live.station_health import ChildHealth, write_health
 from myoreach.live.supervisor import Supervisor
@@ -110,12 +111,17 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
         say("starting relay")
         await sup.start("relay", ["relay"], ready_line="relay listening")
         say("starting robot, host, virtual patient, recorder")
-        await sup.start("robot", ["robot-process", "--mode", plan.mode])
-        # each session's patient comes with its session_start; the virtual patient's models
-        # are preloaded (first session without a wait, lazy imports warmed)
-        await sup.start("host", ["host-process", "--patient-id", str(patient_id)])
-        await sup.start("sensor", ["virtual-patient", "--path", plan.path, "--wait-for-trial"])
-        await sup.start("recorder", ["recorder-process"])
+        # each is "running" once it is on the relay (also after a restart), not before
+        children = (
+            ("robot", ["robot-process", "--mode", plan.mode]),
+            # each session's patient comes with its session_start; the virtual patient's
+            # models are preloaded (first session without a wait, lazy imports warmed)
+            ("host", ["host-process", "--patient-id", str(patient_id)]),
+            ("sensor", ["virtual-patient", "--path", plan.path, "--wait-for-trial"]),
+            ("recorder", ["recorder-process"]),
+        )
+        for name, args in children:
+            await sup.start(name, args, ready_line=READY_LINE, timeout=120.0)
         say("starting API and dashboard")
         await sup.start("api", ["api"], command=root)
         dash = await sup.start(
@@ -133,8 +139,8 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
             "log in with a clinician account; create one with\n"
             "  myoreach user create --username NAME --role clinician --password-stdin"
         )
-        say(f"logs: {sup.log_dir}; health: {s.data_dir / 'run' / 'station.json'}; "
-            "Ctrl-C stops everything")  # fmt: skip
+        say(f"logs: {sup.log_dir}; health: {s.data_dir / 'run' / 'station.json'}")
+        say("Ctrl-C stops everything")
         await sup.supervise()
     finally:
         # the recorder first: it closes a running session as stopped with the station

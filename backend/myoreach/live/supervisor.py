@@ -178,6 +178,9 @@ class Supervisor:
                             child.ready = line.decode(errors="replace").strip()
                             break
             except TimeoutError as exc:
+                with contextlib.suppress(ProcessLookupError):  # a hung child is not left
+                    os.killpg(proc.pid, signal.SIGKILL)
+                await proc.wait()
                 raise ChildStartError(f"{name} not ready in {timeout} s: see {log_path}") from exc
             child.drain = asyncio.create_task(_copy_to_log(proc.stdout, log_path))
         return child
@@ -261,6 +264,8 @@ class Supervisor:
             self._say(f"{name} exited (code {code}): restarting in {wait:g} s")
             await asyncio.sleep(wait)
             assert child.spec is not None
+            child.state = "starting"
+            self._changed()
             try:
                 new = await self._launch(name, child.spec, fresh_log=False)
             except ChildStartError as exc:
