@@ -233,8 +233,9 @@ def tag_station(db: Session, session_id: int, **info: Any) -> None:
 def finish_session(db: Session, session_id: int, status: str, *, reason: str = "") -> bool:
     """End the session with ``status`` (once: an ended session keeps its first end).
 
-    Passes still ``running`` end ``interrupted`` (a session that ends with a pass open did
-    not let it finish). Whoever asked for a stop audits the request.
+    A pass still ``running`` ends ``interrupted`` (a session that ends with a pass open did
+    not let it finish), scored from its stored robot samples. Whoever asked for a stop
+    audits the request.
 
     Returns:
         Whether this call ended it (``False``: it had already ended).
@@ -247,14 +248,15 @@ def finish_session(db: Session, session_id: int, status: str, *, reason: str = "
     s = session_or_error(db, session_id)
     if s.status in ENDED_STATUSES:
         return False
+    running = select(Trial).where(Trial.session_id == s.id, Trial.status == "running")
+    for trial in list(db.scalars(running)):
+        t, xy = stored_trajectory(db, s.id, trial.t_start, None)
+        t_end = float(t[-1]) if t.size else float(trial.t_start or 0.0)
+        why = reason or f"the session ended ({status})"
+        end_pass(db, s.id, trial.index, "interrupted", t_end=t_end, reason=why, t=t, xy=xy)
     s.status = status
     s.ended_at = _now()
     s.end_reason = reason[:255]
-    running = select(Trial).where(Trial.session_id == s.id, Trial.status == "running")
-    for trial in db.scalars(running):
-        trial.status = "interrupted"
-        trial.ended_at = s.ended_at
-        trial.end_reason = trial.end_reason or f"the session ended ({status})"[:255]
     db.commit()
     return True
 
@@ -387,12 +389,6 @@ def close_abandoned(
     for s in list(db.scalars(select(TrainingSession).where(TrainingSession.status == "running"))):
         if station_id is not None and (s.station or {}).get("station_id") != station_id:
             continue
-        for trial in list(s.trials):
-            if trial.status != "running":
-                continue
-            t, xy = stored_trajectory(db, s.id, trial.t_start, None)
-            t_end = float(t[-1]) if t.size else float(trial.t_start or 0.0)
-            end_pass(db, s.id, trial.index, "interrupted", t_end=t_end, reason=reason, t=t, xy=xy)
         finish_session(db, s.id, "interrupted", reason=reason)
         closed.append(int(s.id))
     return closed
