@@ -156,6 +156,7 @@ class RobotStation:
         mujoco.mj_forward(self.model, self.data)
         self.t = 0.0
         self._n_steps = 0
+        self._t_skipped = 0.0
         self._intent_stamp = -math.inf
         self._estop = False
         self._protective = False
@@ -358,7 +359,7 @@ class RobotStation:
         """One 2 ms MuJoCo step with the current actuator commands; advances the clock."""
         mujoco.mj_step(self.model, self.data)
         self._n_steps += 1
-        self.t = self._n_steps * CONTROL_DT
+        self.t = self._n_steps * CONTROL_DT + self._t_skipped
 
     def control(self) -> None:
         """Sense, run the controller and the safety limits, set the actuators (no physics)."""
@@ -428,6 +429,24 @@ class RobotStation:
             arm[2] * force[0] - arm[0] * force[2],
             arm[0] * force[1] - arm[1] * force[0],
         )
+
+    def skip_to(self, t: float) -> float:
+        """Let the clock jump to ``t`` [s] without simulating the time in between.
+
+        For a simulation that fell behind real time (its process did not get the CPU): the
+        time it could not simulate is not replayed in a burst, the arm's state is kept as
+        it was, and everything timed on the clock (the intent deadline, blends) sees the
+        time pass, so an intent that aged meanwhile turns into rest.
+
+        Returns:
+            The time skipped [s] (0 if ``t`` is not ahead of the clock).
+        """
+        if not math.isfinite(t):
+            raise InvalidCommandError(f"time must be finite, got {t!r}")
+        skipped = max(0.0, t - self.t)
+        self._t_skipped += skipped
+        self.t += skipped
+        return skipped
 
     def step_until(self, t: float) -> None:
         """Step until the station clock reaches ``t`` [s] (no-op if already there)."""

@@ -100,6 +100,15 @@ class Station:
         self.conductor.publish(p.TrialStart(session_id=sid, index=index, path="circle",
                                             start_x=xy[0], start_y=xy[1]))  # fmt: skip
 
+    async def begin_pass(self, sid: int) -> p.RobotState:
+        """Start session ``sid`` and its pass 0 where the handle is; the state once the pass
+        runs."""
+        start = await latest_state(self.dash)
+        self.start(sid)
+        self.trial(sid, 0, (start.x, start.y))
+        running, _ = await state_where(self.dash, lambda m: m.trial == 0)
+        return running
+
     def stop(self) -> None:
         for t in self.tasks.values():
             t.cancel()
@@ -162,10 +171,7 @@ def test_a_lost_station_recorder_holds_the_arm_until_the_next_session(live_setti
         async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
             st = Station(relay, station, tg)
             await st.ready()
-            start = await latest_state(st.dash)
-            st.start(6)
-            st.trial(6, 0, (start.x, start.y))
-            await state_where(st.dash, lambda m: m.trial == 0)
+            await st.begin_pass(6)
             await push(st.host, n=8)
             st.tasks["conductor"].cancel()  # the recorder (the session service) dies
             held, _ = await state_where(st.dash, lambda m: bool(m.held))
@@ -290,10 +296,7 @@ def test_the_arm_rests_within_0_3_s_when_the_relay_dies(live_settings):
         async with relay.running(), asyncio.TaskGroup() as tg:
             st = Station(relay, station, tg)
             await st.ready()
-            start = await latest_state(st.dash)
-            st.start(12)
-            st.trial(12, 0, (start.x, start.y))
-            await state_where(st.dash, lambda m: m.trial == 0)
+            await st.begin_pass(12)
             pushing = tg.create_task(push(st.host, n=400))
             await asyncio.sleep(1.0)
             assert station.state().speed > 0.02  # moving when the relay dies
@@ -312,3 +315,40 @@ def test_the_arm_rests_within_0_3_s_when_the_relay_dies(live_settings):
     rest_after, held = asyncio.run(go())
     assert rest_after is not None and rest_after <= 0.3, rest_after
     assert "relay" in held
+
+
+def test_a_robot_process_that_lost_the_cpu_skips_the_time_instead_of_replaying_it(
+    live_settings,
+):
+    """The robot's event loop is frozen for 1 s mid-pass (what a busy machine or a stopped
+    process does to it). It does not then simulate that second in one burst, which would
+    starve its own loop (no state published, intents queued for seconds): it skips it, and
+    the arm, whose intent aged past the deadline meanwhile, is at rest."""
+    import time
+
+    from myoreach.live.robot_service import MAX_CATCH_UP_S
+    from myoreach_sim.station import RobotStation
+
+    station = RobotStation()
+
+    async def go():
+        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
+            st = Station(relay, station, tg)
+            await st.ready()
+            await st.begin_pass(21)
+            await push(st.host, n=20)
+            assert station.state().speed > 0.02
+            steps = station._n_steps
+            time.sleep(1.0)  # the whole process (its event loop) gets no CPU for 1 s
+            after, _ = await state_where(st.dash, lambda m: m.t_state > time.monotonic() - 0.2)
+            lag = st.service.station_time(time.monotonic()) - station.t
+            simulated = (station._n_steps - steps) * 0.002
+            counters = st.service.counters
+            st.stop()
+            return after, lag, simulated, counters
+
+    after, lag, simulated, counters = asyncio.run(go())
+    assert counters.overruns >= 1 and counters.skipped_s >= 1.0 - 2 * MAX_CATCH_UP_S
+    assert simulated < 1.0  # the frozen second was not replayed step by step
+    assert lag < 0.5  # the clock is back with real time
+    assert after.intent_cls == 0 and math.hypot(after.vx, after.vy) < 0.05

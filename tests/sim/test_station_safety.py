@@ -403,3 +403,32 @@ def test_a_hold_ignores_intents_until_released_and_is_not_latched():
     station.set_hold(False)
     moving = drive(station, 3, 1.0)
     assert moving[-1].speed > 0.05 and not station.estopped
+
+
+def test_a_skipped_stretch_of_time_ages_the_intent_and_replays_nothing() -> None:
+    """``skip_to`` (a simulation that fell behind real time): the clock jumps, the arm is
+    where it was, the intent it was following has aged past the deadline, so the next
+    control period stops it; a skip backwards or to a non-finite time changes nothing."""
+    from myoreach_sim.safety import LIMIT_STALE_INTENT
+
+    station = RobotStation()
+    drive(station, 3, 0.5)
+    moving = station.state()
+    assert moving.speed > 0.02
+    t, xy, steps = station.t, station.position[:2].copy(), station._n_steps
+    assert station.skip_to(t + 0.5) == pytest.approx(0.5)
+    assert station.t == pytest.approx(t + 0.5)
+    assert station._n_steps == steps  # nothing simulated
+    np.testing.assert_array_equal(station.position[:2], xy)
+    station.step_until(station.t + 0.004)
+    assert LIMIT_STALE_INTENT in station.state().limits  # 0.5 s old: past the 200 ms deadline
+    station.step_until(station.t + 0.5)
+    assert station.state().speed < 1e-3
+    before = station.t
+    assert station.skip_to(before - 1.0) == 0.0 and station.t == before
+    with pytest.raises(InvalidCommandError):
+        station.skip_to(math.nan)
+    assert station.t == before
+    # steps after a skip keep the clock on the control grid offset by the skip
+    station.step()
+    assert station.t == pytest.approx(before + 0.002)

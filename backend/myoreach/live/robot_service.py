@@ -2,7 +2,9 @@
 
 The station runs in real time on the monotonic clock: every ``tick_s`` the commands and
 intents received since the last tick are handed to the station and it is stepped (500 Hz
-control) up to now, in a worker thread so the event loop keeps serving heartbeats. The
+control) up to now, in a worker thread so the event loop keeps serving heartbeats. A tick
+catches up at most :data:`MAX_CATCH_UP_S` of simulated time; a process that did not get the
+CPU for longer skips the rest instead of replaying it (``overruns``). The
 station's clock never restarts while the process runs, so the state's ``t_state`` (the
 monotonic time a state refers to) is one time base with every other process's. An
 intent's ``t_mono`` (when the host produced it) becomes its station stamp, so the station's
@@ -61,6 +63,13 @@ START_REFUSED: Final[str] = (
 #: Longest wait for the arm to come to rest before a session's mode switch is refused [s].
 MODE_WAIT_S: Final[float] = 3.0
 
+#: The most simulated time one control tick catches up [s]. A robot process that did not
+#: get the CPU for longer (a busy machine, a frozen process) does not replay the missed
+#: time in one burst, which would starve its own event loop (late states, late intents,
+#: a growing backlog): the station's clock skips the rest
+#: (:meth:`~myoreach_sim.station.RobotStation.skip_to`), counted in ``overruns``.
+MAX_CATCH_UP_S: Final[float] = 0.05
+
 #: A command the worker thread applies to the station: ``(done, reply)``; not done = try
 #: again next tick (and keep the commands after it waiting).
 _Command = Callable[[RobotStation], tuple[bool, p.Message | None]]
@@ -78,6 +87,10 @@ class RobotCounters:
     host_lost: int = 0
     holds: int = 0
     states_published: int = 0
+    overruns: int = 0
+    """Control ticks that found the simulation more than :data:`MAX_CATCH_UP_S` behind."""
+    skipped_s: float = 0.0
+    """Simulated time skipped by those ticks [s]."""
     latency_ms: list[float] = field(default_factory=list)
     """Per applied intent: EMG chunk sent by the sensor -> intent handed to the controller."""
 
@@ -124,6 +137,8 @@ class RobotService:
         self.counters = RobotCounters()
         self._t0 = time.monotonic() - station.t
         self._pending: list[tuple[int, float, float, int, float]] = []
+        """Intents received since the last tick: (class, t_mono [s], intensity, seq, the
+        sensor's stamp of their EMG [s, monotonic])."""
         self._commands: deque[_Command] = deque()
         self._urgent: deque[_Command] = deque()
         """Commands applied before any other, never kept waiting (e-stop, hold)."""
@@ -160,11 +175,10 @@ class RobotService:
             msg = await self.peer.recv()
             if isinstance(msg, p.Intent):
                 c.intents_received += 1
-                stamp = self.station_time(msg.t_mono)
-                if self.station_time(time.monotonic()) - stamp > deadline:
+                if time.monotonic() - msg.t_mono > deadline:
                     c.intents_stale += 1
                 sent = msg.stamps.get("emg_sent", msg.t_mono)
-                self._pending.append((msg.cls, stamp, msg.intensity, msg.seq, sent))
+                self._pending.append((msg.cls, msg.t_mono, msg.intensity, msg.seq, sent))
             elif isinstance(msg, p.Estop):
                 self._estop()
             elif isinstance(msg, p.PeerStatus) and not msg.alive:
@@ -323,6 +337,9 @@ class RobotService:
         commands still waiting and the replies to publish."""
         st = self.station
         c = self.counters
+        if t - st.t > MAX_CATCH_UP_S:
+            c.overruns += 1
+            c.skipped_s += st.skip_to(t - MAX_CATCH_UP_S)
         replies: list[p.Message] = []
         while commands:
             done, reply = commands[0](st)
@@ -345,7 +362,8 @@ class RobotService:
             c.intents_outside_pass += len(pending)
             pending = []
             rest = True
-        for cls, stamp, intensity, seq, sent in pending:
+        for cls, t_mono, intensity, seq, sent in pending:
+            stamp = self.station_time(t_mono)
             try:
                 st.submit_intent(cls, stamp, intensity)
             except InvalidCommandError:
