@@ -21,4 +21,5 @@ def live_settings(tmp_path) -> LiveSettings:
         heartbeat_s=0.05,
         heartbeat_timeout_s=0.6,
         queue_size=64,
+        realtime_nice=0,  # a process main run in the test runner leaves its priority alone
     )

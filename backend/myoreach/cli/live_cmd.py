@@ -56,6 +56,9 @@ def relay(
         _fail(str(exc), code=2)
 
     async def main() -> None:
+        from myoreach.live.processes import realtime_priority
+
+        realtime_priority(settings)
         async with server.running():
             typer.echo(f"relay listening on {server.url}", err=False)
             await asyncio.Future()

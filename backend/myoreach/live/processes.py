@@ -47,6 +47,13 @@ async def say_ready(peer: Peer) -> None:
     print(f"{peer.role} {READY_LINE}", flush=True)
 
 
+def realtime_priority(settings: LiveSettings) -> None:
+    """A time-critical process asks for its CPU priority (and logs what it got)."""
+    from myoreach.live.priority import set_nice
+
+    print(set_nice(settings.realtime_nice), flush=True)
+
+
 def make_peer(settings: LiveSettings, role: p.Role, topics: tuple[str, ...], **kw: Any) -> Peer:
     """A peer of ``role`` for the relay of ``settings``."""
     return Peer(
@@ -66,6 +73,7 @@ async def robot_main(settings: LiveSettings, mode: str) -> None:
     from myoreach_sim.controller import Mode
     from myoreach_sim.station import RobotStation, StationConfig
 
+    realtime_priority(settings)
     station = await asyncio.to_thread(RobotStation, StationConfig(mode=Mode(mode)))
     peer = make_peer(settings, "robot", SUBSCRIPTIONS, name="ur5-sim")
     service = RobotService(peer, station)
@@ -92,6 +100,7 @@ async def host_main(settings: LiveSettings, patient_id: int | None = None) -> No
     from myoreach.live.patient_models import PatientPipelines
     from myoreach.storage import make_engine
 
+    realtime_priority(settings)
     config = HostConfig(preprocess=_preprocess_config(settings))
     engine = make_engine(settings.database_url)
     patients = PatientPipelines(engine, settings.data_dir / "models", config)
@@ -141,6 +150,7 @@ async def virtual_sensor_main(
     from myoreach.patient.virtual_patient import VirtualPatient
     from myoreach.tasks import get_path
 
+    realtime_priority(settings)
     grid = await asyncio.to_thread(load_or_build_grid, grid_cache(settings))
     manual = ManualInput(enabled=False)
     patient = VirtualPatient(

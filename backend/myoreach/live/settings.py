@@ -31,6 +31,8 @@ class LiveSettings(Settings):
             package writes into ``data_dir``.
         station_id: name of this station in the sessions it records; a restarted recorder
             closes the sessions of its station that a crash left running.
+        realtime_nice: nice value the time-critical processes (relay, robot, host, sensor)
+            ask for at start-up (:mod:`myoreach.live.priority`; 0 = the normal priority).
     """
 
     relay_host: str = "127.0.0.1"
@@ -47,6 +49,7 @@ class LiveSettings(Settings):
     journal_max_lag_s: float = Field(default=60.0, gt=0.0)
     lsl_config: str = ""
     station_id: str = Field(default="main", min_length=1, max_length=64)
+    realtime_nice: int = Field(default=-10, ge=-20, le=0)
 
     @property
     def relay_url(self) -> str:

@@ -177,6 +177,8 @@ class Supervisor:
                         if ready_line in line.decode(errors="replace"):
                             child.ready = line.decode(errors="replace").strip()
                             break
+                        with log_path.open("ab") as f:  # what it said before: to its log
+                            f.write(line)
             except TimeoutError as exc:
                 with contextlib.suppress(ProcessLookupError):  # a hung child is not left
                     os.killpg(proc.pid, signal.SIGKILL)
