@@ -81,6 +81,13 @@ class MemoryProbe:
     period_s: float = 5.0
     samples: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
     """role → [(monotonic time [s], RSS [MiB])]."""
+    t_session: float | None = None
+    """When the session started (monotonic [s]): growth is counted from then, not from
+    the processes' start-up (imports, models), which takes long on a busy machine."""
+
+    def session_started(self) -> None:
+        """Mark the session's start (now)."""
+        self.t_session = time.monotonic()
 
     async def run(self) -> None:
         me = psutil.Process()
@@ -98,10 +105,11 @@ class MemoryProbe:
             await asyncio.sleep(self.period_s)
 
     def growth(self, warm_up_s: float) -> dict[str, dict[str, float]]:
-        """Per role: RSS after ``warm_up_s`` [s], at the end, and the growth [MiB]."""
+        """Per role: RSS ``warm_up_s`` [s] after the session's start (the first sample
+        without a start mark), at the end, and the growth [MiB]."""
         out = {}
         for role, xs in self.samples.items():
-            t0 = xs[0][0]
+            t0 = self.t_session if self.t_session is not None else xs[0][0]
             settled = [m for t, m in xs if t - t0 >= warm_up_s] or [xs[-1][1]]
             out[role] = {"start_mib": settled[0], "end_mib": settled[-1],
                          "growth_mib": settled[-1] - settled[0]}  # fmt: skip
@@ -122,10 +130,16 @@ async def run_soak(
     req = SessionRequest(mode=mode, path=path, duration=seconds, database_url=database_url,
                          data_dir=data_dir)  # fmt: skip
     probe = MemoryProbe(period_s=max(1.0, min(10.0, seconds / 30)))
+
+    def said(message: str) -> None:
+        if message.startswith("pass:"):  # the session is on (run_session's own line)
+            probe.session_started()
+        say(message)
+
     with LoadGenerator(load, seconds + 600.0):
         sampling = asyncio.create_task(probe.run())
         try:
-            report = await run_session(req, say)
+            report = await run_session(req, said)
         finally:
             sampling.cancel()
     sent = report.get("sensor", {}).get("samples_sent")
@@ -149,6 +163,8 @@ async def run_soak(
         "host_gaps": report.get("host", {}).get("gaps"),
         "intents_applied": report.get("intents_applied"),
         "intents_sent": report.get("intents_sent"),
+        "robot_overruns": report.get("robot", {}).get("overruns"),
+        "robot_skipped_s": report.get("robot", {}).get("skipped_s"),
         "memory": probe.growth(warm_up_s=min(30.0, seconds / 4)),
         "session_id": report.get("session_id"),
         "metrics": report.get("metrics"),
