@@ -214,17 +214,27 @@ def test_be_the_patient_with_on_screen_arrows(
     page.get_by_text("Patient P-200").first.wait_for()
     page.get_by_role("tab", name="Session").click()
     choose(page, "Intent source", "manual (be the patient)")
-    choose(page, "Path", "sine2")
+    # CO-PTP starts at the centre and goes forward first: a push to the right can never
+    # finish the pass (which would hide the arrows) however late the browser clicks
+    choose(page, "Path", "co-ptp")
     page.get_by_role("button", name="Start session").click()
     page.get_by_text("Session: running").wait_for()
-    time.sleep(0.5)
     start = cursor(page)
     page.get_by_role("button", name="3 →").click()
-    time.sleep(1.0)
+    deadline = time.monotonic() + 60.0
+    while (moved := cursor(page))[0] < start[0] + 0.04:  # events, not sleeps
+        assert time.monotonic() < deadline, f"the cursor does not go right from {start}"
+        time.sleep(0.1)
+    assert moved[1] == pytest.approx(start[1], abs=5e-3)
     page.get_by_role("button", name="0 rest").click()
-    time.sleep(0.3)
-    moved = cursor(page)
-    assert moved[0] > start[0] + 0.04 and moved[1] == pytest.approx(start[1], abs=5e-3)
+    page.get_by_text("Intent: 0 rest").wait_for()
+    deadline = time.monotonic() + 60.0
+    while True:  # at rest the cursor comes to a stop (read-outs 0.5 s apart agree)
+        held = cursor(page)
+        time.sleep(0.5)
+        if cursor(page) == pytest.approx(held, abs=1e-3):
+            break
+        assert time.monotonic() < deadline, "the cursor does not stop at rest"
     page.screenshot(path=artifacts_dir / "08_be_the_patient.png")
     page.get_by_role("button", name="Stop session").click()
     page.get_by_text("Session: finished").wait_for()
