@@ -36,7 +36,7 @@ def test_no_patient_data_in_logs(
 
 
 def test_unexpected_error_is_a_plain_500(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    settings = ApiSettings(data_dir=tmp_path, jwt_secret="s" * 40)
+    settings = ApiSettings(data_dir=tmp_path, jwt_secret="s" * 40, allowed_hosts=["testserver"])
     app = create_app(settings)
 
     @app.get("/api/v1/boom")

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import math
+
 import httpx
 
 from myoreach.storage import ClassifierModel
@@ -214,3 +217,51 @@ def test_docs_served(live: LiveServer) -> None:
         == "/api/v1/auth/token"
     )
     assert "ErrorBody" in spec["components"]["schemas"]
+
+
+def test_a_calibration_must_hold_physical_values_and_a_refused_one_stores_nothing(
+    clin: httpx.Client,
+) -> None:
+    """MVC references are finite, positive volts (≤ 10 V); channel names are short plain
+    names. Each refusal is a 422 naming the field, and nothing is stored."""
+    pid = clin.post("/api/v1/patients", json={"code": "CAL-BAD"}).json()["id"]
+    path = f"/api/v1/patients/{pid}/calibrations"
+    names = ["biceps_brachii", "triceps_brachii"]
+    for bad in (math.nan, math.inf, -math.inf, 0.0, -1e-3, 11.0):
+        body = {"mvc": [1e-3, bad], "channel_names": names, "fs": 2000}
+        raw = json.dumps(body)  # NaN and Infinity as a careless client writes them
+        err = _err(clin.post(path, content=raw, headers={"Content-Type": "application/json"}), 422)
+        assert [d["loc"] for d in err["detail"]] == [["body", "mvc", "1"]], (bad, err)
+    for bad_name in ("x" * 65, "", "biceps<script>"):
+        body = {"mvc": [1e-3, 2e-3], "channel_names": [names[0], bad_name], "fs": 2000}
+        err = _err(clin.post(path, json=body), 422)
+        assert err["detail"][0]["loc"] == ["body", "channel_names", "1"]
+    assert clin.get(path).json() == []
+
+
+def test_every_answer_forbids_caching_and_sniffing(live: LiveServer, clin: httpx.Client) -> None:
+    pid = clin.post("/api/v1/patients", json={"code": "HDR-1"}).json()["id"]
+    with live.client() as anonymous:
+        answers = [
+            clin.get(f"/api/v1/patients/{pid}"),  # patient data
+            clin.get(f"/api/v1/patients/{pid + 999}"),  # 404
+            clin.post("/api/v1/patients", json={"code": ""}),  # 422
+            anonymous.get(f"/api/v1/patients/{pid}"),  # 401
+            anonymous.get("/api/v1/health"),
+        ]
+    assert [r.status_code for r in answers] == [200, 404, 422, 401, 200]
+    for r in answers:
+        assert r.headers["cache-control"] == "no-store", r.url
+        assert r.headers["x-content-type-options"] == "nosniff"
+        assert r.headers["x-frame-options"] == "DENY"
+        assert r.headers["referrer-policy"] == "no-referrer"
+
+
+def test_a_foreign_host_name_is_refused(live: LiveServer) -> None:
+    """DNS rebinding: a page of evil.example whose name resolves to 127.0.0.1 reaches the
+    port, but its requests carry its own Host, which the API refuses."""
+    port = httpx.URL(live.url).port
+    with live.client() as c:
+        assert c.get("/api/v1/health", headers={"Host": f"evil.example:{port}"}).status_code == 400
+        assert c.get("/api/v1/health", headers={"Host": f"localhost:{port}"}).status_code == 200
+        assert c.get("/api/v1/health").status_code == 200  # 127.0.0.1

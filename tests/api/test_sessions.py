@@ -238,3 +238,34 @@ def test_health_reports_the_station(live: LiveServer) -> None:
         body = c.get("/api/v1/health").json()
     assert body["status"] == "ok"
     assert body["station"]["state"] == "unknown" and body["station"]["processes"] == {}
+
+
+def test_session_options_are_bounded_and_finite_and_a_refused_plan_stores_nothing(
+    live: LiveServer, clin: httpx.Client
+) -> None:
+    """A NaN or an infinity would make the session's JSON export invalid; huge keys or
+    values would bloat every read of the session. Each is a 422 naming the option."""
+    import json
+    import math
+
+    pid = add_patient(live.db, "SES-OPT")
+    base = {"patient_id": pid, "mode": "open-loop", "path": "circle"}
+    bad_options = (
+        {"force_n": math.nan},
+        {"force_n": math.inf},
+        {"force_n": -math.inf},
+        {"force_n": 1e12},
+        {"k" * 1000: 1},  # (under the body limit, which answers 413 to a 100k key)
+        {"note": "x" * 20_000},
+        {"bad key!": 1},
+    )
+    for options in bad_options:
+        raw = json.dumps({**base, "options": options})  # NaN / Infinity written as such
+        r = clin.post("/api/v1/sessions", content=raw,
+                      headers={"Content-Type": "application/json"})  # fmt: skip
+        assert r.status_code == 422, (next(iter(options))[:20], r.text[:200])
+        assert all(d["loc"][:2] == ["body", "options"] for d in r.json()["error"]["detail"])
+    assert clin.get(f"/api/v1/patients/{pid}/sessions").json()["total"] == 0
+    ok = _plan(clin, pid, options={"force_n": 4.0, "assist": True, "note": "left arm", "n": 3})
+    assert ok["status"] == "planned"
+    assert clin.get(f"/api/v1/patients/{pid}/sessions").json()["total"] == 1

@@ -8,11 +8,13 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from myoreach.api.errors import install_error_handlers
 from myoreach.api.middleware import (
     AccessLogMiddleware,
     BodySizeLimitMiddleware,
+    SecurityHeadersMiddleware,
     UnhandledErrorMiddleware,
 )
 from myoreach.api.routers import audit, auth, health, models, patients, sessions
@@ -77,4 +79,9 @@ def create_app(settings: ApiSettings, station: StationClient | None = None) -> F
         )
     app.add_middleware(BodySizeLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(AccessLogMiddleware)
+    hosts = list(settings.allowed_hosts)
+    if settings.api_host not in ("0.0.0.0", "::", *hosts):
+        hosts.append(settings.api_host)
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=hosts)
+    app.add_middleware(SecurityHeadersMiddleware)  # outermost: every answer carries them
     return app

@@ -1,4 +1,5 @@
-"""ASGI middleware: request body size limit, and an access log without patient data."""
+"""ASGI middleware: request body size limit, an access log without patient data, and the
+security headers of every response."""
 
 from __future__ import annotations
 
@@ -108,6 +109,38 @@ class AccessLogMiddleware:
                 status["code"],
                 (time.perf_counter() - t0) * 1e3,
             )
+
+
+#: Headers every API response carries: patient data is never cached (by a browser, a
+#: proxy, or the back button of a shared clinic PC), never sniffed into another type,
+#: never framed, and no URL (with its ids) leaks to another site in a Referer.
+SECURITY_HEADERS: tuple[tuple[bytes, bytes], ...] = (
+    (b"cache-control", b"no-store"),
+    (b"x-content-type-options", b"nosniff"),
+    (b"x-frame-options", b"DENY"),
+    (b"referrer-policy", b"no-referrer"),
+)
+
+
+class SecurityHeadersMiddleware:
+    """Sets :data:`SECURITY_HEADERS` on every HTTP response (replacing the app's own)."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        names = {name for name, _ in SECURITY_HEADERS}
+
+        async def with_headers(msg: Message) -> None:
+            if msg["type"] == "http.response.start":
+                kept = [(k, v) for k, v in msg.get("headers", []) if k.lower() not in names]
+                msg["headers"] = kept + list(SECURITY_HEADERS)
+            await send(msg)
+
+        await self.app(scope, receive, with_headers)
 
 
 class UnhandledErrorMiddleware:

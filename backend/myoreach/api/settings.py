@@ -23,6 +23,10 @@ class ApiSettings(Settings):
             ``data_dir/jwt_secret`` (file mode 0600).
         token_lifetime_s: Lifetime of an access token [s] (default 15 min).
         cors_origins: Origins allowed by CORS (default none: CORS closed).
+        allowed_hosts: Host header values the API answers (the loopback names by default,
+            plus ``api_host`` when it is a specific address): a page of another site that
+            resolves its own name to 127.0.0.1 (DNS rebinding) is refused with 400.
+            ``["*"]`` turns the check off (behind a proxy that checks it).
         max_body_bytes: Largest accepted request body [bytes].
         login_free_failures: Failed logins per username or client before answers slow down.
         login_delay_base_s: First delay after the free failures [s]; doubles per failure.
@@ -37,6 +41,7 @@ class ApiSettings(Settings):
     jwt_secret: SecretStr | None = None
     token_lifetime_s: float = Field(default=900.0, gt=0.0)
     cors_origins: list[str] = Field(default_factory=list)
+    allowed_hosts: list[str] = Field(default_factory=lambda: ["127.0.0.1", "localhost"])
     max_body_bytes: int = Field(default=1_048_576, gt=0)
     login_free_failures: int = Field(default=3, ge=0)
     login_delay_base_s: float = Field(default=0.5, ge=0.0)

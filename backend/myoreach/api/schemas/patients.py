@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field
 
@@ -77,14 +77,20 @@ class PatientOut(OutModel):
     scores: list[ScoreOut]
 
 
+#: An MVC reference [V]: finite, positive, at most 10 V (sEMG amplitudes are µV to mV).
+MvcVolts = Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)]
+#: A channel (muscle) name.
+ChannelName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_. -]{1,64}$")]
+
+
 class CalibrationIn(InModel):
     """MVC of each channel [V], in the order of ``channel_names``; ``fs`` [Hz];
     ``estimated_channels``: the channels whose MVC was estimated, not measured (default none)."""
 
-    mvc: list[float] = Field(min_length=1, max_length=64)
-    channel_names: list[str] = Field(min_length=1, max_length=64)
+    mvc: list[MvcVolts] = Field(min_length=1, max_length=64)
+    channel_names: list[ChannelName] = Field(min_length=1, max_length=64)
     fs: float = Field(gt=0, le=1e6, allow_inf_nan=False)
-    estimated_channels: list[str] = Field(default_factory=list, max_length=64)
+    estimated_channels: list[ChannelName] = Field(default_factory=list, max_length=64)
 
 
 class CalibrationOut(OutModel):

@@ -2,13 +2,24 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field
 
 from myoreach.api.schemas.common import InModel, OutModel, UtcDatetime
 
 Mode = Literal["open-loop", "closed-loop"]
+
+#: A session option's name.
+OptionKey = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")]
+#: A session option's value: a short text, a bounded integer, a finite bounded number or a
+#: flag (never NaN or infinity, which would make the session's JSON export invalid).
+OptionValue = (
+    bool
+    | Annotated[int, Field(ge=-(10**9), le=10**9)]
+    | Annotated[float, Field(ge=-1e9, le=1e9, allow_inf_nan=False)]
+    | Annotated[str, Field(max_length=1000)]
+)
 
 
 class SessionCreate(InModel):
@@ -19,7 +30,7 @@ class SessionCreate(InModel):
     mode: Mode
     path: str = Field(pattern=r"^[a-z0-9_-]{1,64}$", examples=["circle"])
     passes: int = Field(default=1, ge=1, le=20, description="Passes over the path")
-    options: dict[str, str | int | float | bool] = Field(default_factory=dict, max_length=32)
+    options: dict[OptionKey, OptionValue] = Field(default_factory=dict, max_length=32)
 
 
 class SessionOut(OutModel):
