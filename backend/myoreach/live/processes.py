@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import signal
+import sys
 from collections.abc import Coroutine
 from pathlib import Path
 from typing import Any
@@ -48,10 +49,11 @@ async def say_ready(peer: Peer) -> None:
 
 
 def realtime_priority(settings: LiveSettings) -> None:
-    """A time-critical process asks for its CPU priority (and logs what it got)."""
+    """A time-critical process asks for its CPU priority and logs what it got (on stderr,
+    the process's log: stdout carries the ready lines others wait for)."""
     from myoreach.live.priority import set_nice
 
-    print(set_nice(settings.realtime_nice), flush=True)
+    print(set_nice(settings.realtime_nice), file=sys.stderr, flush=True)
 
 
 def make_peer(settings: LiveSettings, role: p.Role, topics: tuple[str, ...], **kw: Any) -> Peer:
