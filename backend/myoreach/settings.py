@@ -35,6 +35,9 @@ class Settings(BaseSettings):
         return self
 
     def ensure_data_dir(self) -> Path:
-        """Create the data directory if needed and return it."""
-        self.data_dir.mkdir(parents=True, exist_ok=True)
+        """Create the data directory if needed, make it owner-only (0700, its files 0600,
+        this process's umask 077: :mod:`myoreach.private_files`) and return it."""
+        from myoreach.private_files import make_private
+
+        make_private(self.data_dir)
         return self.data_dir

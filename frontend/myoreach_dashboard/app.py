@@ -159,6 +159,7 @@ class DashboardApp:
     def start(self) -> None:
         """Open both servers and start the control and UI threads."""
         s = self.settings
+        s.ensure_data_dir()  # owner-only (0700 / 0600), fixed if looser
         self.server = viser.ViserServer(
             host=s.dashboard_host, port=s.dashboard_port, label="MyoReach", verbose=False
         )

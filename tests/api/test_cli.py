@@ -84,7 +84,7 @@ def test_jwt_secret_generated_once_with_mode_0600(tmp_path: Path) -> None:
     assert len(secret) >= 64 and path.read_text() == secret
     assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
     assert resolve_jwt_secret(ApiSettings(data_dir=tmp_path)) == secret
-    assert resolve_jwt_secret(ApiSettings(data_dir=tmp_path, jwt_secret="given")) == "given"
+    assert resolve_jwt_secret(ApiSettings(data_dir=tmp_path, jwt_secret="g" * 32)) == "g" * 32
 
 
 def test_api_settings_defaults(tmp_path: Path) -> None:

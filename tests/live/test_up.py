@@ -131,11 +131,17 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
         print(f"myoreach up ready in {startup_s:.1f} s")
         assert f"http://127.0.0.1:{dash_port}" in line
         _wait_line(lines, "Ctrl-C stops everything", 10, seen)
-        # first start: an admin account whose password is shown once and kept 0600
+        # first start: an admin account whose password is kept 0600, and not printed where
+        # the output is not a terminal (a service's log), only the file's place
         admin_file = tmp_path / "initial_admin_password"
         admin_password = admin_file.read_text().strip()
         assert oct(admin_file.stat().st_mode & 0o777) == "0o600"
-        assert any(f"password {admin_password}" in x for x in seen), seen
+        assert not any(admin_password in x for x in seen), seen
+        assert any(f"its password is in {admin_file}" in x for x in seen), seen
+        # the data directory and what the station wrote in it are the owner's only
+        assert oct(tmp_path.stat().st_mode & 0o777) == "0o700"
+        loose = [f for f in tmp_path.rglob("*") if f.is_file() and f.stat().st_mode & 0o077]
+        assert not loose, loose
         children = psutil.Process(up.pid).children(recursive=True)
         assert len(children) >= 7  # relay, robot, host, sensor, recorder, api, dashboard
 

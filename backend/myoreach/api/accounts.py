@@ -72,6 +72,7 @@ def ensure_first_admin(db: Session, settings: ApiSettings) -> str | None:
     password = secrets.token_urlsafe(12)
     path = Path(settings.ensure_data_dir()) / FIRST_ADMIN_PASSWORD_FILE
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    os.fchmod(fd, 0o600)  # a file left by an earlier install keeps no looser mode
     with os.fdopen(fd, "w") as f:
         f.write(password + "\n")
     create_account(db, passwords_for(settings), FIRST_ADMIN, "admin", password, actor="station")

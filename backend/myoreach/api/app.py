@@ -28,8 +28,8 @@ API_PREFIX = "/api/v1"
 
 
 def create_app(settings: ApiSettings, station: StationClient | None = None) -> FastAPI:
-    """Build the API app. The lifespan migrates the database to the latest schema, opens
-    the engine and disposes of it at shutdown.
+    """Build the API app. The lifespan makes the data directory owner-only, migrates the
+    database to the latest schema, opens the engine and disposes of it at shutdown.
 
     Args:
         settings: The API process settings.
@@ -38,6 +38,7 @@ def create_app(settings: ApiSettings, station: StationClient | None = None) -> F
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        await run_in_threadpool(settings.ensure_data_dir)  # owner-only, fixed if looser
         await run_in_threadpool(upgrade_database, settings.database_url)
         engine = make_engine(settings.database_url)
         app.state.session_factory = make_session_factory(engine)

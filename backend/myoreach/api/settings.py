@@ -6,11 +6,14 @@ import os
 import secrets
 from pathlib import Path
 
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, field_validator
 
 from myoreach.settings import Settings
 
 JWT_SECRET_FILE = "jwt_secret"
+
+#: Shortest signing key accepted [bytes] (HS256 wants a key as long as its hash, 32 bytes).
+MIN_JWT_SECRET_BYTES = 32
 
 
 class ApiSettings(Settings):
@@ -51,6 +54,16 @@ class ApiSettings(Settings):
     argon2_memory_kib: int = Field(default=65536, ge=8)
     argon2_parallelism: int = Field(default=4, ge=1)
 
+    @field_validator("jwt_secret")
+    @classmethod
+    def _long_enough(cls, v: SecretStr | None) -> SecretStr | None:
+        if v is not None and 0 < len(v.get_secret_value().encode()) < MIN_JWT_SECRET_BYTES:
+            raise ValueError(
+                f"the JWT secret must be at least {MIN_JWT_SECRET_BYTES} bytes (a short key "
+                "can be guessed offline from any token); leave it unset to have one generated"
+            )
+        return v
+
 
 def resolve_jwt_secret(settings: ApiSettings) -> str:
     """The JWT signing key: the configured one, else the one stored in ``data_dir``.
@@ -65,8 +78,11 @@ def resolve_jwt_secret(settings: ApiSettings) -> str:
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     except FileExistsError:
         secret = path.read_text().strip()
-        if not secret:
-            raise ValueError(f"JWT secret file {path} is empty; delete it to regenerate") from None
+        if len(secret.encode()) < MIN_JWT_SECRET_BYTES:
+            raise ValueError(
+                f"JWT secret file {path} holds fewer than {MIN_JWT_SECRET_BYTES} bytes; "
+                "delete it to regenerate"
+            ) from None
         return secret
     secret = secrets.token_urlsafe(64)
     with os.fdopen(fd, "w") as fh:

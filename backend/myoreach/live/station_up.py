@@ -131,10 +131,13 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
         say(dash.ready)
         say(f"REST API: http://127.0.0.1:{plan.api_port}/docs")
         if first_password is not None:
-            say(
-                f"first start: created the account 'admin' with password {first_password}\n"
-                f"  (shown once; also in {s.data_dir / FIRST_ADMIN_PASSWORD_FILE}, mode 0600)"
-            )
+            where = s.data_dir / FIRST_ADMIN_PASSWORD_FILE
+            if sys.stderr.isatty():  # a person reads it, not a service log
+                say(f"first start: created the account 'admin' with password {first_password}\n"
+                    f"  (shown once; also in {where}, mode 0600)")  # fmt: skip
+            else:
+                say(f"first start: created the account 'admin'; its password is in {where} "
+                    "(mode 0600; not printed, this output is not a terminal)")  # fmt: skip
         say(
             "log in with a clinician account; create one with\n"
             "  myoreach user create --username NAME --role clinician --password-stdin"
