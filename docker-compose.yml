@@ -1,6 +1,8 @@
 # The station as containers: one image, one command per service, one volume for the data
 # (SQLite database, model artifacts, logs). Set MYOREACH_STATION_TOKEN and
-# MYOREACH_JWT_SECRET in a .env file next to this one before `docker compose up`.
+# MYOREACH_JWT_SECRET (at least 32 bytes, e.g. `openssl rand -base64 48`) in a .env file
+# next to this one before `docker compose up`. The control-loop services (relay, robot,
+# host, virtual patient) may raise their CPU priority (nice -10): they get CAP_SYS_NICE.
 # Inside the compose network the relay binds all interfaces; ports are published on the
 # host's loopback only, as the processes do when run directly.
 x-myoreach: &myoreach
@@ -27,6 +29,7 @@ services:
   relay:
     <<: *myoreach
     command: ["relay"]
+    cap_add: [SYS_NICE]
     environment:
       <<: *env
       MYOREACH_RELAY_HOST: 0.0.0.0
@@ -34,12 +37,14 @@ services:
   robot:
     <<: *myoreach
     command: ["robot-process", "--mode", "open-loop"]
+    cap_add: [SYS_NICE]
     depends_on: [relay]
 
   host:
     <<: *myoreach
     # The patient whose registered L/M/R models classify the EMG stream.
     command: ["host-process", "--patient-id", "${MYOREACH_PATIENT_ID:-1}"]
+    cap_add: [SYS_NICE]
     depends_on:
       relay:
         condition: service_started
@@ -49,6 +54,7 @@ services:
   virtual-patient:
     <<: *myoreach
     command: ["virtual-patient", "--path", "circle", "--wait-for-trial"]
+    cap_add: [SYS_NICE]
     depends_on: [relay]
 
   recorder:
