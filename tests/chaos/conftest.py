@@ -170,10 +170,12 @@ class UpStation:
         )  # fmt: skip
 
     def rest_after(self, t0: float) -> float | None:
-        """Seconds from ``t0`` (monotonic) to the first robot state at rest after it."""
-        for t, m in list(self.watcher.states):
-            if t > t0 and math.hypot(m.vx, m.vy) < 1e-3:
-                return t - t0
+        """Seconds from ``t0`` (monotonic) to the first robot state at rest after it, by the
+        time the state refers to (``t_state``, the robot's CLOCK_MONOTONIC): when the arm was
+        at rest, not when this test's watcher thread got to read it."""
+        for _, m in list(self.watcher.states):
+            if m.t_state > t0 and math.hypot(m.vx, m.vy) < 1e-3:
+                return m.t_state - t0
         return None
 
     def moving(self) -> bool:

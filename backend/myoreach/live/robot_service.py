@@ -63,12 +63,13 @@ START_REFUSED: Final[str] = (
 #: Longest wait for the arm to come to rest before a session's mode switch is refused [s].
 MODE_WAIT_S: Final[float] = 3.0
 
-#: The most simulated time one control tick catches up [s]. A robot process that did not
-#: get the CPU for longer (a busy machine, a frozen process) does not replay the missed
-#: time in one burst, which would starve its own event loop (late states, late intents,
-#: a growing backlog): the station's clock skips the rest
+#: The most simulated time one control tick catches up [s]. A short scheduling hiccup is
+#: replayed, so the simulated arm keeps real time (a stop takes the time it takes); a robot
+#: process that did not get the CPU for longer (a busy machine, a frozen process) does not
+#: replay the missed time in one burst, which would starve its own event loop (late states,
+#: late intents, a growing backlog): the station's clock skips the rest
 #: (:meth:`~myoreach_sim.station.RobotStation.skip_to`), counted in ``overruns``.
-MAX_CATCH_UP_S: Final[float] = 0.05
+MAX_CATCH_UP_S: Final[float] = 0.2
 
 #: A command the worker thread applies to the station: ``(done, reply)``; not done = try
 #: again next tick (and keep the commands after it waiting).
