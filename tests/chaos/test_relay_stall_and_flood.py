@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import os
+import sys
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -15,6 +18,7 @@ from websockets.asyncio.client import connect
 
 from myoreach.live import protocol as p
 from myoreach.live.peer import Peer
+from myoreach.live.priority import set_nice
 from myoreach.live.relay import Relay
 from myoreach.live.settings import LiveSettings
 
@@ -43,10 +47,7 @@ async def stream(sensor: Peer, rate_hz: float, n: int) -> None:
     for i in range(n):
         sensor.publish(p.EmgChunk.from_array(CHUNK, source="t", fs=2000.0, first_index=50 * i,
                                              t_first=0.025 * i))  # fmt: skip
-        if rate_hz:
-            await asyncio.sleep(1 / rate_hz)
-        elif i % 64 == 0:
-            await asyncio.sleep(0)
+        await asyncio.sleep(1 / rate_hz)
 
 
 async def estop_latencies(relay: Relay, n: int, rest_s: float = 0.1) -> tuple[list[float], int]:
@@ -117,19 +118,59 @@ def test_a_stalled_lossless_subscriber_delays_nobody_and_is_cut_off(tmp_path) ->
     assert outbox < 100  # the sensor's frames never waited for anybody
 
 
+FLOODER = """
+import asyncio, sys
+import numpy as np
+from websockets.asyncio.client import connect
+from myoreach.live import protocol as p
+
+async def main(url: str, token: str) -> None:
+    chunk = np.zeros((50, 11), dtype=np.float32)
+    async with connect(url, ping_interval=None) as ws:
+        await ws.send(p.encode(p.Hello(role="sensor", token=token, name="flood", subscribe=[],
+                                       journal=False, timeout_s=10.0)))
+        print("flooding", flush=True)
+        i = 0
+        while True:  # as fast as the socket takes them
+            m = p.EmgChunk.from_array(chunk, source="t", fs=2000.0, first_index=50 * i,
+                                      t_first=0.025 * i)
+            m.seq, m.t_mono = i, p.now()
+            await ws.send(p.encode(m))
+            i += 1
+
+asyncio.run(main(sys.argv[1], sys.argv[2]))
+"""
+
+
+@contextlib.contextmanager
+def station_priority() -> Iterator[str]:
+    """This process at the relay's and the robot's nice value (``LiveSettings.realtime_nice``)
+    while the block runs, as they are in the station, then back. Yields the priority line."""
+    before = os.getpriority(os.PRIO_PROCESS, 0)
+    line = set_nice(LiveSettings().realtime_nice)
+    try:
+        yield line
+    finally:
+        os.setpriority(os.PRIO_PROCESS, 0, before)  # raising a nice value is always allowed
+
+
 def test_a_flooding_sensor_cannot_hold_the_estop_back(tmp_path) -> None:
-    """A sensor publishes EMG as fast as it can: the e-stop still arrives within 50 ms, the
-    journal stays within its bound, and a lossless subscriber that falls out of it is told
-    exactly which frames it lost."""
+    """A sensor process sends EMG as fast as its socket takes it: the e-stop still arrives
+    within 50 ms, the journal stays within its bound, and a lossless subscriber that falls out
+    of it is told exactly which frames it lost.
+
+    The flooder is its own process at the normal priority; the relay, the robot peer and the
+    dashboard peer run here at the station's real-time priority, as the relay and the robot
+    do in the station (``myoreach.live.priority``), so a busy machine measures the relay's
+    queues, not the kernel's share of one over-committed core.
+    """
 
     async def go():
         s = settings(tmp_path, journal_frames=2000, journal_bytes=4 << 20)
         async with Relay(s).running() as relay:
-            sensor = Peer(relay.url, "sensor", TOKEN, timeout_s=5, outbox_size=100_000)
             rec = Peer(relay.url, "recorder", TOKEN, subscribe=["emg"], timeout_s=10,
                        lossless=True, inbox_size=64)  # fmt: skip
-            tasks = [asyncio.create_task(x.run()) for x in (sensor, rec)]
-            await sensor.wait_connected()
+            tasks = [asyncio.create_task(rec.run())]
             await rec.wait_connected()
 
             async def slow_reader() -> None:  # a recorder that takes 2 ms per frame
@@ -138,10 +179,23 @@ def test_a_flooding_sensor_cannot_hold_the_estop_back(tmp_path) -> None:
                     await asyncio.sleep(0.002)
 
             tasks.append(asyncio.create_task(slow_reader()))
-            tasks.append(asyncio.create_task(stream(sensor, 0.0, 30_000)))
-            await asyncio.sleep(0.2)
-            lat, _ = await estop_latencies(relay, 30, rest_s=0.05)
-            journal = (len(relay.journal), relay.journal.bytes)
+            flooder = await asyncio.create_subprocess_exec(
+                sys.executable, "-c", FLOODER, relay.url, TOKEN, stdout=asyncio.subprocess.PIPE
+            )
+            try:
+                assert flooder.stdout is not None
+                async with asyncio.timeout(60):
+                    assert b"flooding" in await flooder.stdout.readline()
+                    while relay.counters.frames_in < 3000:  # the journal (2000) has overflowed
+                        await asyncio.sleep(0.05)
+                frames_before = relay.counters.frames_in
+                lat, _ = await estop_latencies(relay, 30, rest_s=0.05)
+                flood = relay.counters.frames_in - frames_before
+                journal = (len(relay.journal), relay.journal.bytes)
+                assert flooder.returncode is None, "the flooder stopped during the e-stops"
+            finally:
+                flooder.kill()
+                await flooder.wait()
             for _ in range(600):  # it hears of the gap once it has read what it holds
                 if rec.journal_gaps:
                     break
@@ -151,11 +205,14 @@ def test_a_flooding_sensor_cannot_hold_the_estop_back(tmp_path) -> None:
             await asyncio.gather(*tasks, return_exceptions=True)
             with contextlib.suppress(Exception):
                 await relay.stop()
-            return lat, journal, rec.journal_gaps, relay.counters
+            return lat, flood, journal, rec.journal_gaps, relay.counters
 
-    lat, (frames, size), gaps, counters = asyncio.run(go())
+    with station_priority() as priority:
+        lat, flood, (frames, size), gaps, counters = asyncio.run(go())
     p99 = float(np.percentile(lat, 99))
-    print(f"e-stop delivery during a flood: p50 {np.median(lat):.2f} ms, p99 {p99:.2f} ms")
-    assert len(lat) == 30 and p99 <= 50.0
+    print(f"e-stop delivery during a flood of {flood} chunks: p50 {np.median(lat):.2f} ms, "
+          f"p99 {p99:.2f} ms ({priority})")  # fmt: skip
+    assert flood > 1000, "the e-stops were not measured during a flood"
+    assert len(lat) == 30 and p99 <= 50.0, priority
     assert frames <= 2000 and size <= 4 << 20
     assert gaps > 0 and counters.journal_lost >= gaps  # the loss is known, not silent

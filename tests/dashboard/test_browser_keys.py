@@ -11,6 +11,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from myoreach_dashboard.app import DashboardApp
@@ -37,9 +38,13 @@ def _wait(predicate: Callable[[], bool], what: str, timeout: float = 10.0) -> No
         time.sleep(0.05)
 
 
-def _hold(page, keys: tuple[str, ...], dash: DashboardApp, intent: int, seconds: float) -> None:
-    """Hold ``keys`` for ``seconds``; the station must get ``intent`` while held and rest
-    after they are released."""
+def _hold(page, keys: tuple[str, ...], dash: DashboardApp, intent: int, metres: float) -> None:
+    """Hold ``keys`` until the handle has gone ``metres`` [m] from where it was when the station
+    got ``intent``; it must get ``intent`` while held and rest after they are released.
+
+    Distance, not a held time: on a busy machine a second of wall clock may be a few hundred
+    milliseconds of simulation, and the first of them are spent turning the arm's momentum.
+    """
     for k in keys:
         page.keyboard.down(k)
     _wait(lambda: dash.runner.manual_intent == intent, f"{keys} did not set intent {intent}")
@@ -47,11 +52,30 @@ def _hold(page, keys: tuple[str, ...], dash: DashboardApp, intent: int, seconds:
         lambda: dash.station.state().intent == intent,
         f"the station did not get {intent}: {dash.runner.status} {dash.station.state()}",
     )
-    time.sleep(seconds)
+    origin = dash.station.state().handle_xy.copy()
+    _wait(
+        lambda: float(np.hypot(*(dash.station.state().handle_xy - origin))) >= metres,
+        f"{keys} held: the handle did not go {metres} m from {origin}",
+        timeout=30.0,
+    )
     for k in keys:
         page.keyboard.up(k)
     _wait(lambda: dash.runner.manual_intent == 0, f"releasing {keys} did not rest")
-    time.sleep(0.3)  # the read-out refreshes at 10 Hz
+    _wait(lambda: dash.station.state().intent == 0, "the station did not rest")
+    _wait_still(page, dash)
+
+
+def _wait_still(page, dash: DashboardApp) -> None:
+    """Wait until the arm has stopped and the read-out (10 Hz) shows where it stopped."""
+
+    def settled() -> bool:
+        a = dash.station.state().handle_xy.copy()
+        time.sleep(0.2)
+        b = dash.station.state().handle_xy
+        shown = np.array(cursor(page))
+        return bool(np.hypot(*(b - a)) < 1e-4 and np.all(np.abs(shown - b) <= 6e-4))
+
+    _wait(settled, "the arm did not come to rest on the read-out", timeout=30.0)
 
 
 def test_script_html_escapes_the_handler() -> None:
@@ -96,14 +120,14 @@ def test_masked_password_and_arrow_keys_steer_the_station(
     page.mouse.click(200, 600)  # focus on the 3D view, whose camera also listens to arrows
     (client,) = app.server.get_clients().values()  # type: ignore[union-attr]
     camera = tuple(client.camera.position)
-    time.sleep(0.3)
+    _wait_still(page, app)
     start = cursor(page)
-    _hold(page, ("ArrowRight",), app, intent=3, seconds=1.0)
+    _hold(page, ("ArrowRight",), app, intent=3, metres=0.06)
     right = cursor(page)
     assert right[0] > start[0] + 0.04 and right[1] == pytest.approx(start[1], abs=5e-3)
     assert tuple(client.camera.position) == pytest.approx(camera), "the camera moved too"
 
-    _hold(page, ("ArrowUp", "ArrowLeft"), app, intent=8, seconds=1.0)
+    _hold(page, ("ArrowUp", "ArrowLeft"), app, intent=8, metres=0.08)
     diagonal = cursor(page)
     dx, dy = diagonal[0] - right[0], diagonal[1] - right[1]
     assert dx < -0.02 and dy > 0.02, (right, diagonal)  # forward-left (the arm is not isotropic)
