@@ -31,8 +31,10 @@ from sqlalchemy.orm import Session, sessionmaker
 from myoreach.live.settings import LiveSettings
 from myoreach.live.station_health import read_health
 from myoreach.patient import ActivationGrid
+from myoreach.services.login import LoginRefused
 from myoreach.storage import make_engine, make_session_factory
 from myoreach.tasks import TaskPath
+from myoreach_dashboard.accounts_panel import AccountsPanel
 from myoreach_dashboard.auth import ClientLogin, ClinicianAuthenticator
 from myoreach_dashboard.browser_script import install_browser_script
 from myoreach_dashboard.calibration import RegionModel
@@ -243,11 +245,15 @@ class DashboardApp:
 
         def attempt(_: object) -> None:
             clinician = self.authenticator.authenticate(
-                username.value, password.value, tab=f"tab:{ctx.client.client_id}"
+                username.value, password.value, tab=str(ctx.client.client_id)
             )
-            if clinician is None:
+            if clinician is None or isinstance(clinician, LoginRefused):
                 password.value = ""  # type: ignore[misc]  # viser's setter follows another def
-                message.content = "**Invalid username or password.**"
+                message.content = (
+                    "**Invalid username or password.**"
+                    if clinician is None
+                    else f"**Too many attempts: try again in {clinician.retry_after_s} s.**"
+                )
                 return
             ctx.login.log_in(clinician)
             self._show_dashboard(ctx)
@@ -263,7 +269,7 @@ class DashboardApp:
             gui.set_panel_label(f"MyoReach — {clinician.username}")
             self._add_estop(ctx)
             logout = gui.add_button("Log out")
-            logout.on_click(lambda _: self._logout(ctx, "Logged out."))
+            logout.on_click(lambda _: self._logout(ctx, "Logged out.", revoke=True))
             tabs = gui.add_tab_group()
 
             def opened(pid: int) -> None:
@@ -299,7 +305,18 @@ class DashboardApp:
                     station=self.station,
                     session_factory=self.session_factory,
                 )
-            install_browser_script(gui)  # arrow keys steer (idempotent per page)
+            masked: tuple[viser.GuiTextHandle, ...] = ()
+            if clinician.role == "admin":
+                with tabs.add_tab("Accounts"):
+                    accounts = AccountsPanel(
+                        client,
+                        self.session_factory,
+                        self.authenticator.gate.passwords,
+                        clinician.username,
+                        ctx.login.touch,
+                    )
+                    masked = accounts.password_fields
+            install_browser_script(gui, masked)  # arrow keys steer (idempotent per page)
             client.scene.set_up_direction("+z")
             client.scene.add_grid("/floor", width=2.0, height=2.0, cell_size=0.1)
             ctx.arm = Ur5Scene(client.scene, "/ur5")
@@ -313,8 +330,13 @@ class DashboardApp:
         if fitted:
             self.runner.set_chain(EmgChain(fitted, chain_config(self.settings.mains_hz)))
 
-    def _logout(self, ctx: ClientContext, notice: str) -> None:
+    def _logout(self, ctx: ClientContext, notice: str, revoke: bool = False) -> None:
+        """Show the log-in form again; ``revoke``: an explicit log-out, which ends every
+        token and dashboard log-in of the account (an idle time-out ends this tab only)."""
+        clinician = ctx.login.clinician
         ctx.login.log_out()
+        if revoke and clinician is not None:
+            self.authenticator.log_out(clinician)
         self._show_login(ctx, notice)
 
     # --- loops --------------------------------------------------------------------------------
@@ -439,6 +461,13 @@ class DashboardApp:
         if ctx.login.expired():
             self._logout(ctx, "Logged out after inactivity.")
             return None
+        clinician = ctx.login.clinician
+        if clinician is not None and ctx.login.check_due():
+            now = self.authenticator.still_authorized(clinician)
+            if now is None:
+                self._logout(ctx, "Your account was changed or logged out: please log in again.")
+                return None
+            ctx.login.clinician = now
         with ctx.lock:
             if ctx.banner is not None and banner != ctx.banner_html:
                 ctx.banner.content = banner

@@ -1,11 +1,12 @@
 """Clinician log-in for the dashboard: the API's accounts, password rules and throttling.
 
-A clinician logs in with the same account as on the REST API: the ``users`` table of
-:mod:`myoreach.storage`, checked with the API's :class:`~myoreach.api.security.Passwords`
-(argon2id; an unknown user costs one verification too), an inactive account refused, scopes
-from the role (:func:`~myoreach.api.security.grant_scopes`), repeated failures slowed down by
-the API's :class:`~myoreach.api.security.LoginThrottle`, and every attempt written to the
-audit log. :class:`ClientLogin` keeps one browser tab's log-in state and its idle clock.
+A clinician logs in with the same account as on the REST API, through the same
+:class:`~myoreach.services.login.LoginGate` rules (argon2id; lock-out after repeated failures
+decided before any hash; one check at a time per account; every attempt audited), an
+inactive account refused, scopes from the role. While logged in, each tab re-checks the
+account every few seconds (:meth:`ClinicianAuthenticator.still_authorized`): a deactivated,
+demoted or logged-out account loses the tab at once, as its API tokens do.
+:class:`ClientLogin` keeps one browser tab's log-in state and its idle clock.
 """
 
 from __future__ import annotations
@@ -14,13 +15,15 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from myoreach.api.security import LoginThrottle, Passwords, grant_scopes
+from myoreach.api.accounts import passwords_for
 from myoreach.api.settings import ApiSettings
-from myoreach.services.audit import record_audit
-from myoreach.storage import User
+from myoreach.services.accounts import account_of, authorize, revoke_tokens
+from myoreach.services.login import LoginGate, LoginRefused
+
+#: How often a logged-in tab re-checks its account (active, role, not revoked) [s].
+AUTHORITY_CHECK_S = 2.0
 
 #: Scopes the dashboard needs: reading patients and running sessions.
 REQUIRED_SCOPES: tuple[str, ...] = ("read", "write")
@@ -28,12 +31,14 @@ REQUIRED_SCOPES: tuple[str, ...] = ("read", "write")
 
 @dataclass(frozen=True)
 class Clinician:
-    """A logged-in account: database id, user name, role and granted API scopes."""
+    """A logged-in account: database id, user name, role, granted API scopes, and the
+    account's token version when it logged in (a later change revokes the log-in)."""
 
     id: int
     username: str
     role: str
     scopes: tuple[str, ...]
+    token_version: int = 0
 
 
 class ClinicianAuthenticator:
@@ -41,47 +46,58 @@ class ClinicianAuthenticator:
 
     Args:
         session_factory: database sessions.
-        settings: the API settings (argon2 cost, login throttling).
-        sleep: how a throttling delay is waited [s] (injectable for tests).
+        settings: the API settings (argon2 cost, log-in limits).
+        gate: the log-in gate to use (default: one of its own with ``settings``' limits).
     """
 
     def __init__(
         self,
         session_factory: sessionmaker[Session],
         settings: ApiSettings,
-        sleep: Callable[[float], None] = time.sleep,
+        gate: LoginGate | None = None,
     ) -> None:
         self._factory = session_factory
-        self.passwords = Passwords(
-            settings.argon2_time_cost, settings.argon2_memory_kib, settings.argon2_parallelism
+        self.gate = gate or LoginGate(
+            session_factory, passwords_for(settings), settings.login_policy()
         )
-        self.throttle = LoginThrottle(
-            settings.login_free_failures, settings.login_delay_base_s, settings.login_delay_max_s
-        )
-        self._sleep = sleep
 
-    def authenticate(self, username: str, password: str, tab: str) -> Clinician | None:
-        """The active account ``username`` if ``password`` matches, else None.
+    def authenticate(
+        self, username: str, password: str, tab: str
+    ) -> Clinician | LoginRefused | None:
+        """The active account ``username`` if ``password`` matches, else None; a
+        :class:`LoginRefused` when the attempt was not checked (locked out, another attempt
+        running).
 
-        ``tab`` identifies the browser tab (throttling key beside the username). Unknown
+        ``tab`` identifies the browser tab (the client key beside the account). Unknown
         user, wrong password, inactive account and a role without the dashboard's scopes all
         give None, so the caller shows one message that does not say which it was.
         """
-        keys = (f"user:{username}", f"client:{tab}")
-        delay = self.throttle.delay_for(*keys)
-        if delay > 0:
-            self._sleep(delay)
+        outcome = self.gate.attempt(username, password, f"tab:{tab}", via="dashboard")
+        if outcome is None or isinstance(outcome, LoginRefused):
+            return outcome
+        account = account_of(outcome)
+        if not set(REQUIRED_SCOPES) <= set(account.scopes):
+            return None
+        return Clinician(
+            account.id, account.username, account.role, account.scopes, account.token_version
+        )
+
+    def still_authorized(self, clinician: Clinician) -> Clinician | None:
+        """The log-in as the database says now: ``None`` once the account was deactivated,
+        logged out elsewhere, had its password or role changed, or lost the dashboard's
+        scopes; else the clinician (with the current role's scopes)."""
         with self._factory() as db:
-            user = db.scalar(select(User).where(User.username == username)) if username else None
-            ok = self.passwords.verify(user.password_hash if user else None, password)
-            scopes = grant_scopes(user.role, []) if user is not None else ()
-            if not ok or user is None or not user.active or not set(REQUIRED_SCOPES) <= set(scopes):
-                self.throttle.record_failure(*keys)
-                record_audit(db, username[:64], "login_failed", "auth", {"via": "dashboard"})
-                return None
-            self.throttle.reset(*keys)
-            record_audit(db, user.username, "login", "auth", {"via": "dashboard"})
-            return Clinician(id=user.id, username=user.username, role=user.role, scopes=scopes)
+            account = authorize(db, clinician.id, clinician.token_version, clinician.scopes)
+        if account is None or not set(REQUIRED_SCOPES) <= set(account.scopes):
+            return None
+        return Clinician(
+            account.id, account.username, account.role, account.scopes, account.token_version
+        )
+
+    def log_out(self, clinician: Clinician) -> None:
+        """An explicit log-out: every token and dashboard log-in of the account ends."""
+        with self._factory() as db:
+            revoke_tokens(db, clinician.id, clinician.username, "logout (dashboard)")
 
 
 class ClientLogin:
@@ -99,6 +115,7 @@ class ClientLogin:
         self._clock = clock
         self.clinician: Clinician | None = None
         self._last_activity = clock()
+        self._last_check = clock()
 
     @property
     def logged_in(self) -> bool:
@@ -108,7 +125,7 @@ class ClientLogin:
     def log_in(self, clinician: Clinician) -> None:
         """Mark ``clinician`` as logged in; starts the idle clock."""
         self.clinician = clinician
-        self._last_activity = self._clock()
+        self._last_activity = self._last_check = self._clock()
 
     def log_out(self) -> None:
         """Forget the clinician."""
@@ -125,3 +142,12 @@ class ClientLogin:
     def expired(self) -> bool:
         """Whether a logged-in clinician has been idle for longer than the timeout."""
         return self.logged_in and self.idle_for() > self.idle_timeout
+
+    def check_due(self, period_s: float = AUTHORITY_CHECK_S) -> bool:
+        """Whether the account should be checked again (every ``period_s`` [s] while logged
+        in); True starts the next period."""
+        now = self._clock()
+        if not self.logged_in or now - self._last_check < period_s:
+            return False
+        self._last_check = now
+        return True

@@ -123,10 +123,10 @@ def browser_script_html(password_ids: Sequence[str] = ()) -> str:
 
 
 def install_browser_script(
-    gui: viser.GuiApi, password: viser.GuiTextHandle | None = None
+    gui: viser.GuiApi, password: viser.GuiTextHandle | Sequence[viser.GuiTextHandle] = ()
 ) -> viser.GuiHtmlHandle:
-    """Add the script to ``gui`` (arrow keys; ``password`` shown masked, kept so by a
-    MutationObserver across React re-renders). Safe to add to every view of a page."""
+    """Add the script to ``gui`` (arrow keys; the ``password`` field(s) shown masked, kept so
+    by a MutationObserver across React re-renders). Safe to add to every view of a page."""
+    fields = (password,) if isinstance(password, viser.GuiTextHandle) else tuple(password)
     # the uuid is the `for` of the field's label; viser exposes it only on `_impl`
-    ids = () if password is None else (password._impl.uuid,)
-    return gui.add_html(browser_script_html(ids), order=SCRIPT_ORDER)
+    return gui.add_html(browser_script_html([f._impl.uuid for f in fields]), order=SCRIPT_ORDER)

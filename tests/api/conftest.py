@@ -17,7 +17,7 @@ from fastapi import FastAPI
 from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.api import ApiSettings, StationClient, create_app
-from myoreach.api.security import Passwords
+from myoreach.services.passwords import Passwords
 from myoreach.storage import User, make_engine, make_session_factory
 
 PASSWORD = "correct-horse-battery"
@@ -37,6 +37,12 @@ class LiveServer:
         headers = {"Authorization": f"Bearer {token}"} if token else {}
         return httpx.Client(base_url=self.url, headers=headers, timeout=30.0)
 
+    def user_id(self, username: str) -> int:
+        """The id of the account ``username``."""
+        with self.db() as db:
+            user = db.query(User).filter_by(username=username).one()
+            return int(user.id)
+
     def token(self, username: str, scope: str | None = None, password: str = PASSWORD) -> str:
         data = {"username": username, "password": password}
         if scope is not None:
@@ -51,18 +57,16 @@ def start_server(
     tmp: Path, station: StationClient | None = None, **overrides: Any
 ) -> tuple[LiveServer, uvicorn.Server, threading.Thread]:
     """Start uvicorn on a free loopback port; create a clinician and an admin account."""
-    settings = ApiSettings(
-        data_dir=tmp,
-        jwt_secret=JWT_SECRET,
-        login_delay_base_s=0.01,
-        login_delay_max_s=0.05,
-        argon2_time_cost=1,
-        argon2_memory_kib=1024,
-        argon2_parallelism=1,
-        max_body_bytes=64 * 1024,
-        export_page_rows=100,
-        **overrides,
-    )
+    options: dict[str, Any] = {
+        "login_lockout_base_s": 0.01,
+        "login_lockout_max_s": 0.05,
+        "argon2_time_cost": 1,
+        "argon2_memory_kib": 1024,
+        "argon2_parallelism": 1,
+        "max_body_bytes": 64 * 1024,
+        "export_page_rows": 100,
+    }
+    settings = ApiSettings(data_dir=tmp, jwt_secret=JWT_SECRET, **(options | overrides))
     app = create_app(settings, station=station)
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)

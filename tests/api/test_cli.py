@@ -11,7 +11,7 @@ from sqlalchemy import select
 from typer.testing import CliRunner
 
 from myoreach.api import ApiSettings, resolve_jwt_secret
-from myoreach.api.security import verify_password
+from myoreach.services.passwords import verify_password
 from myoreach.cli.main import app
 from myoreach.storage import User, make_engine, make_session_factory
 
@@ -75,6 +75,45 @@ def test_user_create(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
         assert r.exit_code == 1, r.output
         assert "error" in r.output and "Traceback" not in r.output
     assert [u.username for u in _users(url)] == ["dr.lee"]
+
+
+def test_user_list_set_role_deactivate_reset_and_revoke(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("MYOREACH_ARGON2_TIME_COST", "1")
+    monkeypatch.setenv("MYOREACH_ARGON2_MEMORY_KIB", "1024")
+    monkeypatch.setenv("MYOREACH_ARGON2_PARALLELISM", "1")
+    url = f"sqlite:///{tmp_path / 'u.db'}"
+    runner = CliRunner()
+
+    def run(*args: str, stdin: str = "") -> str:
+        r = runner.invoke(app, ["user", *args, "--url", url], input=stdin)
+        assert r.exit_code == 0, r.output
+        return r.output
+
+    run("create", "--username", "boss", "--role", "admin", "--password-stdin",
+        stdin="a-long-secret-pw\n")  # fmt: skip
+    run("create", "--username", "dr.lee", "--password-stdin", stdin="a-long-secret-pw\n")
+    listing = run("list")
+    assert "boss" in listing and "dr.lee" in listing and "clinician" in listing
+    run("set-role", "--username", "dr.lee", "--role", "admin")
+    run("deactivate", "--username", "dr.lee")
+    run("reset-password", "--username", "dr.lee", "--password-stdin", stdin="another-secret\n")
+    run("revoke", "--username", "dr.lee")
+    users = {u.username: u for u in _users(url)}
+    lee = users["dr.lee"]
+    assert (lee.role, lee.active, lee.token_version) == ("admin", False, 4)
+    assert verify_password(lee.password_hash, "another-secret")
+    run("activate", "--username", "dr.lee")
+    run("deactivate", "--username", "boss")  # dr.lee is an active admin now
+    # refused, nothing changed: the last active admin, an unknown name, a bad role
+    for bad in (["deactivate", "--username", "dr.lee"], ["revoke", "--username", "nobody"],
+                ["set-role", "--username", "dr.lee", "--role", "root"]):  # fmt: skip
+        r = runner.invoke(app, ["user", *bad, "--url", url])
+        assert r.exit_code == 1 and "error" in r.output and "Traceback" not in r.output, r.output
+    users = {u.username: u for u in _users(url)}
+    assert (users["dr.lee"].role, users["dr.lee"].active) == ("admin", True)
+    assert users["boss"].active is False
 
 
 def test_jwt_secret_generated_once_with_mode_0600(tmp_path: Path) -> None:

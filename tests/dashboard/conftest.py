@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy.orm import Session, sessionmaker
 
-from myoreach.api.security import hash_password
+from myoreach.services.passwords import hash_password
 from myoreach.storage import User, make_engine, make_session_factory, upgrade_database
 
 CHROMIUM = Path("/usr/bin/chromium")

@@ -4,20 +4,15 @@ from __future__ import annotations
 
 import pytest
 
-from myoreach.api.security import hash_password
+from myoreach.api.accounts import passwords_for
+from myoreach.services.accounts import update_account
+from myoreach.services.login import LoginGate, LoginRefused
+from myoreach.services.passwords import hash_password
 from myoreach.storage import AuditEntry, User
-from myoreach_dashboard.auth import ClientLogin, ClinicianAuthenticator
+from myoreach_dashboard.auth import Clinician, ClientLogin, ClinicianAuthenticator
 from myoreach_dashboard.settings import DashboardSettings
 
 from .conftest import CLINICIAN
-
-
-class Sleeps:
-    def __init__(self) -> None:
-        self.calls: list[float] = []
-
-    def __call__(self, s: float) -> None:
-        self.calls.append(s)
 
 
 @pytest.fixture
@@ -29,15 +24,20 @@ def settings(tmp_path) -> DashboardSettings:
         argon2_memory_kib=64,
         argon2_parallelism=1,
         login_free_failures=2,
-        login_delay_base_s=0.5,
-        login_delay_max_s=4.0,
+        login_lockout_base_s=0.5,
+        login_lockout_max_s=4.0,
     )
 
 
 @pytest.fixture
-def auth(session_factory, settings) -> tuple[ClinicianAuthenticator, Sleeps]:
-    sleeps = Sleeps()
-    return ClinicianAuthenticator(session_factory, settings, sleep=sleeps), sleeps
+def clock() -> FakeClock:
+    return FakeClock()
+
+
+@pytest.fixture
+def auth(session_factory, settings, clock) -> tuple[ClinicianAuthenticator, LoginGate]:
+    gate = LoginGate(session_factory, passwords_for(settings), settings.login_policy(), clock)
+    return ClinicianAuthenticator(session_factory, settings, gate=gate), gate
 
 
 def test_correct_password_logs_in_with_the_role_scopes(auth, session_factory) -> None:
@@ -72,15 +72,48 @@ def test_malformed_stored_hash_is_refused_not_raised(auth, session_factory) -> N
     assert auth[0].authenticate("broken", "not-a-hash", tab="t") is None
 
 
-def test_repeated_failures_are_slowed_down_then_reset_by_success(auth) -> None:
-    a, sleeps = auth
-    for _ in range(4):
+def test_repeated_failures_lock_the_account_out_then_success_clears(auth, clock) -> None:
+    a, gate = auth
+    for _ in range(2):
         assert a.authenticate(CLINICIAN[0], "wrong", tab="t") is None
-    # Free failures 2: the 3rd attempt waits 0.5 s·2^0, the 4th 0.5 s·2^1.
-    assert sleeps.calls == [0.5, 1.0]
-    assert a.authenticate(*CLINICIAN, tab="t") is not None
-    assert sleeps.calls == [0.5, 1.0, 2.0]
-    assert a.throttle.failures(f"user:{CLINICIAN[0]}") == 0
+    checks = gate.checks
+    # Free failures 2: locked for 0.5 s after the 2nd, the right password is not even checked
+    refused = a.authenticate(*CLINICIAN, tab="other-tab")
+    assert refused == LoginRefused("locked", 1) and gate.checks == checks
+    assert a.authenticate("someone_else", "x", tab="other-tab") is None  # not locked
+    clock.t += 0.6
+    c = a.authenticate(*CLINICIAN, tab="t")
+    assert isinstance(c, Clinician)
+    assert gate.failures(f"user:{CLINICIAN[0]}") == 0
+
+
+def test_a_log_in_ends_when_the_account_changes_or_logs_out(auth, session_factory) -> None:
+    """Live authority: the tab's log-in is re-checked against the account as it is now."""
+    a, _ = auth
+    c = a.authenticate(*CLINICIAN, tab="t")
+    assert isinstance(c, Clinician)
+    assert a.still_authorized(c) == c
+    other = a.authenticate(*CLINICIAN, tab="t2")  # a second tab of the same account
+    assert isinstance(other, Clinician)
+    a.log_out(c)  # an explicit log-out in one tab
+    assert a.still_authorized(c) is None and a.still_authorized(other) is None
+    again = a.authenticate(*CLINICIAN, tab="t")
+    assert isinstance(again, Clinician) and again.token_version == c.token_version + 1
+    with session_factory() as db:
+        update_account(db, again.id, "test", active=False)
+    assert a.still_authorized(again) is None
+    assert a.authenticate(*CLINICIAN, tab="t") is None  # inactive: refused like a bad password
+    with session_factory() as db:
+        update_account(db, again.id, "test", active=True)
+
+
+def test_the_tab_rechecks_its_account_every_few_seconds(clock) -> None:
+    login = ClientLogin(idle_timeout=600.0, clock=clock)
+    assert not login.check_due(2.0)  # nobody logged in
+    login.log_in(Clinician(1, "x", "clinician", ("read", "write")))
+    assert not login.check_due(2.0)
+    clock.t += 2.5
+    assert login.check_due(2.0) and not login.check_due(2.0)  # once per period
 
 
 def test_hash_rules_are_the_apis(auth, session_factory) -> None:
@@ -98,13 +131,12 @@ class FakeClock:
         return self.t
 
 
-def test_idle_timeout_expires_only_when_logged_in_and_idle(auth) -> None:
-    clock = FakeClock()
+def test_idle_timeout_expires_only_when_logged_in_and_idle(auth, clock) -> None:
     login = ClientLogin(idle_timeout=60.0, clock=clock)
     clock.t += 1000.0
     assert not login.expired()  # nobody logged in: nothing to expire
     c = auth[0].authenticate(*CLINICIAN, tab="t")
-    assert c is not None
+    assert isinstance(c, Clinician)
     login.log_in(c)
     clock.t += 59.0
     assert not login.expired()

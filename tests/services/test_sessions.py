@@ -14,25 +14,17 @@ from myoreach.storage import (
     RobotSample,
     TrainingSession,
     Trial,
-    make_engine,
-    make_session_factory,
-    upgrade_database,
 )
 from myoreach.tasks import get_path
 
 
 @pytest.fixture
-def db(tmp_path):
-    url = f"sqlite:///{tmp_path / 'svc.db'}"
-    upgrade_database(url)
-    engine = make_engine(url)
-    factory = make_session_factory(engine)
-    with factory() as s:
+def db(migrated_factory):
+    with migrated_factory() as s:
         s.add(Patient(code="P-SVC"))
         s.commit()
-    with factory() as s:
+    with migrated_factory() as s:
         yield s
-    engine.dispose()
 
 
 def plan(db, **kw):  # type: ignore[no-untyped-def]

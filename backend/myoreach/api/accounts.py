@@ -1,4 +1,6 @@
-"""Creating accounts: the one place that writes ``users`` rows (CLI and first start).
+"""The station's first account, and the password hasher of the API's settings.
+
+Accounts are created and changed in :mod:`myoreach.services.accounts`.
 
 On a fresh station nobody could log in, so :func:`ensure_first_admin` creates an ``admin``
 account with a random password on first start, writes that password to a file readable by
@@ -8,26 +10,19 @@ the owner only (mode 0600) and returns it once, to be shown to whoever started t
 from __future__ import annotations
 
 import os
-import re
 import secrets
 from pathlib import Path
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from myoreach.api.security import Passwords
 from myoreach.api.settings import ApiSettings
-from myoreach.services.audit import record_audit
-from myoreach.storage import USER_ROLES, User
+from myoreach.services.accounts import create_account
+from myoreach.services.passwords import Passwords
+from myoreach.storage import User
 
-MIN_PASSWORD_LEN = 10
-USERNAME_PATTERN = re.compile(r"^[A-Za-z0-9_.-]{3,64}$")
 FIRST_ADMIN = "admin"
 FIRST_ADMIN_PASSWORD_FILE = "initial_admin_password"
-
-
-class AccountError(ValueError):
-    """An account cannot be created as asked (bad name, role or password, or it exists)."""
 
 
 def passwords_for(settings: ApiSettings) -> Passwords:
@@ -35,29 +30,6 @@ def passwords_for(settings: ApiSettings) -> Passwords:
     return Passwords(
         settings.argon2_time_cost, settings.argon2_memory_kib, settings.argon2_parallelism
     )
-
-
-def create_account(
-    db: Session, passwords: Passwords, username: str, role: str, password: str, actor: str
-) -> User:
-    """Validate and add one account, and write ``account_create`` to the audit log.
-
-    Raises:
-        AccountError: invalid username, role or password, or the username is taken.
-    """
-    if role not in USER_ROLES:
-        raise AccountError(f"role must be one of {', '.join(USER_ROLES)}, got {role!r}")
-    if not USERNAME_PATTERN.match(username):
-        raise AccountError("username must be 3-64 characters of letters, digits, '_', '.', '-'")
-    if len(password) < MIN_PASSWORD_LEN:
-        raise AccountError(f"password must have at least {MIN_PASSWORD_LEN} characters")
-    if db.scalar(select(User).where(User.username == username)) is not None:
-        raise AccountError(f"user {username!r} already exists")
-    user = User(username=username, password_hash=passwords.hash(password), role=role)
-    db.add(user)
-    db.commit()
-    record_audit(db, actor, "account_create", f"user:{user.id}", {"role": role})
-    return user
 
 
 def ensure_first_admin(db: Session, settings: ApiSettings) -> str | None:

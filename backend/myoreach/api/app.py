@@ -10,6 +10,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
+from myoreach.api.accounts import passwords_for
 from myoreach.api.errors import install_error_handlers
 from myoreach.api.middleware import (
     AccessLogMiddleware,
@@ -17,11 +18,11 @@ from myoreach.api.middleware import (
     SecurityHeadersMiddleware,
     UnhandledErrorMiddleware,
 )
-from myoreach.api.routers import audit, auth, health, models, patients, sessions
+from myoreach.api.routers import audit, auth, health, models, patients, sessions, users
 from myoreach.api.routers import station as station_router
-from myoreach.api.security import LoginThrottle, Passwords
 from myoreach.api.settings import ApiSettings, resolve_jwt_secret
 from myoreach.api.station import NoStation, StationClient
+from myoreach.services.login import LoginGate
 from myoreach.storage import make_engine, make_session_factory, upgrade_database
 
 API_PREFIX = "/api/v1"
@@ -42,6 +43,9 @@ def create_app(settings: ApiSettings, station: StationClient | None = None) -> F
         await run_in_threadpool(upgrade_database, settings.database_url)
         engine = make_engine(settings.database_url)
         app.state.session_factory = make_session_factory(engine)
+        app.state.login_gate = LoginGate(
+            app.state.session_factory, app.state.passwords, settings.login_policy()
+        )
         try:
             yield
         finally:
@@ -59,15 +63,10 @@ def create_app(settings: ApiSettings, station: StationClient | None = None) -> F
     app.state.settings = settings
     app.state.station = station if station is not None else NoStation()
     app.state.jwt_secret = resolve_jwt_secret(settings)
-    app.state.login_throttle = LoginThrottle(
-        settings.login_free_failures, settings.login_delay_base_s, settings.login_delay_max_s
-    )
-    app.state.passwords = Passwords(
-        settings.argon2_time_cost, settings.argon2_memory_kib, settings.argon2_parallelism
-    )
+    app.state.passwords = passwords_for(settings)
     install_error_handlers(app)
 
-    for module in (health, auth, patients, sessions, models, audit, station_router):
+    for module in (health, auth, users, patients, sessions, models, audit, station_router):
         app.include_router(module.router, prefix=API_PREFIX)
 
     app.add_middleware(UnhandledErrorMiddleware)

@@ -8,13 +8,12 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, Security
 from fastapi.security import OAuth2PasswordBearer, SecurityScopes
-from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from myoreach.api.security import SCOPES, InvalidTokenError, decode_access_token
+from myoreach.api.security import InvalidTokenError, decode_access_token
 from myoreach.api.settings import ApiSettings
 from myoreach.api.station import StationClient
-from myoreach.storage import User
+from myoreach.services.accounts import SCOPES, authorize
 
 TOKEN_URL = "/api/v1/auth/token"
 
@@ -23,12 +22,14 @@ oauth2_scheme = OAuth2PasswordBearer(tokenUrl=TOKEN_URL, scopes=SCOPES, auto_err
 
 @dataclass(frozen=True)
 class Principal:
-    """The authenticated caller."""
+    """The authenticated caller: the account as the database says now, with the token's
+    scopes capped by the account's current role."""
 
     user_id: int
     username: str
     role: str
     scopes: tuple[str, ...]
+    token_id: str
 
 
 def get_session_factory(request: Request) -> sessionmaker[Session]:
@@ -71,11 +72,12 @@ def get_principal(
     token: Annotated[str | None, Depends(oauth2_scheme)],
     db: DbSession,
 ) -> Principal:
-    """Verify the bearer token, that its user is still active, and the required scopes.
+    """Verify the bearer token, that its account is still active and the token not revoked,
+    and the required scopes (capped by the account's role at this moment).
 
     Raises:
-        HTTPException: 401 for a missing/invalid/expired token or inactive user, 403 when a
-            required scope is missing.
+        HTTPException: 401 for a missing/invalid/expired/revoked token or inactive account,
+            403 when a required scope is missing.
     """
     if not token:
         raise _unauthorized(security_scopes)
@@ -83,15 +85,22 @@ def get_principal(
         claims = decode_access_token(token, request.app.state.jwt_secret)
     except InvalidTokenError:
         raise _unauthorized(security_scopes) from None
-    user = db.scalar(select(User).where(User.username == claims.subject))
-    if user is None or not user.active:
+    account = authorize(db, claims.user_id, claims.version, claims.scopes)
+    if account is None:
         raise _unauthorized(security_scopes)
-    missing = [s for s in security_scopes.scopes if s not in claims.scopes]
+    missing = [s for s in security_scopes.scopes if s not in account.scopes]
     if missing:
         raise HTTPException(403, f"token lacks scope: {' '.join(missing)}")
-    return Principal(user_id=user.id, username=user.username, role=user.role, scopes=claims.scopes)
+    return Principal(
+        user_id=account.id,
+        username=account.username,
+        role=account.role,
+        scopes=account.scopes,
+        token_id=claims.token_id,
+    )
 
 
+AnyPrincipal = Annotated[Principal, Security(get_principal)]
 ReadPrincipal = Annotated[Principal, Security(get_principal, scopes=["read"])]
 WritePrincipal = Annotated[Principal, Security(get_principal, scopes=["write"])]
 ExportPrincipal = Annotated[Principal, Security(get_principal, scopes=["export"])]

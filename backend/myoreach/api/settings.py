@@ -8,6 +8,7 @@ from pathlib import Path
 
 from pydantic import Field, SecretStr, field_validator
 
+from myoreach.services.login import LoginPolicy
 from myoreach.settings import Settings
 
 JWT_SECRET_FILE = "jwt_secret"
@@ -31,9 +32,13 @@ class ApiSettings(Settings):
             resolves its own name to 127.0.0.1 (DNS rebinding) is refused with 400.
             ``["*"]`` turns the check off (behind a proxy that checks it).
         max_body_bytes: Largest accepted request body [bytes].
-        login_free_failures: Failed logins per username or client before answers slow down.
-        login_delay_base_s: First delay after the free failures [s]; doubles per failure.
-        login_delay_max_s: Cap of the login delay [s].
+        login_free_failures: Failed log-ins of one account before it is locked out.
+        login_client_free_failures: Failed log-ins from one client before it is locked out.
+        login_lockout_base_s: First lock-out after the free failures [s]; doubles per failure.
+        login_lockout_max_s: Longest lock-out [s].
+        login_client_in_flight: Log-in checks one client may have running at once.
+        login_max_hashes: Password checks running at once (each holds the argon2 memory).
+            See :mod:`myoreach.services.login`.
         export_page_rows: Rows fetched per database page while streaming an export.
         argon2_time_cost, argon2_memory_kib, argon2_parallelism: Cost of new password hashes
             (argon2-cffi's recommended defaults; the unknown-user dummy check uses the same).
@@ -46,13 +51,27 @@ class ApiSettings(Settings):
     cors_origins: list[str] = Field(default_factory=list)
     allowed_hosts: list[str] = Field(default_factory=lambda: ["127.0.0.1", "localhost"])
     max_body_bytes: int = Field(default=1_048_576, gt=0)
-    login_free_failures: int = Field(default=3, ge=0)
-    login_delay_base_s: float = Field(default=0.5, ge=0.0)
-    login_delay_max_s: float = Field(default=8.0, ge=0.0)
+    login_free_failures: int = Field(default=5, ge=0, le=1000)
+    login_client_free_failures: int = Field(default=20, ge=0, le=100_000)
+    login_lockout_base_s: float = Field(default=1.0, ge=0.0, le=86_400.0, allow_inf_nan=False)
+    login_lockout_max_s: float = Field(default=300.0, ge=0.0, le=86_400.0, allow_inf_nan=False)
+    login_client_in_flight: int = Field(default=2, ge=1, le=64)
+    login_max_hashes: int = Field(default=4, ge=1, le=64)
     export_page_rows: int = Field(default=5000, ge=1)
     argon2_time_cost: int = Field(default=3, ge=1)
     argon2_memory_kib: int = Field(default=65536, ge=8)
     argon2_parallelism: int = Field(default=4, ge=1)
+
+    def login_policy(self) -> LoginPolicy:
+        """The log-in limits of these settings."""
+        return LoginPolicy(
+            free_failures=self.login_free_failures,
+            client_free_failures=self.login_client_free_failures,
+            base_s=self.login_lockout_base_s,
+            max_s=self.login_lockout_max_s,
+            client_in_flight=self.login_client_in_flight,
+            max_hashes=self.login_max_hashes,
+        )
 
     @field_validator("jwt_secret")
     @classmethod

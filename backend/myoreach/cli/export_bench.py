@@ -200,7 +200,8 @@ def _serve(url: str, data_dir: Path) -> Iterator[tuple[str, str]]:
     import uvicorn
 
     from myoreach.api import ApiSettings, create_app
-    from myoreach.api.security import Passwords, create_access_token
+    from myoreach.api.security import create_access_token
+    from myoreach.services.passwords import Passwords
     from myoreach.storage import User, make_engine, make_session_factory
 
     settings = ApiSettings(
@@ -219,12 +220,14 @@ def _serve(url: str, data_dir: Path) -> Iterator[tuple[str, str]]:
         time.sleep(0.02)
     engine = make_engine(url)
     with make_session_factory(engine)() as db:
-        db.add(
-            User(username="bench", password_hash=Passwords(1, 1024, 1).hash("x"), role="clinician")
+        user = User(
+            username="bench", password_hash=Passwords(1, 1024, 1).hash("x"), role="clinician"
         )
+        db.add(user)
         db.commit()
+        user_id = user.id
     engine.dispose()
-    token = create_access_token("bench", ["read", "export"], app.state.jwt_secret, 3600)
+    token = create_access_token(user_id, ["read", "export"], app.state.jwt_secret, 3600, version=0)
     try:
         yield f"http://127.0.0.1:{port}", token
     finally:

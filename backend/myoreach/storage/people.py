@@ -4,7 +4,17 @@ from __future__ import annotations
 
 from datetime import date
 
-from sqlalchemy import Boolean, CheckConstraint, Date, Float, ForeignKey, Integer, String, Text
+from sqlalchemy import (
+    Boolean,
+    CheckConstraint,
+    Date,
+    Float,
+    ForeignKey,
+    Integer,
+    String,
+    Text,
+    text,
+)
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from myoreach.storage.base import Base, CreatedAtMixin, IdMixin
@@ -20,7 +30,11 @@ def _in(column: str, values: tuple[str, ...]) -> str:
 
 
 class User(IdMixin, CreatedAtMixin, Base):
-    """A clinician or admin account. ``password_hash`` is an argon2 hash, never the password."""
+    """A clinician or admin account. ``password_hash`` is an argon2 hash, never the password.
+
+    ``token_version`` is written into every access token issued to the account; raising it
+    (log-out, password change, deactivation, role change) revokes them all at once.
+    """
 
     __tablename__ = "users"
     __table_args__ = (CheckConstraint(_in("role", USER_ROLES), name="role"),)
@@ -29,6 +43,7 @@ class User(IdMixin, CreatedAtMixin, Base):
     password_hash: Mapped[str] = mapped_column(String(255))
     role: Mapped[str] = mapped_column(String(16), default="clinician")
     active: Mapped[bool] = mapped_column(Boolean, default=True)
+    token_version: Mapped[int] = mapped_column(Integer, default=0, server_default=text("0"))
 
 
 class Patient(IdMixin, CreatedAtMixin, Base):

@@ -1,27 +1,37 @@
-"""``GET /api/v1/audit``: the audit log, for admins."""
+"""``GET /api/v1/audit``: the audit log, for admins (paged, filtered by actor and action)."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter
-from sqlalchemy import select
+from typing import Annotated
+
+from fastapi import APIRouter, Query
 
 from myoreach.api.deps import AdminPrincipal, DbSession
 from myoreach.api.errors import AUTH_ERRORS
-from myoreach.api.routers._common import Limit, Offset, paginate
+from myoreach.api.routers._common import Limit, Offset
 from myoreach.api.schemas.audit import AuditOut
 from myoreach.api.schemas.common import Page
-from myoreach.storage import AuditEntry
+from myoreach.services.audit import list_audit
 
 router = APIRouter(prefix="/audit", tags=["audit"], responses=AUTH_ERRORS)
 
+Actor = Annotated[str, Query(max_length=64, description="Only entries by this account name")]
+Action = Annotated[
+    str, Query(max_length=64, description="Only entries whose action starts with this")
+]
+
 
 @router.get("")
-def list_audit(
-    db: DbSession, who: AdminPrincipal, offset: Offset = 0, limit: Limit = 50
+def list_audit_entries(
+    db: DbSession,
+    who: AdminPrincipal,
+    offset: Offset = 0,
+    limit: Limit = 50,
+    actor: Actor = "",
+    action: Action = "",
 ) -> Page[AuditOut]:
     """Audit entries, newest first."""
-    q = select(AuditEntry).order_by(AuditEntry.id.desc())
-    items, total = paginate(db, q, offset, limit)
+    items, total = list_audit(db, offset, limit, actor=actor, action=action)
     return Page[AuditOut](
         items=[AuditOut.model_validate(e) for e in items], total=total, offset=offset, limit=limit
     )

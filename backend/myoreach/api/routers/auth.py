@@ -1,45 +1,30 @@
-"""``POST /api/v1/auth/token``: OAuth2 password flow, short-lived bearer tokens."""
+"""``/api/v1/auth``: OAuth2 password flow (short-lived bearer tokens), log-out, own password."""
 
 from __future__ import annotations
 
-import asyncio
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, HTTPException, Request
+from fastapi import APIRouter, Depends, HTTPException, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.security import OAuth2PasswordRequestForm
-from sqlalchemy import select
-from sqlalchemy.orm import Session, sessionmaker
 
-from myoreach.api.deps import SettingsDep, get_session_factory
-from myoreach.api.errors import ErrorBody
+from myoreach.api.deps import AnyPrincipal, DbSession, SettingsDep
+from myoreach.api.errors import AUTH_ERRORS, ErrorBody
+from myoreach.api.schemas.accounts import PasswordChange
 from myoreach.api.schemas.auth import TokenOut
-from myoreach.api.security import (
-    LoginThrottle,
-    Passwords,
-    create_access_token,
-    grant_scopes,
-)
-from myoreach.services.audit import record_audit
-from myoreach.storage import User
+from myoreach.api.security import create_access_token
+from myoreach.services.accounts import AccountError, account_of, revoke_tokens, set_password
+from myoreach.services.login import LoginGate, LoginRefused
 
 router = APIRouter(tags=["auth"])
 
 _BAD_LOGIN = "incorrect username or password"
-
-
-def _check(
-    factory: sessionmaker[Session], passwords: Passwords, username: str, password: str
-) -> User | None:
-    with factory() as db:
-        user = db.scalar(select(User).where(User.username == username))
-        ok = passwords.verify(user.password_hash if user else None, password)
-        return user if ok and user is not None and user.active else None
-
-
-def _audit(factory: sessionmaker[Session], actor: str, action: str) -> None:
-    with factory() as db:
-        record_audit(db, actor[:64], action, "auth")
+_REFUSED = {
+    "locked": "too many failed log-ins: try again in {s} s",
+    "in_progress": "another log-in for this account or from this client is being checked: "
+    "try again in {s} s",
+    "busy": "the server is checking many log-ins: try again in {s} s",
+}
 
 
 @router.post(
@@ -47,6 +32,7 @@ def _audit(factory: sessionmaker[Session], actor: str, action: str) -> None:
     responses={
         401: {"model": ErrorBody, "description": "Wrong credentials"},
         422: {"model": ErrorBody, "description": "Malformed form"},
+        429: {"model": ErrorBody, "description": "Too many attempts (see Retry-After)"},
     },
 )
 async def login(
@@ -56,29 +42,73 @@ async def login(
 ) -> TokenOut:
     """Exchange username and password for a bearer token (form fields ``username``,
     ``password``, optional ``scope``). Wrong credentials answer 401 without saying which
-    part was wrong; repeated failures for a username or client are answered ever slower."""
-    throttle: LoginThrottle = request.app.state.login_throttle
-    factory = get_session_factory(request)
+    part was wrong; after repeated failures, or while another attempt for the same account
+    is being checked, the answer is 429 with ``Retry-After`` and no password is checked."""
+    gate: LoginGate = request.app.state.login_gate
     client = request.client.host if request.client else "?"
-    keys = (f"user:{form.username}", f"client:{client}")
-    delay = throttle.delay_for(*keys)
-    if delay > 0:
-        await asyncio.sleep(delay)
-    user = await run_in_threadpool(
-        _check, factory, request.app.state.passwords, form.username, form.password
-    )
-    if user is None:
-        throttle.record_failure(*keys)
-        await run_in_threadpool(_audit, factory, form.username, "login_failed")
+    outcome = await run_in_threadpool(gate.attempt, form.username, form.password, client, "api")
+    if isinstance(outcome, LoginRefused):
+        raise _refused(outcome)
+    account = None if outcome is None else account_of(outcome, form.scopes)
+    if account is None or not account.scopes:
         raise HTTPException(401, _BAD_LOGIN, headers={"WWW-Authenticate": "Bearer"})
-    throttle.reset(*keys)
-    scopes = grant_scopes(user.role, form.scopes)
-    if not scopes:
-        raise HTTPException(401, _BAD_LOGIN, headers={"WWW-Authenticate": "Bearer"})
-    await run_in_threadpool(_audit, factory, user.username, "login")
     token = create_access_token(
-        user.username, scopes, request.app.state.jwt_secret, settings.token_lifetime_s
+        account.id,
+        account.scopes,
+        request.app.state.jwt_secret,
+        settings.token_lifetime_s,
+        version=account.token_version,
     )
     return TokenOut(
-        access_token=token, expires_in=int(settings.token_lifetime_s), scope=" ".join(scopes)
+        access_token=token,
+        expires_in=int(settings.token_lifetime_s),
+        scope=" ".join(account.scopes),
+    )
+
+
+@router.post("/auth/logout", status_code=204, responses=AUTH_ERRORS)
+def logout(db: DbSession, who: AnyPrincipal) -> Response:
+    """Log out: every token of the caller's account stops working at once (also those of
+    other programs and the dashboard's tabs logged in as the same account)."""
+    revoke_tokens(db, who.user_id, who.username, "logout")
+    return Response(status_code=204)
+
+
+@router.post(
+    "/auth/password",
+    status_code=204,
+    responses={
+        **AUTH_ERRORS,
+        429: {"model": ErrorBody, "description": "Too many attempts (see Retry-After)"},
+    },
+)
+async def change_own_password(
+    body: PasswordChange, request: Request, db: DbSession, who: AnyPrincipal
+) -> Response:
+    """Change the caller's password. The current one is checked like a log-in (a wrong one
+    counts as a failed log-in); then every token of the account stops working, so log in
+    again with the new password."""
+    gate: LoginGate = request.app.state.login_gate
+    client = request.client.host if request.client else "?"
+    outcome = await run_in_threadpool(
+        gate.attempt, who.username, body.current_password, client, "api"
+    )
+    if isinstance(outcome, LoginRefused):
+        raise _refused(outcome)
+    if outcome is None or outcome.id != who.user_id:
+        raise HTTPException(422, "the current password is wrong")
+    try:
+        await run_in_threadpool(
+            set_password, db, gate.passwords, who.user_id, body.new_password, who.username, True
+        )
+    except AccountError as exc:
+        raise HTTPException(422, str(exc)) from None
+    return Response(status_code=204)
+
+
+def _refused(outcome: LoginRefused) -> HTTPException:
+    return HTTPException(
+        429,
+        _REFUSED[outcome.reason].format(s=outcome.retry_after_s),
+        headers={"Retry-After": str(outcome.retry_after_s)},
     )

@@ -1,0 +1,91 @@
+"""Accounts in the dashboard, in headless Chromium: an admin creates and deactivates an
+account, and a tab of that account loses its log-in at once; clinicians see no Accounts tab;
+the audit log is paged and filtered."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from myoreach.services.accounts import create_account
+from myoreach.services.passwords import Passwords
+from myoreach_dashboard.app import DashboardApp
+
+from .conftest import CLINICIAN
+from .test_browser import (  # the browser fixtures and helpers of the main browser tests
+    app,  # noqa: F401
+    choose,
+    field,
+    new_page,  # noqa: F401
+)
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+ADMIN = ("head_nurse", "admin-password-1")
+
+
+def log_in_as(page, url: str, username: str, password: str) -> None:
+    page.goto(url)
+    field(page, "Username").fill(username)
+    field(page, "Password").fill(password)
+    page.get_by_role("button", name="Log in").click()
+    page.get_by_role("button", name="Log out").wait_for()
+
+
+def test_an_admin_manages_accounts_and_a_deactivated_tab_is_logged_out(
+    app: DashboardApp,  # noqa: F811
+    new_page,  # noqa: F811
+    artifacts_dir: Path,
+) -> None:
+    with app.session_factory() as db:
+        create_account(db, Passwords(1, 1024, 1), *ADMIN[:1], "admin", ADMIN[1], "test")
+
+    clinician = new_page()
+    log_in_as(clinician, app.url, *CLINICIAN)
+    assert clinician.get_by_role("tab", name="Patients").is_visible()
+    assert clinician.get_by_role("tab", name="Accounts").count() == 0  # not for clinicians
+    clinician.close()  # two pages at a time: each renders its 3D view in software
+
+    admin = new_page()
+    log_in_as(admin, app.url, *ADMIN)
+    admin.get_by_role("tab", name="Accounts").click()
+    admin.get_by_text(CLINICIAN[0]).first.wait_for()  # the accounts table
+    # a new account; both password fields are masked
+    assert field(admin, "First password").get_attribute("type") == "password"
+    assert field(admin, "New password").get_attribute("type") == "password"
+    field(admin, "User name").fill("dr_new")
+    field(admin, "First password").fill("short")
+    admin.get_by_role("button", name="Create account").click()
+    admin.get_by_text("Not changed: password must have at least 10").wait_for()
+    field(admin, "User name").fill("dr_new")
+    field(admin, "First password").fill("a-good-first-password")
+    admin.get_by_role("button", name="Create account").click()
+    admin.get_by_text("Created clinician dr_new.").wait_for()
+    assert field(admin, "First password").input_value() == ""  # not left on the screen
+
+    # the new account logs in elsewhere; the admin deactivates it: that tab is logged out
+    other = new_page()
+    log_in_as(other, app.url, "dr_new", "a-good-first-password")
+    choose(admin, "Account", "dr_new")
+    admin.get_by_role("button", name="Deactivate").click()
+    admin.get_by_text("dr_new is deactivated and logged out everywhere.").wait_for()
+    other.get_by_text("Your account was changed or logged out").wait_for()
+    assert other.get_by_role("button", name="Log in").is_visible()
+    field(other, "Username").fill("dr_new")
+    field(other, "Password").fill("a-good-first-password")
+    other.get_by_role("button", name="Log in").click()
+    other.get_by_text("Invalid username or password.").wait_for()
+
+    # the last active admin cannot deactivate itself
+    choose(admin, "Account", ADMIN[0])
+    admin.get_by_role("button", name="Deactivate").click()
+    admin.get_by_text("Not changed: this is the last active admin").wait_for()
+
+    # the audit log, filtered by action
+    admin.get_by_text("Audit log").click()
+    field(admin, "Action").fill("account_update")
+    field(admin, "Action").press("Enter")
+    admin.get_by_text("Entries 1–1 of 1").wait_for()
+    assert admin.get_by_role("cell", name="account_update").count() == 1
+    admin.screenshot(path=artifacts_dir / "30_accounts.png", full_page=True)
