@@ -11,6 +11,7 @@ from fastapi.middleware.cors import CORSMiddleware
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from myoreach.api.accounts import passwords_for
+from myoreach.api.docs_pages import API_POLICY, install_docs
 from myoreach.api.errors import install_error_handlers
 from myoreach.api.middleware import (
     AccessLogMiddleware,
@@ -56,7 +57,7 @@ def create_app(settings: ApiSettings, station: StationClient | None = None) -> F
         version="1.0.0",
         summary="Patients, sessions, metrics, progress and exports of MyoReach stations.",
         lifespan=lifespan,
-        docs_url="/docs",
+        docs_url=None,  # served offline by install_docs
         redoc_url=None,
         openapi_url="/openapi.json",
     )
@@ -65,6 +66,7 @@ def create_app(settings: ApiSettings, station: StationClient | None = None) -> F
     app.state.jwt_secret = resolve_jwt_secret(settings)
     app.state.passwords = passwords_for(settings)
     install_error_handlers(app)
+    install_docs(app, "/openapi.json")
 
     for module in (health, auth, users, patients, sessions, models, audit, station_router):
         app.include_router(module.router, prefix=API_PREFIX)
@@ -83,5 +85,6 @@ def create_app(settings: ApiSettings, station: StationClient | None = None) -> F
     if settings.api_host not in ("0.0.0.0", "::", *hosts):
         hosts.append(settings.api_host)
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=hosts)
-    app.add_middleware(SecurityHeadersMiddleware)  # outermost: every answer carries them
+    # outermost: every answer carries them
+    app.add_middleware(SecurityHeadersMiddleware, default_policy=API_POLICY)
     return app

@@ -123,10 +123,18 @@ SECURITY_HEADERS: tuple[tuple[bytes, bytes], ...] = (
 
 
 class SecurityHeadersMiddleware:
-    """Sets :data:`SECURITY_HEADERS` on every HTTP response (replacing the app's own)."""
+    """Sets :data:`SECURITY_HEADERS` on every HTTP response (replacing the app's own), and
+    ``default_policy`` as its content security policy unless the response brought its own
+    (the documentation pages do, with a nonce for their script).
 
-    def __init__(self, app: ASGIApp) -> None:
+    Args:
+        app: the ASGI app.
+        default_policy: the ``Content-Security-Policy`` of responses without one.
+    """
+
+    def __init__(self, app: ASGIApp, default_policy: str) -> None:
         self.app = app
+        self.policy = (b"content-security-policy", default_policy.encode())
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -137,6 +145,8 @@ class SecurityHeadersMiddleware:
         async def with_headers(msg: Message) -> None:
             if msg["type"] == "http.response.start":
                 kept = [(k, v) for k, v in msg.get("headers", []) if k.lower() not in names]
+                if not any(k.lower() == self.policy[0] for k, _ in kept):
+                    kept.append(self.policy)
                 msg["headers"] = kept + list(SECURITY_HEADERS)
             await send(msg)
 
