@@ -9,8 +9,8 @@ import pytest
 from sqlalchemy import select
 
 from myoreach.api.accounts import FIRST_ADMIN_PASSWORD_FILE, ensure_first_admin, passwords_for
-from myoreach.services.accounts import AccountError, create_account
 from myoreach.api.settings import ApiSettings
+from myoreach.services.accounts import AccountError, create_account
 from myoreach.storage import AuditEntry, User, make_engine, make_session_factory, upgrade_database
 
 

@@ -107,14 +107,28 @@ def test_read_only_token_cannot_write_export_or_audit(live: LiveServer) -> None:
         lambda: create_access_token(3, ["read"], JWT_SECRET, 900, 0),  # "gone", inactive
         lambda: create_access_token(1, ["read"], JWT_SECRET, 900, 7),  # a revoked version
         lambda: jwt.encode(  # a token of before: the subject was the user name
-            {"sub": "clin", "scope": "read", "exp": time.time() + 900, "iat": time.time(),
-             "typ": "access"},
-            JWT_SECRET, algorithm="HS256",
-        ),  # fmt: skip
+            {
+                "sub": "clin",
+                "scope": "read",
+                "exp": time.time() + 900,
+                "iat": time.time(),
+                "typ": "access",
+            },
+            JWT_SECRET,
+            algorithm="HS256",
+        ),
         lambda: "not.a.jwt",
     ],
-    ids=["expired", "forged", "alg-none", "unknown-user", "inactive-user", "revoked-version",
-         "username-subject", "garbage"],  # fmt: skip
+    ids=[
+        "expired",
+        "forged",
+        "alg-none",
+        "unknown-user",
+        "inactive-user",
+        "revoked-version",
+        "username-subject",
+        "garbage",
+    ],
 )
 def test_bad_tokens_get_401(live: LiveServer, make) -> None:
     with live.client(make()) as c:
@@ -174,8 +188,8 @@ def test_changing_ones_password_checks_the_old_one_and_revokes(live, admin) -> N
     _new_account(admin, "changer")
     token = live.token("changer")
     with live.client(token) as c:
-        r = c.post("/api/v1/auth/password",
-                   json={"current_password": "wrong-password", "new_password": "n" * 12})  # fmt: skip
+        wrong = {"current_password": "wrong-password", "new_password": "n" * 12}
+        r = c.post("/api/v1/auth/password", json=wrong)
         assert r.status_code == 422 and "current password" in r.json()["error"]["message"]
         r = c.post("/api/v1/auth/password",
                    json={"current_password": PASSWORD, "new_password": "short"})  # fmt: skip

@@ -9,7 +9,7 @@ from myoreach.services.accounts import update_account
 from myoreach.services.login import LoginGate, LoginRefused
 from myoreach.services.passwords import hash_password
 from myoreach.storage import AuditEntry, User
-from myoreach_dashboard.auth import Clinician, ClientLogin, ClinicianAuthenticator
+from myoreach_dashboard.auth import ClientLogin, Clinician, ClinicianAuthenticator
 from myoreach_dashboard.settings import DashboardSettings
 
 from .conftest import CLINICIAN

@@ -59,3 +59,37 @@ def test_service_command_is_a_real_cli_command(name: str):
     )
     assert proc.returncode == 0, proc.stderr
     assert "Usage:" in proc.stdout
+
+
+def test_only_the_relay_holds_the_station_secret_each_service_its_own_credential():
+    """A service's credential names its process, and ``myoreach station-credentials``
+    prints exactly the variables the file asks for, each for that process's roles."""
+    from myoreach.live.credentials import PROCESS_ROLES, credential_roles
+
+    services = _services()
+    wanted = {}
+    for name in EXPECTED:
+        token = services[name]["environment"].get("MYOREACH_STATION_TOKEN", "")
+        m = re.fullmatch(r"\$\{([A-Z_]+):\?[^}]*\}", token)
+        assert m, (name, token)
+        wanted[name] = m.group(1)
+    assert wanted.pop("relay") == "MYOREACH_STATION_TOKEN"
+    assert "MYOREACH_STATION_TOKEN" not in services["migrate"].get("environment", {})
+    secret = "a-station-secret-of-enough-length-0123456789"
+    out = subprocess.run(
+        [str(MYOREACH), "station-credentials"],
+        env={**os.environ, "MYOREACH_STATION_TOKEN": secret},
+        capture_output=True, text=True, check=True, timeout=120,
+    )  # fmt: skip
+    printed = dict(line.split("=", 1) for line in out.stdout.splitlines())
+    assert set(wanted.values()) == set(printed), (wanted, printed)
+    process_of = {"virtual-patient": "sensor"}
+    for service, var in wanted.items():
+        process = process_of.get(service, service)
+        assert credential_roles(secret, printed[var]) == set(PROCESS_ROLES[process]), service
+    no_secret = subprocess.run(
+        [str(MYOREACH), "station-credentials"],
+        env={**os.environ, "MYOREACH_STATION_TOKEN": ""},
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert no_secret.returncode == 2 and "no station secret" in no_secret.stderr

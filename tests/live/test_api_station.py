@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 from sqlalchemy import select
 
-from myoreach.services.passwords import Passwords
 from myoreach.live import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.live.relay import Relay
@@ -24,6 +23,7 @@ from myoreach.live.robot_service import SUBSCRIPTIONS, RobotService
 from myoreach.live.session_runner import free_port
 from myoreach.live.settings import LiveSettings
 from myoreach.live.station_client import LiveStationClient, station_from_settings
+from myoreach.services.passwords import Passwords
 from myoreach.storage import (
     AuditEntry,
     TrainingSession,

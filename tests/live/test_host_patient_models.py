@@ -15,6 +15,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import pytest
 from pydantic import SecretStr
@@ -397,6 +398,13 @@ def _until(cond, timeout: float = 20.0) -> None:  # type: ignore[no-untyped-def]
         time.sleep(0.01)
 
 
+def _content(status: tuple[int, p.HostStatus] | None) -> tuple[int, p.HostStatus] | None:
+    """A (session, host status) pair without the message's sequence number and time."""
+    if status is None:
+        return None
+    return status[0], msgspec.structs.replace(status[1], seq=0, t_mono=0.0)
+
+
 def test_dashboard_runner_shows_the_host_status(db, live_settings) -> None:
     from myoreach_dashboard.records import PatientInput, PatientRecords
     from myoreach_dashboard.relay_station import RelayStation
@@ -440,7 +448,8 @@ def test_dashboard_runner_shows_the_host_status(db, live_settings) -> None:
         with RelayStation(station.url, TOKEN, timeout_s=2.0) as late:
             late.wait_connected()
             _until(lambda: late.host_status() is not None)
-            assert late.host_status() == view.host_status()
+            # the same status (the host may have said it again since: another seq and time)
+            assert _content(late.host_status()) == _content(view.host_status())
         runner.tick(1 / 60)
         runner.stop()
         _until(lambda: runner.tick(1 / 60) is not None and runner.status == "finished")

@@ -62,8 +62,10 @@ def test_session_json_contract(data_dir):
     assert report["emg_samples_recorded"] == report["emg_samples_spanned"] >= 6000
     assert report["data_gaps"] == 0 and report["recorder"]["emg_gaps"] == 0
     assert report["host"]["gaps"] == 0
-    # the host's intents of the session are stored (a few may cross its start or end)
-    assert abs(report["intents_recorded"] - report["intents_sent"]) <= 3
+    # the host's intents of the session are stored; those that cross its start or end may
+    # differ: at most the intent deadline (200 ms at 40 per second) at each end, the time the
+    # start and end may take to reach the host and the recorder on a loaded machine
+    assert abs(report["intents_recorded"] - report["intents_sent"]) <= 2 * 0.2 * 40
     # the robot applies intents during the pass only (3 s of the host's 40 per second);
     # intents older than the 200 ms deadline are (rightly) not applied on a loaded machine
     assert 0.5 * 3 * 40 <= report["intents_applied"] <= report["intents_sent"]

@@ -19,6 +19,7 @@ import psutil
 import pytest
 from sqlalchemy import func, select
 
+from myoreach.live.credentials import credential_roles
 from myoreach.live.peer import Peer
 from myoreach.live.session_runner import free_port
 from myoreach.storage import (
@@ -148,6 +149,18 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
         roles = asyncio.run(_peers(f"ws://127.0.0.1:{env['MYOREACH_RELAY_PORT']}"))
         # every station process is on the relay, the dashboard too (relay mode)
         assert {"robot", "host", "sensor", "recorder", "dashboard"} <= roles, roles
+        # each holds its own credential; the station secret is the relay's alone
+        held = {}
+        for c in children:
+            cmd = " ".join(c.cmdline())
+            if "myoreach" in cmd:
+                held[cmd.split("myoreach")[-1]] = c.environ().get("MYOREACH_STATION_TOKEN", "")
+        secret_holders = [cmd for cmd, tok in held.items() if tok == TOKEN]
+        assert secret_holders == [".live relay"], held
+        robot = next(tok for cmd, tok in held.items() if "robot-process" in cmd)
+        assert credential_roles(TOKEN, robot) == {"robot"}
+        dash = next(tok for cmd, tok in held.items() if "dashboard serve" in cmd)
+        assert credential_roles(TOKEN, dash) == {"dashboard", "recorder"}
         with socket.create_connection(("127.0.0.1", dash_port), timeout=5):
             pass  # the dashboard answers
         r = httpx.get(f"http://127.0.0.1:{dash_port}/", timeout=10)

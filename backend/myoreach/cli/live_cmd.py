@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, NoReturn
 
 import typer
 from rich.console import Console
@@ -19,7 +19,7 @@ _err = Console(stderr=True)
 MODES = ("open-loop", "closed-loop")
 
 
-def _fail(message: str, code: int = 1) -> None:
+def _fail(message: str, code: int = 1) -> NoReturn:
     _err.print(f"[red]error:[/red] {message}")
     raise typer.Exit(code=code)
 
@@ -443,12 +443,36 @@ def bench_soak_cmd(
                    f"({m['growth_mib']:+.1f})")  # fmt: skip
 
 
+def station_credentials(
+    process: Annotated[
+        str | None, typer.Option("--process", help="Only this process's credential")
+    ] = None,
+) -> None:
+    """Print each station process's relay credential, derived from the station secret
+    (MYOREACH_STATION_TOKEN), as ``.env`` lines for docker-compose (``myoreach up`` hands
+    them out by itself). The secret itself belongs to the relay only."""
+    from myoreach.live.credentials import PROCESS_ROLES, CredentialError, role_credential
+    from myoreach.live.settings import LiveSettings
+
+    secret = LiveSettings().station_token.get_secret_value()
+    names = list(PROCESS_ROLES) if process is None else [process]
+    if process is not None and process not in PROCESS_ROLES:
+        _fail(f"--process must be one of {', '.join(PROCESS_ROLES)}, got {process!r}", code=2)
+    try:
+        lines = [(n, role_credential(secret, PROCESS_ROLES[n])) for n in names]
+    except CredentialError as exc:
+        _fail(str(exc), code=2)
+    for name, credential in lines:
+        typer.echo(credential if process else f"MYOREACH_{name.upper()}_CREDENTIAL={credential}")
+
+
 def add_live_commands(app: typer.Typer) -> None:
     """Add the live station's commands (not the benchmarks) to ``app``."""
     app.command("relay")(relay)
     app.command("replay")(replay)
     app.command("session")(session)
     app.command("up")(up)
+    app.command("station-credentials")(station_credentials)
     app.command("robot-process")(robot)
     app.command("host-process")(host)
     app.command("recorder-process")(recorder)

@@ -1,7 +1,8 @@
 """The station's relay: a WebSocket server forwarding published messages to subscribers.
 
-A peer connects, sends :class:`~myoreach.live.protocol.Hello` (role + station token) as its
-first frame and gets a :class:`~myoreach.live.protocol.Welcome`. Afterwards every data
+A peer connects, sends :class:`~myoreach.live.protocol.Hello` (role + its credential for
+that role, :mod:`myoreach.live.credentials`) as its first frame and gets a
+:class:`~myoreach.live.protocol.Welcome`. Afterwards every data
 message it sends is validated and forwarded, unchanged, to the peers subscribed to its topic.
 
 No subscriber, however slow, delays another or the publisher: forwarding never waits.
@@ -27,7 +28,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import hmac
 import itertools
 import secrets
 from collections.abc import AsyncIterator
@@ -39,6 +39,7 @@ from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
 
 from myoreach.live import protocol as p
+from myoreach.live.credentials import credential_roles
 from myoreach.live.journal import Journal
 from myoreach.live.queues import ROLE_POLICY, TOPIC_POLICY, OutboundQueue, QueueClosedError
 from myoreach.live.settings import LiveSettings
@@ -48,17 +49,43 @@ PUBLISH_RIGHTS: Final[dict[str, frozenset[type[p.Message]]]] = {
     "sensor": frozenset({p.EmgChunk, p.EmgDone, p.CommandRefused, p.PeerStats}),
     "host": frozenset({p.Intent, p.HostStatus, p.PeerStats}),
     "robot": frozenset({p.RobotState, p.CommandRefused, p.PeerStats}),
-    "dashboard": frozenset({
-        p.Estop, p.ManualInput, p.StartSession, p.SessionStop, p.Pause, p.Resume,
-        p.EstopReset, p.MoveTo,
-    }),
-    "recorder": frozenset({
-        p.SessionStart, p.TrialStart, p.TrialEnd, p.SessionEnd, p.SessionState,
-        p.TrialResult, p.DataGap, p.CommandRefused, p.Pause, p.PeerStats,
-    }),
-    "api": frozenset({
-        p.Estop, p.StartSession, p.SessionStop, p.Pause, p.Resume, p.EstopReset, p.MoveTo,
-    }),
+    "dashboard": frozenset(
+        {
+            p.Estop,
+            p.ManualInput,
+            p.StartSession,
+            p.SessionStop,
+            p.Pause,
+            p.Resume,
+            p.EstopReset,
+            p.MoveTo,
+        }
+    ),
+    "recorder": frozenset(
+        {
+            p.SessionStart,
+            p.TrialStart,
+            p.TrialEnd,
+            p.SessionEnd,
+            p.SessionState,
+            p.TrialResult,
+            p.DataGap,
+            p.CommandRefused,
+            p.Pause,
+            p.PeerStats,
+        }
+    ),
+    "api": frozenset(
+        {
+            p.Estop,
+            p.StartSession,
+            p.SessionStop,
+            p.Pause,
+            p.Resume,
+            p.EstopReset,
+            p.MoveTo,
+        }
+    ),
 }
 
 #: Messages that stop or hold the arm: ahead of bulk data in every subscriber's queue.
@@ -137,7 +164,7 @@ class Relay:
                 "no station token: set MYOREACH_STATION_TOKEN (peers must present it)"
             )
         self._settings = settings
-        self._token = token.encode()
+        self._token = token
         self._peers: dict[int, _Peer] = {}
         self._ids = itertools.count(1)
         self._seq = itertools.count()
@@ -256,8 +283,14 @@ class Relay:
         if not isinstance(msg, p.Hello):
             await self._refuse(ws, "unauthenticated", "first frame must be hello", msg.seq)
             return None
-        if not hmac.compare_digest(msg.token.encode(), self._token):
+        roles = credential_roles(self._token, msg.token)
+        if not roles:
             await self._refuse(ws, "unauthenticated", "bad station token", msg.seq)
+            return None
+        if msg.role not in roles:
+            await self._refuse(
+                ws, "unauthenticated", f"this credential is not for role {msg.role}", msg.seq
+            )
             return None
         unknown = sorted(set(msg.subscribe) - set(p.TOPICS))
         if unknown:
@@ -424,9 +457,7 @@ class Relay:
             lost = (peer.cursor, j.first - 1)
             self.counters.journal_lost += j.first - peer.cursor
             peer.cursor = j.first
-            peer.lag_notice = (
-                lost if peer.lag_notice is None else (peer.lag_notice[0], lost[1])
-            )
+            peer.lag_notice = lost if peer.lag_notice is None else (peer.lag_notice[0], lost[1])
         if peer.lag_notice is not None:
             first, last = peer.lag_notice
             peer.lag_notice = None

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from myoreach.api.accounts import FIRST_ADMIN_PASSWORD_FILE
+from myoreach.live.credentials import PROCESS_ROLES, role_credential
 from myoreach.live.processes import READY_LINE
 from myoreach.live.settings import LiveSettings
 from myoreach.live.station_health import ChildHealth, write_health
@@ -90,12 +91,19 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
         prepare_station, s.data_dir, s.database_url, say, close_running=True
     )
     first_password = await asyncio.to_thread(_first_admin, s)
-    token = s.station_token.get_secret_value() or secrets.token_urlsafe(16)
+    secret = s.station_token.get_secret_value() or secrets.token_urlsafe(32)
+
+    def credential(process: str) -> dict[str, str]:
+        """The environment that gives ``process`` its own relay credential (the station
+        secret itself only to the relay)."""
+        if process == "relay":
+            return {"MYOREACH_STATION_TOKEN": secret}
+        return {"MYOREACH_STATION_TOKEN": role_credential(secret, PROCESS_ROLES[process])}
+
     env = {
         "MYOREACH_DATA_DIR": str(s.data_dir),
         "MYOREACH_DATABASE_URL": s.database_url,
         "MYOREACH_RELAY_PORT": str(s.relay_port),
-        "MYOREACH_STATION_TOKEN": token,
         "MYOREACH_STATION_ID": s.station_id,
         "MYOREACH_API_PORT": str(plan.api_port),
         "MYOREACH_DASHBOARD_PORT": str(plan.dashboard_port),
@@ -109,7 +117,7 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
     root = myoreach_command()
     try:
         say("starting relay")
-        await sup.start("relay", ["relay"], ready_line="relay listening")
+        await sup.start("relay", ["relay"], ready_line="relay listening", env=credential("relay"))
         say("starting robot, host, virtual patient, recorder")
         # each is "running" once it is on the relay (also after a restart), not before
         children = (
@@ -121,12 +129,13 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
             ("recorder", ["recorder-process"]),
         )
         for name, args in children:
-            await sup.start(name, args, ready_line=READY_LINE, timeout=120.0)
+            await sup.start(name, args, ready_line=READY_LINE, timeout=120.0,
+                            env=credential(name))  # fmt: skip
         say("starting API and dashboard")
-        await sup.start("api", ["api"], command=root)
+        await sup.start("api", ["api"], command=root, env=credential("api"))
         dash = await sup.start(
             "dashboard", ["dashboard", "serve"], command=root,
-            ready_line="Clinician dashboard:", timeout=120,
+            ready_line="Clinician dashboard:", timeout=120, env=credential("dashboard"),
         )  # fmt: skip
         say(dash.ready)
         say(f"REST API: http://127.0.0.1:{plan.api_port}/docs")

@@ -59,6 +59,8 @@ class ChildSpec:
     ready_line: str | None
     timeout: float
     command: tuple[str, ...] | None
+    env: tuple[tuple[str, str], ...] = ()
+    """Environment of this child on top of the supervisor's (e.g. its own credential)."""
 
 
 @dataclass
@@ -131,14 +133,22 @@ class Supervisor:
         ready_line: str | None = None,
         timeout: float = 60,
         command: Sequence[str] | None = None,
+        env: Mapping[str, str] | None = None,
     ) -> Child:
         """Start ``python -m myoreach.live ARGS`` (or ``command ARGS``); with ``ready_line``,
-        wait for that text on the child's stdout.
+        wait for that text on the child's stdout. ``env`` is this child's own environment on
+        top of the supervisor's (kept for its restarts).
 
         Raises:
             ChildStartError: the child exited, or the line did not come within ``timeout`` [s].
         """
-        spec = ChildSpec(tuple(args), ready_line, timeout, tuple(command) if command else None)
+        spec = ChildSpec(
+            tuple(args),
+            ready_line,
+            timeout,
+            tuple(command) if command else None,
+            tuple((env or {}).items()),
+        )
         return await self._launch(name, spec, fresh_log=True)
 
     async def _launch(self, name: str, spec: ChildSpec, fresh_log: bool) -> Child:
@@ -156,7 +166,7 @@ class Supervisor:
             *argv,
             stdout=asyncio.subprocess.PIPE if ready_line else log,
             stderr=log,
-            env={**os.environ, **self.env},
+            env={**os.environ, **self.env, **dict(spec.env)},
             start_new_session=True,
         )
         log.close()
