@@ -35,9 +35,9 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
 from myoreach.signal import FEATURES, extract_features, resolve_features
+from myoreach_models.artifact_file import read_artifact, write_artifact
 from myoreach_models.augment import augment_amplitude
 from myoreach_models.classifier import ClassifierError, FitReport, IntentClassifier, Windows
-from myoreach_models.pickle_artifact import read_artifact, write_artifact
 from myoreach_models.stream_spec import StreamSpec
 
 ARTIFACT_FORMAT: Final[str] = "myoreach-classical/1"

@@ -15,13 +15,13 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from myoreach_models.classifier import ClassifierError, FitReport, IntentClassifier, Windows
-from myoreach_models.pickle_artifact import (
+from myoreach_models.artifact_file import (
     classifier_bytes,
     classifier_from_bytes,
     read_artifact,
     write_artifact,
 )
+from myoreach_models.classifier import ClassifierError, FitReport, IntentClassifier, Windows
 from myoreach_models.stream_spec import StreamSpec
 
 ARTIFACT_FORMAT: Final[str] = "myoreach-ensemble/1"
@@ -95,7 +95,7 @@ class EnsembleClassifier(IntentClassifier):
         }
 
     def save(self, path: Path) -> None:
-        """One pickle holding each member's own artifact (bytes and file suffix)."""
+        """One skops file holding each member's own artifact (bytes and file suffix)."""
         if self.classes_ is None or self.input_shape is None:
             raise ClassifierError(f"{self.architecture} model is not fitted")
         blob = {

@@ -20,12 +20,12 @@ Names:
 
 from __future__ import annotations
 
-import pickle
 from dataclasses import replace
 from pathlib import Path
 from typing import Final, cast
 
 from myoreach.signal import FEATURE_SETS
+from myoreach_models.artifact_file import SUFFIX, artifact_format, refuse_pickle
 from myoreach_models.classical import AMPLITUDE_MODES, MODELS, Amplitude, FeatureClassifier
 from myoreach_models.classifier import ClassifierError, IntentClassifier
 from myoreach_models.ensemble import ARTIFACT_FORMAT as ENSEMBLE_FORMAT
@@ -141,15 +141,19 @@ def uses_network(arch: str) -> bool:
 
 
 def artifact_suffix(clf: IntentClassifier) -> str:
-    """File suffix of the classifier's artifact: ``.pt`` (torch) or ``.pkl`` (scikit-learn)."""
-    return ".pt" if isinstance(clf, NeuralClassifier) else ".pkl"
+    """File suffix of the classifier's artifact: ``.pt`` (torch) or ``.skops``
+    (scikit-learn, ensembles, sub-class models)."""
+    return ".pt" if isinstance(clf, NeuralClassifier) else SUFFIX
 
 
 def load_classifier(path: Path) -> IntentClassifier:
-    """Load any artifact written by a classifier's ``save`` (dispatch on the suffix).
+    """Load any artifact written by a classifier's ``save`` (dispatch on the suffix and, for
+    ``.skops``, on its ``format``). Nothing in the file is ever run (see
+    :mod:`myoreach_models.artifact_file`).
 
     Raises:
-        ClassifierError: missing or unreadable file, or not a MyoReach artifact.
+        ClassifierError: missing or unreadable file, a pickle, a type that is not allowed,
+            or not a MyoReach artifact.
     """
     path = Path(path)
     if not path.is_file():
@@ -157,22 +161,15 @@ def load_classifier(path: Path) -> IntentClassifier:
     if path.suffix == ".pt":
         clf: IntentClassifier = NeuralClassifier.load(path)
         return clf
-    if path.suffix == ".pkl":
-        fmt = _pickle_format(path)
+    if path.suffix == SUFFIX:
+        fmt = artifact_format(path)
         if fmt == ENSEMBLE_FORMAT:
             return EnsembleClassifier.load(path)
         if fmt == SUBCLASS_FORMAT:
             return SubclassClassifier.load(path)
         return FeatureClassifier.load(path)
+    if path.suffix == ".pkl":
+        raise refuse_pickle(path)
     raise ClassifierError(
-        f"{path}: unknown artifact suffix (expected .pt for {ARTIFACT_FORMAT} or .pkl)"
+        f"{path}: unknown artifact suffix (expected .pt for {ARTIFACT_FORMAT} or {SUFFIX})"
     )
-
-
-def _pickle_format(path: Path) -> str | None:
-    """The ``format`` field of a pickled artifact (None if unreadable or absent)."""
-    try:
-        blob = pickle.loads(path.read_bytes())
-    except (OSError, pickle.UnpicklingError, EOFError):
-        return None
-    return blob.get("format") if isinstance(blob, dict) else None

@@ -21,13 +21,13 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from myoreach_models.classifier import ClassifierError, FitReport, IntentClassifier, Windows
-from myoreach_models.pickle_artifact import (
+from myoreach_models.artifact_file import (
     classifier_bytes,
     classifier_from_bytes,
     read_artifact,
     write_artifact,
 )
+from myoreach_models.classifier import ClassifierError, FitReport, IntentClassifier, Windows
 from myoreach_models.stream_spec import StreamSpec
 
 ARTIFACT_FORMAT: Final[str] = "myoreach-subclass/1"
@@ -197,7 +197,7 @@ class SubclassClassifier(IntentClassifier):
 
     # persistence -----------------------------------------------------------------------
     def save(self, path: Path) -> None:
-        """One pickle holding the inner model's own artifact and the sub-class table."""
+        """One skops file holding the inner model's own artifact and the sub-class table."""
         if self.class_of is None or self.input_shape is None:
             raise ClassifierError(f"{self.architecture} model is not fitted")
         write_artifact(

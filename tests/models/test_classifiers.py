@@ -53,7 +53,7 @@ def test_architecture_beats_chance_and_round_trips(arch, data, tmp_path):
     proba = clf.predict_proba(tw)
     assert proba.shape == (len(tw), 4)
     np.testing.assert_allclose(proba.sum(axis=1), 1.0, atol=1e-6)
-    path = tmp_path / f"model{'.pt' if 'cnn' in arch else '.pkl'}"
+    path = tmp_path / f"model{'.pt' if 'cnn' in arch else '.skops'}"
     clf.save(path)
     again = load_classifier(path)
     assert again.architecture == clf.architecture

@@ -39,7 +39,7 @@ def test_ensemble_averages_its_members_and_round_trips(tmp_path):
     proba = ens.predict_proba(tw)
     np.testing.assert_allclose(proba, (lda.predict_proba(tw) + cnn.predict_proba(tw)) / 2)
     assert ens.score(tw, ty) >= 0.7
-    path = tmp_path / "ens.pkl"
+    path = tmp_path / "ens.skops"
     ens.save(path)
     again = load_classifier(path)
     assert isinstance(again, EnsembleClassifier) and again.architecture == "lda-htd+cnn"

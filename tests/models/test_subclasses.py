@@ -58,7 +58,7 @@ def test_subclasses_separate_what_one_class_per_label_cannot(tmp_path):
     assert proba.shape == (len(tw), 3) and sub.classes_ is not None
     assert sub.classes_.tolist() == [0, 1, 2]
     np.testing.assert_allclose(proba.sum(axis=1), 1.0, atol=1e-9)
-    path = tmp_path / "sub.pkl"
+    path = tmp_path / "sub.skops"
     sub.save(path)
     again = load_classifier(path)
     assert isinstance(again, SubclassClassifier) and again.architecture == "lda-htd@region"
@@ -85,9 +85,9 @@ def test_a_network_inside_trains_and_round_trips(tmp_path):
     assert isinstance(sub, SubclassClassifier) and uses_network("mlcnn-xsession@region")
     sub.fit_groups(w, y, g)
     assert sub.score(tw, ty) > 0.8
-    sub.save(tmp_path / "net.pkl")
+    sub.save(tmp_path / "net.skops")
     np.testing.assert_array_equal(
-        load_classifier(tmp_path / "net.pkl").predict_proba(tw), sub.predict_proba(tw)
+        load_classifier(tmp_path / "net.skops").predict_proba(tw), sub.predict_proba(tw)
     )
 
 

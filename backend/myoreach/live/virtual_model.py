@@ -45,8 +45,14 @@ def ensure_virtual_model(
 
     registry = ModelRegistry(engine, artifact_dir)
     row = registry.active_row(patient_id, None)
-    if row is not None and Path(row.artifact_path).is_file():
-        return int(row.id)  # else (artifact gone) train a new one; it becomes the active one
+    if (
+        row is not None
+        and Path(row.artifact_path).is_file()
+        and Path(row.artifact_path).suffix != ".pkl"
+    ):
+        return int(row.id)
+    # else train a new one (the artifact is gone, or a pickle of an earlier version, which is
+    # never loaded): it becomes the active one
     from myoreach.patient.protocol import ProtocolSynthesizer
 
     synth = ProtocolSynthesizer(subject=subject, seed=seed, grid=grid)
