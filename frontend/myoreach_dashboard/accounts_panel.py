@@ -1,4 +1,4 @@
-"""Accounts tab of the clinician dashboard, for admins: accounts and the audit log.
+"""Accounts tab of the clinician dashboard, for admins: accounts, care teams, the audit log.
 
 Every change goes through :mod:`myoreach.services.accounts` (the API's and the CLI's rules:
 user-name and password rules, the last active admin kept, each change audited and the
@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import viser
+from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.services.accounts import (
@@ -22,8 +23,9 @@ from myoreach.services.accounts import (
     update_account,
 )
 from myoreach.services.audit import list_audit
+from myoreach.services.care_teams import CareTeamError, assign, team, unassign
 from myoreach.services.passwords import Passwords
-from myoreach.storage import USER_ROLES, AuditEntry, User
+from myoreach.storage import USER_ROLES, AuditEntry, Patient, User
 
 NO_ACCOUNT = "(none)"
 AUDIT_PAGE = 20
@@ -75,6 +77,7 @@ class AccountsPanel:
         self.actor = actor
         self._touch = touch
         self._ids: dict[str, int] = {}
+        self._patients: dict[str, int] = {}
         self._audit_offset = 0
         gui = client.gui
         self.table = gui.add_markdown("")
@@ -86,6 +89,11 @@ class AccountsPanel:
         self.reset_password = gui.add_text("New password", "", hint="At least 10 characters")
         self.reset_button = gui.add_button("Reset password")
         self.revoke_button = gui.add_button("End all log-ins")
+        with gui.add_folder("Care teams"):
+            self.team_patient = gui.add_dropdown("Patient of the team", options=(NO_ACCOUNT,))
+            self.assign_button = gui.add_button("Add account to the care team")
+            self.unassign_button = gui.add_button("Remove account from the care team")
+            self.team = gui.add_markdown("")
         with gui.add_folder("New account"):
             self.new_username = gui.add_text("User name", "", hint="3-64 of A-Z a-z 0-9 _ . -")
             self.new_role = gui.add_dropdown(
@@ -107,6 +115,9 @@ class AccountsPanel:
         self.reset_button.on_click(lambda _: self._do(self._reset))
         self.revoke_button.on_click(lambda _: self._do(self._revoke))
         self.create_button.on_click(lambda _: self._do(self._create))
+        self.assign_button.on_click(lambda _: self._do(lambda: self._team_change(True)))
+        self.unassign_button.on_click(lambda _: self._do(lambda: self._team_change(False)))
+        self.team_patient.on_update(lambda _: self._show_team())
         self.audit_actor.on_update(lambda _: self._page_audit(0))
         self.audit_action.on_update(lambda _: self._page_audit(0))
         self.audit_newer.on_click(lambda _: self._page_audit(self._audit_offset - AUDIT_PAGE))
@@ -128,7 +139,45 @@ class AccountsPanel:
         self.choice.options = tuple(self._ids) or (NO_ACCOUNT,)
         if current in self._ids:
             self.choice.value = current  # type: ignore[misc]  # viser's setter follows another def
+        with self._factory() as db:
+            self._patients = {
+                p.code: p.id for p in db.scalars(select(Patient).order_by(Patient.code))
+            }
+        chosen = self.team_patient.value
+        self.team_patient.options = tuple(self._patients) or (NO_ACCOUNT,)
+        if chosen in self._patients:
+            self.team_patient.value = chosen  # type: ignore[misc]  # viser's setter follows another def
+        self._show_team()
         self._page_audit(self._audit_offset)
+
+    def _show_team(self) -> None:
+        pid = self._patients.get(self.team_patient.value)
+        if pid is None:
+            self.team.content = "_No patient yet._"
+            return
+        with self._factory() as db:
+            names = [u.username for u in team(db, pid)]
+        who = ", ".join(names) if names else "nobody yet (admins only)"
+        self.team.content = f"Care team of **{self.team_patient.value}**: {who}"
+
+    def _team_change(self, add: bool) -> str:
+        uid = self._chosen()
+        pid = self._patients.get(self.team_patient.value)
+        if pid is None:
+            raise AccountError("choose a patient first")
+        with self._factory() as db:
+            try:
+                changed = (assign if add else unassign)(db, pid, uid, self.actor)
+            except CareTeamError as e:
+                raise AccountError(str(e)) from e
+        name, code = self.choice.value, self.team_patient.value
+        if add:
+            return (
+                f"**{name}** is on the care team of {code}." if changed else f"{name} already was."
+            )
+        return (
+            f"**{name}** is off the care team of {code}." if changed else f"{name} was not on it."
+        )
 
     def _page_audit(self, offset: int) -> None:
         self._touch()

@@ -45,7 +45,7 @@ from myoreach_dashboard.patient_emg import PatientEmg, load_grid
 from myoreach_dashboard.patient_screen import PatientScreen
 from myoreach_dashboard.patient_view import PatientViewScene
 from myoreach_dashboard.patients_panel import PatientsPanel
-from myoreach_dashboard.records import PatientRecords
+from myoreach_dashboard.records import PatientRecords, Viewer
 from myoreach_dashboard.relay_station import RelayStation
 from myoreach_dashboard.runner import SessionRunner
 from myoreach_dashboard.session_panel import EmgEnvelopeBuffer, SessionPanel
@@ -277,9 +277,8 @@ class DashboardApp:
                 ctx.patient_code = self.records.detail(pid).patient.code
 
             with tabs.add_tab("Patients"):
-                ctx.patients = PatientsPanel(
-                    client, self.records, opened, ctx.login.touch, actor=clinician.username
-                )
+                viewer = Viewer(clinician.id, clinician.username, clinician.role)
+                ctx.patients = PatientsPanel(client, self.records, opened, ctx.login.touch, viewer)
             with tabs.add_tab("Session"):
                 ctx.session = SessionPanel(
                     client,

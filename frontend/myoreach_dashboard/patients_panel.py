@@ -15,6 +15,7 @@ from myoreach_dashboard.records import (
     PatientInput,
     PatientRecords,
     RecordError,
+    Viewer,
 )
 
 NO_PATIENT = "(none)"
@@ -42,6 +43,8 @@ class PatientsPanel:
         records: the patient store.
         on_open: called with the patient id when the clinician opens a patient.
         touch: called on every interaction (resets the idle timer).
+        viewer: the logged-in account: only its care teams' patients are listed, opened and
+            exported (an admin's: all), and each read is audited.
     """
 
     def __init__(
@@ -50,10 +53,11 @@ class PatientsPanel:
         records: PatientRecords,
         on_open: Callable[[int], None],
         touch: Callable[[], None],
-        actor: str = "dashboard",
+        viewer: Viewer,
     ) -> None:
         self.client = client
-        self.actor = actor
+        self.viewer = viewer
+        self.actor = viewer.username
         self.records = records
         self._on_open = on_open
         self._touch = touch
@@ -93,7 +97,7 @@ class PatientsPanel:
 
     def refresh(self) -> None:
         """Re-read the list with the current search text."""
-        patients = self.records.list_patients(self.search.value)
+        patients = self.records.list_patients(self.search.value, self.viewer)
         self.table.content = patients_table(patients)
         self._ids = {p.code: p.id for p in patients}
         options = tuple(self._ids) or (NO_PATIENT,)
@@ -113,8 +117,8 @@ class PatientsPanel:
     def show(self, patient_id: int) -> None:
         """Show the page, progress chart and exportable sessions of ``patient_id``."""
         self._open_id = patient_id
-        self.detail.content = patient_page(self.records.detail(patient_id))
-        self.progress.figure = progress_figure(self.records.progress(patient_id))
+        self.detail.content = patient_page(self.records.detail(patient_id, self.viewer))
+        self.progress.figure = progress_figure(self.records.progress(patient_id, self.viewer))
         ids = tuple(str(i) for i in reversed(self.records.session_ids(patient_id)))
         self.export_session.options = ids or (NO_PATIENT,)
 
@@ -124,7 +128,7 @@ class PatientsPanel:
             return
         sid, fmt = int(self.export_session.value), self.export_format.value
         try:
-            data = self.records.export_session(sid, fmt, self.actor)
+            data = self.records.export_session(sid, fmt, self.actor, self.viewer)
         except RecordError as e:
             self.message.content = f"**Export failed:** {e}"
             return
@@ -143,7 +147,7 @@ class PatientsPanel:
                 affected_side=self.side.value,
                 diagnosis=self.diagnosis.value,
             )
-            created = self.records.create_patient(new, self.actor)
+            created = self.records.create_patient(new, self.actor, self.viewer.user_id)
         except RecordError as e:
             self.message.content = f"**Not created:** {e}"
             return

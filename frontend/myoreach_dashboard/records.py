@@ -26,6 +26,7 @@ from myoreach.api.schemas.progress import ProgressOut
 from myoreach.recording import Recording, save_recording
 from myoreach.services import sessions
 from myoreach.services.audit import record_audit
+from myoreach.services.care_teams import assign, may_see, visible_patients
 from myoreach.services.sessions import SessionRuleError
 from myoreach.storage.assets import RecordingRow
 from myoreach.storage.emg_chunks import EmgChunkError, make_emg_chunk
@@ -158,8 +159,22 @@ def _summary(p: Patient, n_sessions: int) -> PatientSummary:
     )
 
 
+@dataclass(frozen=True)
+class Viewer:
+    """Who is looking: the logged-in account's id, name and role. A clinician sees only the
+    patients of their care teams (:mod:`myoreach.services.care_teams`); an admin all."""
+
+    user_id: int
+    username: str
+    role: str
+
+
 class PatientRecords:
-    """Reads and writes patients, sessions and trial metrics through ``session_factory``."""
+    """Reads and writes patients, sessions and trial metrics through ``session_factory``.
+
+    The methods that take a ``viewer`` apply the care-team rule and audit the read;
+    ``viewer=None`` is the station's own access (the session runner, tests).
+    """
 
     def __init__(self, session_factory: sessionmaker[Session]) -> None:
         self._factory = session_factory
@@ -169,23 +184,36 @@ class PatientRecords:
         """The database sessions these records use."""
         return self._factory
 
-    def list_patients(self, search: str = "") -> list[PatientSummary]:
-        """Patients whose code or diagnosis contains ``search`` (case-insensitive), by code."""
+    def _check(self, db: Session, viewer: Viewer | None, patient_id: int, what: str) -> None:
+        """RecordError unless ``viewer`` may see the patient; audits the read as ``what``."""
+        if viewer is None:
+            return
+        if not may_see(db, viewer.user_id, viewer.role, patient_id):
+            raise RecordError(f"no patient with id {patient_id}")
+        record_audit(db, viewer.username[:64], what, f"patient/{patient_id}", {"via": "dashboard"})
+
+    def list_patients(self, search: str = "", viewer: Viewer | None = None) -> list[PatientSummary]:
+        """Patients whose code or diagnosis contains ``search`` (case-insensitive), by code;
+        those of ``viewer``'s care teams only."""
         n_sessions = (
             select(func.count(TrainingSession.id))
             .where(TrainingSession.patient_id == Patient.id)
             .scalar_subquery()
         )
         stmt = select(Patient, n_sessions).order_by(Patient.code)
+        if viewer is not None:
+            stmt = stmt.where(visible_patients(viewer.user_id, viewer.role))
         if search.strip():
             pattern = f"%{search.strip()}%"
             stmt = stmt.where(or_(Patient.code.ilike(pattern), Patient.diagnosis.ilike(pattern)))
         with self._factory() as db:
             return [_summary(p, int(n)) for p, n in db.execute(stmt).all()]
 
-    def create_patient(self, new: PatientInput, actor: str = "dashboard") -> PatientSummary:
-        """Insert a patient (audited as ``actor``); :class:`RecordError` on invalid fields or a
-        taken code."""
+    def create_patient(
+        self, new: PatientInput, actor: str = "dashboard", creator_id: int | None = None
+    ) -> PatientSummary:
+        """Insert a patient (audited as ``actor``; account ``creator_id`` joins its care team);
+        :class:`RecordError` on invalid fields or a taken code."""
         v = _validate(new)
         with self._factory() as db:
             patient = Patient(
@@ -199,6 +227,9 @@ class PatientRecords:
             )
             db.add(patient)
             try:
+                db.flush()
+                if creator_id is not None:
+                    assign(db, patient.id, creator_id, actor, commit=False)
                 db.commit()
             except IntegrityError as e:
                 db.rollback()
@@ -220,12 +251,13 @@ class PatientRecords:
             )
             db.commit()
 
-    def detail(self, patient_id: int) -> PatientDetail:
+    def detail(self, patient_id: int, viewer: Viewer | None = None) -> PatientDetail:
         """Demographics, clinical scores and all past trials of a patient."""
         with self._factory() as db:
             p = db.get(Patient, patient_id, options=[selectinload(Patient.scores)])
             if p is None:
                 raise RecordError(f"no patient with id {patient_id}")
+            self._check(db, viewer, patient_id, "patient_read")
             sessions = db.scalars(
                 select(TrainingSession)
                 .where(TrainingSession.patient_id == patient_id)
@@ -401,14 +433,17 @@ class PatientRecords:
             db.commit()
             return path
 
-    def progress(self, patient_id: int) -> ProgressOut:
+    def progress(self, patient_id: int, viewer: Viewer | None = None) -> ProgressOut:
         """The API's progress of a patient: session means and trends per (path, mode)."""
         with self._factory() as db:
             if db.get(Patient, patient_id) is None:
                 raise RecordError(f"no patient with id {patient_id}")
+            self._check(db, viewer, patient_id, "progress_read")
             return patient_progress(db, patient_id)
 
-    def export_session(self, session_id: int, fmt: ExportFormat, actor: str) -> bytes:
+    def export_session(
+        self, session_id: int, fmt: ExportFormat, actor: str, viewer: Viewer | None = None
+    ) -> bytes:
         """The session in one of the API's export formats, with the API's writers: CSV or
         JSON of the trajectory, intents, events and metrics, or EDF+ of the raw EMG.
 
@@ -422,7 +457,10 @@ class PatientRecords:
             raise RecordError(f"format must be one of {', '.join(EXPORT_FORMATS)}")
         with self._factory() as db:
             session = db.get(TrainingSession, session_id)
-            if session is None:
+            if session is None or (
+                viewer is not None
+                and not may_see(db, viewer.user_id, viewer.role, session.patient_id)
+            ):
                 raise RecordError(f"no session with id {session_id}")
             record_audit(db, actor[:64], "export", f"session/{session_id}", {"format": fmt})
             if fmt == "csv":

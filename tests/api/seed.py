@@ -6,8 +6,10 @@ from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
 import numpy as np
+from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
+from myoreach.services.care_teams import assign
 from myoreach.storage import (
     IntentRow,
     Patient,
@@ -16,15 +18,22 @@ from myoreach.storage import (
     TrainingSession,
     Trial,
     TrialMetrics,
+    User,
     make_emg_chunk,
 )
 
 
-def add_patient(db: sessionmaker[Session], code: str) -> int:
+def add_patient(db: sessionmaker[Session], code: str, team: tuple[str, ...] = ("clin",)) -> int:
+    """A patient, on the care team of the accounts named ``team`` (the test server's
+    clinician by default)."""
     with db() as s:
         p = Patient(code=code, age=40, sex="female")
         s.add(p)
         s.commit()
+        for name in team:
+            user = s.scalar(select(User).where(User.username == name))
+            assert user is not None, name
+            assign(s, p.id, user.id, "test")
         return p.id
 
 

@@ -246,10 +246,18 @@ def station(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UpStation]:
             input=PASSWORD + "\n", text=True, capture_output=True, env=env, timeout=60,
         )  # fmt: skip
         assert made.returncode == 0, made.stderr
+        # the station's admin puts the clinician on the virtual patient's care team
+        with httpx.Client(base_url=f"http://127.0.0.1:{api_port}", timeout=30) as admin:
+            _log_in(admin, "admin", (data / "initial_admin_password").read_text().strip())
+            everyone = admin.get("/api/v1/patients").json()["items"]
+            (vp,) = [x for x in everyone if x["code"] == "VIRTUAL-1"]
+            (me,) = [u for u in admin.get("/api/v1/users").json() if u["username"] == "dr.chaos"]
+            r = admin.put(f"/api/v1/patients/{vp['id']}/clinicians/{me['id']}")
+            assert r.status_code == 204, r.text
         api = httpx.Client(base_url=f"http://127.0.0.1:{api_port}", timeout=30)
         _log_in(api, "dr.chaos", PASSWORD)
         patients = api.get("/api/v1/patients").json()["items"]
-        (vp,) = [x for x in patients if x["code"] == "VIRTUAL-1"]
+        assert [x["id"] for x in patients if x["code"] == "VIRTUAL-1"] == [vp["id"]]
         watcher = Watcher(f"ws://127.0.0.1:{relay_port}")
         up = UpStation(proc, data, db, api, f"http://127.0.0.1:{dash_port}/",
                        f"http://127.0.0.1:{screen_port}/", f"ws://127.0.0.1:{relay_port}",

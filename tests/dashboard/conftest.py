@@ -25,6 +25,9 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 CLINICIAN = ("dr_ada", "correct horse battery")
+CLINICIAN_ID = 1
+"""The account id of :data:`CLINICIAN` (the first account): pass it as a patient's creator
+to put the patient on the clinician's care team."""
 
 
 def free_port() -> int:
@@ -43,8 +46,10 @@ def _template_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
     engine = make_engine(url)
     with make_session_factory(engine)() as db:
         db.add(User(username=CLINICIAN[0], password_hash=hash_password(CLINICIAN[1])))
+        db.commit()
         db.add(User(username="retired", password_hash=hash_password("pw"), active=False))
         db.commit()
+        assert db.query(User).filter_by(username=CLINICIAN[0]).one().id == CLINICIAN_ID
     engine.dispose()  # closing the last connection checkpoints the WAL into the file
     return path
 

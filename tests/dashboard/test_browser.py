@@ -18,7 +18,7 @@ from myoreach_dashboard.app import DashboardApp
 from myoreach_dashboard.records import PatientInput
 from myoreach_dashboard.settings import DashboardSettings
 
-from .conftest import CLINICIAN, free_port
+from .conftest import CLINICIAN, CLINICIAN_ID, free_port
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -128,7 +128,7 @@ def joints(page) -> str:
 def test_login_session_metrics_patient_screen_and_emergency_stop(
     app: DashboardApp, new_page, artifacts_dir: Path
 ) -> None:
-    app.records.create_patient(PatientInput(code="HIDDEN-007"))
+    app.records.create_patient(PatientInput(code="HIDDEN-007"), creator_id=CLINICIAN_ID)
     page = new_page()
     page.goto(app.url)
     page.get_by_role("button", name="Log in").wait_for()
@@ -204,7 +204,7 @@ def test_login_session_metrics_patient_screen_and_emergency_stop(
 def test_be_the_patient_with_on_screen_arrows(
     app: DashboardApp, new_page, artifacts_dir: Path
 ) -> None:
-    app.records.create_patient(PatientInput(code="P-200"))
+    app.records.create_patient(PatientInput(code="P-200"), creator_id=CLINICIAN_ID)
     page = new_page()
     log_in(page, app.url)
     page.get_by_role("button", name="Log out").wait_for()
@@ -263,7 +263,7 @@ def test_calibration_wizard_records_trains_and_drives_the_chain(
     # machine slows the refresh (at 20x a phase lasts 0.25 s and could be stepped over)
     app = _app(db_url, tmp_path, grid, calibration_speedup=5.0)
     try:
-        app.records.create_patient(PatientInput(code="P-300"))
+        app.records.create_patient(PatientInput(code="P-300"), creator_id=CLINICIAN_ID)
         page = new_page()
         open_patient(page, app.url, "P-300")
         page.get_by_role("tab", name="Calibration").click()

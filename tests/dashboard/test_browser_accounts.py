@@ -11,6 +11,7 @@ import pytest
 from myoreach.services.accounts import create_account
 from myoreach.services.passwords import Passwords
 from myoreach_dashboard.app import DashboardApp
+from myoreach_dashboard.records import PatientInput
 
 from .conftest import CLINICIAN
 from .test_browser import (  # the browser fixtures and helpers of the main browser tests
@@ -40,6 +41,7 @@ def test_an_admin_manages_accounts_and_a_deactivated_tab_is_logged_out(
 ) -> None:
     with app.session_factory() as db:
         create_account(db, Passwords(1, 1024, 1), *ADMIN[:1], "admin", ADMIN[1], "test")
+    app.records.create_patient(PatientInput(code="P-TEAM"))  # on nobody's care team yet
 
     clinician = new_page()
     log_in_as(clinician, app.url, *CLINICIAN)
@@ -64,9 +66,16 @@ def test_an_admin_manages_accounts_and_a_deactivated_tab_is_logged_out(
     admin.get_by_text("Created clinician dr_new.").wait_for()
     assert field(admin, "First password").input_value() == ""  # not left on the screen
 
-    # the new account logs in elsewhere; the admin deactivates it: that tab is logged out
+    # the admin puts it on P-TEAM's care team; it logs in elsewhere and sees that patient
+    choose(admin, "Account", "dr_new")
+    choose(admin, "Patient of the team", "P-TEAM")
+    admin.get_by_role("button", name="Add account to the care team").click()
+    admin.get_by_text("dr_new is on the care team of P-TEAM.").wait_for()
+    admin.get_by_text("Care team of P-TEAM: dr_new").wait_for()
     other = new_page()
     log_in_as(other, app.url, "dr_new", "a-good-first-password")
+    choose(other, "Patient", "P-TEAM")
+    # the admin deactivates it: that tab is logged out
     choose(admin, "Account", "dr_new")
     admin.get_by_role("button", name="Deactivate").click()
     admin.get_by_text("dr_new is deactivated and logged out everywhere.").wait_for()

@@ -19,6 +19,7 @@ from myoreach_dashboard.app import DashboardApp
 from myoreach_dashboard.emg_recording import SessionEmgRecorder
 from myoreach_dashboard.records import EXPORT_FORMATS, PatientInput, PatientRecords, RecordError
 
+from .conftest import CLINICIAN_ID
 from .test_browser import (  # the browser fixtures and helpers of the main browser tests
     app,  # noqa: F401
     choose,
@@ -31,7 +32,7 @@ FS = int(EMG_FS)  #: [Hz] as an integer sample count per second
 
 
 def _session(records: PatientRecords, code: str = "P-500") -> int:
-    pid = records.create_patient(PatientInput(code=code)).id
+    pid = records.create_patient(PatientInput(code=code), creator_id=CLINICIAN_ID).id
     return records.start_session(pid, None, "open-loop", "circle", actor="dr_ada")
 
 
@@ -115,7 +116,7 @@ def test_run_a_session_then_download_its_edf(
 ) -> None:
     """A short session run from the dashboard (virtual patient), stopped, then its EDF+
     downloaded from the Patients tab: the virtual patient's 11 channels, as long as the run."""
-    app.records.create_patient(PatientInput(code="P-600"))
+    app.records.create_patient(PatientInput(code="P-600"), creator_id=CLINICIAN_ID)
     page = new_page()
     log_in(page, app.url)
     page.get_by_role("button", name="Log out").wait_for()

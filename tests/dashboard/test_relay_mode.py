@@ -173,12 +173,12 @@ def test_a_restarted_dashboard_takes_over_the_paused_session(live) -> None:
 
 
 def test_no_station_refuses_the_start_and_writes_nothing(session_factory) -> None:
-    from .conftest import free_port
+    from .conftest import CLINICIAN_ID, free_port
 
     records = PatientRecords(session_factory)
     from myoreach_dashboard.records import PatientInput
 
-    pid = records.create_patient(PatientInput(code="P-OFF")).id
+    pid = records.create_patient(PatientInput(code="P-OFF"), creator_id=CLINICIAN_ID).id
     view = RelayStation(f"ws://127.0.0.1:{free_port()}/", TOKEN)
     try:
         runner = StationSessionRunner(view, records)

@@ -170,6 +170,7 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
         r = api.post("/api/v1/auth/token", data={"username": "admin", "password": admin_password})
         assert r.status_code == 200, r.text
         assert "admin" in r.json()["scope"].split()
+        admin_auth = {"Authorization": f"Bearer {r.json()['access_token']}"}
 
         made = subprocess.run(
             [script, "user", "create", "--username", "dr.lee", "--role", "clinician",
@@ -177,6 +178,13 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
             input=PASSWORD + "\n", text=True, capture_output=True, env=env, timeout=60,
         )  # fmt: skip
         assert made.returncode == 0, made.stderr
+        # the admin puts the new clinician on the virtual patient's care team
+        everyone = api.get("/api/v1/patients", headers=admin_auth).json()["items"]
+        (vp,) = [x for x in everyone if x["code"] == "VIRTUAL-1"]
+        users = api.get("/api/v1/users", headers=admin_auth).json()
+        (lee,) = [u for u in users if u["username"] == "dr.lee"]
+        r = api.put(f"/api/v1/patients/{vp['id']}/clinicians/{lee['id']}", headers=admin_auth)
+        assert r.status_code == 204, r.text
         r = api.post("/api/v1/auth/token", data={"username": "dr.lee", "password": PASSWORD})
         assert r.status_code == 200, r.text
         api.headers["Authorization"] = f"Bearer {r.json()['access_token']}"
@@ -184,7 +192,7 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
         # ends the session at once, "the classifier cannot run")
         r = api.get("/api/v1/patients")
         assert r.status_code == 200, r.text
-        (vp,) = [x for x in r.json()["items"] if x["code"] == "VIRTUAL-1"]
+        assert [x["id"] for x in r.json()["items"] if x["code"] == "VIRTUAL-1"] == [vp["id"]]
         body = {"patient_id": vp["id"], "mode": "open-loop", "path": "circle"}
         sid = api.post("/api/v1/sessions", json=body).json()["id"]
         r = api.post(f"/api/v1/sessions/{sid}/start")

@@ -28,6 +28,7 @@ from myoreach.storage import (
 EXPECTED_TABLES = {
     "users",
     "patients",
+    "patient_clinicians",
     "clinical_scores",
     "calibrations",
     "recordings",

@@ -21,7 +21,15 @@ from myoreach.storage.emg_chunks import (
     iter_emg_chunks,
     make_emg_chunk,
 )
-from myoreach.storage.people import SEXES, SIDES, USER_ROLES, ClinicalScore, Patient, User
+from myoreach.storage.people import (
+    SEXES,
+    SIDES,
+    USER_ROLES,
+    ClinicalScore,
+    Patient,
+    PatientClinician,
+    User,
+)
 from myoreach.storage.recordings import load_stored_recording, store_recording
 from myoreach.storage.registry import activate_classifier, active_classifier
 from myoreach.storage.sessions import (
@@ -55,6 +63,7 @@ __all__ = [
     "EmgChunkError",
     "IntentRow",
     "Patient",
+    "PatientClinician",
     "RecordingRow",
     "RobotSample",
     "SessionEvent",

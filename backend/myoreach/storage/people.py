@@ -46,6 +46,22 @@ class User(IdMixin, CreatedAtMixin, Base):
     token_version: Mapped[int] = mapped_column(Integer, default=0, server_default=text("0"))
 
 
+class PatientClinician(CreatedAtMixin, Base):
+    """A clinician on a patient's care team: who may see, change, export and run sessions
+    for the patient (admins see every patient). ``assigned_by`` is the account name of whoever
+    assigned them (the creator of a patient is assigned at creation)."""
+
+    __tablename__ = "patient_clinicians"
+
+    patient_id: Mapped[int] = mapped_column(
+        ForeignKey("patients.id", ondelete="CASCADE"), primary_key=True
+    )
+    user_id: Mapped[int] = mapped_column(
+        ForeignKey("users.id", ondelete="CASCADE"), primary_key=True, index=True
+    )
+    assigned_by: Mapped[str] = mapped_column(String(64), default="")
+
+
 class Patient(IdMixin, CreatedAtMixin, Base):
     """A patient, known only by a pseudonymous code (no names in the database).
 

@@ -6,10 +6,20 @@ from fastapi import APIRouter, HTTPException, Response
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 
-from myoreach.api.deps import DbSession, ReadPrincipal, WritePrincipal
+from myoreach.api.deps import AdminPrincipal, DbSession, ReadPrincipal, WritePrincipal
 from myoreach.api.errors import AUTH_ERRORS, ErrorBody
 from myoreach.api.progress import patient_progress, progress_png
-from myoreach.api.routers._common import Limit, Offset, PatientId, paginate, patient_or_404
+from myoreach.api.routers._common import (
+    Limit,
+    Offset,
+    PatientId,
+    UserId,
+    audit_read,
+    paginate,
+    patient_or_404,
+    patient_read,
+)
+from myoreach.api.schemas.accounts import AccountOut
 from myoreach.api.schemas.common import Page
 from myoreach.api.schemas.patients import (
     CalibrationIn,
@@ -23,6 +33,7 @@ from myoreach.api.schemas.patients import (
 from myoreach.api.schemas.progress import ProgressOut
 from myoreach.api.schemas.sessions import SessionOut
 from myoreach.services.audit import record_audit
+from myoreach.services.care_teams import CareTeamError, assign, team, unassign, visible_patients
 from myoreach.storage import Calibration, ClinicalScore, Patient, TrainingSession
 
 router = APIRouter(prefix="/patients", tags=["patients"], responses=AUTH_ERRORS)
@@ -32,11 +43,14 @@ router = APIRouter(prefix="/patients", tags=["patients"], responses=AUTH_ERRORS)
     "", status_code=201, responses={409: {"model": ErrorBody, "description": "Code already used"}}
 )
 def create_patient(body: PatientCreate, db: DbSession, who: WritePrincipal) -> PatientOut:
-    """Register a patient under a pseudonymous code, with optional clinical scores."""
+    """Register a patient under a pseudonymous code, with optional clinical scores; the
+    creator joins its care team."""
     patient = Patient(**body.model_dump(exclude={"scores"}))
     patient.scores = [ClinicalScore(**s.model_dump()) for s in body.scores]
     db.add(patient)
     try:
+        db.flush()  # the id, for its first care team member: the creator
+        assign(db, patient.id, who.user_id, who.username, commit=False)
         db.commit()
     except IntegrityError:
         db.rollback()
@@ -49,8 +63,11 @@ def create_patient(body: PatientCreate, db: DbSession, who: WritePrincipal) -> P
 def list_patients(
     db: DbSession, who: ReadPrincipal, offset: Offset = 0, limit: Limit = 50
 ) -> Page[PatientOut]:
-    """Patients by id, one page at a time."""
-    items, total = paginate(db, select(Patient).order_by(Patient.id), offset, limit)
+    """The patients one may see (one's care teams'; an admin: all), by id, one page at a
+    time."""
+    q = select(Patient).where(visible_patients(who.user_id, who.role)).order_by(Patient.id)
+    items, total = paginate(db, q, offset, limit)
+    audit_read(db, who, "patients_list", f"patients?offset={offset}&limit={limit}")
     return Page[PatientOut](
         items=[PatientOut.model_validate(p) for p in items], total=total, offset=offset, limit=limit
     )
@@ -59,7 +76,7 @@ def list_patients(
 @router.get("/{patient_id}")
 def read_patient(patient_id: PatientId, db: DbSession, who: ReadPrincipal) -> PatientOut:
     """One patient with its clinical scores."""
-    return PatientOut.model_validate(patient_or_404(db, patient_id))
+    return PatientOut.model_validate(patient_read(db, patient_id, who, "patient_read"))
 
 
 @router.patch("/{patient_id}")
@@ -67,7 +84,7 @@ def update_patient(
     patient_id: PatientId, body: PatientUpdate, db: DbSession, who: WritePrincipal
 ) -> PatientOut:
     """Change the given fields of a patient (the code never changes)."""
-    patient = patient_or_404(db, patient_id)
+    patient = patient_or_404(db, patient_id, who)
     changed = body.model_dump(exclude_unset=True)
     for key, value in changed.items():
         if value is None and key in ("sex", "affected_side", "diagnosis", "notes"):
@@ -83,7 +100,7 @@ def update_patient(
 @router.post("/{patient_id}/scores", status_code=201)
 def add_score(patient_id: PatientId, body: ScoreIn, db: DbSession, who: WritePrincipal) -> ScoreOut:
     """Add a clinical score (e.g. FMA-UE) with its date."""
-    patient = patient_or_404(db, patient_id)
+    patient = patient_or_404(db, patient_id, who)
     score = ClinicalScore(patient_id=patient.id, **body.model_dump())
     db.add(score)
     db.commit()
@@ -93,7 +110,9 @@ def add_score(patient_id: PatientId, body: ScoreIn, db: DbSession, who: WritePri
 @router.get("/{patient_id}/scores")
 def list_scores(patient_id: PatientId, db: DbSession, who: ReadPrincipal) -> list[ScoreOut]:
     """The patient's clinical scores, oldest first."""
-    return [ScoreOut.model_validate(s) for s in patient_or_404(db, patient_id).scores]
+    return [
+        ScoreOut.model_validate(s) for s in patient_read(db, patient_id, who, "scores_read").scores
+    ]
 
 
 @router.get("/{patient_id}/sessions")
@@ -101,7 +120,7 @@ def list_sessions(
     patient_id: PatientId, db: DbSession, who: ReadPrincipal, offset: Offset = 0, limit: Limit = 50
 ) -> Page[SessionOut]:
     """The patient's sessions, newest first."""
-    patient_or_404(db, patient_id)
+    patient_read(db, patient_id, who, "sessions_read")
     q = (
         select(TrainingSession)
         .where(TrainingSession.patient_id == patient_id)
@@ -118,7 +137,7 @@ def add_calibration(
     patient_id: PatientId, body: CalibrationIn, db: DbSession, who: WritePrincipal
 ) -> CalibrationOut:
     """Store an MVC calibration (one value per channel, same order as the names)."""
-    patient = patient_or_404(db, patient_id)
+    patient = patient_or_404(db, patient_id, who)
     if len(body.mvc) != len(body.channel_names):
         raise HTTPException(422, "mvc and channel_names must have the same length")
     est = body.estimated_channels
@@ -135,7 +154,7 @@ def list_calibrations(
     patient_id: PatientId, db: DbSession, who: ReadPrincipal
 ) -> list[CalibrationOut]:
     """The patient's calibrations, newest first."""
-    patient_or_404(db, patient_id)
+    patient_read(db, patient_id, who, "calibrations_read")
     rows = db.scalars(
         select(Calibration)
         .where(Calibration.patient_id == patient_id)
@@ -148,7 +167,7 @@ def list_calibrations(
 def read_progress(patient_id: PatientId, db: DbSession, who: ReadPrincipal) -> ProgressOut:
     """Per path and mode: session dates with the mean smoothness, range deviation,
     normalised path length, SPARC and classifier accuracy of their trials, and the trend."""
-    patient_or_404(db, patient_id)
+    patient_read(db, patient_id, who, "progress_read")
     return patient_progress(db, patient_id)
 
 
@@ -159,5 +178,38 @@ def read_progress(patient_id: PatientId, db: DbSession, who: ReadPrincipal) -> P
 )
 def progress_chart(patient_id: PatientId, db: DbSession, who: ReadPrincipal) -> Response:
     """The progress of :func:`read_progress` as a PNG chart."""
-    patient_or_404(db, patient_id)
+    patient_read(db, patient_id, who, "progress_read")
     return Response(progress_png(patient_progress(db, patient_id)), media_type="image/png")
+
+
+@router.get("/{patient_id}/clinicians")
+def list_care_team(patient_id: PatientId, db: DbSession, who: ReadPrincipal) -> list[AccountOut]:
+    """The patient's care team: the clinicians who may see and treat the patient."""
+    patient_read(db, patient_id, who, "care_team_read")
+    return [AccountOut.model_validate(u) for u in team(db, patient_id)]
+
+
+@router.put(
+    "/{patient_id}/clinicians/{user_id}",
+    status_code=204,
+    responses={404: {"model": ErrorBody, "description": "No such patient or account"}},
+)
+def assign_clinician(
+    patient_id: PatientId, user_id: UserId, db: DbSession, who: AdminPrincipal
+) -> Response:
+    """Put an account on the patient's care team (admins; idempotent)."""
+    try:
+        assign(db, patient_id, user_id, who.username)
+    except CareTeamError as exc:
+        raise HTTPException(404, str(exc)) from None
+    return Response(status_code=204)
+
+
+@router.delete("/{patient_id}/clinicians/{user_id}", status_code=204)
+def unassign_clinician(
+    patient_id: PatientId, user_id: UserId, db: DbSession, who: AdminPrincipal
+) -> Response:
+    """Take an account off the patient's care team (admins; idempotent)."""
+    patient_or_404(db, patient_id, who)
+    unassign(db, patient_id, user_id, who.username)
+    return Response(status_code=204)

@@ -22,6 +22,7 @@ from starlette.background import BackgroundTask
 from myoreach.api.deps import (
     DbSession,
     ExportPrincipal,
+    Principal,
     ReadPrincipal,
     SettingsDep,
     StationDep,
@@ -40,7 +41,9 @@ from myoreach.api.routers._common import (
     MAX_ID,
     UNAVAILABLE,
     SessionId,
+    patient_or_404,
     session_or_404,
+    session_read,
 )
 from myoreach.api.schemas.sessions import SessionCreate, SessionOut, TrialOut
 from myoreach.api.station import StartCommand, StationUnavailableError
@@ -62,15 +65,16 @@ def _http(exc: SessionRuleError) -> HTTPException:
     return HTTPException(_HTTP_STATUS[exc.kind], str(exc))
 
 
-def _fresh(db: DbSession, session_id: int) -> SessionOut:
+def _fresh(db: DbSession, session_id: int, who: Principal | None) -> SessionOut:
     """The session as stored now (the station's session service writes it too)."""
     db.expire_all()
-    return SessionOut.model_validate(session_or_404(db, session_id))
+    return SessionOut.model_validate(session_or_404(db, session_id, who))
 
 
 @router.post("", status_code=201)
 def create_session(body: SessionCreate, db: DbSession, who: WritePrincipal) -> SessionOut:
     """Plan a session (status ``planned``) for a patient: mode, path and number of passes."""
+    patient_or_404(db, body.patient_id, who)  # one's care team's patients only
     try:
         s = services.plan_session(
             db, patient_id=body.patient_id, clinician_id=who.user_id, mode=body.mode,
@@ -85,7 +89,7 @@ def create_session(body: SessionCreate, db: DbSession, who: WritePrincipal) -> S
 @router.get("/{session_id}")
 def read_session(session_id: SessionId, db: DbSession, who: ReadPrincipal) -> SessionOut:
     """One session."""
-    return SessionOut.model_validate(session_or_404(db, session_id))
+    return SessionOut.model_validate(session_read(db, session_id, who, "session_read"))
 
 
 @router.post("/{session_id}/start", responses={**_CONFLICT, **UNAVAILABLE})
@@ -95,7 +99,7 @@ def start_session(
     """Start a planned session on the station; it runs its passes and ends by itself. 503
     when no station takes it (the session stays ``planned``; the attempt is kept as a session
     event)."""
-    session_or_404(db, session_id)
+    session_or_404(db, session_id, who)
     try:
         s = services.check_startable(db, session_id)
     except SessionRuleError as exc:
@@ -114,7 +118,7 @@ def start_session(
     db.expire_all()
     with contextlib.suppress(SessionRuleError):  # the station may have ended it already
         services.mark_running(db, session_id, actor=who.username, station=info)
-    return _fresh(db, session_id)
+    return _fresh(db, session_id, who)
 
 
 def _end_here(db: DbSession, session_id: int, status: str, reason: str) -> None:
@@ -129,7 +133,7 @@ def stop_session(
 ) -> SessionOut:
     """Stop a planned or running session: the running pass is stored ``stopped`` with its
     metrics, the session ``stopped``, whether or not a station answers."""
-    s = session_or_404(db, session_id)
+    s = session_or_404(db, session_id, who)
     if s.status in ENDED_STATUSES:
         raise HTTPException(409, f"session already {s.status}")
     services.add_event(db, s.id, "stop_requested", {"by": who.username})
@@ -143,17 +147,18 @@ def stop_session(
                                {"command": "stop", "reason": str(exc)})  # fmt: skip
     if not ended:
         _end_here(db, s.id, "stopped", f"stopped by {who.username}")
-    return _fresh(db, session_id)
+    return _fresh(db, session_id, who)
 
 
 @router.post("/{session_id}/emergency-stop")
 def emergency_stop(
     session_id: SessionId, db: DbSession, who: ReadPrincipal, station: StationDep
 ) -> SessionOut:
-    """Emergency stop (any authenticated user may press it). Always forwarded to the
+    """Emergency stop (any authenticated user may press it, for any session: safety is not
+    limited to one's care team). Always forwarded to the
     station first; a session not yet ended is marked ``emergency_stopped`` (its running pass
     ``interrupted``)."""
-    s = session_or_404(db, session_id)
+    s = session_or_404(db, session_id, None)
     ended = False
     try:
         ended = anyio.from_thread.run(station.emergency_stop, s.id, who.username)
@@ -167,13 +172,13 @@ def emergency_stop(
     record_audit(db, who.username, "session_emergency_stop", f"session/{s.id}")
     if not ended:
         db.expire_all()
-        if session_or_404(db, session_id).status not in ENDED_STATUSES:
+        if session_or_404(db, session_id, None).status not in ENDED_STATUSES:
             _end_here(db, s.id, "emergency_stopped", f"emergency stop by {who.username}")
-    return _fresh(db, session_id)
+    return _fresh(db, session_id, None)
 
 
-def _running_or_409(db: DbSession, session_id: int) -> TrainingSession:
-    s = session_or_404(db, session_id)
+def _running_or_409(db: DbSession, session_id: int, who: Principal) -> TrainingSession:
+    s = session_or_404(db, session_id, who)
     if s.status != "running":
         raise HTTPException(409, f"session is {s.status}, not running")
     return s
@@ -184,13 +189,13 @@ def pause_session(
     session_id: SessionId, db: DbSession, who: WritePrincipal, station: StationDep
 ) -> SessionOut:
     """Pause a running session: the arm holds still and the pass's clock stops."""
-    s = _running_or_409(db, session_id)
+    s = _running_or_409(db, session_id, who)
     try:
         anyio.from_thread.run(station.pause, s.id, who.username)
     except StationUnavailableError as exc:
         raise HTTPException(503, str(exc)) from None
     record_audit(db, who.username, "session_pause", f"session/{s.id}")
-    return _fresh(db, session_id)
+    return _fresh(db, session_id, who)
 
 
 @router.post("/{session_id}/resume", responses={**_CONFLICT, **UNAVAILABLE})
@@ -198,19 +203,19 @@ def resume_session(
     session_id: SessionId, db: DbSession, who: WritePrincipal, station: StationDep
 ) -> SessionOut:
     """Resume a paused session (also one the station paused when its dashboard was lost)."""
-    s = _running_or_409(db, session_id)
+    s = _running_or_409(db, session_id, who)
     try:
         anyio.from_thread.run(station.resume, s.id, who.username)
     except StationUnavailableError as exc:
         raise HTTPException(503, str(exc)) from None
     record_audit(db, who.username, "session_resume", f"session/{s.id}")
-    return _fresh(db, session_id)
+    return _fresh(db, session_id, who)
 
 
 @router.get("/{session_id}/trials")
 def list_trials(session_id: SessionId, db: DbSession, who: ReadPrincipal) -> list[TrialOut]:
     """The session's trials with their metrics, by index."""
-    session_or_404(db, session_id)
+    session_read(db, session_id, who, "trials_read")
     rows = db.scalars(select(Trial).where(Trial.session_id == session_id).order_by(Trial.index))
     return [TrialOut.model_validate(t) for t in rows]
 
@@ -223,7 +228,7 @@ def read_trial(
     who: ReadPrincipal,
 ) -> TrialOut:
     """One trial of the session by its index."""
-    session_or_404(db, session_id)
+    session_read(db, session_id, who, "trials_read")
     trial = db.scalar(select(Trial).where(Trial.session_id == session_id, Trial.index == index))
     if trial is None:
         raise HTTPException(404, "trial not found")
@@ -253,7 +258,7 @@ def export_session(
     """Export a session: CSV or JSON of robot trajectory, forces, intents, events and trial
     metrics, or EDF+ of the raw EMG (muscle labels; intents and trials as annotations).
     Streamed from the database in bounded memory; every export is written to the audit log."""
-    s = session_or_404(db, session_id)
+    s = session_or_404(db, session_id, who)
     record_audit(db, who.username, "export", f"session/{s.id}", {"format": format})
     filename = f"session-{s.id}.{format}"
     headers = {"Content-Disposition": f'attachment; filename="{filename}"'}

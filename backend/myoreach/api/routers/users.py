@@ -4,13 +4,13 @@ may do revokes its tokens at once."""
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Any
 
-from fastapi import APIRouter, HTTPException, Path, Request, Response
+from fastapi import APIRouter, HTTPException, Request, Response
 
 from myoreach.api.deps import AdminPrincipal, DbSession
 from myoreach.api.errors import AUTH_ERRORS, ErrorBody
-from myoreach.api.routers._common import MAX_ID
+from myoreach.api.routers._common import UserId
 from myoreach.api.schemas.accounts import AccountCreate, AccountOut, AccountUpdate, PasswordReset
 from myoreach.services.accounts import (
     AccountError,
@@ -25,7 +25,6 @@ from myoreach.services.login import LoginGate
 
 router = APIRouter(prefix="/users", tags=["users"], responses=AUTH_ERRORS)
 
-UserId = Annotated[int, Path(ge=1, le=MAX_ID, description="Account id")]
 _CONFLICT: dict[int | str, dict[str, Any]] = {
     409: {"model": ErrorBody, "description": "Refused (name taken, last admin)"}
 }
