@@ -19,7 +19,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.api.accounts import passwords_for
 from myoreach.api.settings import ApiSettings
-from myoreach.services.accounts import account_of, authorize, revoke_tokens
+from myoreach.services.accounts import Account, account_of, authorize, revoke_tokens
 from myoreach.services.login import LoginGate, LoginRefused
 
 #: How often a logged-in tab re-checks its account (active, role, not revoked) [s].
@@ -39,6 +39,13 @@ class Clinician:
     role: str
     scopes: tuple[str, ...]
     token_version: int = 0
+
+    @classmethod
+    def of(cls, account: Account) -> Clinician:
+        """The log-in of ``account`` as the database says now."""
+        return cls(
+            account.id, account.username, account.role, account.scopes, account.token_version
+        )
 
 
 class ClinicianAuthenticator:
@@ -78,9 +85,7 @@ class ClinicianAuthenticator:
         account = account_of(outcome)
         if not set(REQUIRED_SCOPES) <= set(account.scopes):
             return None
-        return Clinician(
-            account.id, account.username, account.role, account.scopes, account.token_version
-        )
+        return Clinician.of(account)
 
     def still_authorized(self, clinician: Clinician) -> Clinician | None:
         """The log-in as the database says now: ``None`` once the account was deactivated,
@@ -90,9 +95,7 @@ class ClinicianAuthenticator:
             account = authorize(db, clinician.id, clinician.token_version, clinician.scopes)
         if account is None or not set(REQUIRED_SCOPES) <= set(account.scopes):
             return None
-        return Clinician(
-            account.id, account.username, account.role, account.scopes, account.token_version
-        )
+        return Clinician.of(account)
 
     def log_out(self, clinician: Clinician) -> None:
         """An explicit log-out: every token and dashboard log-in of the account ends."""

@@ -45,8 +45,9 @@ async def login(
     part was wrong; after repeated failures, or while another attempt for the same account
     is being checked, the answer is 429 with ``Retry-After`` and no password is checked."""
     gate: LoginGate = request.app.state.login_gate
-    client = request.client.host if request.client else "?"
-    outcome = await run_in_threadpool(gate.attempt, form.username, form.password, client, "api")
+    outcome = await run_in_threadpool(
+        gate.attempt, form.username, form.password, _client(request), "api"
+    )
     if isinstance(outcome, LoginRefused):
         raise _refused(outcome)
     account = None if outcome is None else account_of(outcome, form.scopes)
@@ -89,9 +90,8 @@ async def change_own_password(
     counts as a failed log-in); then every token of the account stops working, so log in
     again with the new password."""
     gate: LoginGate = request.app.state.login_gate
-    client = request.client.host if request.client else "?"
     outcome = await run_in_threadpool(
-        gate.attempt, who.username, body.current_password, client, "api"
+        gate.attempt, who.username, body.current_password, _client(request), "api"
     )
     if isinstance(outcome, LoginRefused):
         raise _refused(outcome)
@@ -104,6 +104,11 @@ async def change_own_password(
     except AccountError as exc:
         raise HTTPException(422, str(exc)) from None
     return Response(status_code=204)
+
+
+def _client(request: Request) -> str:
+    """The client address a log-in attempt is counted against."""
+    return request.client.host if request.client else "?"
 
 
 def _refused(outcome: LoginRefused) -> HTTPException:
