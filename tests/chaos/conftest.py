@@ -178,6 +178,15 @@ class UpStation:
                 return m.t_state - t0
         return None
 
+    def stop_after(self, t0: float) -> p.RobotState | None:
+        """The first robot state after ``t0`` (monotonic, by ``t_state``) in which the robot
+        stops the arm on its own: it holds it (a station peer was lost) or the intents went
+        stale."""
+        for _, m in list(self.watcher.states):
+            if m.t_state > t0 and (m.held or "stale_intent" in m.limits):
+                return m
+        return None
+
     def moving(self) -> bool:
         m = self.watcher.latest()
         return m is not None and math.hypot(m.vx, m.vy) > 5e-3

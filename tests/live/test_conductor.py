@@ -168,7 +168,12 @@ def test_how_a_session_ends_mid_pass(event, session_status, pass_status, reason)
         elif event == "protective":
             await cond.on_robot_state(state(start, 0, t, protective_stop=True))
         elif event == "held":
-            await cond.on_robot_state(state(start, -1, t, held="the host (classifier) was lost"))
+            # the hold of an earlier session, still shown before the robot took this one
+            await cond.on_robot_state(state(start, -1, t, held="the relay was lost",
+                                            session_id=2))  # fmt: skip
+            assert cond.active
+            await cond.on_robot_state(state(start, -1, t, held="the host (classifier) was lost",
+                                            session_id=3))  # fmt: skip
         elif event == "host_lost":
             await cond.on_peer_lost("host", "host", t)
         else:

@@ -162,6 +162,38 @@ def test_intents_move_the_arm_only_during_a_pass_and_a_lost_host_holds_it(live_s
     assert stopped.estopped
 
 
+def test_an_intent_computed_from_old_emg_is_rest_however_fresh_the_decision(live_settings):
+    """A host that fell behind publishes decisions now about EMG the sensor sent long ago: the
+    robot ages an intent from the older of its two stamps, so those move nothing."""
+    from myoreach_sim.station import RobotStation
+
+    async def go():
+        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
+            st = Station(relay, RobotStation(), tg)
+            await st.ready()
+            running = await st.begin_pass(7)
+            for _ in range(24):  # 0.6 s of "right" about EMG sent 0.3 s before each decision
+                st.host.publish(p.Intent(cls=3, probabilities=[], intensity=0.5,
+                                         stamps={"emg_sent": p.now() - 0.3}))  # fmt: skip
+                await asyncio.sleep(0.025)
+            old = await latest_state(st.dash)
+            stale = st.service.counters.intents_stale
+            for _ in range(24):  # the same decisions about EMG sent 20 ms before
+                st.host.publish(p.Intent(cls=3, probabilities=[], intensity=0.5,
+                                         stamps={"emg_sent": p.now() - 0.02}))  # fmt: skip
+                await asyncio.sleep(0.025)
+            fresh = await latest_state(st.dash)
+            c = st.service.counters
+            st.stop()
+            return running, old, stale, fresh, c
+
+    running, old, stale, fresh, c = asyncio.run(go())
+    assert abs(old.x - running.x) < 1e-3 and old.intent_cls == 0  # not moved
+    assert stale == 24  # every one counted as stale
+    assert fresh.x > old.x + 0.003 and fresh.intent_cls == 3  # the fresh ones move it
+    assert c.intents_stale == 24 and c.intents_applied >= 20
+
+
 def test_a_lost_station_recorder_holds_the_arm_until_the_next_session(live_settings):
     from myoreach_sim.station import RobotStation
 
@@ -177,12 +209,28 @@ def test_a_lost_station_recorder_holds_the_arm_until_the_next_session(live_setti
             held, _ = await state_where(st.dash, lambda m: bool(m.held))
             await push(st.host, n=16)  # the classifier keeps pushing: nothing moves
             still = await latest_state(st.dash)
+            st.dash.publish(p.MoveTo(x=still.x + 0.03, y=still.y, by="dr.a"))
+            refused = await refusal(st.api, "move_to")
+            # the restarted recorder closes the session: the arm stays held after it
+            back = Peer(relay.url, "recorder", TOKEN, name=STATION_RECORDER_NAME,
+                        timeout_s=1.0, reconnect=False)  # fmt: skip
+            st.tasks["back"] = tg.create_task(back.run())
+            await back.wait_connected()
+            back.publish(p.SessionEnd(session_id=6, status="interrupted", reason="test"))
+            await asyncio.sleep(0.5)
+            after_end = await latest_state(st.dash)
+            st.dash.publish(p.MoveTo(x=still.x + 0.03, y=still.y, by="dr.a"))  # now it may
+            moved, _ = await state_where(st.dash, lambda m: m.x > still.x + 0.02 and not m.held)
             st.stop()
-            return held, still
+            return held, still, refused, after_end, moved
 
-    held, still = asyncio.run(go())
+    held, still, refused, after_end, moved = asyncio.run(go())
     assert "recorder" in held.held and held.trial == -1
     assert math.hypot(still.vx, still.vy) < 1e-3 and still.held
+    assert "held" in refused.reason  # not a move that silently does nothing
+    assert after_end.held and math.hypot(after_end.vx, after_end.vy) < 1e-3
+    assert abs(after_end.x - still.x) < 1e-3
+    assert not moved.held  # the clinician's move after the session ends the hold
 
 
 def test_a_new_session_does_not_clear_a_latched_stop_only_a_reset_does(live_settings):

@@ -400,7 +400,7 @@ def bench_soak_cmd(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """One long session through the real processes on a machine kept busy: link losses,
-    latency p50/p99, EMG sent vs stored, memory growth of each process."""
+    latency p50/p99, EMG sent vs stored, memory growth, CPU use and priority of each process."""
     import json
     import os
 
@@ -439,8 +439,11 @@ def bench_soak_cmd(
                f"{(r['emg_samples_sent'] or 0) - (r['emg_next_index'] or 0)}")
     typer.echo(f"intents: sent {r['intents_sent']}, applied {r['intents_applied']}")
     for role, m in sorted(r["memory"].items()):
-        typer.echo(f"memory {role:9s} {m['start_mib']:7.1f} -> {m['end_mib']:7.1f} MiB "
-                   f"({m['growth_mib']:+.1f})")  # fmt: skip
+        typer.echo(f"{role:9s} memory {m['start_mib']:7.1f} -> {m['end_mib']:7.1f} MiB "
+                   f"({m['growth_mib']:+.1f}), CPU {r['cpu_percent'].get(role, float('nan')):5.1f} "
+                   f"% of a core, nice {r['nice'].get(role, '?')}")  # fmt: skip
+    typer.echo(f"(the relay, robot, host and sensor ask for nice {r['realtime_nice']}: "
+               "see myoreach.live.priority)")
 
 
 def station_credentials(

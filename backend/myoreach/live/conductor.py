@@ -210,7 +210,7 @@ class SessionConductor:
         if msg.protective_stop:
             await self._end_session("interrupted", "protective stop (force limit)")
             return
-        if msg.held:
+        if msg.held and msg.session_id == self.session_id:  # not a hold of an earlier one
             await self._end_session("interrupted", msg.held)
             return
         run = self._pass

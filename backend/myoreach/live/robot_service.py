@@ -7,9 +7,11 @@ catches up at most :data:`MAX_CATCH_UP_S` of simulated time; a process that did 
 CPU for longer skips the rest instead of replaying it (``overruns``). The
 station's clock never restarts while the process runs, so the state's ``t_state`` (the
 monotonic time a state refers to) is one time base with every other process's. An
-intent's ``t_mono`` (when the host produced it) becomes its station stamp, so the station's
-own deadline turns an intent that arrives late into rest. The state is published on
-``robot.state`` at ``state_hz``.
+intent's age counts from the EMG it was computed from: the older of its ``t_mono`` (when
+the host produced it) and its ``emg_sent`` stamp (when the sensor sent the chunk) becomes
+its station stamp, so the station's own deadline turns into rest an intent that arrives
+late, and one that a host falling behind computed from EMG older than the deadline. The
+state is published on ``robot.state`` at ``state_hz``.
 
 The arm follows intents only while a pass runs: between :class:`~myoreach.live.protocol.
 TrialStart` (once the handle has been brought to the pass's start, the state's ``trial``
@@ -25,8 +27,9 @@ Every safety rule lives here, after the controller:
   (:class:`~myoreach.live.protocol.CommandRefused`).
 - A lost host (its ``presence`` notice, or the relay link itself going down) is rest at
   once. During a session, losing the host, the station recorder or the relay link *holds*
-  the arm at rest (``held`` in the state, intents ignored) until the next session start:
-  that session is interrupted (the recorder closes it).
+  the arm at rest (``held`` in the state, intents ignored, the joints stopped so that a
+  hand still pushing does not move it either) until the next session start, or a move
+  after the session: that session is interrupted (the recorder closes it).
 - :class:`~myoreach.live.protocol.Pause` holds the arm at rest until ``Resume``.
 - :class:`~myoreach.live.protocol.MoveTo` brings the handle to a point at the station's
   homing speed (refused while a stop is latched or a pass runs).
@@ -92,8 +95,12 @@ class RobotCounters:
     """Control ticks that found the simulation more than :data:`MAX_CATCH_UP_S` behind."""
     skipped_s: float = 0.0
     """Simulated time skipped by those ticks [s]."""
+    emg_age_max_ms: float = 0.0
+    """Oldest EMG an applied intent was computed from, on the station's clock when the
+    controller took it [ms] (at most the intent deadline)."""
     latency_ms: list[float] = field(default_factory=list)
-    """Per applied intent: EMG chunk sent by the sensor -> intent handed to the controller."""
+    """Per applied intent: EMG chunk sent by the sensor -> intent handed to the controller
+    (wall clock [ms])."""
 
     def summary(self) -> dict[str, Any]:
         """JSON-able counters with latency percentiles instead of the raw list."""
@@ -103,6 +110,7 @@ class RobotCounters:
             "n": int(lat.size),
             "p50": float(np.percentile(lat, 50)) if lat.size else None,
             "p99": float(np.percentile(lat, 99)) if lat.size else None,
+            "max": float(lat.max()) if lat.size else None,
         }
         return out
 
@@ -176,10 +184,11 @@ class RobotService:
             msg = await self.peer.recv()
             if isinstance(msg, p.Intent):
                 c.intents_received += 1
-                if time.monotonic() - msg.t_mono > deadline:
-                    c.intents_stale += 1
                 sent = msg.stamps.get("emg_sent", msg.t_mono)
-                self._pending.append((msg.cls, msg.t_mono, msg.intensity, msg.seq, sent))
+                born = min(msg.t_mono, sent)  # the older of the EMG and the decision
+                if time.monotonic() - born > deadline:
+                    c.intents_stale += 1
+                self._pending.append((msg.cls, born, msg.intensity, msg.seq, sent))
             elif isinstance(msg, p.Estop):
                 self._estop()
             elif isinstance(msg, p.PeerStatus) and not msg.alive:
@@ -301,8 +310,7 @@ class RobotService:
                 _stop_pass(self, st)  # a stop rests at once; the recorder's ends follow
             if not isinstance(msg, p.SessionEnd):
                 return True, None
-            self.session_id = -1
-            self.held = ""
+            self.session_id = -1  # a hold stays until the next session start or move
             self._paused = False
             stats = p.PeerStats(
                 session_id=msg.session_id, role="robot", counters=self.counters.summary()
@@ -318,10 +326,16 @@ class RobotService:
                     session_id=self.session_id, command="move_to", by=msg.by,
                     reason="a pass is running: stop the session first",
                 )  # fmt: skip
+            if self.held and self.session_id >= 0:
+                return True, p.CommandRefused(
+                    session_id=self.session_id, command="move_to", by=msg.by,
+                    reason=f"the arm is held until the session ends: {self.held}",
+                )  # fmt: skip
             try:
                 st.move_to((msg.x, msg.y))
             except InvalidCommandError as exc:
                 return True, p.CommandRefused(command="move_to", reason=str(exc), by=msg.by)
+            self.held = ""  # a clinician's move after the session ends its hold
             return True, None
 
         return move
@@ -372,6 +386,8 @@ class RobotService:
                 continue
             if st.t - stamp <= st.config.safety.intent_deadline and not st.estopped:
                 c.intents_applied += 1
+                age_ms = (st.t - self.station_time(sent)) * 1e3
+                c.emg_age_max_ms = max(c.emg_age_max_ms, age_ms)
                 c.latency_ms.append((time.monotonic() - sent) * 1e3)
                 self.last_intent_seq = seq
         if rest and not st.moving:
@@ -437,6 +453,7 @@ class RobotService:
                 trial=self.trial,
                 moving_to_start=self.station.moving,
                 held=self.held,
+                session_id=self.session_id,
                 limits=list(s.limits),
             )
         )

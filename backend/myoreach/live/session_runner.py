@@ -305,7 +305,7 @@ class _Seen:
             "frames_dropped": self.relay.frames_dropped if self.relay else None,
             "journal_lost": self.relay.journal_lost if self.relay else None,
             "relay_peers_timed_out": self.relay.peers_timed_out if self.relay else None,
-            "latency_ms": {"p50": lat.get("p50"), "p99": lat.get("p99"),
+            "latency_ms": {"p50": lat.get("p50"), "p99": lat.get("p99"), "max": lat.get("max"),
                            "from": "sensor sends EMG chunk -> robot applies intent"},
             "stage_latency_ms": {
                 k: {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99))}

@@ -17,6 +17,7 @@ from myoreach.live.protocol._base import (
     Name,
     ProtocolError,
     Role,
+    RowId,
     Text,
 )
 
@@ -173,8 +174,11 @@ class RobotState(Base, tag="robot_state"):
             pass's start).
         moving_to_start: the robot is bringing the handle to a pass's start (or a
             ``move_to`` point); intents are ignored meanwhile.
-        held: why the robot holds the arm at rest for the rest of the session (a station
-            peer was lost); empty when not held. Cleared by the next session start.
+        held: why the robot holds the arm at rest (a station peer was lost during session
+            ``session_id``); empty when not held. It outlives that session: cleared by the
+            next session start or a move after the session.
+        session_id: the session the robot runs (-1: none; between a session's end and the
+            next start).
         limits: safety limits that acted in the last control period (``estop``,
             ``force``, ``stale_intent``, ``workspace``, ``tcp_speed``...).
     """
@@ -201,6 +205,7 @@ class RobotState(Base, tag="robot_state"):
     limits: Annotated[list[Name], msgspec.Meta(max_length=16)] = msgspec.field(
         default_factory=list
     )
+    session_id: RowId = -1
 
 
 class ManualInput(Base, tag="manual_input"):
