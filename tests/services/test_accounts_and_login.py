@@ -125,6 +125,33 @@ def test_a_guessing_client_does_not_slow_down_another_account(factory) -> None:
     assert g.failures("client:attacker") == 0
 
 
+def test_the_api_and_the_dashboard_share_one_budget_that_outlives_a_restart(factory) -> None:
+    """Two gates on one database (the API's and the dashboard's processes): failures in one
+    count in the other, the lock-out holds in both and in a gate started afterwards."""
+    clock = Clock()
+    api = gate(factory, clock=clock, free_failures=4, base_s=30.0)
+    dashboard = gate(factory, clock=clock, free_failures=4, base_s=30.0)
+    for i in range(2):  # two guesses through each
+        assert api.attempt("clin1", f"api{i}", "10.0.0.9") is None
+        assert dashboard.attempt("clin1", f"dash{i}", "tab-7") is None
+    assert api.failures("user:clin1") == dashboard.failures("user:clin1") == 4
+    for g in (api, dashboard, gate(factory, clock=clock, free_failures=4, base_s=30.0)):
+        refused = g.attempt("clin1", PASSWORD, "nurse-pc")
+        assert isinstance(refused, LoginRefused) and refused.reason == "locked", refused
+        assert refused.retry_after_s == 30
+    # parallel failures through both count every one (an atomic increment)
+    with ThreadPoolExecutor(8) as pool:
+        results = list(pool.map(lambda i: (api if i % 2 else dashboard).attempt(
+            "clin2", f"g{i}", f"client-{i}"), range(8)))  # fmt: skip
+    failed = sum(r is None for r in results)  # the others were refused, unchecked
+    assert failed >= 2
+    assert api.failures("user:clin2") == dashboard.failures("user:clin2") == failed
+    # a success through one clears the account for both
+    clock.t += 31
+    assert isinstance(dashboard.attempt("clin1", PASSWORD, "nurse-pc"), User)
+    assert api.failures("user:clin1") == 0
+
+
 def test_every_attempt_is_audited_and_names_are_bounded(factory) -> None:
     g = gate(factory, free_failures=1, base_s=60.0)
     assert g.attempt("clin0", "wrong", "c") is None

@@ -29,6 +29,7 @@ EXPECTED_TABLES = {
     "users",
     "patients",
     "patient_clinicians",
+    "login_failures",
     "clinical_scores",
     "calibrations",
     "recordings",

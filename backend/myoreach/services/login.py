@@ -15,6 +15,12 @@ One :class:`LoginGate` serves the REST API and the dashboard. Each attempt names
    hash's memory, 64 MiB by default); an attempt that finds them all taken waits up to
    ``hash_wait_s`` and is then refused as busy.
 
+An account's failures are kept in the database (``login_failures``): every process that
+checks passwords (the API, the dashboard) reads and counts the same ones, so they hold one
+budget and one lock-out, which a restart does not clear. A client's failures and the checks in
+flight are the process's own: a client (a TCP peer as one server sees it, a browser tab) is
+only known there, and the one-at-a-time rule holds per process.
+
 A refused attempt costs no hash and does not count as a failure; the caller answers it with
 "try again in N s" (HTTP 429 with ``Retry-After``). Another account logging in from another
 client is never refused and never waits for someone else's lock-out.
@@ -29,12 +35,13 @@ from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sqlalchemy import select
+from sqlalchemy import delete, select, update
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.services.audit import record_audit
 from myoreach.services.passwords import Passwords
-from myoreach.storage import User
+from myoreach.storage import LoginFailure, User
 
 MAX_KEY_LEN = 128
 """Longest account or client key remembered [characters] (longer names are cut)."""
@@ -102,8 +109,9 @@ class LoginGate:
         session_factory: database sessions.
         passwords: the argon2 hasher (an unknown user name costs one check too).
         policy: the limits.
-        clock: monotonic clock [s] (injectable for tests).
-        max_keys: accounts and clients remembered (the oldest forgotten first).
+        clock: wall clock [s since the epoch] (shared through the database; injectable for
+            tests).
+        max_keys: clients remembered (the oldest forgotten first).
     """
 
     def __init__(
@@ -111,7 +119,7 @@ class LoginGate:
         session_factory: sessionmaker[Session],
         passwords: Passwords,
         policy: LoginPolicy,
-        clock: Callable[[], float] = time.monotonic,
+        clock: Callable[[], float] = time.time,
         max_keys: int = 10_000,
     ) -> None:
         self._factory = session_factory
@@ -131,11 +139,17 @@ class LoginGate:
     def failures(self, key: str) -> int:
         """Consecutive failures remembered for ``key`` (``user:<name>`` or ``client:<id>``)."""
         with self._lock:
-            f = self._failures.get(key)
+            f = self._stored(key) if key.startswith("user:") else self._failures.get(key)
             return 0 if f is None else f.count
 
+    def _stored(self, account: str) -> _Failures | None:
+        """An account's failures as the database holds them."""
+        with self._factory() as db:
+            row = db.get(LoginFailure, account.removeprefix("user:"))
+            return None if row is None else _Failures(row.count, row.last_at)
+
     def _lock_left(self, key: str, free: int, now: float) -> float:
-        f = self._failures.get(key)
+        f = self._stored(key) if key.startswith("user:") else self._failures.get(key)
         if f is None:
             return 0.0
         if key.startswith("client:") and now - f.last > self.policy.forget_s:
@@ -147,14 +161,32 @@ class LoginGate:
         wait = min(self.policy.max_s, self.policy.base_s * 2.0 ** min(excess, 30))
         return max(0.0, f.last + wait - now)
 
-    def _record_failure(self, keys: tuple[str, ...], now: float) -> None:
-        for key in keys:
-            f = self._failures.pop(key, None) or _Failures()
-            f.count += 1
-            f.last = now
-            self._failures[key] = f
+    def _record_failure(self, account: str, client: str, now: float) -> None:
+        f = self._failures.pop(client, None) or _Failures()
+        f.count += 1
+        f.last = now
+        self._failures[client] = f
         while len(self._failures) > self._max_keys:
             self._failures.popitem(last=False)
+        name = account.removeprefix("user:")
+        with self._factory() as db:  # one more, atomically, whoever else counts meanwhile
+            bump = (update(LoginFailure).where(LoginFailure.account == name)
+                    .values(count=LoginFailure.count + 1, last_at=now))  # fmt: skip
+            if db.execute(bump).rowcount == 0:  # type: ignore[attr-defined]
+                db.add(LoginFailure(account=name, count=1, last_at=now))
+                try:
+                    db.commit()
+                    return
+                except IntegrityError:  # another process made the row meanwhile
+                    db.rollback()
+                    db.execute(bump)
+            db.commit()
+
+    def _clear(self, account: str) -> None:
+        with self._factory() as db:
+            db.execute(delete(LoginFailure).where(
+                LoginFailure.account == account.removeprefix("user:")))  # fmt: skip
+            db.commit()
 
     def _admit(self, account: str, client: str) -> LoginRefused | None:
         p = self.policy
@@ -214,9 +246,9 @@ class LoginGate:
                 self._hashes.release()
             with self._lock:
                 if user is None:
-                    self._record_failure((account, client_key), self._clock())
+                    self._record_failure(account, client_key, self._clock())
                 else:
-                    self._failures.pop(account, None)
+                    self._clear(account)
         finally:
             with self._lock:
                 self._release(account, client_key)

@@ -46,6 +46,20 @@ class User(IdMixin, CreatedAtMixin, Base):
     token_version: Mapped[int] = mapped_column(Integer, default=0, server_default=text("0"))
 
 
+class LoginFailure(Base):
+    """Consecutive failed log-ins of one account (the user name typed, known or not), shared
+    by every process that checks passwords (the API and the dashboard), so that they hold
+    one budget and one lock-out. A successful log-in deletes the row.
+
+    ``last_at`` is the wall time of the last failure [s since the epoch]."""
+
+    __tablename__ = "login_failures"
+
+    account: Mapped[str] = mapped_column(String(128), primary_key=True)
+    count: Mapped[int] = mapped_column(Integer, default=0)
+    last_at: Mapped[float] = mapped_column(Float, default=0.0)
+
+
 class PatientClinician(CreatedAtMixin, Base):
     """A clinician on a patient's care team: who may see, change, export and run sessions
     for the patient (admins see every patient). ``assigned_by`` is the account name of whoever
