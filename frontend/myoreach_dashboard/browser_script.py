@@ -43,7 +43,7 @@ from myoreach_dashboard.session_panel import STEER_OPTIONS
 #: Order of the script's (empty, invisible) element in a panel: after everything else.
 SCRIPT_ORDER = 10_000.0
 
-_SCRIPT = """(function () {
+_SCRIPT = """(function (el) {
   var M = window.__myoreach;
   if (!M) {
     M = window.__myoreach = {
@@ -108,18 +108,25 @@ _SCRIPT = """(function () {
       childList: true, subtree: true, attributes: true, attributeFilter: ["type"]
     });
   }
-  MASKED.forEach(function (id) { M.masked.add(id); });
+  JSON.parse(el.getAttribute("data-masked") || "[]").forEach(function (id) {
+    M.masked.add(id);
+  });
   M.mask();
-})();"""
+})(this);"""
+
+
+#: The ``onerror`` handler: the same text on every page and for every element (the ids to
+#: mask travel in the element's ``data-masked``), so the dashboard's content security
+#: policy allows exactly it, by its hash (:mod:`myoreach_dashboard.page_security`).
+HANDLER: str = _SCRIPT.replace("LABELS", json.dumps(list(STEER_OPTIONS)))
 
 
 def browser_script_html(password_ids: Sequence[str] = ()) -> str:
     """The HTML element that runs the script; ``password_ids`` are the uuids of the text
     inputs to mask (the ``for`` of their GUI labels)."""
-    js = _SCRIPT.replace("LABELS", json.dumps(list(STEER_OPTIONS))).replace(
-        "MASKED", json.dumps(list(password_ids))
-    )
-    return f'<img src="data:," alt="" style="display:none" onerror="{html.escape(js)}">'
+    masked = html.escape(json.dumps(list(password_ids)))
+    return (f'<img src="data:," alt="" style="display:none" data-masked="{masked}" '
+            f'onerror="{html.escape(HANDLER)}">')  # fmt: skip
 
 
 def install_browser_script(

@@ -82,9 +82,11 @@ def _wait_still(page, dash: DashboardApp) -> None:
 def test_script_html_escapes_the_handler() -> None:
     """The script sits in one attribute: quotes are escaped, the labels and ids embedded."""
     out = browser_script_html(["abc-123"])
-    assert out.startswith('<img src="data:," alt="" style="display:none" onerror="')
-    assert out.count('"') == 8  # four attributes; the script's own quotes are &quot;
+    assert out.startswith('<img src="data:," alt="" style="display:none" data-masked="')
+    assert out.count('"') == 10  # five attributes; the script's own quotes are &quot;
     assert "&quot;3 \\u2192&quot;" in out and "&quot;abc-123&quot;" in out  # JSON, ASCII
+    # the handler is one text whatever the ids (the page's CSP allows it by its hash)
+    assert out.split("onerror=")[1] == browser_script_html(["x", "y"]).split("onerror=")[1]
 
 
 def test_masked_password_and_arrow_keys_steer_the_station(
