@@ -31,6 +31,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from myoreach.live.settings import LiveSettings
 from myoreach.live.station_health import read_health
 from myoreach.patient import ActivationGrid
+from myoreach.services.accounts import MIN_PASSWORD_LEN
 from myoreach.services.login import LoginRefused
 from myoreach.storage import make_engine, make_session_factory
 from myoreach.tasks import TaskPath
@@ -41,6 +42,7 @@ from myoreach_dashboard.calibration import RegionModel
 from myoreach_dashboard.calibration_panel import CalibrationPanel
 from myoreach_dashboard.emg_chain import EmgChain, chain_config
 from myoreach_dashboard.emg_recording import SessionEmgRecorder
+from myoreach_dashboard.page_security import harden_viser
 from myoreach_dashboard.patient_emg import PatientEmg, load_grid
 from myoreach_dashboard.patient_screen import PatientScreen
 from myoreach_dashboard.patient_view import PatientViewScene
@@ -162,6 +164,7 @@ class DashboardApp:
         """Open both servers and start the control and UI threads."""
         s = self.settings
         s.ensure_data_dir()  # owner-only (0700 / 0600), fixed if looser
+        harden_viser(s.allowed_hosts, s.dashboard_host)  # CSP, Host and Origin checks
         self.server = viser.ViserServer(
             host=s.dashboard_host, port=s.dashboard_port, label="MyoReach", verbose=False
         )
@@ -274,7 +277,7 @@ class DashboardApp:
 
             def opened(pid: int) -> None:
                 ctx.patient_id = pid
-                ctx.patient_code = self.records.detail(pid).patient.code
+                ctx.patient_code = self.records.detail(pid, viewer).patient.code
 
             with tabs.add_tab("Patients"):
                 viewer = Viewer(clinician.id, clinician.username, clinician.role)
@@ -288,6 +291,7 @@ class DashboardApp:
                     clinician.id,
                     ctx.login.touch,
                     actor=clinician.username,
+                    viewer=viewer,
                 )
             with tabs.add_tab("Calibration"):
                 ctx.calibration = CalibrationPanel(
@@ -303,8 +307,9 @@ class DashboardApp:
                     on_trained=self._use_models,
                     station=self.station,
                     session_factory=self.session_factory,
+                    reader=clinician.username,
                 )
-            masked: tuple[viser.GuiTextHandle, ...] = ()
+            masked = self._add_own_password(ctx)
             if clinician.role == "admin":
                 with tabs.add_tab("Accounts"):
                     accounts = AccountsPanel(
@@ -314,7 +319,7 @@ class DashboardApp:
                         clinician.username,
                         ctx.login.touch,
                     )
-                    masked = accounts.password_fields
+                    masked += accounts.password_fields
             install_browser_script(gui, masked)  # arrow keys steer (idempotent per page)
             client.scene.set_up_direction("+z")
             client.scene.add_grid("/floor", width=2.0, height=2.0, cell_size=0.1)
@@ -328,6 +333,35 @@ class DashboardApp:
         fitted = {m.region: live for m in models if (live := m.live_model()) is not None}
         if fitted:
             self.runner.set_chain(EmgChain(fitted, chain_config(self.settings.mains_hz)))
+
+    def _add_own_password(self, ctx: ClientContext) -> tuple[viser.GuiTextHandle, ...]:
+        """The "My password" folder: change the logged-in account's own password (then log
+        in again with it); returns its password fields (to be masked)."""
+        gui = ctx.client.gui
+        with gui.add_folder("My password", expand_by_default=False):
+            current = gui.add_text("Current password", "")
+            new = gui.add_text(f"New password ({MIN_PASSWORD_LEN}+ characters)", "")
+            repeated = gui.add_text("Repeat the new password", "")
+            button = gui.add_button("Change my password")
+            message = gui.add_markdown("")
+
+        def change(_: object) -> None:
+            ctx.login.touch()
+            clinician = ctx.login.clinician
+            if clinician is None:
+                return
+            why = self.authenticator.change_own_password(
+                clinician, current.value, new.value, repeated.value, str(ctx.client.client_id)
+            )
+            for f in (current, new, repeated):
+                f.value = ""  # type: ignore[misc]  # viser's setter follows another def
+            if why is not None:
+                message.content = f"**{why}**"
+                return
+            self._logout(ctx, "**Password changed: log in with the new one.**")
+
+        button.on_click(change)
+        return current, new, repeated
 
     def _logout(self, ctx: ClientContext, notice: str, revoke: bool = False) -> None:
         """Show the log-in form again; ``revoke``: an explicit log-out, which ends every

@@ -19,7 +19,14 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.api.accounts import passwords_for
 from myoreach.api.settings import ApiSettings
-from myoreach.services.accounts import Account, account_of, authorize, revoke_tokens
+from myoreach.services.accounts import (
+    Account,
+    AccountError,
+    account_of,
+    authorize,
+    revoke_tokens,
+    set_password,
+)
 from myoreach.services.login import LoginGate, LoginRefused
 
 #: How often a logged-in tab re-checks its account (active, role, not revoked) [s].
@@ -96,6 +103,28 @@ class ClinicianAuthenticator:
         if account is None or not set(REQUIRED_SCOPES) <= set(account.scopes):
             return None
         return Clinician.of(account)
+
+    def change_own_password(
+        self, clinician: Clinician, current: str, new: str, repeated: str, tab: str
+    ) -> str | None:
+        """The logged-in account changes its own password, as ``POST /auth/password`` does:
+        the current one is checked like a log-in (throttled; a wrong one is a failed log-in),
+        then every token and log-in of the account ends. Returns why it was not changed
+        (``None``: changed)."""
+        if new != repeated:
+            return "The new password and its repetition differ."
+        outcome = self.gate.attempt(clinician.username, current, f"tab:{tab}", via="dashboard")
+        if isinstance(outcome, LoginRefused):
+            return f"Too many attempts: try again in {outcome.retry_after_s} s."
+        if outcome is None or outcome.id != clinician.id:
+            return "The current password is wrong."
+        try:
+            with self._factory() as db:
+                set_password(db, self.gate.passwords, clinician.id, new, clinician.username,
+                             own=True)  # fmt: skip
+        except AccountError as exc:
+            return f"Not changed: {exc}."
+        return None
 
     def log_out(self, clinician: Clinician) -> None:
         """An explicit log-out: every token and dashboard log-in of the account ends."""

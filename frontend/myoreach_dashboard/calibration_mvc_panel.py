@@ -71,6 +71,7 @@ class MvcPanel:
         grid: the virtual patient's activation grid.
         station: the relay station in relay mode, else None (in-process virtual patient).
         busy: returns True while another recording of the tab runs (the protocol).
+        reader: the logged-in account: its reads of the stored calibration are audited.
     """
 
     def __init__(
@@ -84,7 +85,9 @@ class MvcPanel:
         grid: ActivationGrid,
         station: RelayStation | None = None,
         busy: Callable[[], bool] = lambda: False,
+        reader: str | None = None,
     ) -> None:
+        self._reader = reader
         self._factory = factory
         self._patient_id = patient_id
         self._dir = recordings_dir
@@ -139,7 +142,7 @@ class MvcPanel:
             self.stored = None
             # the patient's virtual stand-in, as in the protocol (seed = patient id)
             self._synth = ProtocolSynthesizer(1, pid, self._grid, self._mains)
-        before = latest_mvc(self._factory, pid)
+        before = latest_mvc(self._factory, pid, self._reader)
         note = "" if before is None else f" (replaces calibration #{before.id} when saved)"
         self._show(f"MVC step started{note}.")
 
@@ -254,7 +257,7 @@ class MvcPanel:
         if pid == self._shown_patient:
             return
         self._shown_patient = pid
-        stored = None if pid is None else latest_mvc(self._factory, pid)
+        stored = None if pid is None else latest_mvc(self._factory, pid, self._reader)
         self.table.content = (
             "_No MVC calibration stored for this patient._"
             if stored is None

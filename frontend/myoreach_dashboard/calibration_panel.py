@@ -81,6 +81,7 @@ class CalibrationPanel:
         station: the dashboard's station; a :class:`RelayStation` puts the wizard in relay
             mode (cues drive the station's sensor, the relay's EMG is recorded).
         session_factory: database sessions for the MVC calibration (default: the store's).
+        reader: the logged-in account: its reads of the stored calibration are audited.
     """
 
     def __init__(
@@ -97,7 +98,9 @@ class CalibrationPanel:
         on_trained: Callable[[list[RegionModel]], None] | None = None,
         station: StationView | RelayStation | None = None,
         session_factory: sessionmaker[Session] | None = None,
+        reader: str | None = None,
     ) -> None:
+        self._reader = reader
         self.records = records
         self._patient_id = patient_id
         self._dir = recordings_dir
@@ -130,7 +133,7 @@ class CalibrationPanel:
         self._mvc_ref: NDArray[np.float64] | None = None
         self.mvc = MvcPanel(
             client, factory, patient_id, recordings_dir, mains_hz, speedup, grid,
-            station=self.relay, busy=lambda: self.run is not None,
+            station=self.relay, busy=lambda: self.run is not None, reader=reader,
         )  # fmt: skip
         gui.add_markdown(
             "**2. Isometric protocol** (paper 3.2): 17 phases of 5 s, cues 0,1,0,2,…,0,8,0, "
@@ -176,7 +179,7 @@ class CalibrationPanel:
         if self.mvc.recording:
             self.cue.content = "**An MVC trial is recording; wait for it to end.**"
             return
-        stored = latest_mvc(self._factory, pid)
+        stored = latest_mvc(self._factory, pid, self._reader)
         with self._lock:
             if self.run is not None:
                 return

@@ -23,6 +23,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.channels import CHANNEL_NAMES
 from myoreach.recording import Recording, save_recording
+from myoreach.services.audit import record_audit
 from myoreach.storage import Calibration, Patient, RecordingRow
 from myoreach.storage.calibrations import current_mvc
 from myoreach_dashboard.calibration_mvc import MvcResult, check_muscle
@@ -117,9 +118,16 @@ def save_mvc_calibration(
         return StoredCalibration(cal.id, mvc.copy(), files, cal.created_at, estimated)
 
 
-def latest_mvc(factory: sessionmaker[Session], patient_id: int) -> StoredCalibration | None:
+def latest_mvc(
+    factory: sessionmaker[Session], patient_id: int, reader: str | None = None
+) -> StoredCalibration | None:
     """The patient's newest MVC calibration over the 11 channels (``files`` empty), or None
-    (:func:`myoreach.storage.calibrations.current_mvc`)."""
+    (:func:`myoreach.storage.calibrations.current_mvc`); the read is in the audit log as
+    ``calibration_read`` by ``reader`` when one is named (a clinician's screen)."""
+    if reader is not None:
+        with factory() as db:
+            record_audit(db, reader[:64], "calibration_read", f"patient/{patient_id}",
+                         {"via": "dashboard"})  # fmt: skip
     cur = current_mvc(factory, patient_id)
     if cur is None:
         return None

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from myoreach.channels import CHANNEL_NAMES, EMG_FS
 from myoreach.tasks import DIRECTION_NAMES, PATH_NAMES
 from myoreach_dashboard.formatting import metrics_comparison, probabilities_bar
-from myoreach_dashboard.records import PatientRecords
+from myoreach_dashboard.records import PatientRecords, RecordError, Viewer
 from myoreach_dashboard.runner import RunnerError, SessionPlan, SessionRunner
 from myoreach_dashboard.station import StationState
 from myoreach_dashboard.station_runner import StationSessionRunner
@@ -103,6 +103,9 @@ class SessionPanel:
         patient_id: returns the patient opened on this tab, or None.
         clinician_id: the logged-in clinician's id.
         touch: called on every interaction (resets the idle timer).
+        actor: the logged-in account's name (for the audit log).
+        viewer: the logged-in account: its reads of the patient's earlier passes (the
+            comparison) are audited, and only its care teams' patients are compared.
     """
 
     def __init__(
@@ -114,7 +117,9 @@ class SessionPanel:
         clinician_id: int,
         touch: Callable[[], None],
         actor: str = "dashboard",
+        viewer: Viewer | None = None,
     ) -> None:
+        self._viewer = viewer
         self.runner = runner
         self.records = records
         self._patient_id = patient_id
@@ -281,8 +286,11 @@ class SessionPanel:
         shown = (r.session_id, len(r.results))
         if r.results and shown != self._shown and r.plan:
             self._shown = shown
-            detail = self.records.detail(r.plan.patient_id)
-            previous = [t for t in detail.trials if t.session_id != r.session_id]
+            try:  # the read is audited; another team's patient shows no comparison
+                detail = self.records.detail(r.plan.patient_id, self._viewer)
+                previous = [t for t in detail.trials if t.session_id != r.session_id]
+            except RecordError:
+                previous = []
             last = r.results[-1]
             self.metrics.content = metrics_comparison(
                 last.metrics, previous, r.plan.path, r.plan.mode, last.status

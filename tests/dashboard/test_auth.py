@@ -107,6 +107,27 @@ def test_a_log_in_ends_when_the_account_changes_or_logs_out(auth, session_factor
         update_account(db, again.id, "test", active=True)
 
 
+def test_a_clinician_changes_their_own_password_and_logs_in_again(auth, session_factory) -> None:
+    a, gate = auth
+    c = a.authenticate(*CLINICIAN, tab="t")
+    assert isinstance(c, Clinician)
+    new = "a-new-password-42"
+    assert a.change_own_password(c, CLINICIAN[1], new, "typo", "t") == (
+        "The new password and its repetition differ.")  # fmt: skip
+    assert a.change_own_password(c, CLINICIAN[1], "short", "short", "t").startswith(
+        "Not changed: password must have at least")  # fmt: skip
+    assert a.change_own_password(c, "wrong", new, new, "t") == "The current password is wrong."
+    assert gate.failures(f"user:{CLINICIAN[0]}") == 1  # a wrong one is a failed log-in
+    assert a.still_authorized(c) == c  # nothing changed so far
+    assert a.change_own_password(c, CLINICIAN[1], new, new, "t") is None
+    assert a.still_authorized(c) is None  # every log-in of the account ends
+    assert a.authenticate(*CLINICIAN, tab="t") is None  # the old password is gone
+    assert isinstance(a.authenticate(CLINICIAN[0], new, tab="t"), Clinician)
+    with session_factory() as db:
+        actions = [e.action for e in db.query(AuditEntry).order_by(AuditEntry.id)]
+    assert actions.count("password_change") == 1
+
+
 def test_the_tab_rechecks_its_account_every_few_seconds(clock) -> None:
     login = ClientLogin(idle_timeout=600.0, clock=clock)
     assert not login.check_due(2.0)  # nobody logged in

@@ -121,6 +121,17 @@ def chain_moves_right(page) -> tuple[tuple[float, float], tuple[float, float]]:
     return start, cursor(page)
 
 
+def patient_reads(app: DashboardApp) -> int:
+    """Reads of patient data the audit log holds for the test's clinician."""
+    from sqlalchemy import func, select
+
+    from myoreach.storage import AuditEntry
+
+    with app.session_factory() as db:
+        return int(db.scalar(select(func.count()).select_from(AuditEntry).where(
+            AuditEntry.actor == CLINICIAN[0], AuditEntry.action == "patient_read")) or 0)
+
+
 def joints(page) -> str:
     return page.get_by_text("Joints q [rad]").inner_text()
 
@@ -157,6 +168,7 @@ def test_login_session_metrics_patient_screen_and_emergency_stop(
     page.screenshot(path=artifacts_dir / "02_patients.png")
 
     page.get_by_role("tab", name="Session").click()
+    reads_before = patient_reads(app)
     page.get_by_role("button", name="Start session").click()
     page.get_by_text("Session: running").wait_for()
     wait_until_moved(page, cursor(page))
@@ -171,6 +183,8 @@ def test_login_session_metrics_patient_screen_and_emergency_stop(
     screen.close()
 
     page.get_by_text("Pass metrics").wait_for(timeout=90_000)
+    # the comparison with the patient's earlier passes read them: audited as the clinician's
+    assert patient_reads(app) > reads_before
     for label in ("Smoothness λs", "Range deviation λd", "Norm. path length λl", "SPARC"):
         assert page.get_by_role("cell", name=label).count() == 1
     page.screenshot(path=artifacts_dir / "05_trial_metrics.png")

@@ -98,3 +98,33 @@ def test_an_admin_manages_accounts_and_a_deactivated_tab_is_logged_out(
     admin.get_by_text("Entries 1–1 of 1").wait_for()
     assert admin.get_by_role("cell", name="account_update").count() == 1
     admin.screenshot(path=artifacts_dir / "30_accounts.png", full_page=True)
+
+
+def test_a_clinician_changes_their_own_password_in_the_dashboard(
+    app: DashboardApp,  # noqa: F811
+    new_page,  # noqa: F811
+) -> None:
+    page = new_page()
+    log_in_as(page, app.url, *CLINICIAN)
+    page.get_by_text("My password", exact=True).click()
+    labels = ("Current password", "New password (10+ characters)", "Repeat the new password")
+    for label in labels:
+        field(page, label).wait_for()
+        assert field(page, label).get_attribute("type") == "password"  # masked
+    new = "my-own-new-password"
+    field(page, labels[0]).fill("not-my-password")
+    field(page, labels[1]).fill(new)
+    field(page, labels[2]).fill(new)
+    page.get_by_role("button", name="Change my password").click()
+    page.get_by_text("The current password is wrong.").wait_for()
+    field(page, labels[0]).fill(CLINICIAN[1])
+    field(page, labels[1]).fill(new)
+    field(page, labels[2]).fill(new)
+    page.get_by_role("button", name="Change my password").click()
+    # logged out, told why; the old password no longer opens the dashboard, the new one does
+    page.get_by_text("Password changed: log in with the new one.").wait_for()
+    field(page, "Password").fill(CLINICIAN[1])
+    field(page, "Username").fill(CLINICIAN[0])
+    page.get_by_role("button", name="Log in").click()
+    page.get_by_text("Invalid username or password.").wait_for()
+    log_in_as(page, app.url, CLINICIAN[0], new)

@@ -12,7 +12,7 @@ from sqlalchemy import select, text
 from myoreach.channels import CHANNEL_NAMES, EMG_FS
 from myoreach.patient.protocol import ProtocolSynthesizer
 from myoreach.recording import load_recording
-from myoreach.storage import Calibration, RecordingRow
+from myoreach.storage import AuditEntry, Calibration, RecordingRow
 from myoreach_dashboard.calibration_mvc import (
     MVC_MANOEUVRES,
     MVC_TRIAL_DURATION,
@@ -189,6 +189,12 @@ def test_store_writes_trials_and_calibration(trials, session_factory, patient, t
     assert back.force_level == 0.0 and back.label.max() == 0
     got = latest_mvc(session_factory, patient)
     assert got is not None and got.id == stored.id
+    # a clinician's screen reading it is in the audit log (who, what, whose)
+    again = latest_mvc(session_factory, patient, reader="dr.a")
+    assert again is not None and again.id == got.id
+    with session_factory() as db:
+        (entry,) = db.scalars(select(AuditEntry).where(AuditEntry.action == "calibration_read"))
+        assert (entry.actor, entry.target) == ("dr.a", f"patient/{patient}")
     np.testing.assert_allclose(got.mvc, res.mvc)
     # the one muscle without a trial is stored, and read back, as estimated
     skipped = tuple(m for m in CHANNEL_NAMES if m not in trials)
