@@ -77,6 +77,10 @@ def test_parallel_guesses_on_one_account_are_checked_one_at_a_time(factory) -> N
     assert all(o is None for o in outcomes if not isinstance(o, LoginRefused))
     assert {r.reason for r in refused} <= {"locked", "in_progress"} and refused
     assert g.failures("user:clin0") == g.checks
+    # the guesses one after another until the free failures are used up (the burst may have
+    # had fewer checked, the others refused while one ran)
+    while g.failures("user:clin0") < LoginPolicy().free_failures:
+        assert g.attempt("clin0", "one-more-guess", "c0") is None
     # locked now: even the right password is not checked, and says when to come back
     checks = g.checks
     locked = g.attempt("clin0", PASSWORD, "elsewhere")
@@ -146,6 +150,12 @@ def test_the_api_and_the_dashboard_share_one_budget_that_outlives_a_restart(fact
     failed = sum(r is None for r in results)  # the others were refused, unchecked
     assert failed >= 2
     assert api.failures("user:clin2") == dashboard.failures("user:clin2") == failed
+    # the wall clock set back an hour (the failures are stored in wall time): the lock-out
+    # is still at most its own length, not an hour longer
+    clock.t -= 3600
+    refused = api.attempt("clin1", PASSWORD, "nurse-pc")
+    assert isinstance(refused, LoginRefused) and refused.retry_after_s == 30
+    clock.t += 3600
     # a success through one clears the account for both
     clock.t += 31
     assert isinstance(dashboard.attempt("clin1", PASSWORD, "nurse-pc"), User)

@@ -159,7 +159,7 @@ class LoginGate:
         if excess < 0:
             return 0.0
         wait = min(self.policy.max_s, self.policy.base_s * 2.0 ** min(excess, 30))
-        return max(0.0, f.last + wait - now)
+        return max(0.0, min(wait, f.last + wait - now))  # a clock set back: still ≤ wait
 
     def _record_failure(self, account: str, client: str, now: float) -> None:
         f = self._failures.pop(client, None) or _Failures()
