@@ -87,6 +87,9 @@ class ClientContext:
     banner: viser.GuiHtmlHandle | None = None
     banner_html: str = ""
     lock: threading.Lock = field(default_factory=threading.Lock)
+    logout_lock: threading.Lock = field(default_factory=threading.Lock)
+    """Held while the tab decides to log out on its own (a changed account) or because of
+    its own password change, so the last notice shown is the one that applies."""
 
 
 class DashboardApp:
@@ -358,7 +361,8 @@ class DashboardApp:
             if why is not None:
                 message.content = f"**{why}**"
                 return
-            self._logout(ctx, "**Password changed: log in with the new one.**")
+            with ctx.logout_lock:
+                self._logout(ctx, "**Password changed: log in with the new one.**")
 
         button.on_click(change)
         return current, new, repeated
@@ -498,7 +502,11 @@ class DashboardApp:
         if clinician is not None and ctx.login.check_due():
             now = self.authenticator.still_authorized(clinician)
             if now is None:
-                self._logout(ctx, "Your account was changed or logged out: please log in again.")
+                with ctx.logout_lock:  # unless this tab's own change logged it out meanwhile
+                    if ctx.login.clinician is clinician:
+                        self._logout(
+                            ctx, "Your account was changed or logged out: please log in again."
+                        )
                 return None
             ctx.login.clinician = now
         with ctx.lock:

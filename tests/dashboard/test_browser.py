@@ -13,6 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
 
 from myoreach_dashboard.app import DashboardApp
 from myoreach_dashboard.records import PatientInput
@@ -63,8 +64,19 @@ def field(page, label: str):
 
 
 def choose(page, label: str, option: str) -> None:
-    field(page, label).click()
-    page.get_by_role("option", name=option).click()
+    """Pick ``option`` in the dropdown ``label``. A click that lands while the panel is
+    still re-rendering or a folder still opening leaves the list closed: click again (up to
+    three times, each waiting 10 s for the list)."""
+    wanted = page.get_by_role("option", name=option)
+    for attempt in range(3):
+        field(page, label).click()
+        try:
+            wanted.wait_for(timeout=10_000)
+            break
+        except PlaywrightTimeoutError:  # the list did not open
+            if attempt == 2:
+                raise
+    wanted.click()
 
 
 def dismiss_notifications(page) -> None:

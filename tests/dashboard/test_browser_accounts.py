@@ -4,6 +4,7 @@ the audit log is paged and filtered."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import pytest
@@ -117,12 +118,22 @@ def test_a_clinician_changes_their_own_password_in_the_dashboard(
     field(page, labels[2]).fill(new)
     page.get_by_role("button", name="Change my password").click()
     page.get_by_text("The current password is wrong.").wait_for()
-    field(page, labels[0]).fill(CLINICIAN[1])
-    field(page, labels[1]).fill(new)
-    field(page, labels[2]).fill(new)
-    page.get_by_role("button", name="Change my password").click()
+    # (the three fields reach the server as separate updates; a click that overtakes the
+    # last one finds them unequal, says so and empties them: then they are filled again)
+    done = page.get_by_text("Password changed: log in with the new one.")
+    for _ in range(3):
+        field(page, labels[0]).fill(CLINICIAN[1])
+        field(page, labels[1]).fill(new)
+        field(page, labels[2]).fill(new)
+        page.get_by_role("button", name="Change my password").click()
+        deadline = time.monotonic() + 30
+        while not done.is_visible() and field(page, labels[2]).input_value() != "":
+            assert time.monotonic() < deadline, "the click was not answered"
+            page.wait_for_timeout(100)  # polling the page for the server's answer
+        if done.is_visible():
+            break
     # logged out, told why; the old password no longer opens the dashboard, the new one does
-    page.get_by_text("Password changed: log in with the new one.").wait_for()
+    done.wait_for()
     field(page, "Password").fill(CLINICIAN[1])
     field(page, "Username").fill(CLINICIAN[0])
     page.get_by_role("button", name="Log in").click()
