@@ -278,9 +278,9 @@ class DashboardApp:
             logout.on_click(lambda _: self._logout(ctx, "Logged out.", revoke=True))
             tabs = gui.add_tab_group()
 
-            def opened(pid: int) -> None:
+            def opened(pid: int, code: str) -> None:
                 ctx.patient_id = pid
-                ctx.patient_code = self.records.detail(pid, viewer).patient.code
+                ctx.patient_code = code
 
             with tabs.add_tab("Patients"):
                 viewer = Viewer(clinician.id, clinician.username, clinician.role)

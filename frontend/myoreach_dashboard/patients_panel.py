@@ -41,7 +41,7 @@ class PatientsPanel:
     Args:
         client: the logged-in browser tab.
         records: the patient store.
-        on_open: called with the patient id when the clinician opens a patient.
+        on_open: called with the patient's id and code when the clinician opens a patient.
         touch: called on every interaction (resets the idle timer).
         viewer: the logged-in account: only its care teams' patients are listed, opened and
             exported (an admin's: all), and each read is audited.
@@ -51,7 +51,7 @@ class PatientsPanel:
         self,
         client: viser.ClientHandle,
         records: PatientRecords,
-        on_open: Callable[[int], None],
+        on_open: Callable[[int, str], None],
         touch: Callable[[], None],
         viewer: Viewer,
     ) -> None:
@@ -111,16 +111,18 @@ class PatientsPanel:
         if pid is None:
             self.message.content = "**Choose a patient first.**"
             return
-        self.show(pid)
-        self._on_open(pid)
+        self._on_open(pid, self.show(pid))
 
-    def show(self, patient_id: int) -> None:
-        """Show the page, progress chart and exportable sessions of ``patient_id``."""
+    def show(self, patient_id: int) -> str:
+        """Show the page, progress chart and exportable sessions of ``patient_id``; returns
+        the patient's code."""
         self._open_id = patient_id
-        self.detail.content = patient_page(self.records.detail(patient_id, self.viewer))
+        detail = self.records.detail(patient_id, self.viewer)
+        self.detail.content = patient_page(detail)
         self.progress.figure = progress_figure(self.records.progress(patient_id, self.viewer))
         ids = tuple(str(i) for i in reversed(self.records.session_ids(patient_id)))
         self.export_session.options = ids or (NO_PATIENT,)
+        return detail.patient.code
 
     def _export(self) -> None:
         if self._open_id is None or self.export_session.value == NO_PATIENT:
