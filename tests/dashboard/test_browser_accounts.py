@@ -4,7 +4,6 @@ the audit log is paged and filtered."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
@@ -25,6 +24,17 @@ from .test_browser import (  # the browser fixtures and helpers of the main brow
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 ADMIN = ("head_nurse", "admin-password-1")
+
+
+# In the page: "done" once the password-changed notice shows, "empty" once the repeat field
+# is empty (the server refused the click and cleared the fields), else false (still waiting).
+ANSWERED_JS = """(label) => {
+  if (document.body.innerText.includes("Password changed: log in with the new one.")) return "done";
+  const xp = `//label[normalize-space()='${label}']/following::input[1]`;
+  const input = document.evaluate(xp, document, null, XPathResult.FIRST_ORDERED_NODE_TYPE, null)
+    .singleNodeValue;
+  return input !== null && input.value === "" ? "empty" : false;
+}"""
 
 
 def log_in_as(page, url: str, username: str, password: str) -> None:
@@ -126,11 +136,9 @@ def test_a_clinician_changes_their_own_password_in_the_dashboard(
         field(page, labels[1]).fill(new)
         field(page, labels[2]).fill(new)
         page.get_by_role("button", name="Change my password").click()
-        deadline = time.monotonic() + 30
-        while not done.is_visible() and field(page, labels[2]).input_value() != "":
-            assert time.monotonic() < deadline, "the click was not answered"
-            page.wait_for_timeout(100)  # polling the page for the server's answer
-        if done.is_visible():
+        # the answer: the log-out notice (the fields are gone then) or the fields emptied
+        answer = page.wait_for_function(ANSWERED_JS, arg=labels[2], timeout=30_000)
+        if answer.json_value() == "done":
             break
     # logged out, told why; the old password no longer opens the dashboard, the new one does
     done.wait_for()
