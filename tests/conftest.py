@@ -28,6 +28,15 @@ def contraction_intensity_dir() -> Path:
     return d
 
 
+@pytest.fixture(scope="session")
+def multiday_dir() -> Path:
+    """The real MultiDay dataset (days 1–60) shipped beside the repository (``../shared``)."""
+    d = SHARED / "datasets" / "multiday"
+    if not (d / "D1-60.npz").exists():
+        pytest.fail(f"real dataset not found at {d}")
+    return d
+
+
 @pytest.fixture
 def migrated_factory(tmp_path: Path) -> Iterator[sessionmaker[Session]]:
     """Sessions on a fresh SQLite file in ``tmp_path``, migrated to the latest schema by

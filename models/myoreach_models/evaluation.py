@@ -1,5 +1,6 @@
-"""Evaluation protocols: the paper's leave-one-date-group-out runs on protocol recordings and
-the ContractionIntensity ``within`` / ``level50`` protocols on real subjects."""
+"""Evaluation protocols: the paper's leave-one-date-group-out runs on protocol recordings,
+the ContractionIntensity ``within`` / ``level50`` protocols on real subjects and the MultiDay
+``cross-day`` protocol (train on some days, test on later ones) on real recordings."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from sklearn.metrics import confusion_matrix
 from myoreach.signal.config import PreprocessConfig
 from myoreach_models.classifier import FitReport, IntentClassifier
 from myoreach_models.datasets import contraction_intensity as ci
+from myoreach_models.datasets import multiday as md
 from myoreach_models.datasets.contraction_intensity import DatasetError
 from myoreach_models.datasets.mvc_normalisation import perturb_references, recordings_mvc
 from myoreach_models.datasets.synthetic import (
@@ -22,7 +24,7 @@ from myoreach_models.datasets.synthetic import (
     load_recordings,
     recordings_windows,
 )
-from myoreach_models.datasets.window_set import Representation, WindowSet
+from myoreach_models.datasets.window_set import Representation, WindowSet, concatenate
 from myoreach_models.ensemble import EnsembleClassifier
 from myoreach_models.factory import make_classifier
 from myoreach_models.hyperparameters import Hyperparameters
@@ -208,6 +210,94 @@ def evaluate_contraction_intensity(
         "per_subject_epochs": epochs,
         "classes": list(ci.CLASS_NAMES),
         "confusion_matrix": confusion_matrix(yt, yp, labels=range(len(ci.CLASS_NAMES))).tolist(),
+    }
+
+
+def evaluate_multiday(
+    data_dir: Path,
+    make: ClassifierMaker,
+    train_days: list[int],
+    test_days: list[int],
+    progress: bool = False,
+    on_result: Callable[[int, RunResult], None] | None = None,
+    calibration_s: float = 0.0,
+    adapt: bool = False,
+) -> dict[str, Any]:
+    """The ``cross-day`` protocol: a model trained on every recording of ``train_days``
+    (validation: whole held-out training days), tested on every recording of ``test_days``.
+
+    Args:
+        calibration_s: > 0: the first ``calibration_s`` seconds of each recording are its
+            day's calibration (:mod:`~myoreach_models.datasets.multiday`): every day is
+            normalised by it and a test day is scored only on the windows after it.
+        adapt: with a calibration, each test day gets its own model, trained on the training
+            days plus that day's calibration windows (``on_result`` is called per test day).
+
+    Returns:
+        ``{"dataset": "multiday", "protocol": "cross-day", "train_days", "test_days" (e.g.
+        ``"1-30"``), "calibration_s", "adapted", "mean_accuracy" (every test window pooled),
+        "per_day": {"31": acc, ...}, "validation_accuracy" (mean over the models),
+        "epochs" (of the first model), "n_train_windows", "n_test_windows", "classes",
+        "confusion_matrix", "per_class": {"0": acc, ...}}`` (accuracies in [0, 1]).
+
+    Raises:
+        DatasetError: unreadable files, a day without recordings, test days that do not
+            all follow the training days, a calibration out of range, or ``adapt`` without
+            a calibration.
+    """
+    md.check_cross_day(train_days, test_days)
+    if adapt and calibration_s <= 0:
+        raise DatasetError("adaptation trains on each test day's calibration: give calibration_s")
+    data = md.load_multiday(data_dir)
+    train = md.day_windows(data, train_days)
+    test = md.day_windows(data, test_days)
+    if calibration_s > 0:
+        train = md.normalise_days(train, md.calibration_masks(train, calibration_s)[0])
+        calibration, after = md.calibration_masks(test, calibration_s)
+        test = md.normalise_days(test, calibration)
+    else:
+        calibration, after = np.zeros(len(test), bool), np.ones(len(test), bool)
+    by = "day" if len(train_days) >= 2 else "trial"
+    day = test.groups["day"]
+    runs: list[tuple[npt.NDArray[np.int64], RunResult]] = []
+    if adapt:
+        for d in test_days:
+            fit_on = concatenate([train, test.subset(calibration & (day == d))])
+            _, res = train_and_test(
+                make, fit_on, test.subset(after & (day == d)), validation_by=by, progress=progress
+            )
+            runs.append((np.full(len(res.y_true), d, np.int64), res))
+            if on_result:
+                on_result(d, res)
+    else:
+        _, res = train_and_test(
+            make, train, test.subset(after), validation_by=by, progress=progress
+        )
+        runs.append((day[after], res))
+        if on_result:
+            on_result(max(test_days), res)
+    days = np.concatenate([d for d, _ in runs])
+    y_true = np.concatenate([r.y_true for _, r in runs])
+    y_pred = np.concatenate([r.y_pred for _, r in runs])
+    ok = y_true == y_pred
+    vals = [r.validation_accuracy for _, r in runs if r.validation_accuracy is not None]
+    classes = range(len(md.CLASS_NAMES))
+    return {
+        "dataset": "multiday",
+        "protocol": "cross-day",
+        "train_days": md.day_ranges(train_days),
+        "test_days": md.day_ranges(test_days),
+        "calibration_s": calibration_s,
+        "adapted": adapt,
+        "mean_accuracy": float(np.mean(ok)),
+        "per_day": {str(int(d)): float(np.mean(ok[days == d])) for d in np.unique(days)},
+        "validation_accuracy": _mean(vals) if vals else None,
+        "epochs": runs[0][1].epochs,
+        "n_train_windows": len(train),
+        "n_test_windows": len(y_true),
+        "classes": list(md.CLASS_NAMES),
+        "confusion_matrix": confusion_matrix(y_true, y_pred, labels=classes).tolist(),
+        "per_class": {str(c): float(np.mean(ok[y_true == c])) for c in np.unique(y_true).tolist()},
     }
 
 

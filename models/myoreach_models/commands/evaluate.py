@@ -27,6 +27,7 @@ class DatasetName(StrEnum):
 
     synthetic = "synthetic"
     contraction_intensity = "contraction-intensity"
+    multiday = "multiday"
 
 
 class ProtocolName(StrEnum):
@@ -35,12 +36,17 @@ class ProtocolName(StrEnum):
     paper = "paper"
     within = "within"
     level50 = "level50"
+    cross_day = "cross-day"
 
 
 #: Why ``--mvc`` is refused on ContractionIntensity.
 MVC_SYNTHETIC_ONLY = (
     "--mvc is for the synthetic protocol (the MVC trials of each date group in DATA/mvc); "
     "ContractionIntensity is one session per subject"
+)
+#: Why ``--train-days`` / ``--test-days`` are refused on other data sets.
+DAYS_MULTIDAY_ONLY = (
+    "--train-days, --test-days, --calibration-s and --adapt are for --dataset multiday"
 )
 
 #: LibEMG LDA + HTD window accuracies on ContractionIntensity (README of the data set).
@@ -67,15 +73,23 @@ def run_evaluation(
     mvc: bool = False,
     mvc_error: float = 0.0,
     seed: int = 0,
+    train_days: list[int] | None = None,
+    test_days: list[int] | None = None,
+    calibration_s: float = 0.0,
+    adapt: bool = False,
 ) -> dict[str, Any]:
     """Run one evaluation and return its result dict (see :mod:`myoreach_models.evaluation`);
     ``mvc`` (synthetic only) divides each recording by its date group's MVC, each reference
     off by ``exp(N(0, mvc_error))``; ``seed`` seeds the models' training (weights, shuffling,
-    augmentation; the splits stay fixed), recorded as ``"seed"``."""
+    augmentation; the splits stay fixed), recorded as ``"seed"``; ``train_days`` and
+    ``test_days`` (multiday only) are the days of the ``cross-day`` protocol, ``calibration_s``
+    and ``adapt`` its per-day calibration
+    (:func:`~myoreach_models.evaluation.evaluate_multiday`)."""
     from myoreach_models.datasets.synthetic import PAPER_SETTLE_S
     from myoreach_models.evaluation import (
         RunResult,
         evaluate_contraction_intensity,
+        evaluate_multiday,
         evaluate_synthetic,
         maker,
     )
@@ -94,7 +108,28 @@ def run_evaluation(
                 highlight=False,
             )
 
-    if dataset == DatasetName.synthetic.value:
+    if (
+        train_days or test_days or calibration_s or adapt
+    ) and dataset != DatasetName.multiday.value:
+        fail(DAYS_MULTIDAY_ONLY)
+    if dataset == DatasetName.multiday.value:
+        if protocol != ProtocolName.cross_day.value:
+            fail("the multiday data set has one protocol: --protocol cross-day")
+        if mvc:
+            fail("--mvc is for the synthetic protocol; multiday has no MVC trials")
+        if not train_days or not test_days:
+            fail("--protocol cross-day needs --train-days and --test-days, e.g. 1-30 and 31-60")
+        result = evaluate_multiday(
+            data,
+            make,
+            train_days,
+            test_days,
+            progress=progress,
+            on_result=report,
+            calibration_s=calibration_s,
+            adapt=adapt,
+        )
+    elif dataset == DatasetName.synthetic.value:
         if protocol != ProtocolName.paper.value:
             fail("the synthetic data set has one protocol: --protocol paper")
         result = evaluate_synthetic(
@@ -137,7 +172,12 @@ def strict_json(obj: Any) -> Any:
 def evaluate_cmd(
     dataset: Annotated[DatasetName, typer.Option(help="Which data set.")],
     data: Annotated[Path, typer.Option(help="Directory of the data set's files.")],
-    protocol: Annotated[ProtocolName, typer.Option(help="paper (synthetic), within, level50.")],
+    protocol: Annotated[
+        ProtocolName,
+        typer.Option(
+            help="paper (synthetic), within, level50 (contraction-intensity), cross-day (multiday)."
+        ),
+    ],
     arch: Annotated[
         str, typer.Option(help="mlcnn, cnn, mlcnn-robust, cnn-robust, lda-htd, svm-td7-log, ...")
     ] = "mlcnn",
@@ -187,6 +227,29 @@ def evaluate_cmd(
     seed: Annotated[
         int, typer.Option(help="Seed of the models' training (the splits stay fixed).")
     ] = 0,
+    train_days: Annotated[
+        str | None,
+        typer.Option(help="Multiday only: the training days, e.g. 1-30 (or 1-10,15)."),
+    ] = None,
+    test_days: Annotated[
+        str | None,
+        typer.Option(help="Multiday only: the test days, all after the training days, e.g. 31-60."),
+    ] = None,
+    calibration_s: Annotated[
+        float,
+        typer.Option(
+            help="Multiday only: the first S seconds of each recording are its day's "
+            "calibration; every day is normalised by it, test windows start after it."
+        ),
+    ] = 0.0,
+    adapt: Annotated[
+        bool,
+        typer.Option(
+            "--adapt",
+            help="Multiday only, with --calibration-s: one model per test day, trained on the "
+            "training days plus that day's calibration.",
+        ),
+    ] = False,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     plot_dir: Annotated[
@@ -205,12 +268,18 @@ def evaluate_cmd(
         fail("--patience must be >= 0")
     if settle is not None and not settle >= 0:
         fail("--settle must be >= 0")
+    if not calibration_s >= 0:
+        fail("--calibration-s must be >= 0")
     if not mvc_error >= 0:
         fail("--mvc-error must be >= 0")
     if mvc_error and not mvc:
         fail("--mvc-error needs --mvc")
     hyper = parse_hyperparameters(hp)
     try:
+        from myoreach_models.datasets.multiday import parse_days
+
+        train = parse_days(train_days, "--train-days") if train_days is not None else None
+        test = parse_days(test_days, "--test-days") if test_days is not None else None
         result = run_evaluation(
             dataset.value,
             data,
@@ -228,6 +297,10 @@ def evaluate_cmd(
             mvc=mvc,
             mvc_error=mvc_error,
             seed=seed,
+            train_days=train,
+            test_days=test,
+            calibration_s=calibration_s,
+            adapt=adapt,
         )
         if plot_dir is not None:
             from myoreach_models.plots import plot_confusion
@@ -248,6 +321,9 @@ def evaluate_cmd(
     from rich.console import Console
     from rich.table import Table
 
+    if "per_day" in result:
+        _print_days(result)
+        return
     per = result.get("per_subject") or result.get("per_group") or {}
     val = result.get("per_subject_validation") or result.get("per_group_validation") or {}
     ref = LIBEMG_REFERENCE.get(protocol.value, {})
@@ -264,6 +340,28 @@ def evaluate_cmd(
         table.add_row(*row)
     table.add_row("mean", f"{result['mean_accuracy']:.3f}", "", "" if ref else None)
     Console().print(table)
+
+
+def _print_days(result: dict[str, Any]) -> None:
+    """The ``cross-day`` result as a table: accuracy per test day, then the pooled figure."""
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(
+        title=f"{result['arch']} on multiday / cross-day",
+        caption=f"trained on days {result['train_days']} ({result['n_train_windows']} windows)"
+        + (f", calibration {result['calibration_s']:g} s" if result["calibration_s"] else "")
+        + (", adapted per day" if result["adapted"] else ""),
+    )
+    table.add_column("test day")
+    table.add_column("accuracy", justify="right")
+    for day, acc in result["per_day"].items():
+        table.add_row(day, f"{acc:.3f}")
+    table.add_row(f"all ({result['n_test_windows']} windows)", f"{result['mean_accuracy']:.3f}")
+    val = result["validation_accuracy"]
+    Console().print(table)
+    if val is not None:
+        Console().print(f"validation (held-out training days): {val:.3f}", highlight=False)
 
 
 def register(app: typer.Typer) -> None:
