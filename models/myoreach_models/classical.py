@@ -153,6 +153,57 @@ class FeatureClassifier(IntentClassifier):
         assert self.pipeline is not None
         return np.asarray(self.pipeline.predict_proba(self.transform(w)), dtype=np.float64)
 
+    def adapted(
+        self, windows: Windows, labels: npt.NDArray[np.integer[Any]], weight: float = 0.5
+    ) -> FeatureClassifier:
+        """A copy of this LDA model whose class means moved towards those of ``windows``: a
+        new day's short calibration, with the day-to-day covariance learnt from many days
+        kept (covariate-shift adaptation of an LDA; cf. Vidovic et al., IEEE TNSRE
+        24(9):961-970, 2016). Each class of ``labels`` gets ``(1 - weight) μ_train + weight
+        μ_calibration`` in the standardised feature space; classes absent from ``labels``
+        keep their means. The copy's posteriors follow from the new means, the original
+        within-class scalings and priors (scikit-learn's SVD solver).
+
+        Args:
+            windows: calibration windows ``(n, n_channels, length)`` of the model's shape.
+            labels: ``(n,)`` their classes.
+            weight: in [0, 1]; 0 returns the model unchanged, 1 takes the calibration means.
+
+        Raises:
+            ClassifierError: not a fitted LDA, a weight outside [0, 1], or a label the model
+                does not know.
+        """
+        import copy
+
+        if self.model != "lda" or self.pipeline is None:
+            raise ClassifierError("adaptation of the class means needs a fitted LDA model")
+        if not 0.0 <= weight <= 1.0:
+            raise ClassifierError(f"the adaptation weight must be in [0, 1], got {weight}")
+        w = self._check_predict_input(windows)
+        y = np.asarray(labels)
+        if y.shape != (len(w),):
+            raise ClassifierError(f"{len(w)} windows but labels of shape {y.shape}")
+        assert self.classes_ is not None
+        unknown = sorted(set(y.tolist()) - set(self.classes_.tolist()))
+        if unknown:
+            raise ClassifierError(f"calibration labels {unknown} are not classes of the model")
+        out = copy.deepcopy(self)
+        assert out.pipeline is not None
+        lda: LinearDiscriminantAnalysis = out.pipeline.steps[-1][1]
+        features = out.pipeline[:-1].transform(self.transform(w))
+        means = np.array(lda.means_, dtype=np.float64)
+        for k, cls in enumerate(lda.classes_):
+            sel = y == cls
+            if sel.any():
+                means[k] = (1.0 - weight) * means[k] + weight * features[sel].mean(axis=0)
+        # scikit-learn's _solve_svd, with the new means
+        coef = (means - lda.xbar_) @ lda.scalings_
+        intercept = -0.5 * np.sum(coef**2, axis=1) + np.log(lda.priors_)
+        lda.coef_ = coef @ lda.scalings_.T
+        lda.intercept_ = intercept - lda.xbar_ @ lda.coef_.T
+        lda.means_ = means
+        return out
+
     def hyperparameters(self) -> dict[str, Any]:
         """Model, feature set and amplitude transform."""
         return {

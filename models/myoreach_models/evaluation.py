@@ -14,6 +14,7 @@ import numpy.typing as npt
 from sklearn.metrics import confusion_matrix
 
 from myoreach.signal.config import PreprocessConfig
+from myoreach_models.classical import FeatureClassifier
 from myoreach_models.classifier import FitReport, IntentClassifier
 from myoreach_models.datasets import contraction_intensity as ci
 from myoreach_models.datasets import multiday as md
@@ -24,7 +25,7 @@ from myoreach_models.datasets.synthetic import (
     load_recordings,
     recordings_windows,
 )
-from myoreach_models.datasets.window_set import Representation, WindowSet, concatenate
+from myoreach_models.datasets.window_set import Representation, WindowSet
 from myoreach_models.ensemble import EnsembleClassifier
 from myoreach_models.factory import make_classifier
 from myoreach_models.hyperparameters import Hyperparameters
@@ -34,6 +35,8 @@ from myoreach_models.subclasses import SubclassClassifier
 
 ClassifierMaker = Callable[[], IntentClassifier]
 
+#: How far an adapted LDA's class means move to a new day's calibration means (0..1).
+ADAPT_WEIGHT = 0.5
 #: Bin width of the accuracy by time since the latest cue change (``per_since_cue``) [s].
 SINCE_CUE_BIN_S = 0.25
 
@@ -230,8 +233,10 @@ def evaluate_multiday(
         calibration_s: > 0: the first ``calibration_s`` seconds of each recording are its
             day's calibration (:mod:`~myoreach_models.datasets.multiday`): every day is
             normalised by it and a test day is scored only on the windows after it.
-        adapt: with a calibration, each test day gets its own model, trained on the training
-            days plus that day's calibration windows (``on_result`` is called per test day).
+        adapt: with a calibration and an LDA, each test day is scored by the model with its
+            class means moved halfway (:data:`ADAPT_WEIGHT`) to that day's calibration means
+            (:meth:`~myoreach_models.classical.FeatureClassifier.adapted`; ``on_result`` is
+            called per test day).
 
     Returns:
         ``{"dataset": "multiday", "protocol": "cross-day", "train_days", "test_days" (e.g.
@@ -243,7 +248,7 @@ def evaluate_multiday(
     Raises:
         DatasetError: unreadable files, a day without recordings, test days that do not
             all follow the training days, a calibration out of range, or ``adapt`` without
-            a calibration.
+            a calibration or of a model that is not an LDA.
     """
     md.check_cross_day(train_days, test_days)
     if adapt and calibration_s <= 0:
@@ -260,19 +265,25 @@ def evaluate_multiday(
     by = "day" if len(train_days) >= 2 else "trial"
     day = test.groups["day"]
     runs: list[tuple[npt.NDArray[np.int64], RunResult]] = []
+    clf, res = train_and_test(make, train, test.subset(after), validation_by=by, progress=progress)
     if adapt:
-        for d in test_days:
-            fit_on = concatenate([train, test.subset(calibration & (day == d))])
-            _, res = train_and_test(
-                make, fit_on, test.subset(after & (day == d)), validation_by=by, progress=progress
+        if not isinstance(clf, FeatureClassifier) or clf.model != "lda":
+            raise DatasetError(
+                f"adaptation moves an LDA's class means; {clf.architecture} is not one"
             )
-            runs.append((np.full(len(res.y_true), d, np.int64), res))
+        for d in test_days:
+            cal, scored = test.subset(calibration & (day == d)), test.subset(after & (day == d))
+            y_pred = clf.adapted(cal.windows, cal.labels, ADAPT_WEIGHT).predict(scored.windows)
+            day_res = replace(
+                res,
+                accuracy=float(np.mean(y_pred == scored.labels)),
+                y_true=scored.labels,
+                y_pred=y_pred,
+            )
+            runs.append((np.full(len(scored), d, np.int64), day_res))
             if on_result:
-                on_result(d, res)
+                on_result(d, day_res)
     else:
-        _, res = train_and_test(
-            make, train, test.subset(after), validation_by=by, progress=progress
-        )
         runs.append((day[after], res))
         if on_result:
             on_result(max(test_days), res)
@@ -289,6 +300,7 @@ def evaluate_multiday(
         "test_days": md.day_ranges(test_days),
         "calibration_s": calibration_s,
         "adapted": adapt,
+        "adapt_weight": ADAPT_WEIGHT if adapt else None,
         "mean_accuracy": float(np.mean(ok)),
         "per_day": {str(int(d)): float(np.mean(ok[days == d])) for d in np.unique(days)},
         "validation_accuracy": _mean(vals) if vals else None,

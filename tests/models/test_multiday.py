@@ -11,6 +11,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
+from myoreach_models.classifier import ClassifierError
 from myoreach_models.cli import register
 from myoreach_models.datasets.contraction_intensity import DatasetError
 from myoreach_models.datasets.multiday import (
@@ -187,7 +188,7 @@ def test_the_cli_refuses_bad_day_arguments(app, multiday_dir, tmp_path):
     assert res.exit_code == 2 and "are for --dataset multiday" in res.output
 
 
-def _day_set(gains: dict[int, list[float]], n_per_day: int = 12) -> WindowSet:
+def _day_set(gains: dict[int, list[float]], n_per_day: int = 40) -> WindowSet:
     """Windows of unit-RMS noise per channel, scaled by each day's channel ``gains``."""
     rng = np.random.default_rng(1)
     ws, days, labels, ends = [], [], [], []
@@ -210,12 +211,12 @@ def _day_set(gains: dict[int, list[float]], n_per_day: int = 12) -> WindowSet:
 
 def test_calibration_windows_and_test_windows_do_not_overlap():
     data = _day_set({1: [1.0, 1.0]})
-    cal, after = calibration_masks(data, 0.5)  # 1024 samples
+    cal, after = calibration_masks(data, 0.5)  # [1 s, 1.5 s) = samples [2048, 3072)
     start = data.groups["end"] - (WINDOW - 1)
-    assert np.array_equal(cal, data.groups["end"] < 1024)
-    assert np.array_equal(after, start >= 1024)
-    assert cal.sum() == 7 and after.sum() == 1 and not (cal & after).any()
-    for bad in (0.1, 3.0):
+    assert np.array_equal(cal, (start >= 2048) & (data.groups["end"] <= 3071))
+    assert np.array_equal(after, start >= 3072)
+    assert cal.sum() == 6 and after.sum() == 9 and not (cal & after).any()
+    for bad in (0.1, 2.5):
         with pytest.raises(DatasetError, match="calibration of"):
             calibration_masks(data, bad)
 
@@ -239,14 +240,67 @@ def test_each_day_is_divided_by_its_calibration_rms():
 
 def test_cross_day_with_a_calibration_and_adaptation_on_real_recordings(multiday_dir):
     kwargs = {"train_days": [1, 2, 3, 4, 5], "test_days": [6, 7], "calibration_s": 1.0}
+    plain = evaluate_multiday(multiday_dir, maker("lda-htd"), **kwargs)
     out = evaluate_multiday(multiday_dir, maker("lda-htd"), adapt=True, **kwargs)
-    assert out["adapted"] and out["calibration_s"] == 1.0
+    assert out["adapted"] and out["calibration_s"] == 1.0 and out["adapt_weight"] == 0.5
     data = load_multiday(multiday_dir)
-    first = -(-2048 // INCREMENT)  # the first window that starts 1 s (2048 samples) in or later
+    first = -(-2 * 2048 // INCREMENT)  # the first window that starts 2 s (4096 samples) in
     n_after = sum(
         (len(r.emg) - WINDOW) // INCREMENT + 1 - first for r in data.recordings if r.day in (6, 7)
     )
-    assert out["n_test_windows"] == n_after
+    assert out["n_test_windows"] == plain["n_test_windows"] == n_after
     assert sorted(out["per_day"]) == ["6", "7"] and 0.75 < out["mean_accuracy"] <= 1.0
+    assert out["confusion_matrix"] != plain["confusion_matrix"]  # the adaptation did something
     with pytest.raises(DatasetError, match="give calibration_s"):
         evaluate_multiday(multiday_dir, maker("lda-htd"), [1], [2], adapt=True)
+    with pytest.raises(DatasetError, match="not one"):
+        evaluate_multiday(multiday_dir, maker("knn-htd"), adapt=True, **kwargs)
+
+
+def _gain_windows(rng, gains: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` noise windows per class, each channel scaled by its class's gain ``(k, ch)``."""
+    y = np.repeat(np.arange(len(gains)), n)
+    w = rng.standard_normal((len(y), gains.shape[1], 200)) * gains[y][:, :, None]
+    return w.astype(np.float32), y
+
+
+def test_an_adapted_lda_is_the_textbook_lda_with_the_new_means():
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+
+    from myoreach_models.classical import FeatureClassifier
+
+    rng = np.random.default_rng(3)
+    gains = rng.uniform(0.5, 2.0, (4, 3))
+    w, y = _gain_windows(rng, gains, 300)
+    clf = FeatureClassifier("lda", "HTD", "log")
+    clf.fit(w, y)
+    shifted = gains * np.array([1.8, 1.0, 0.6])  # another day: two electrodes' gains changed
+    cal_w, cal_y = _gain_windows(rng, shifted, 40)
+    test_w, test_y = _gain_windows(rng, shifted, 200)
+    original = clf.predict(test_w)
+    adapted = clf.adapted(cal_w, cal_y, weight=1.0)
+    # the reference: δ_k(x) = x Σ⁻¹ μ_k − ½ μ_k Σ⁻¹ μ_k + log π_k, Σ the pooled within-class
+    # covariance of the training features, μ_k the calibration's class means
+    standardise = clf.pipeline[:-1]
+    f_train = standardise.transform(clf.transform(w))
+    sigma = LinearDiscriminantAnalysis(store_covariance=True).fit(f_train, y).covariance_
+    f_cal, f_test = (standardise.transform(clf.transform(x)) for x in (cal_w, test_w))
+    mu = np.stack([f_cal[cal_y == k].mean(axis=0) for k in range(4)])
+    a = np.linalg.solve(sigma, mu.T)
+    delta = f_test @ a - 0.5 * np.sum(mu.T * a, axis=0) + np.log(np.full(4, 0.25))
+    ours = adapted.predict(test_w)
+    assert np.mean(ours == np.argmax(delta, axis=1)) > 0.99
+    before = np.mean(original == test_y)
+    assert np.mean(ours == test_y) > before + 0.1  # it recovers what the shift cost
+    np.testing.assert_array_equal(
+        clf.adapted(cal_w, cal_y, 0.0).predict(test_w), clf.predict(test_w)
+    )
+    np.testing.assert_array_equal(clf.predict(test_w), original)  # the original is untouched
+    for bad in ({"weight": 1.5}, {"labels": np.full(len(cal_y), 9)}):
+        args = {"windows": cal_w, "labels": cal_y, "weight": 0.5, **bad}
+        with pytest.raises(ClassifierError):
+            clf.adapted(**args)
+    knn = FeatureClassifier("knn", "HTD")
+    knn.fit(w, y)
+    with pytest.raises(ClassifierError, match="needs a fitted LDA"):
+        knn.adapted(cal_w, cal_y)

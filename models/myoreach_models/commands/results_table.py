@@ -1,5 +1,6 @@
-"""``myoreach results-table``: every architecture × protocol on the synthetic protocol data and
-the real subjects, as a Markdown table written into ``docs/classifiers.md``."""
+"""``myoreach results-table``: every architecture × protocol on the synthetic protocol data,
+the real subjects and the real multi-day recordings, as a Markdown table written into
+``docs/classifiers.md``."""
 
 from __future__ import annotations
 
@@ -26,6 +27,11 @@ from myoreach_models.commands.evaluate import (
 BEGIN = "<!-- results-table:begin -->"
 END = "<!-- results-table:end -->"
 DEFAULT_ARCHS = "mlcnn,cnn,mlcnn-robust,lda-htd,lda-htd-log,svm-td7-log"
+#: The MultiDay runs of the table: the README's development split; plain, with one second of
+#: each recording as its day's calibration (normalisation), and with that calibration also
+#: moving an LDA's class means (adaptation: LDA rows only). (calibration [s], adapt) each.
+MULTIDAY_TRAIN, MULTIDAY_TEST = list(range(1, 31)), list(range(31, 61))
+MULTIDAY_RUNS: tuple[tuple[float, bool], ...] = ((0.0, False), (1.0, False), (1.0, True))
 
 
 def _fmt(x: float | None) -> str:
@@ -39,7 +45,7 @@ def _column_rank(column: tuple[str, str]) -> tuple[int, str]:
         if key == prefix:
             return (i, "")
     p, _, unit = key.partition("-")
-    base = {"within": 10, "level50": 20}.get(p, 30)
+    base = {"within": 10, "level50": 20, "xday": 30}.get(p, 40)
     return (base + (1 if unit == "mean" else 0), unit)
 
 
@@ -55,6 +61,11 @@ def cached_results(cache: Path, archs: list[str]) -> list[dict[str, Any]]:
     return sorted(results, key=rank)
 
 
+def _is_lda(arch: str) -> bool:
+    """Whether ``arch`` is one LDA model (not an ensemble, not ``@region``)."""
+    return arch.startswith("lda-") and "+" not in arch and "@" not in arch
+
+
 def render_table(results: list[dict[str, Any]]) -> str:
     """Markdown: one row per architecture, one column per (data set, protocol, unit)."""
     columns: list[tuple[str, str]] = []  # (key, header)
@@ -62,7 +73,20 @@ def render_table(results: list[dict[str, Any]]) -> str:
     for r in results:
         arch = r["arch"]
         row = cells.setdefault(arch, {})
-        if r["dataset"] == "synthetic":
+        if r["dataset"] == "multiday":
+            cal = r.get("calibration_s") or 0
+            key = f"xday-{r['train_days']}-{r['test_days']}-{cal:g}"
+            header = f"multiday {r['train_days']} → {r['test_days']}" + (
+                f", calibration {cal:g} s" + (" + adapted" if r.get("adapted") else "")
+                if cal
+                else ""
+            )
+            if r.get("adapted"):
+                key += "a"
+            if (key, header) not in columns:
+                columns.append((key, header))
+            row[key] = f"**{_fmt(r['mean_accuracy'])}**"
+        elif r["dataset"] == "synthetic":
             key = f"syn-{r['region']}"
             header = f"synthetic paper ({r['region']}) val / ext"
             row[key] = f"{_fmt(r['mean_validation_accuracy'])} / {_fmt(r['mean_accuracy'])}"
@@ -118,6 +142,13 @@ def results_table_cmd(
     ] = None,
     synthetic_data: Annotated[
         Path | None, typer.Option(help="Directory of synthetic protocol recordings.")
+    ] = None,
+    multiday_data: Annotated[
+        Path | None,
+        typer.Option(
+            help="MultiDay directory (D*.npz): cross-day 1-30 → 31-60, plain and "
+            "with a 1 s calibration."
+        ),
     ] = None,
     archs: Annotated[str, typer.Option(help="Comma-separated architectures.")] = DEFAULT_ARCHS,
     subjects: Annotated[str, typer.Option(help="Real subjects.")] = "1-3",
@@ -177,18 +208,24 @@ def results_table_cmd(
         write_section(out, table)
         typer.echo(table)
         return
-    if real_data is None and synthetic_data is None:
-        fail("give --real-data and/or --synthetic-data")
+    if real_data is None and synthetic_data is None and multiday_data is None:
+        fail("give --real-data, --synthetic-data and/or --multiday-data")
     if mvc and real_data is not None:
         fail(MVC_SYNTHETIC_ONLY)
     region_list = [r.strip() for r in regions.split(",") if r.strip()]
     if any(r not in ("all", "L", "M", "R") for r in region_list):
         fail(f"--regions must list all, L, M, R; got {regions!r}")
-    runs: list[tuple[str, Path, str, str | None]] = []
+    runs: list[tuple[str, Path, str, str | None, float, bool]] = []
     if synthetic_data is not None:
-        runs += [("synthetic", synthetic_data, "paper", r) for r in region_list]
+        runs += [("synthetic", synthetic_data, "paper", r, 0.0, False) for r in region_list]
     if real_data is not None:
-        runs += [("contraction-intensity", real_data, p, None) for p in ("within", "level50")]
+        runs += [
+            ("contraction-intensity", real_data, p, None, 0.0, False) for p in ("within", "level50")
+        ]
+    if multiday_data is not None:
+        if mvc:
+            fail("--mvc is for the synthetic protocol; multiday has no MVC trials")
+        runs += [("multiday", multiday_data, "cross-day", None, c, a) for c, a in MULTIDAY_RUNS]
     from myoreach_models.datasets.synthetic import PAPER_SETTLE_S
     from myoreach_models.factory import uses_network
 
@@ -207,13 +244,18 @@ def results_table_cmd(
     try:
         subj = parse_subjects(subjects)
         for arch in arch_list:
-            for dataset, data, protocol, region in runs:
+            for dataset, data, protocol, region, calibration_s, adapt in runs:
+                if adapt and not _is_lda(arch):
+                    continue
                 ep = epochs if uses_network(arch) and epochs else "default"
                 if uses_network(arch) and patience is not None:
                     ep = f"{ep}p{patience}"
                 tag = f"{dataset}_{protocol}_{region or 'subjects'}_{arch}_e{ep}"
                 if dataset == "synthetic":
                     tag += f"_s{settle_s:g}" + (f"_i{increment}" if increment else "")
+                if dataset == "multiday":
+                    tag = tag.replace("_subjects_", "_1-30_31-60_") + f"_cal{calibration_s:g}"
+                    tag += "_adapted" if adapt else ""
                 if mvc:
                     tag += "_mvc"
                 if label:
@@ -242,6 +284,10 @@ def results_table_cmd(
                     patience=patience,
                     mvc=mvc,
                     seed=seed,
+                    train_days=MULTIDAY_TRAIN if dataset == "multiday" else None,
+                    test_days=MULTIDAY_TEST if dataset == "multiday" else None,
+                    calibration_s=calibration_s,
+                    adapt=adapt,
                 )
                 suffix = ", ".join((["MVC"] if mvc else []) + ([label] if label else []))
                 if suffix:

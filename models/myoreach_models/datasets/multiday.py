@@ -10,13 +10,14 @@ later range. The recordings carry no mains peak (their spectrum is flat around 5
 so the chain is the 20–450 Hz band-pass without a notch, started in its steady state so that
 each recording's electrode offset leaves no start-up transient.
 
-A day's *calibration* (the station's equivalent: the short cued trials at the start of a
-session) is the first ``calibration_s`` seconds of each of that day's recordings. It serves
-two steps, each optional: each channel of a day is divided by its RMS over the day's active
-calibration windows (:func:`normalise_days`: the gains of re-placed electrodes and of the skin
-change from day to day), and the model of a test day is trained on the training days plus that
-day's calibration windows (adaptation). A test day is then scored only on windows that start
-after its calibration.
+A day's *calibration* (the station's equivalent: the short cued holds at the start of a
+session) is ``calibration_s`` seconds of each of that day's recordings, after its first
+:data:`SETTLE_S` (the movement's onset; the station's protocol leaves out the same second after
+each cue). It serves two steps, each optional: each channel of a day is divided by its RMS over
+the day's active calibration windows (:func:`normalise_days`: the gains of re-placed electrodes
+and of the skin change from day to day), and an LDA's class means are moved towards the day's
+calibration means (adaptation, :meth:`~myoreach_models.classical.FeatureClassifier.adapted`).
+A test day is then scored only on windows that start after its calibration.
 """
 
 from __future__ import annotations
@@ -38,8 +39,10 @@ from myoreach_models.datasets.window_set import (
     windows_of_trial,
 )
 
-#: Longest calibration [s]: the shortest recording (4.56 s) keeps ≥ 2 s of test windows.
-MAX_CALIBRATION_S: Final[float] = 2.5
+#: Start of a recording left out of a calibration: the movement's onset [s].
+SETTLE_S: Final[float] = 1.0
+#: Longest calibration [s]: the shortest recording (4.56 s) keeps 1.5 s of test windows.
+MAX_CALIBRATION_S: Final[float] = 2.0
 
 CLASS_NAMES: Final[tuple[str, ...]] = (
     "no_motion",
@@ -260,11 +263,11 @@ def day_ranges(days: list[int]) -> str:
 
 
 def calibration_masks(
-    data: WindowSet, calibration_s: float
+    data: WindowSet, calibration_s: float, settle_s: float = SETTLE_S
 ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
-    """(calibration, after) masks of ``data``'s windows: windows that end within the first
-    ``calibration_s`` seconds of their recording, and windows that start after them (the
-    windows between, which overlap the calibration, are in neither).
+    """(calibration, after) masks of ``data``'s windows: windows that lie within
+    ``[settle_s, settle_s + calibration_s)`` of their recording, and windows that start at
+    ``settle_s + calibration_s`` or later (windows overlapping either edge are in neither).
 
     Raises:
         DatasetError: ``calibration_s`` shorter than one window or longer than
@@ -276,9 +279,10 @@ def calibration_masks(
             f"a calibration of {calibration_s:g} s: it must hold one window ({lo:g} s) and "
             f"leave test windows (at most {MAX_CALIBRATION_S:g} s)"
         )
-    n_cal = round(calibration_s * data.fs)
+    first, stop = round(settle_s * data.fs), round((settle_s + calibration_s) * data.fs)
     end = data.groups["end"]
-    return end < n_cal, end - (data.window - 1) >= n_cal
+    start = end - (data.window - 1)
+    return (start >= first) & (end < stop), start >= stop
 
 
 def normalise_days(

@@ -57,37 +57,6 @@ class WindowSet:
         )
 
 
-def concatenate(sets: list[WindowSet]) -> WindowSet:
-    """The windows of ``sets`` one after the other (same channels, rate, increment and group
-    keys; the first set's ``preprocessing`` is kept).
-
-    Raises:
-        ValueError: no set, or sets that differ in channels, rate, window, increment or keys.
-    """
-    if not sets:
-        raise ValueError("nothing to concatenate")
-    first = sets[0]
-    for other in sets[1:]:
-        same = (
-            other.channel_names == first.channel_names
-            and other.fs == first.fs
-            and other.increment == first.increment
-            and other.windows.shape[1:] == first.windows.shape[1:]
-            and other.groups.keys() == first.groups.keys()
-        )
-        if not same:
-            raise ValueError("window sets of different channels, rates, windows or group keys")
-    return WindowSet(
-        windows=np.concatenate([s.windows for s in sets]),
-        labels=np.concatenate([s.labels for s in sets]),
-        groups={k: np.concatenate([s.groups[k] for s in sets]) for k in first.groups},
-        fs=first.fs,
-        channel_names=first.channel_names,
-        increment=first.increment,
-        preprocessing=first.preprocessing,
-    )
-
-
 def preprocessing_dict(cfg: PreprocessConfig, representation: Representation) -> dict[str, Any]:
     """JSON-able record of the preprocessing: the config fields plus the ``signal`` used."""
     d: dict[str, Any] = cfg.model_dump(mode="json")
