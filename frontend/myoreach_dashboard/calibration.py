@@ -6,9 +6,10 @@ musculoskeletal model of :mod:`myoreach.patient`, hand at the region's centre, p
 cued direction with the cued force through its :class:`~myoreach.patient.ManualInput`) and
 checks its quality live. :func:`train_region_models` then fits one classifier per region with
 the models package (:mod:`myoreach_models`), with the live host's preprocessing and stream
-spec (so the models can be registered and served by the host), and reports hold-out accuracy
-and the confusion matrix. Given the MVC calibration in effect at each recording, a region's
-windows are first divided by it (the paper's MVC normalisation,
+spec (so the models can be registered and served by the host), and reports the accuracy on
+the last 20 % of every cue hold (a held-out part of known size, with its 95 % confidence
+interval) and the confusion matrix. Given the MVC calibration in effect at each recording, a
+region's windows are first divided by it (the paper's MVC normalisation,
 :mod:`myoreach_models.datasets.mvc_normalisation`): the model then takes fractions of MVC, and
 live, on another day, the host divides by that day's calibration.
 """
@@ -20,6 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.stats import binomtest
 from sklearn.metrics import confusion_matrix
 
 from myoreach.channels import EMG_FS, N_CHANNELS, N_CLASSES
@@ -36,11 +38,13 @@ from myoreach_dashboard.patient_emg import PatientEmg
 from myoreach_dashboard.protocol_cues import PROTOCOL_DURATION, Cue, check_protocol, cue_at
 from myoreach_models.classifier import IntentClassifier
 from myoreach_models.datasets.synthetic import recordings_windows, training_settle
-from myoreach_models.evaluation import spec_of, split_validation, train_and_test
+from myoreach_models.datasets.window_set import WindowSet
+from myoreach_models.evaluation import spec_of, train_and_test
 from myoreach_models.factory import make_classifier
+from myoreach_models.model_choice import STATION_ARCH
 
-#: Classifier fitted per region by the wizard (fast, classical: LDA on the TD7 features).
-WIZARD_ARCH = "lda-td7"
+#: Fraction of every cue hold (its last part) the wizard holds out to report the accuracy.
+HELD_OUT_FRACTION = 0.2
 #: Length of the window the live quality check looks at [samples] (0.5 s).
 QUALITY_WINDOW = 1000
 #: Largest force level of the protocol [N] (the virtual patient's effort 1).
@@ -147,8 +151,8 @@ class RegionModel:
     Attributes:
         region: ``"L"``, ``"M"`` or ``"R"``.
         n_windows: labelled windows of the region's recordings.
-        accuracy: accuracy on the 20 % hold-out, in [0, 1].
-        confusion: (9, 9) hold-out confusion, rows true class, columns predicted.
+        accuracy: accuracy on the held-out windows (the last 20 % of each cue hold), in [0, 1].
+        confusion: (9, 9) held-out confusion, rows true class, columns predicted.
         classifier: the fitted classifier (on MVC-normalised windows when ``mvc`` is set).
         mvc: (11,) MVC reference of the region's latest recording [V], or None: the model
             takes raw windows.
@@ -160,6 +164,19 @@ class RegionModel:
     confusion: NDArray[np.int64]
     classifier: IntentClassifier | None = field(default=None, compare=False, repr=False)
     mvc: NDArray[np.float64] | None = field(default=None, compare=False, repr=False)
+    arch: str = STATION_ARCH
+
+    @property
+    def n_held_out(self) -> int:
+        """Held-out windows the accuracy was measured on."""
+        return int(self.confusion.sum())
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        """95 % Wilson confidence interval of :attr:`accuracy` over the held-out windows."""
+        n = self.n_held_out
+        ci = binomtest(int(np.trace(self.confusion)), n).proportion_ci(0.95, method="wilson")
+        return float(ci.low), float(ci.high)
 
     def live_model(self) -> IntentModel | None:
         """The classifier for raw live windows: an MVC-normalised one wrapped in
@@ -171,14 +188,43 @@ class RegionModel:
         return MvcScaledModel(self.classifier, self.mvc)
 
 
+def hold_ids(data: WindowSet) -> NDArray[np.int64]:
+    """``(n_windows,)`` index of each window's cue hold: windows in time order per recording,
+    a new hold wherever the time since the latest cue change falls (a new cue) or the
+    recording changes."""
+    rec, since = data.groups["recording"], data.groups["since_cue"]
+    new = np.ones(len(data), bool)
+    new[1:] = (rec[1:] != rec[:-1]) | (since[1:] < since[:-1])
+    return np.cumsum(new) - 1
+
+
+def held_out_split(
+    data: WindowSet, fraction: float = HELD_OUT_FRACTION
+) -> tuple[WindowSet, WindowSet]:
+    """(train, held out): the last ``fraction`` of each cue hold's windows held out (at least
+    one of a hold with two or more). Every class keeps training windows from every hold, and
+    no held-out window lies between two training windows of its hold, as a random window split
+    would put it (its neighbours, almost the same signal, in the training set)."""
+    hold = hold_ids(data)
+    test = np.zeros(len(data), bool)
+    for h in np.unique(hold):
+        idx = np.flatnonzero(hold == h)
+        if len(idx) >= 2:
+            test[idx[len(idx) - max(1, round(fraction * len(idx))) :]] = True
+    return data.subset(~test), data.subset(test)
+
+
 def train_region_models(
     recordings: dict[str, list[Recording]],
     progress: Callable[[float, str], None] | None = None,
     seed: int = 0,
     mains_hz: float = 50.0,
     mvc: Mapping[str, Sequence[NDArray[np.float64]]] | None = None,
+    arch: str = STATION_ARCH,
 ) -> list[RegionModel]:
-    """Fit :data:`WIZARD_ARCH` per region; accuracy and (9, 9) confusion on a 20 % hold-out.
+    """Fit ``arch`` (default :data:`~myoreach_models.model_choice.STATION_ARCH`) per region;
+    accuracy and (9, 9) confusion on the last 20 % of every cue hold
+    (:func:`held_out_split`).
 
     The windows are preprocessed like the live host's stream (``PreprocessConfig(notch_hz=
     mains_hz)``, filtered representation, 450-sample windows), without the transition after
@@ -193,8 +239,15 @@ def train_region_models(
 
     Raises:
         ValueError: no recordings, a region without any labelled window, or an ``mvc`` list
-            whose length is not the region's number of recordings, or a bad MVC vector.
+            whose length is not the region's number of recordings, or a bad MVC vector, or
+            an unknown ``arch``.
     """
+    from myoreach_models.classifier import ClassifierError
+
+    try:
+        make_classifier(arch)
+    except ClassifierError as e:
+        raise ValueError(str(e)) from e
     regions = [r for r in ("L", "M", "R") if recordings.get(r)]
     if not regions:
         raise ValueError("record the protocol in at least one region first")
@@ -202,7 +255,7 @@ def train_region_models(
     out = []
     for i, region in enumerate(regions):
         if progress:
-            progress(i / len(regions), f"training region {region}")
+            progress(i / len(regions), f"training region {region} ({arch})")
         recs = recordings[region]
         refs = _session_refs(region, recs, mvc.get(region))
         if refs is not None:
@@ -218,14 +271,16 @@ def train_region_models(
             raise ValueError(f"region {region}: {e}") from e
         if len(windows) < 10:
             raise ValueError(f"region {region}: too few windows ({len(windows)}) to train")
-        train, test = split_validation(windows, 0.2, seed)
-        clf, result = train_and_test(lambda: make_classifier(WIZARD_ARCH, seed=seed), train, test)
+        train, test = held_out_split(windows)
+        clf, result = train_and_test(lambda: make_classifier(arch, seed=seed), train, test)
         assert clf.classes_ is not None
         clf.spec = replace(spec_of(windows, clf.classes_), increment=DEFAULT_WINDOW_INCREMENT)
         cm = confusion_matrix(result.y_true, result.y_pred, labels=list(range(N_CLASSES)))
         latest = None if refs is None else refs[(0, len(recs) - 1)]
         out.append(
-            RegionModel(region, len(windows), result.accuracy, cm.astype(np.int64), clf, latest)
+            RegionModel(
+                region, len(windows), result.accuracy, cm.astype(np.int64), clf, latest, arch
+            )
         )
     if progress:
         progress(1.0, "done")

@@ -46,15 +46,19 @@ from myoreach_dashboard.records import PatientRecords, RecordError
 from myoreach_dashboard.relay_emg import RelayEmgRecorder
 from myoreach_dashboard.relay_station import RelayStation, RelayStationError
 from myoreach_dashboard.station import StationView
+from myoreach_models.model_choice import STATION_ARCH, wizard_choices
 from myoreach_models.registry import ModelRegistry, RegistryError, hash_files
 
 
 def confusion_markdown(model: RegionModel) -> str:
-    """Accuracy and the 9 × 9 confusion matrix (rows true class, columns predicted)."""
+    """Accuracy with its 95 % interval and the number of held-out windows it is measured on,
+    and the 9 × 9 confusion matrix (rows true class, columns predicted)."""
     head = "| true \\ pred | " + " | ".join(str(k) for k in range(9)) + " |"
+    low, high = model.interval
     lines = [
-        f"**Region {model.region}**: accuracy {100 * model.accuracy:.1f} % "
-        f"({model.n_windows} windows, 20 % held out)",
+        f"**Region {model.region}** ({model.arch}): accuracy {100 * model.accuracy:.1f} % "
+        f"(95 % interval {100 * low:.1f}–{100 * high:.1f} %) on {model.n_held_out} held-out "
+        f"windows, the last 20 % of every cue hold ({model.n_windows} windows recorded)",
         "",
         head,
         "|" + "---|" * 10,
@@ -155,6 +159,14 @@ class CalibrationPanel:
             hint="Train on fractions of the MVC step stored before each recording; live, the "
             "host divides by the patient's latest MVC step.",
         )
+        self.arch = gui.add_dropdown(
+            "Model",
+            options=wizard_choices(),
+            initial_value=STATION_ARCH,
+            hint=f"{STATION_ARCH} is recommended: the most accurate in our measurements that "
+            "decides in time and trains in seconds (docs/classifiers.md). Networks train for "
+            "minutes.",
+        )
         self.train_button = gui.add_button("Train models (L/M/R)")
         self.train_progress = gui.add_progress_bar(0.0, animated=False)
         self.results = gui.add_markdown("")
@@ -229,6 +241,7 @@ class CalibrationPanel:
             cals = {r: list(v) for r, v in self.recording_mvc.get(pid, {}).items()}
             paths = {r: list(v) for r, v in self._paths.get(pid, {}).items()}
         refs, how = mvc_plan(recs, cals, bool(self.normalise.value))
+        arch = str(self.arch.value)
 
         def work() -> None:
             def report(fraction: float, message: str) -> None:
@@ -237,7 +250,7 @@ class CalibrationPanel:
 
             try:
                 self.models = train_region_models(
-                    recs, progress=report, mains_hz=self._mains, mvc=refs
+                    recs, progress=report, mains_hz=self._mains, mvc=refs, arch=arch
                 )
             except ValueError as e:
                 self.results.content = f"**Training failed:** {e}"

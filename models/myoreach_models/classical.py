@@ -45,6 +45,7 @@ MODELS: Final[tuple[str, ...]] = ("lda", "svm", "knn", "rf")
 AMPLITUDE_MODES: Final[tuple[str, ...]] = ("raw", "log", "pattern")
 Amplitude = Literal["raw", "log", "pattern"]
 _EPS = 1e-12
+_LOG10_FLOOR = float(np.log10(_EPS))
 
 
 def _estimator(model: str, seed: int) -> ClassifierMixin:
@@ -101,10 +102,20 @@ class FeatureClassifier(IntentClassifier):
         self.pipeline: Pipeline | None = None
 
     def transform(self, windows: Windows) -> npt.NDArray[np.float64]:
-        """Feature matrix ``(n_windows, n_features)`` of windows ``(n, n_channels, length)``."""
+        """Feature matrix ``(n_windows, n_features)`` of windows ``(n, n_channels, length)``.
+
+        Always finite: a logarithmic feature of a flat channel (MFL, ``log10`` of a zero
+        waveform length: ``-inf`` as in LibEMG) is floored at ``log10`` of the amplitude floor,
+        so a silent or disconnected channel gives a decision, not an error.
+        """
         w = np.asarray(windows)
         n_ch = w.shape[1]
         x = extract_features(w, self.feature_list)
+        for k, name in enumerate(self.feature_list):
+            if FEATURES[name].unit.startswith("log"):
+                x[:, k * n_ch : (k + 1) * n_ch] = np.maximum(
+                    x[:, k * n_ch : (k + 1) * n_ch], _LOG10_FLOOR
+                )
         if self.amplitude == "raw":
             return x
         blocks = []

@@ -1,12 +1,13 @@
-"""The classifiers' commands: ``evaluate``, ``train``, ``tune``, ``results-table`` and the
-``bench models`` benchmark. Heavy imports (torch, scikit-learn) happen inside the commands."""
+"""The classifiers' commands: ``evaluate``, ``train``, ``tune``, ``results-table``,
+``model-choice`` and the ``bench models`` benchmark. Heavy imports (torch, scikit-learn)
+happen inside the commands."""
 
 from __future__ import annotations
 
 import typer
 
 from myoreach.cli.bench import bench_app
-from myoreach_models.commands import bench, evaluate, results_table, train, tune
+from myoreach_models.commands import bench, choice, evaluate, results_table, train, tune
 
 
 def register(app: typer.Typer) -> None:
@@ -15,4 +16,5 @@ def register(app: typer.Typer) -> None:
     train.register(app)
     tune.register(app)
     results_table.register(app)
+    choice.register(app)
     bench.register(bench_app)

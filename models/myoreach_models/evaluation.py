@@ -241,6 +241,8 @@ def evaluate_multiday(
     Returns:
         ``{"dataset": "multiday", "protocol": "cross-day", "train_days", "test_days" (e.g.
         ``"1-30"``), "calibration_s", "adapted", "mean_accuracy" (every test window pooled),
+        "uncalibrated_accuracy" (with a calibration: the family trained and tested without
+        it, on the same test windows; else None),
         "per_day": {"31": acc, ...}, "validation_accuracy" (mean over the models),
         "epochs" (of the first model), "n_train_windows", "n_test_windows", "classes",
         "confusion_matrix", "per_class": {"0": acc, ...}}`` (accuracies in [0, 1]).
@@ -256,13 +258,17 @@ def evaluate_multiday(
     data = md.load_multiday(data_dir)
     train = md.day_windows(data, train_days)
     test = md.day_windows(data, test_days)
+    by = "day" if len(train_days) >= 2 else "trial"
+    uncalibrated: float | None = None
     if calibration_s > 0:
-        train = md.normalise_days(train, md.calibration_masks(train, calibration_s)[0])
         calibration, after = md.calibration_masks(test, calibration_s)
+        # the same family without the calibration, scored on the same windows: what it adds
+        _, raw = train_and_test(make, train, test.subset(after), validation_by=by)
+        uncalibrated = raw.accuracy
+        train = md.normalise_days(train, md.calibration_masks(train, calibration_s)[0])
         test = md.normalise_days(test, calibration)
     else:
         calibration, after = np.zeros(len(test), bool), np.ones(len(test), bool)
-    by = "day" if len(train_days) >= 2 else "trial"
     day = test.groups["day"]
     runs: list[tuple[npt.NDArray[np.int64], RunResult]] = []
     clf, res = train_and_test(make, train, test.subset(after), validation_by=by, progress=progress)
@@ -302,6 +308,7 @@ def evaluate_multiday(
         "adapted": adapt,
         "adapt_weight": ADAPT_WEIGHT if adapt else None,
         "mean_accuracy": float(np.mean(ok)),
+        "uncalibrated_accuracy": uncalibrated,
         "per_day": {str(int(d)): float(np.mean(ok[days == d])) for d in np.unique(days)},
         "validation_accuracy": _mean(vals) if vals else None,
         "epochs": runs[0][1].epochs,

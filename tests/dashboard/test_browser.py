@@ -18,6 +18,7 @@ from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
 from myoreach_dashboard.app import DashboardApp
 from myoreach_dashboard.records import PatientInput
 from myoreach_dashboard.settings import DashboardSettings
+from myoreach_models.model_choice import STATION_ARCH
 
 from .conftest import CLINICIAN, CLINICIAN_ID, free_port
 
@@ -299,7 +300,13 @@ def test_calibration_wizard_records_trains_and_drives_the_chain(
         page.screenshot(path=artifacts_dir / "09_calibration_cue.png")
         page.get_by_text(re.compile(r"Saved protocol_M_10N_.*\.npz")).wait_for()
         page.get_by_role("button", name="Train models (L/M/R)").click()
-        page.get_by_text(re.compile(r"Region M: accuracy \d+\.\d %")).wait_for()
+        # the recommended family, and the accuracy with its interval and the held-out count
+        page.get_by_text(
+            re.compile(
+                rf"Region M \({re.escape(STATION_ARCH)}\): accuracy \d+\.\d % \(95 % interval "
+                r"\d+\.\d–\d+\.\d %\) on \d+ held-out windows"
+            )
+        ).wait_for()
         assert page.get_by_role("cell", name="8 forward-left").count() == 1
         page.get_by_text(
             re.compile(r"Registered for the live host \(active\): M: model \d+")

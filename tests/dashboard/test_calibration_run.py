@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from myoreach.channels import EMG_FS
-from myoreach_dashboard.calibration import ProtocolRun, train_region_models
+from myoreach_dashboard.calibration import (
+    ProtocolRun,
+    held_out_split,
+    hold_ids,
+    train_region_models,
+)
+from myoreach_models.model_choice import STATION_ARCH
 
 
 @pytest.fixture(scope="module")
@@ -59,8 +65,33 @@ def test_step_straddling_a_phase_change_and_quality(grid) -> None:
 def models(recordings) -> list:
     seen: list[tuple[float, str]] = []
     out = train_region_models(recordings, progress=lambda f, m: seen.append((f, m)))
-    assert seen[0] == (0.0, "training region L") and seen[-1] == (1.0, "done")
+    assert seen[0] == (0.0, f"training region L ({STATION_ARCH})") and seen[-1] == (1.0, "done")
     return out
+
+
+def test_the_held_out_windows_are_the_end_of_every_cue_hold(recordings) -> None:
+    from myoreach.signal import PreprocessConfig
+    from myoreach_models.datasets.synthetic import recordings_windows, training_settle
+
+    recs = recordings["L"]
+    data = recordings_windows(recs, PreprocessConfig(notch_hz=50.0), settle=training_settle(recs))
+    holds = hold_ids(data)
+    assert len(np.unique(holds)) == 17  # the protocol's 17 phases of 5 s
+    for h in np.unique(holds):  # one class per hold
+        assert len(np.unique(data.labels[holds == h])) == 1
+    train, test = held_out_split(data)
+    assert len(train) + len(test) == len(data)
+    assert set(train.labels.tolist()) == set(range(9))  # every class keeps training windows
+    assert set(test.labels.tolist()) == set(range(9))
+    # in each hold the held-out windows are its last 20 % (by time since the cue)
+    since, expected = data.groups["since_cue"], []
+    for h in np.unique(holds):
+        in_hold = np.flatnonzero(holds == h)
+        n_test = max(1, round(0.2 * len(in_hold)))
+        assert since[in_hold[-n_test:]].min() > since[in_hold[:-n_test]].max()
+        expected.extend(in_hold[-n_test:].tolist())
+    np.testing.assert_array_equal(test.windows, data.windows[sorted(expected)])
+    assert len(test) == sum(max(1, round(0.2 * np.sum(holds == h))) for h in np.unique(holds))
 
 
 @pytest.mark.slow
@@ -68,7 +99,14 @@ def test_region_models_are_trained_with_accuracy_and_confusion(models) -> None:
     assert [m.region for m in models] == ["L", "M"]
     for m in models:
         assert m.confusion.shape == (9, 9)
+        assert m.arch == STATION_ARCH
         assert m.accuracy == pytest.approx(np.trace(m.confusion) / m.confusion.sum())
+        # the 95 % Wilson interval, from its formula
+        n, k, z = m.n_held_out, np.trace(m.confusion), 1.959963984540054
+        centre = (k + z**2 / 2) / (n + z**2)
+        half = z * np.sqrt(k * (n - k) / n + z**2 / 4) / (n + z**2)
+        assert m.interval == pytest.approx((centre - half, centre + half), abs=1e-9)
+        assert m.n_held_out > 40 and m.interval[0] < m.accuracy <= m.interval[1]
         assert m.accuracy > 0.8  # the virtual patient's 9 classes are separable at 10 N
         spec = m.classifier.spec  # what the host checks when it loads the model
         assert (spec.window, spec.increment, spec.fs) == (450, 50, EMG_FS)

@@ -56,7 +56,7 @@ class FixedModel:
 
 def test_region_model_follows_cursor():
     pipe = IntentPipeline({"L": FixedModel(7), "M": FixedModel(1), "R": FixedModel(3)})
-    x = np.zeros((450, 11), np.float32)
+    x = (np.random.default_rng(0).standard_normal((450, 11)) * 1e-5).astype(np.float32)
     got = []
     for cursor in ((-0.25, -0.525), (0.0, -0.525), (0.25, -0.525)):
         pipe.set_cursor(cursor)
@@ -81,6 +81,26 @@ def test_rejection_and_vote():
             out[:, 4] = 0.6
             return out
 
-    x = np.zeros((450, 11), np.float32)
+    x = (np.random.default_rng(1).standard_normal((450, 11)) * 1e-5).astype(np.float32)
     assert IntentPipeline({"*": Unsure(4)}, HostConfig(threshold=0.7)).process(x, 0)[0].cls == 0
     assert IntentPipeline({"*": Unsure(4)}, HostConfig(threshold=0.5)).process(x, 0)[0].cls == 4
+
+
+def test_a_stream_without_signal_is_rest_whatever_the_model_says():
+    """A flat stream (an amplifier off, a cable out) makes some models sure of a movement:
+    the LS9 features of a zero window land far outside the training data."""
+    from myoreach_models.factory import make_classifier
+
+    rng = np.random.default_rng(0)
+    w = (rng.standard_normal((180, 11, 450)) * 1e-4).astype(np.float32)
+    clf = make_classifier("lda-ls9-log-aug")
+    clf.fit(w, np.arange(180) % 9)
+    zeros = np.zeros((1, 11, 450), np.float32)
+    assert np.argmax(clf.predict_proba(zeros)) != 0  # the model alone: a movement
+    pipe = IntentPipeline({"*": clf})
+    out = run_chunks(pipe, np.zeros((2000, 11), np.float32), 50)
+    assert out and all(d.cls == 0 and d.probabilities[0] == 1.0 for d in out)
+    # a live signal again: the model decides (noise 0.5 µV RMS on one channel is a signal)
+    quiet = np.zeros((2000, 11), np.float32)
+    quiet[:, 4] = rng.standard_normal(2000) * 5e-7
+    assert any(d.probabilities[0] < 1.0 for d in run_chunks(pipe, quiet, 50)[10:])

@@ -84,7 +84,7 @@ def test_cross_day_on_real_recordings(app, multiday_dir):
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
     assert (out["train_days"], out["test_days"]) == ("1-5", "6-8")
-    assert sorted(out["per_day"]) == ["6", "7", "8"]
+    assert sorted(out["per_day"]) == ["6", "7", "8"] and out["uncalibrated_accuracy"] is None
     # LDA + HTD on real sEMG five days on: 0.84 here (LibEMG: 0.82 from 60 days to the next 61)
     assert 0.75 < out["mean_accuracy"] < 0.95
     n_test = sum(sum(row) for row in out["confusion_matrix"])
@@ -251,6 +251,10 @@ def test_cross_day_with_a_calibration_and_adaptation_on_real_recordings(multiday
     assert out["n_test_windows"] == plain["n_test_windows"] == n_after
     assert sorted(out["per_day"]) == ["6", "7"] and 0.75 < out["mean_accuracy"] <= 1.0
     assert out["confusion_matrix"] != plain["confusion_matrix"]  # the adaptation did something
+    # without the calibration, on the same windows: one model trained on the raw days
+    assert out["uncalibrated_accuracy"] == plain["uncalibrated_accuracy"]
+    assert 0.7 < plain["uncalibrated_accuracy"] < 1.0
+    assert plain["uncalibrated_accuracy"] != plain["mean_accuracy"]
     with pytest.raises(DatasetError, match="give calibration_s"):
         evaluate_multiday(multiday_dir, maker("lda-htd"), [1], [2], adapt=True)
     with pytest.raises(DatasetError, match="not one"):

@@ -11,6 +11,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from myoreach.cli.bench import bench_app
+from myoreach_models.model_choice import STATION_ARCH
 
 if TYPE_CHECKING:
     from myoreach.live.settings import LiveSettings as LiveSettingsT
@@ -348,7 +349,9 @@ def up(
 def bench_host_cmd(
     seconds: Annotated[float, typer.Option(min=1.0, help="Seconds of EMG per stream.")] = 10.0,
     streams: Annotated[int, typer.Option(min=1, help="Concurrent streams.")] = 20,
-    arch: Annotated[str, typer.Option(help="Classifier architecture.")] = "lda-htd-log",
+    arch: Annotated[
+        str, typer.Option(help="Classifier architecture (default: the station's).")
+    ] = STATION_ARCH,
 ) -> None:
     """Host pipeline: per-stage latency and concurrent 11-channel 2 kHz streams per process."""
     import numpy as np

@@ -15,7 +15,7 @@ import itertools
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import Any, Final, Literal, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -30,6 +30,12 @@ from myoreach.signal import (
 )
 from myoreach.tasks.workspace import REGIONS, Workspace
 from myoreach_models.postprocess import PostProcessor
+
+#: A window in which every channel's RMS (band-passed) is below this carries no EMG [V]
+#: (skin and amplifier noise alone are about 1 µV): its decision is rest.
+FLAT_RMS_V: Final[float] = 1e-7
+#: The class of no movement.
+REST_CLASS: Final[int] = 0
 
 
 class HostConfigError(ValueError):
@@ -169,6 +175,12 @@ class IntentPipeline:
         t_cls = time.monotonic()
         post = self._post[self.region]
         classes = post.classes
+        # no signal on any channel (an amplifier off or unplugged, a stream of zeros): the
+        # model's answer means nothing there, however confident; the patient rests
+        flat = np.sqrt(np.mean(np.square(windows, dtype=np.float64), axis=2)).max(axis=1)
+        flat_rows = flat < FLAT_RMS_V
+        if flat_rows.any():
+            proba[flat_rows] = np.where(classes == REST_CLASS, 1.0, 0.0)
         out: list[Decision] = []
         for i in range(windows.shape[0]):
             cls = post.update(proba[i])

@@ -25,13 +25,14 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
 from myoreach.channels import CHANNEL_NAMES, EMG_FS, N_CHANNELS
+from myoreach_models.model_choice import STATION_ARCH
 
 if TYPE_CHECKING:  # imported where used: the CLI registers this module at start-up
     from myoreach.live.host_pipeline import HostConfig
     from myoreach_models.classifier import IntentClassifier
 
 #: Architectures timed by default (the virtual patient's classical model, a network).
-DEFAULT_ARCHS = "lda-htd-log,mlcnn"
+DEFAULT_ARCHS = f"{STATION_ARCH},mlcnn"
 
 
 @dataclass(frozen=True)

@@ -12,9 +12,10 @@ from sqlalchemy import Engine
 from myoreach.live.host_pipeline import HostConfig, IntentModel
 from myoreach.patient.activation_grid import ActivationGrid
 from myoreach.tasks.workspace import REGIONS
+from myoreach_models.model_choice import STATION_ARCH
 
-#: Classifier trained for the virtual patient (fast to fit, robust on synthetic EMG).
-VIRTUAL_ARCH: Final[str] = "lda-htd-log"
+#: Classifier trained for the virtual patient: the station's, chosen by measurement.
+VIRTUAL_ARCH: Final[str] = STATION_ARCH
 VIRTUAL_LEVEL: Final[float] = 10.0
 VIRTUAL_PATIENT_CODE: Final[str] = "VIRTUAL-1"
 

@@ -86,6 +86,8 @@ def render_table(results: list[dict[str, Any]]) -> str:
             if (key, header) not in columns:
                 columns.append((key, header))
             row[key] = f"**{_fmt(r['mean_accuracy'])}**"
+            if r.get("uncalibrated_accuracy") is not None:  # the same windows, no calibration
+                row[key] += f" ({_fmt(r['uncalibrated_accuracy'])})"
         elif r["dataset"] == "synthetic":
             key = f"syn-{r['region']}"
             header = f"synthetic paper ({r['region']}) val / ext"

@@ -10,12 +10,20 @@ from typing import Annotated
 
 import typer
 
+from myoreach.signal.windows import DEFAULT_WINDOW_INCREMENT, DEFAULT_WINDOW_LENGTH
 from myoreach_models.commands.common import err_console, fail, user_errors
+from myoreach_models.model_choice import STATION_ARCH
 
 
 def train_cmd(
     data: Annotated[Path, typer.Option(help="Directory of protocol recordings (.npz).")],
-    arch: Annotated[str, typer.Option(help="Architecture, e.g. mlcnn, cnn, lda-htd.")] = "mlcnn",
+    arch: Annotated[
+        str,
+        typer.Option(
+            help="Architecture, e.g. mlcnn, cnn, lda-htd (default: the station's, chosen by "
+            "measurement: myoreach model-choice)."
+        ),
+    ] = STATION_ARCH,
     patient: Annotated[
         int | None, typer.Option(help="Patient id in the database (default: none).")
     ] = None,
@@ -23,11 +31,16 @@ def train_cmd(
         str, typer.Option(help="L, M, R: train on that region's recordings; all: every region.")
     ] = "all",
     epochs: Annotated[int | None, typer.Option(help="Network epochs (default 30).")] = None,
-    window: Annotated[int, typer.Option(help="Window length [samples].")] = 450,
-    increment: Annotated[int, typer.Option(help="Window step for training [samples].")] = 450,
+    window: Annotated[
+        int, typer.Option(help="Window length [samples] (default: the host's).")
+    ] = DEFAULT_WINDOW_LENGTH,
+    increment: Annotated[
+        int | None,
+        typer.Option(help="Window step for training [samples] (default: the window length)."),
+    ] = None,
     live_increment: Annotated[
-        int, typer.Option(help="Window step the host will use live [samples].")
-    ] = 50,
+        int, typer.Option(help="Window step the host will use live [samples] (the host's).")
+    ] = DEFAULT_WINDOW_INCREMENT,
     activate: Annotated[
         bool, typer.Option(help="Make it the active model of (patient, region).")
     ] = True,
@@ -66,6 +79,8 @@ def train_cmd(
 
     if region not in ("L", "M", "R", "all"):
         fail(f"--region must be L, M, R or all, got {region!r}")
+    if min(window, live_increment, window if increment is None else increment) < 1:
+        fail("--window, --increment and --live-increment must be >= 1 sample")
     if not data.is_dir():
         fail(f"--data {data}: no such directory")
     if mvc and mvc_trials is not None:
@@ -93,7 +108,7 @@ def train_cmd(
             refs = {(r.subject, r.date_group): ref for r in recs}
             paths += sorted(mvc_trials.glob("mvc_*.npz"))
         ws = recordings_windows(
-            recs, cfg, window=window, increment=increment, settle=settle, mvc=refs
+            recs, cfg, window=window, increment=increment or window, settle=settle, mvc=refs
         )
         by = "recording" if len(recs) >= 5 else None
         fit_set, val_set = split_validation(ws, 0.2, 0, by)
