@@ -272,6 +272,8 @@ def train_region_models(
         if len(windows) < 10:
             raise ValueError(f"region {region}: too few windows ({len(windows)}) to train")
         train, test = held_out_split(windows)
+        if len(test) == 0:
+            raise ValueError(f"region {region}: cue holds too short to hold any window out")
         clf, result = train_and_test(lambda: make_classifier(arch, seed=seed), train, test)
         assert clf.classes_ is not None
         clf.spec = replace(spec_of(windows, clf.classes_), increment=DEFAULT_WINDOW_INCREMENT)

@@ -168,9 +168,9 @@ class FeatureClassifier(IntentClassifier):
         self, windows: Windows, labels: npt.NDArray[np.integer[Any]], weight: float = 0.5
     ) -> FeatureClassifier:
         """A copy of this LDA model whose class means moved towards those of ``windows``: a
-        new day's short calibration, with the day-to-day covariance learnt from many days
-        kept (covariate-shift adaptation of an LDA; cf. Vidovic et al., IEEE TNSRE
-        24(9):961-970, 2016). Each class of ``labels`` gets ``(1 - weight) μ_train + weight
+        new day's short calibration, with the within-class covariance learnt over many days
+        kept (covariate-shift adaptation of an LDA; cf. Vidovic et al., IEEE TNSRE 24(9),
+        2016). Each class of ``labels`` gets ``(1 - weight) μ_train + weight
         μ_calibration`` in the standardised feature space; classes absent from ``labels``
         keep their means. The copy's posteriors follow from the new means, the original
         within-class scalings and priors (scikit-learn's SVD solver).

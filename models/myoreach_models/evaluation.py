@@ -230,9 +230,10 @@ def evaluate_multiday(
     (validation: whole held-out training days), tested on every recording of ``test_days``.
 
     Args:
-        calibration_s: > 0: the first ``calibration_s`` seconds of each recording are its
-            day's calibration (:mod:`~myoreach_models.datasets.multiday`): every day is
-            normalised by it and a test day is scored only on the windows after it.
+        calibration_s: > 0: ``calibration_s`` seconds of each recording, after its first
+            second (the onset), are its day's calibration
+            (:mod:`~myoreach_models.datasets.multiday`): every day is normalised by it and a
+            test day is scored only on the windows after it.
         adapt: with a calibration and an LDA, each test day is scored by the model with its
             class means moved halfway (:data:`ADAPT_WEIGHT`) to that day's calibration means
             (:meth:`~myoreach_models.classical.FeatureClassifier.adapted`; ``on_result`` is
@@ -254,7 +255,12 @@ def evaluate_multiday(
     """
     md.check_cross_day(train_days, test_days)
     if adapt and calibration_s <= 0:
-        raise DatasetError("adaptation trains on each test day's calibration: give calibration_s")
+        raise DatasetError("adaptation uses each test day's calibration: give calibration_s")
+    probe = make()
+    if adapt and not (isinstance(probe, FeatureClassifier) and probe.model == "lda"):
+        raise DatasetError(
+            f"adaptation moves an LDA's class means; {probe.architecture} is not one"
+        )
     data = md.load_multiday(data_dir)
     train = md.day_windows(data, train_days)
     test = md.day_windows(data, test_days)
@@ -273,10 +279,7 @@ def evaluate_multiday(
     runs: list[tuple[npt.NDArray[np.int64], RunResult]] = []
     clf, res = train_and_test(make, train, test.subset(after), validation_by=by, progress=progress)
     if adapt:
-        if not isinstance(clf, FeatureClassifier) or clf.model != "lda":
-            raise DatasetError(
-                f"adaptation moves an LDA's class means; {clf.architecture} is not one"
-            )
+        assert isinstance(clf, FeatureClassifier)
         for d in test_days:
             cal, scored = test.subset(calibration & (day == d)), test.subset(after & (day == d))
             y_pred = clf.adapted(cal.windows, cal.labels, ADAPT_WEIGHT).predict(scored.windows)

@@ -15,7 +15,8 @@ The rule:
    virtual patient's external accuracy (the paper's protocol, leave one date group out, each
    region's model on MVC-normalised windows as the wizard trains it, mean of L/M/R), and real
    sEMG on another day (MultiDay, days 1–30 → 31–60, each day normalised by a 1 s
-   calibration; an LDA also adapted to it, as the station can at the start of a session).
+   calibration; an LDA also adapted to it, which a station could do at the start of a
+   session from its MVC step: not done yet).
    A family with a figure missing is not ranked.
 3. **Ties.** Scores within :data:`TIE` of the best go to the cheaper decision.
 

@@ -238,8 +238,9 @@ def evaluate_cmd(
     calibration_s: Annotated[
         float,
         typer.Option(
-            help="Multiday only: the first S seconds of each recording are its day's "
-            "calibration; every day is normalised by it, test windows start after it."
+            help="Multiday only: S seconds of each recording, after its first second (the "
+            "onset), are its day's calibration; every day is normalised by it, test windows "
+            "start after it."
         ),
     ] = 0.0,
     adapt: Annotated[
