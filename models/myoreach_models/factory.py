@@ -127,6 +127,13 @@ def is_network(arch: str) -> bool:
     return arch.lower() in NETWORK_ARCHS
 
 
+def is_lda(arch: str) -> bool:
+    """Whether ``arch`` names one LDA on features (not an ensemble, not ``@region``): what
+    :meth:`~myoreach_models.classical.FeatureClassifier.adapted` can adapt."""
+    name = arch.lower()
+    return name.startswith("lda-") and SEPARATOR not in name and MARKER not in name
+
+
 def is_tunable(arch: str) -> bool:
     """Whether ``tune`` can tune ``arch``: a network, alone or as ``<network>@region``."""
     base, marker, group = arch.lower().partition(MARKER)

@@ -97,8 +97,9 @@ def sources(arch: str) -> dict[str, tuple[str, ...]]:
     network = any(n in arch for n in ("mlcnn", "cnn"))
     real = "e30" if network else "edefault"
     virtual = "e20p4_s1_i900_mvc_step 900" if network else "edefault_s1_mvc_subject 1"
-    lda = arch.startswith("lda-") and "+" not in arch and "@" not in arch
-    day = "edefault_cal1" + ("_adapted" if lda else "")
+    from myoreach_models.factory import is_lda
+
+    day = "edefault_cal1" + ("_adapted" if is_lda(arch) else "")
     return {
         "within": (f"contraction-intensity_within_subjects_{arch}_{real}.json",),
         "level50": (f"contraction-intensity_level50_subjects_{arch}_{real}.json",),

@@ -61,11 +61,6 @@ def cached_results(cache: Path, archs: list[str]) -> list[dict[str, Any]]:
     return sorted(results, key=rank)
 
 
-def _is_lda(arch: str) -> bool:
-    """Whether ``arch`` is one LDA model (not an ensemble, not ``@region``)."""
-    return arch.startswith("lda-") and "+" not in arch and "@" not in arch
-
-
 def render_table(results: list[dict[str, Any]]) -> str:
     """Markdown: one row per architecture, one column per (data set, protocol, unit)."""
     columns: list[tuple[str, str]] = []  # (key, header)
@@ -148,8 +143,8 @@ def results_table_cmd(
     multiday_data: Annotated[
         Path | None,
         typer.Option(
-            help="MultiDay directory (D*.npz): cross-day 1-30 → 31-60, plain and "
-            "with a 1 s calibration."
+            help="MultiDay directory (D*.npz): cross-day 1-30 → 31-60, plain, with a 1 s "
+            "calibration, and with it adapting an LDA."
         ),
     ] = None,
     archs: Annotated[str, typer.Option(help="Comma-separated architectures.")] = DEFAULT_ARCHS,
@@ -229,7 +224,7 @@ def results_table_cmd(
             fail("--mvc is for the synthetic protocol; multiday has no MVC trials")
         runs += [("multiday", multiday_data, "cross-day", None, c, a) for c, a in MULTIDAY_RUNS]
     from myoreach_models.datasets.synthetic import PAPER_SETTLE_S
-    from myoreach_models.factory import uses_network
+    from myoreach_models.factory import is_lda, uses_network
 
     settle_s = PAPER_SETTLE_S if settle is None else settle
     if not settle_s >= 0:
@@ -247,7 +242,7 @@ def results_table_cmd(
         subj = parse_subjects(subjects)
         for arch in arch_list:
             for dataset, data, protocol, region, calibration_s, adapt in runs:
-                if adapt and not _is_lda(arch):
+                if adapt and not is_lda(arch):
                     continue
                 ep = epochs if uses_network(arch) and epochs else "default"
                 if uses_network(arch) and patience is not None:
