@@ -19,22 +19,24 @@ def repo_root() -> Path:
     return REPO_ROOT
 
 
+def _shared_dataset(name: str, probe: str) -> Path:
+    """``../shared/datasets/<name>``, failing the test if its file ``probe`` is missing."""
+    d = SHARED / "datasets" / name
+    if not (d / probe).exists():
+        pytest.fail(f"real dataset not found at {d}")
+    return d
+
+
 @pytest.fixture(scope="session")
 def contraction_intensity_dir() -> Path:
     """The real ContractionIntensity dataset shipped beside the repository (``../shared``)."""
-    d = SHARED / "datasets" / "contraction_intensity"
-    if not (d / "S1.npz").exists():
-        pytest.fail(f"real dataset not found at {d}")
-    return d
+    return _shared_dataset("contraction_intensity", "S1.npz")
 
 
 @pytest.fixture(scope="session")
 def multiday_dir() -> Path:
     """The real MultiDay dataset (days 1–60) shipped beside the repository (``../shared``)."""
-    d = SHARED / "datasets" / "multiday"
-    if not (d / "D1-60.npz").exists():
-        pytest.fail(f"real dataset not found at {d}")
-    return d
+    return _shared_dataset("multiday", "D1-60.npz")
 
 
 @pytest.fixture

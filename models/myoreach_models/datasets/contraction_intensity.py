@@ -21,12 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from myoreach.signal.config import PreprocessConfig
-from myoreach_models.datasets.window_set import (
-    Representation,
-    WindowSet,
-    preprocessing_dict,
-    windows_of_trial,
-)
+from myoreach_models.datasets.window_set import Representation, WindowSet, trials_windows
 
 CLASS_NAMES: Final[tuple[str, ...]] = (
     "no_movement",
@@ -146,29 +141,11 @@ def subject_windows(
     increment: int = INCREMENT,
     representation: Representation = "filtered",
 ) -> WindowSet:
-    """Windows of every trial, grouped by ``level`` (str), ``rep`` and ``trial`` index."""
+    """Windows of every trial, grouped by ``level`` (str), ``rep``, ``trial`` index and
+    ``end`` (:func:`~myoreach_models.datasets.window_set.trials_windows`)."""
     cfg = cfg or default_config(subject.fs)
-    ws, ys, levels, reps, trial_idx = [], [], [], [], []
-    for i, t in enumerate(subject.trials):
-        w, _ = windows_of_trial(t.emg, cfg, window, increment, representation)
-        ws.append(w)
-        ys.append(np.full(len(w), t.label, np.int64))
-        levels.append(np.full(len(w), t.level))
-        reps.append(np.full(len(w), t.rep, np.int64))
-        trial_idx.append(np.full(len(w), i, np.int64))
-    return WindowSet(
-        windows=np.concatenate(ws),
-        labels=np.concatenate(ys),
-        groups={
-            "level": np.concatenate(levels),
-            "rep": np.concatenate(reps),
-            "trial": np.concatenate(trial_idx),
-        },
-        fs=subject.fs,
-        channel_names=subject.channel_names,
-        increment=increment,
-        preprocessing=preprocessing_dict(cfg, representation),
-    )
+    trials = [(t.emg, t.label, {"level": t.level, "rep": t.rep}) for t in subject.trials]
+    return trials_windows(trials, cfg, window, increment, representation, subject.channel_names)
 
 
 def protocol_split(data: WindowSet, protocol: str) -> tuple[WindowSet, WindowSet]:

@@ -23,7 +23,7 @@ A test day is then scored only on windows that start after its calibration.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Final
 
@@ -32,12 +32,7 @@ import numpy.typing as npt
 
 from myoreach.signal.config import PreprocessConfig
 from myoreach_models.datasets.contraction_intensity import DatasetError
-from myoreach_models.datasets.window_set import (
-    Representation,
-    WindowSet,
-    preprocessing_dict,
-    windows_of_trial,
-)
+from myoreach_models.datasets.window_set import Representation, WindowSet, trials_windows
 
 #: Start of a recording left out of a calibration: the movement's onset [s].
 SETTLE_S: Final[float] = 1.0
@@ -210,29 +205,13 @@ def day_windows(
         )
     cfg = cfg or default_config(data.fs)
     wanted = set(days)
-    ws, ys, ds, idx, ends = [], [], [], [], []
-    for i, r in enumerate(data.recordings):
-        if r.day not in wanted:
-            continue
-        w, end = windows_of_trial(r.emg, cfg, window, increment, representation)
-        ws.append(w)
-        ys.append(np.full(len(w), r.label, np.int64))
-        ds.append(np.full(len(w), r.day, np.int64))
-        idx.append(np.full(len(w), i, np.int64))
-        ends.append(end.astype(np.int64))
-    return WindowSet(
-        windows=np.concatenate(ws),
-        labels=np.concatenate(ys),
-        groups={
-            "day": np.concatenate(ds),
-            "trial": np.concatenate(idx),
-            "end": np.concatenate(ends),
-        },
-        fs=data.fs,
-        channel_names=tuple(f"ch{i + 1}" for i in range(data.n_channels)),
-        increment=increment,
-        preprocessing=preprocessing_dict(cfg, representation),
-    )
+    index = np.array([i for i, r in enumerate(data.recordings) if r.day in wanted], np.int64)
+    recs = [data.recordings[i] for i in index]
+    channels = tuple(f"ch{i + 1}" for i in range(data.n_channels))
+    trials = [(r.emg, r.label, {"day": r.day}) for r in recs]
+    out = trials_windows(trials, cfg, window, increment, representation, channels)
+    out.groups["trial"] = index[out.groups["trial"]]  # the index into data.recordings
+    return out
 
 
 def check_cross_day(train_days: list[int], test_days: list[int]) -> None:
@@ -311,12 +290,4 @@ def normalise_days(
             raise DatasetError(f"day {d}: a channel is silent during the calibration")
         out[on_day] = (data.windows[on_day] / gain[None, :, None]).astype(np.float32)
     preprocessing = {**data.preprocessing, "day_normalised": "calibration_rms"}
-    return WindowSet(
-        windows=out,
-        labels=data.labels,
-        groups=data.groups,
-        fs=data.fs,
-        channel_names=data.channel_names,
-        increment=data.increment,
-        preprocessing=preprocessing,
-    )
+    return replace(data, windows=out, preprocessing=preprocessing)

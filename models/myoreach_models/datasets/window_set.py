@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -55,6 +56,51 @@ class WindowSet:
             increment=self.increment,
             preprocessing=self.preprocessing,
         )
+
+
+def trials_windows(
+    trials: Sequence[tuple[npt.NDArray[np.floating[Any]], int, Mapping[str, Any]]],
+    cfg: PreprocessConfig,
+    window: int,
+    increment: int,
+    representation: Representation,
+    channel_names: tuple[str, ...],
+) -> WindowSet:
+    """Windows of trials of one class each (:func:`windows_of_trial`), in trial order.
+
+    Args:
+        trials: per trial, its ``(n_samples, n_channels)`` signal, its class and its group
+            values (e.g. ``{"level": "50P", "rep": 2}``: the same keys for every trial), which
+            every window of the trial gets.
+        cfg: preprocessing chain settings (``cfg.fs`` is the set's rate).
+
+    Returns:
+        The windows; groups: the trials' keys, ``trial`` (index in ``trials``) and ``end``
+        (the index of the window's last sample in its trial).
+    """
+    ws, ys, ends, trial = [], [], [], []
+    values: dict[str, list[npt.NDArray[Any]]] = {k: [] for k in trials[0][2]} if trials else {}
+    for i, (emg, label, groups) in enumerate(trials):
+        w, end = windows_of_trial(emg, cfg, window, increment, representation)
+        ws.append(w)
+        ys.append(np.full(len(w), label, np.int64))
+        ends.append(end.astype(np.int64))
+        trial.append(np.full(len(w), i, np.int64))
+        for k, v in groups.items():
+            values[k].append(np.full(len(w), v))
+    return WindowSet(
+        windows=np.concatenate(ws),
+        labels=np.concatenate(ys),
+        groups={
+            **{k: np.concatenate(v) for k, v in values.items()},
+            "trial": np.concatenate(trial),
+            "end": np.concatenate(ends),
+        },
+        fs=cfg.fs,
+        channel_names=channel_names,
+        increment=increment,
+        preprocessing=preprocessing_dict(cfg, representation),
+    )
 
 
 def preprocessing_dict(cfg: PreprocessConfig, representation: Representation) -> dict[str, Any]:
