@@ -55,3 +55,36 @@ def plot_accuracy_bars(
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def plot_decision_timeline(
+    t: np.ndarray,
+    cue: np.ndarray,
+    decisions: dict[str, np.ndarray],
+    title: str,
+    path: Path,
+) -> Path:
+    """Cue and decided class of every window over time as a PNG at ``path``.
+
+    Args:
+        t: ``(n,)`` time of each window's last sample [s].
+        cue: ``(n,)`` cued class 0..8 at that sample.
+        decisions: name → ``(n,)`` decided class (drawn offset slightly, so equal decisions
+            stay visible side by side).
+        title: figure title.
+        path: PNG file to write.
+    """
+    fig, ax = plt.subplots(figsize=(10, 3.2))
+    ax.step(t, cue, where="post", color="black", linewidth=2.0, label="cue")
+    for i, (name, d) in enumerate(decisions.items()):
+        ax.plot(t, np.asarray(d) + 0.12 * (i + 1), ".", markersize=2, label=name)
+    ax.set_yticks(range(9), ["rest", *(str(c) for c in range(1, 9))])
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("class")
+    ax.set_title(title)
+    ax.legend(loc="upper left", fontsize=8, markerscale=4)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
