@@ -400,3 +400,49 @@ def test_a_robot_process_that_lost_the_cpu_skips_the_time_instead_of_replaying_i
     assert simulated < 1.0  # the frozen second was not replayed step by step
     assert lag < 0.5  # the clock is back with real time
     assert after.intent_cls == 0 and math.hypot(after.vx, after.vy) < 0.05
+
+
+def test_the_patients_hand_stops_pushing_at_the_paths_end_and_the_arm_comes_to_rest(
+    live_settings,
+):
+    """Closed loop, the classifier saying rest: the simulated hand alone pushes the compliant
+    arm along the pass's path. At its end the patient stops; pushing on toward the end point
+    made the hand and the arm circle round it at ~1 cm/s for the rest of a fixed-duration
+    pass."""
+    from myoreach.tasks import get_path
+    from myoreach_sim.station import RobotStation
+
+    path = get_path("sine2")  # the shortest path, 0.585 m
+    start, end = path.points[0], path.points[-1]
+
+    async def go():
+        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
+            st = Station(relay, RobotStation(), tg)
+            await st.ready()
+            st.start(9, mode="closed-loop")
+            await state_where(st.dash, lambda m: m.mode == "closed-loop")
+            x0, y0 = float(start[0]), float(start[1])
+            st.conductor.publish(p.TrialStart(session_id=9, index=0, path="sine2",
+                                              start_x=x0, start_y=y0))  # fmt: skip
+            await state_where(st.dash, lambda m: m.trial == 0, timeout=30)
+
+            async def rest_intents() -> None:  # a fresh "rest" keeps the arm compliant
+                while True:
+                    st.host.publish(p.Intent(cls=0, probabilities=[], intensity=0.0))
+                    await asyncio.sleep(0.025)
+
+            st.tasks["rest"] = tg.create_task(rest_intents())
+            near_end = lambda m: math.hypot(m.x - end[0], m.y - end[1]) < 0.01  # noqa: E731
+            arrived, moving = await state_where(st.dash, near_end, timeout=60)
+            t_arrived = arrived.t_sim
+            _, after = await state_where(st.dash, lambda m: m.t_sim > t_arrived + 3.0)
+            st.stop()
+            return moving, after
+
+    moving, after = asyncio.run(go())
+    assert max(math.hypot(m.vx, m.vy) for m in moving) > 0.02  # the hand did move the arm
+    settled = [m for m in after if m.t_sim > after[0].t_sim + 1.0]
+    assert len(settled) > 10
+    # at rest where the path ends: no circling round the end point
+    assert max(math.hypot(m.vx, m.vy) for m in settled) < 2e-3
+    assert max(math.hypot(m.x - end[0], m.y - end[1]) for m in settled) < 0.015

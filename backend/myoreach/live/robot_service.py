@@ -395,9 +395,13 @@ class RobotService:
         if following and run is not None and run.hand is not None:
             if st.config.mode is Mode.CLOSED_LOOP:
                 xy = np.asarray(st.position[:2], dtype=float)
-                target = run.hand.update(xy).target_xy - xy
+                tracked = run.hand.update(xy)
+                target = tracked.target_xy - xy
                 norm = float(np.hypot(*target))
-                st.set_patient_direction(target / norm if norm > 1e-6 else np.zeros(2))
+                # at the path's end the patient stops pushing (pushing on toward the end
+                # point made the hand and the compliant arm circle round it)
+                moving = not tracked.done and norm > 1e-6
+                st.set_patient_direction(target / norm if moving else np.zeros(2))
         elif not st.moving:
             st.set_patient_direction(np.zeros(2))
         st.step_until(t)
