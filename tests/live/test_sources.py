@@ -152,3 +152,48 @@ def test_lsl_source_refuses_wrong_stream(tmp_path):
     finally:
         eight.close()
         slow.close()
+
+
+def _unit_outlet(name: str, unit: str | None):  # type: ignore[no-untyped-def]
+    """An 11-channel 2 kHz float32 outlet in this process whose channels declare ``unit``."""
+    import pylsl
+
+    info = pylsl.StreamInfo(name, "EMG", 11, 2000.0, pylsl.cf_float32, f"{name}-id")
+    if unit is not None:
+        channels = info.desc().append_child("channels")
+        for _ in range(11):
+            channels.append_child("channel").append_child_value("unit", unit)
+    return pylsl.StreamOutlet(info)
+
+
+def test_lsl_source_scales_to_volts(tmp_path):
+    """A stream in millivolts comes out in volts; one without a unit needs it stated."""
+    from myoreach.live.lsl import LslSource, use_local_lsl
+
+    use_local_lsl(tmp_path / "lsl_api.cfg")
+    tag = time.monotonic_ns()
+    outlet = _unit_outlet(f"mv-{tag}", "mV")
+    bare = _unit_outlet(f"bare-{tag}", None)
+    try:
+        src = LslSource(f"mv-{tag}", resolve_timeout=10.0)
+        assert (src.check.unit, src.scale) == ("mV", 1e-3)
+        assert outlet.wait_for_consumers(10.0)
+        x = np.random.default_rng(1).normal(0.0, 0.05, (400, 11)).astype(np.float32)  # mV
+        outlet.push_chunk(x)
+        got = []
+        deadline = time.monotonic() + 30
+        while sum(c.n_samples for c in got) < 400 and time.monotonic() < deadline:
+            c = src.read(500, 0.5)
+            if c is not None:
+                got.append(c)
+        assert src.samples_read == 400
+        np.testing.assert_allclose(np.concatenate([c.samples for c in got]), x * 1e-3,
+                                   rtol=1e-6)  # fmt: skip
+        src.close()
+        with pytest.raises(ChunkError, match=f"'bare-{tag}' declares no channel unit"):
+            LslSource(f"bare-{tag}", resolve_timeout=10.0)
+        stated = LslSource(f"bare-{tag}", resolve_timeout=10.0, unit="uV")
+        assert stated.scale == 1e-6 and stated.check.unit_stated
+        stated.close()
+    finally:
+        del outlet, bare

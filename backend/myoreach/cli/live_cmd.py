@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Annotated, NoReturn
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from myoreach.cli.bench import bench_app
@@ -320,9 +321,21 @@ def up(
     path: Annotated[str, typer.Option(help="Path the virtual patient follows.")] = "circle",
     api_port: Annotated[int, typer.Option(help="REST API port.")] = 8000,
     dashboard_port: Annotated[int, typer.Option(help="Clinician dashboard port.")] = 8090,
+    emg: Annotated[
+        str,
+        typer.Option(
+            help="EMG source: virtual (the virtual patient) or lsl:NAME (an amplifier's LSL "
+            "stream on this machine, checked before anything starts)."
+        ),
+    ] = "virtual",
+    emg_unit: Annotated[
+        str | None,
+        typer.Option(help="Unit of the LSL stream's samples when it declares none: V, mV or uV."),
+    ] = None,
 ) -> None:
-    """Start relay, robot, host, virtual patient, API and dashboard; Ctrl-C stops all."""
-    from myoreach.live.station_up import UpError, UpPlan, run_up_until_signal
+    """Start relay, robot, host, sensor (virtual patient or LSL amplifier), recorder, API and
+    dashboard; Ctrl-C stops all."""
+    from myoreach.live.station_up import EmgInput, UpError, UpPlan, run_up_until_signal
     from myoreach.live.supervisor import ChildStartError
     from myoreach.tasks import PATH_NAMES
 
@@ -330,9 +343,13 @@ def up(
         _fail(f"--mode must be one of {', '.join(MODES)}, got {mode!r}", code=2)
     if path not in PATH_NAMES:
         _fail(f"--path must be one of {', '.join(PATH_NAMES)}, got {path!r}", code=2)
+    try:
+        emg_input = EmgInput.parse(emg, emg_unit)
+    except ValueError as exc:
+        _fail(str(exc), code=2)
     from myoreach.live.settings import LiveSettings
 
-    plan = UpPlan(LiveSettings(), mode, path, api_port, dashboard_port)
+    plan = UpPlan(LiveSettings(), mode, path, api_port, dashboard_port, emg=emg_input)
     try:
         # whole lines (no wrapping at the terminal's width): they are read by people and logs
         reason = asyncio.run(run_up_until_signal(plan, lambda m: _err.print(m, soft_wrap=True)))
@@ -344,6 +361,86 @@ def up(
         _err.print("station stopped")
         return
     _fail(f"station stopped: {reason}")
+
+
+def lsl_sensor(
+    stream: Annotated[str, typer.Option(help="LSL stream name of the amplifier.")],
+    unit: Annotated[
+        str | None,
+        typer.Option(help="Unit of the samples, for a stream that declares none: V, mV or uV."),
+    ] = None,
+    resolve_timeout: Annotated[
+        float, typer.Option(min=0.1, help="How long to look for the stream [s].")
+    ] = 10.0,
+) -> None:
+    """Stream an amplifier's LSL EMG (11 channels, 2000 Hz, V/mV/uV) to the relay, in volts;
+    exits non-zero when the stream is missing, unfit or lost."""
+    from myoreach.live.emg_source import ChunkError
+    from myoreach.live.lsl import LslError, LslUnitError, volts_per_unit
+    from myoreach.live.processes import LSL_SENSOR_EXIT, lsl_sensor_main, run_until_signal
+
+    if not stream.strip():
+        _fail("--stream must name the LSL stream", code=2)
+    if unit is not None:
+        try:
+            volts_per_unit(unit)
+        except LslUnitError as exc:
+            _fail(f"--unit: {exc}", code=2)
+    settings = _settings_or_exit()
+    try:
+        run_until_signal(lsl_sensor_main(settings, stream, unit, resolve_timeout))
+    except (LslError, ChunkError) as exc:
+        _fail(escape(str(exc)), code=LSL_SENSOR_EXIT)
+
+
+def lsl_streams(
+    wait: Annotated[
+        float, typer.Option(min=0.1, max=60.0, help="How long to listen for streams [s].")
+    ] = 2.0,
+    emg_unit: Annotated[
+        str | None,
+        typer.Option(help="The unit you would state with up --emg-unit (streams declaring none)."),
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON array.")] = False,
+) -> None:
+    """List the LSL streams on this machine and whether the station can use each (if not,
+    why: the same check as up --emg lsl:NAME)."""
+    import json
+
+    from rich.table import Table
+
+    from myoreach.live.lsl import (
+        LslUnitError,
+        find_streams,
+        station_lsl_config,
+        use_local_lsl,
+        volts_per_unit,
+    )
+    from myoreach.live.settings import LiveSettings
+
+    if emg_unit is not None:
+        try:
+            volts_per_unit(emg_unit)
+        except LslUnitError as exc:
+            _fail(f"--emg-unit: {exc}", code=2)
+    settings = LiveSettings()
+    settings.ensure_data_dir()
+    config = use_local_lsl(station_lsl_config(settings))
+    checks = find_streams(wait, unit=emg_unit)
+    if as_json:
+        typer.echo(json.dumps([c.as_dict() for c in checks]))
+        return
+    if not checks:
+        typer.echo(f"no LSL stream found on this machine in {wait:g} s (LSL configuration "
+                   f"{config})")  # fmt: skip
+        return
+    table = Table("name", "type", "ch", "rate [Hz]", "format", "unit", "source id", "usable")
+    for c in checks:
+        unit = f"{c.unit} (stated)" if c.unit_stated else c.unit or "-"
+        verdict = "[green]yes[/green]" if c.usable else f"[red]no[/red]: {escape(c.reason)}"
+        table.add_row(escape(c.name), escape(c.type), str(c.n_channels), f"{c.fs:g}",
+                      c.channel_format, escape(unit), escape(c.source_id), verdict)  # fmt: skip
+    Console(soft_wrap=False).print(table)
 
 
 def bench_host_cmd(
@@ -483,6 +580,8 @@ def add_live_commands(app: typer.Typer) -> None:
     app.command("host-process")(host)
     app.command("recorder-process")(recorder)
     app.command("virtual-patient")(virtual_patient)
+    app.command("lsl-sensor")(lsl_sensor)
+    app.command("lsl-streams")(lsl_streams)
 
 
 def register(app: typer.Typer) -> None:

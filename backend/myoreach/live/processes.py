@@ -222,6 +222,91 @@ async def virtual_sensor_main(
 #: Topics of the virtual-patient sensor.
 SENSOR_SUBSCRIPTIONS: tuple[str, ...] = ("robot.state", "session.event", "patient.manual")
 
+#: Topics of the LSL sensor (it answers a session's start and end with its counters).
+LSL_SENSOR_SUBSCRIPTIONS: tuple[str, ...] = ("session.event",)
+#: Exit code of the LSL sensor when its stream is missing, unfit or lost.
+LSL_SENSOR_EXIT = 3
+
+
+async def lsl_sensor_main(
+    settings: LiveSettings,
+    stream: str,
+    unit: str | None = None,
+    resolve_timeout: float = 10.0,
+) -> None:
+    """An amplifier's LSL stream, streamed continuously to the relay (peer name ``lsl``).
+
+    The stream is resolved and checked (:class:`~myoreach.live.lsl.LslSource`: 11 channels,
+    2000 Hz, floating point, a voltage unit) before the process joins the relay; its samples
+    are published in volts, as they come (LSL paces them). At every ``session_start`` and
+    ``session_end`` it publishes its ``peer_stats``: ``source`` (``lsl``), ``stream``,
+    ``source_id``, ``unit``, ``volts_per_unit`` [V], ``fs`` [Hz], ``samples_sent`` and
+    ``chunks_refused`` (the recorder stores the start's with the session: which amplifier
+    recorded it).
+
+    Args:
+        settings: the process's settings (relay, credential, LSL configuration).
+        stream: LSL stream name.
+        unit: the unit the operator states for a stream that declares none.
+        resolve_timeout: how long to look for the stream [s].
+
+    Raises:
+        LslError: the stream was not found, or was lost (the outlet went away): the
+            process exits non-zero and the supervisor restarts it.
+        ChunkError: the stream does not fit the station.
+    """
+    from myoreach.live.lsl import LslError, LslSource, station_lsl_config, use_local_lsl
+    from myoreach.live.sensor import stream_source
+
+    realtime_priority(settings)
+    use_local_lsl(station_lsl_config(settings))
+    source = await asyncio.to_thread(LslSource, stream, resolve_timeout=resolve_timeout, unit=unit)
+    check = source.check
+    stated = " (stated with --emg-unit)" if check.unit_stated else ""
+    print(f"LSL stream {stream!r} (source id {check.source_id!r} on {check.hostname}):"
+          f" {check.n_channels} channels at {check.fs:g} Hz in {check.unit!r}{stated},"
+          f" x{check.scale:g} to volts", file=sys.stderr, flush=True)  # fmt: skip
+    peer = make_peer(settings, "sensor", LSL_SENSOR_SUBSCRIPTIONS, name="lsl")
+    sent = 0
+    refused = 0
+
+    def count_sent(n: int) -> None:
+        nonlocal sent
+        sent += n
+
+    def count_refused(exc: Exception) -> None:
+        nonlocal refused
+        refused += 1
+        if refused <= 10 or refused % 1000 == 0:
+            print(f"chunk {refused} refused: {exc}", file=sys.stderr, flush=True)
+
+    def counters() -> dict[str, Any]:
+        return {"source": source.name, "stream": stream, "source_id": check.source_id,
+                "unit": check.unit, "unit_stated": check.unit_stated,
+                "volts_per_unit": check.scale, "fs": source.fs, "samples_sent": sent,
+                "chunks_refused": refused}  # fmt: skip
+
+    async def answer() -> None:
+        while True:
+            msg = await peer.recv()
+            if isinstance(msg, p.SessionStart | p.SessionEnd):
+                peer.publish(p.PeerStats(session_id=msg.session_id, role="sensor",
+                                         counters=counters()))  # fmt: skip
+
+    async with asyncio.TaskGroup() as tg:
+        tasks = [tg.create_task(peer.run()), tg.create_task(say_ready(peer)),
+                 tg.create_task(answer())]  # fmt: skip
+        await stream_source(source, peer, chunk_samples=50, realtime=True,
+                            on_sent=count_sent, on_refused=count_refused)  # fmt: skip
+        with contextlib.suppress(TimeoutError):  # the last chunks, if the relay takes them
+            await peer.drain(timeout=2.0)
+        for task in tasks:
+            task.cancel()
+    source.close()
+    raise LslError(f"LSL stream {stream!r} lost after {sent} samples: the amplifier or its"
+                   " outlet stopped (myoreach up restarts this sensor with back-off; it takes"
+                   " the stream again once the outlet is back)")  # fmt: skip
+
 
 def apply_manual_input(manual: Any, msg: p.ManualInput) -> None:
     """Apply a ``manual_input`` message to a :class:`myoreach.patient.ManualInput`.

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Callable
 
 from myoreach.live import protocol as p
-from myoreach.live.emg_source import EmgSource
+from myoreach.live.emg_source import ChunkError, EmgSource
 from myoreach.live.peer import Peer
 
 #: Sources that produce samples on demand (paced here), unlike LSL (paced by its outlet).
@@ -21,6 +22,8 @@ async def stream_source(
     realtime: bool = True,
     max_samples: int | None = None,
     read_timeout: float = 0.2,
+    on_sent: Callable[[int], None] | None = None,
+    on_refused: Callable[[ChunkError], None] | None = None,
 ) -> int:
     """Publish ``source`` on the ``emg`` topic until it is exhausted; return samples sent.
 
@@ -36,6 +39,10 @@ async def stream_source(
         realtime: pace a replay to its sampling rate.
         max_samples: stop after this many samples (``None`` = until exhausted).
         read_timeout: longest wait for one read [s].
+        on_sent: called with the sample count of every chunk published.
+        on_refused: called with the error of a chunk the source refused (NaN/inf samples),
+            which is skipped (its samples are a gap downstream); without it the error is
+            raised.
     """
     sent = 0
     t0 = time.monotonic()
@@ -43,10 +50,16 @@ async def stream_source(
     paced = realtime and generated
     while not source.exhausted and (max_samples is None or sent < max_samples):
         want = chunk_samples if max_samples is None else min(chunk_samples, max_samples - sent)
-        if generated:
-            chunk = source.read(want, 0.0)
-        else:
-            chunk = await asyncio.to_thread(source.read, want, read_timeout)
+        try:
+            if generated:
+                chunk = source.read(want, 0.0)
+            else:
+                chunk = await asyncio.to_thread(source.read, want, read_timeout)
+        except ChunkError as exc:
+            if on_refused is None:
+                raise
+            on_refused(exc)
+            continue
         if chunk is None:
             continue
         if paced:
@@ -63,6 +76,8 @@ async def stream_source(
             )
         )
         sent += chunk.n_samples
+        if on_sent is not None:
+            on_sent(chunk.n_samples)
         if not paced:
             await asyncio.sleep(0)
     return sent

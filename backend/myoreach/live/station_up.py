@@ -1,12 +1,14 @@
 """``myoreach up``: the whole station, each piece its own supervised process.
 
-Relay, robot, host, virtual patient, station recorder, API and dashboard are started in that
-order; the supervisor prints where to open the dashboard and how to log in, then keeps them
-running: a child that dies is restarted with back-off, within a restart budget (past it the
-station reports itself ``failed`` and the other children keep running). The station's
-health is written to ``<data_dir>/run/station.json`` for the API's health endpoint and the
-dashboard. Sessions a crash left running are closed (``interrupted``) at start-up. Ctrl-C
-(or SIGTERM) stops every child cleanly, the station's peers first.
+Relay, robot, host, sensor (the virtual patient, or an amplifier's LSL stream with
+``--emg lsl:NAME``: checked before anything starts), station recorder, API and dashboard
+are started in that order; the supervisor prints where to open the dashboard and how to log
+in, then keeps them running: a child that dies is restarted with back-off, within a
+restart budget (past it the station reports itself ``failed`` and the other children keep
+running). The station's health is written to ``<data_dir>/run/station.json`` for the API's
+health endpoint and the dashboard. Sessions a crash left running are closed
+(``interrupted``) at start-up. Ctrl-C (or SIGTERM) stops every child cleanly, the station's
+peers first.
 """
 
 from __future__ import annotations
@@ -17,8 +19,9 @@ import shutil
 import signal
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 
 from myoreach.api.accounts import FIRST_ADMIN_PASSWORD_FILE
 from myoreach.live.credentials import PROCESS_ROLES, role_credential
@@ -27,9 +30,96 @@ from myoreach.live.settings import LiveSettings
 from myoreach.live.station_health import ChildHealth, write_health
 from myoreach.live.supervisor import Supervisor
 
+if TYPE_CHECKING:
+    from myoreach.live.lsl import StreamCheck
+
 
 class UpError(RuntimeError):
     """The station could not be brought up."""
+
+
+#: How ``myoreach up --emg`` is written.
+EMG_CHOICES = (
+    "virtual or lsl:NAME (NAME: the amplifier's LSL stream; myoreach lsl-streams lists them)"
+)
+
+
+@dataclass(frozen=True)
+class EmgInput:
+    """Where the station's EMG comes from.
+
+    Attributes:
+        kind: ``virtual`` (the virtual patient) or ``lsl`` (an amplifier's LSL stream).
+        stream: the LSL stream's name (``lsl``).
+        unit: the unit the operator states for a stream that declares none (``lsl``).
+        resolve_timeout: how long ``up`` looks for the stream before starting anything [s].
+    """
+
+    kind: Literal["virtual", "lsl"] = "virtual"
+    stream: str = ""
+    unit: str | None = None
+    resolve_timeout: float = 5.0
+
+    @classmethod
+    def parse(cls, text: str, unit: str | None = None) -> EmgInput:
+        """``virtual`` or ``lsl:NAME``, with ``unit`` (``--emg-unit``) for ``lsl`` only.
+
+        Raises:
+            ValueError: anything else, an empty NAME, a unit for the virtual patient or a
+                unit that is not V, mV or uV (the message says what is accepted).
+        """
+        from myoreach.live.lsl import LslUnitError, volts_per_unit
+
+        if text == "virtual":
+            if unit is not None:
+                raise ValueError("--emg-unit is for an LSL stream (--emg lsl:NAME); the"
+                                 " virtual patient's EMG is in volts")  # fmt: skip
+            return cls()
+        kind, sep, name = text.partition(":")
+        if kind != "lsl" or not sep:
+            raise ValueError(f"--emg must be {EMG_CHOICES}, got {text!r}")
+        if not name.strip():
+            raise ValueError(f"--emg lsl:NAME needs the stream's NAME, got {text!r}")
+        if unit is not None:
+            try:
+                volts_per_unit(unit)
+            except LslUnitError as exc:
+                raise ValueError(f"--emg-unit: {exc}") from None
+        return cls("lsl", name, unit)
+
+    def describe(self) -> str:
+        """For people: ``virtual patient`` or ``LSL stream 'NAME'``."""
+        return "virtual patient" if self.kind == "virtual" else f"LSL stream {self.stream!r}"
+
+    def sensor_args(self, path: str) -> list[str]:
+        """The ``sensor`` child's command (``path``: the virtual patient's task path)."""
+        if self.kind == "virtual":
+            return ["virtual-patient", "--path", path, "--wait-for-trial"]
+        args = ["lsl-sensor", "--stream", self.stream]
+        return args if self.unit is None else [*args, "--unit", self.unit]
+
+
+def check_lsl_input(emg: EmgInput, settings: LiveSettings) -> StreamCheck:
+    """Resolve and check the LSL stream of ``emg`` (this process's liblsl is pointed at the
+    station's configuration, :func:`~myoreach.live.lsl.station_lsl_config`).
+
+    Raises:
+        UpError: the stream is not found within ``emg.resolve_timeout`` or cannot feed the
+            station (the message names it and says what to change).
+    """
+    from myoreach.live.lsl import LslError, inspect_stream, station_lsl_config, use_local_lsl
+
+    config = use_local_lsl(station_lsl_config(settings))
+    try:
+        check = inspect_stream(emg.stream, timeout=emg.resolve_timeout, unit=emg.unit)
+    except LslError as exc:
+        raise UpError(f"{exc}: is the amplifier's LSL outlet running on this machine (LSL"
+                      f" configuration {config})? myoreach lsl-streams lists the streams"
+                      " found; nothing was started") from None  # fmt: skip
+    if not check.usable:
+        raise UpError(f"LSL stream {emg.stream!r} cannot feed the station: {check.reason};"
+                      " nothing was started")  # fmt: skip
+    return check
 
 
 @dataclass(frozen=True)
@@ -42,6 +132,7 @@ class UpPlan:
         path: task path of the virtual patient.
         api_port: REST API port.
         dashboard_port: clinician dashboard port.
+        emg: the sensor: the virtual patient (default) or an amplifier's LSL stream.
     """
 
     settings: LiveSettings
@@ -49,6 +140,7 @@ class UpPlan:
     path: str = "circle"
     api_port: int = 8000
     dashboard_port: int = 8090
+    emg: EmgInput = field(default_factory=EmgInput)
 
 
 def myoreach_command() -> list[str]:
@@ -82,11 +174,20 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
 
     Returns:
         Why it stopped (``"interrupted"``).
+
+    Raises:
+        UpError: the LSL stream of ``plan.emg`` is missing or unfit (before any child).
     """
     from myoreach.live.session_runner import prepare_station
 
     s = plan.settings
     s.ensure_data_dir()
+    if plan.emg.kind == "lsl":
+        say(f"checking {plan.emg.describe()}")
+        check = await asyncio.to_thread(check_lsl_input, plan.emg, s)
+        stated = " (stated with --emg-unit)" if check.unit_stated else ""
+        say(f"{plan.emg.describe()}: {check.n_channels} channels at {check.fs:g} Hz in"
+            f" {check.unit!r}{stated}, source id {check.source_id!r}: usable")  # fmt: skip
     patient_id = await asyncio.to_thread(
         prepare_station, s.data_dir, s.database_url, say, close_running=True
     )
@@ -118,14 +219,14 @@ async def run_up(plan: UpPlan, say: Callable[[str], None]) -> str:
     try:
         say("starting relay")
         await sup.start("relay", ["relay"], ready_line="relay listening", env=credential("relay"))
-        say("starting robot, host, virtual patient, recorder")
+        say(f"starting robot, host, sensor ({plan.emg.describe()}), recorder")
         # each is "running" once it is on the relay (also after a restart), not before
         children = (
             ("robot", ["robot-process", "--mode", plan.mode]),
             # each session's patient comes with its session_start; the virtual patient's
             # models are preloaded (first session without a wait, lazy imports warmed)
             ("host", ["host-process", "--patient-id", str(patient_id)]),
-            ("sensor", ["virtual-patient", "--path", plan.path, "--wait-for-trial"]),
+            ("sensor", plan.emg.sensor_args(plan.path)),
             ("recorder", ["recorder-process"]),
         )
         for name, args in children:
