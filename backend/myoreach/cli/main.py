@@ -22,7 +22,7 @@ _COMMAND_MODULES = (
     "myoreach.cli.db_cmd",
     "myoreach.cli.patient_cmd",
     "myoreach.cli.live_cmd",
-    "myoreach.cli.live_accuracy_cmd",
+    "myoreach.cli.live_reports_cmd",
     "myoreach_sim.cli",
     "myoreach_models.cli",
     "myoreach.cli.api_cmd",

@@ -1,4 +1,5 @@
-"""``myoreach bench live-accuracy``: the live chain's decisions against the offline ones."""
+"""The live chain measured: ``myoreach bench live-accuracy`` (its decisions against the
+offline ones) and ``myoreach session-report`` (the paper's session table through it)."""
 
 from __future__ import annotations
 
@@ -72,6 +73,59 @@ def bench_live_accuracy_cmd(
         typer.echo(f"plot: {f}")
 
 
+def session_report_cmd(
+    out_dir: Annotated[Path, typer.Option(help="Folder for table.md, metrics.json, plots.")],
+    passes: Annotated[int, typer.Option(min=1, max=20, help="Passes per row.")] = 3,
+    rows: Annotated[
+        str | None,
+        typer.Option(help="Rows as MODE/PATH,... (default: the paper's table).", metavar="ROWS"),
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
+) -> None:
+    """The paper's session table (λs, λd, λl per mode and path, Figs. 30-42) through the live
+    chain: the virtual patient and its model through the real sensor, relay, host, robot and
+    recorder, one session per row back to back, passes ending at the path's end; next to the
+    paper's values and the ideal-intent ceiling, with response times and trajectory plots."""
+    from myoreach.live.session_report import (
+        ROWS,
+        SessionReportError,
+        SessionReportRequest,
+        markdown_table,
+        run_session_report,
+    )
+    from myoreach.settings import Settings
+    from myoreach.tasks import PATH_NAMES
+
+    chosen = ROWS
+    if rows is not None:
+        parsed = []
+        for item in rows.split(","):
+            mode, _, path = item.strip().partition("/")
+            if mode not in ("open-loop", "closed-loop") or path not in PATH_NAMES:
+                _err.print(f"--rows: {item!r} is not MODE/PATH (MODE open-loop or closed-loop,"
+                           f" PATH one of {', '.join(PATH_NAMES)})")  # fmt: skip
+                raise typer.Exit(2)
+            parsed.append((mode, path))
+        chosen = tuple(parsed)
+    base = Settings()
+    req = SessionReportRequest(base.ensure_data_dir(), base.database_url, out_dir,
+                               rows=chosen, passes=passes)  # fmt: skip
+    try:
+        r = asyncio.run(run_session_report(req, lambda m: _err.print(f"[dim]{m}[/dim]")))
+    except SessionReportError as exc:
+        _err.print(f"session-report: {exc}")
+        raise typer.Exit(1) from exc
+    if as_json:
+        typer.echo(json.dumps(r))
+        return
+    typer.echo(markdown_table(r))
+    typer.echo(f"(response times include the virtual patient's reaction time, "
+               f"{r['patient_reaction_time_s']:.2f} s; better than the paper in every row: "
+               + ", ".join(f"{k} {v}" for k, v in r["beats_paper"].items()) + ")")
+    typer.echo(f"written: {out_dir / 'table.md'}, {out_dir / 'metrics.json'}, plots")
+
+
 def register(app: typer.Typer) -> None:
-    """Add ``myoreach bench live-accuracy``."""
+    """Add ``myoreach session-report`` and ``myoreach bench live-accuracy``."""
+    app.command("session-report")(session_report_cmd)
     bench_app.command("live-accuracy")(bench_live_accuracy_cmd)

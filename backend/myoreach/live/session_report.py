@@ -1,0 +1,421 @@
+"""The paper's session table through the live chain: the virtual patient and its trained
+model, through the real sensor, relay, host, robot and recorder processes.
+
+One station is started (as ``myoreach session`` starts it) and runs one session per row of
+the table (mode × path), back to back, each with ``passes`` passes that end when the handle
+reaches the path's end (or at the pass timeout), the way a clinic runs them. The metrics of
+every pass are the stored ones (:class:`~myoreach.live.protocol.TrialResult`, scored once by
+the session service). Next to them: the paper's values with a real subject (Figs. 30-42)
+and the controller's ceiling with ideal intents (``myoreach simulate``).
+
+Responsiveness is measured on the stored robot states of each pass: at the pass's start
+and at every corner of the path (CO-PTP's turns back to the centre and out again) the
+wanted direction changes; the response time is from there to the first state moving the
+new way (speed above :data:`MOVING_SPEED`, heading within 45° of the path's direction
+after the change). It includes the virtual patient's own reaction time (its physiology,
+about 0.3 s), reported beside it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import secrets
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+import numpy.typing as npt
+
+from myoreach.live import protocol as p
+
+#: The paper's values with a real subject: (mode, path) → (λs, λd, λl); None = not given.
+#: The paper gives one sine row per mode (sine 1 and sine 2 alike).
+PAPER: Final[dict[tuple[str, str], tuple[float | None, float | None, float | None]]] = {
+    ("open-loop", "circle"): (0.5388, 0.8885, None),
+    ("open-loop", "sine1"): (0.48, 0.32, 1.27),
+    ("open-loop", "sine2"): (0.48, 0.32, 1.27),
+    ("closed-loop", "circle"): (0.5381, 0.8711, None),
+    ("closed-loop", "co-ptp"): (0.48, 0.03, 1.41),
+    ("closed-loop", "sine1"): (0.54, 0.19, 0.99),
+    ("closed-loop", "sine2"): (0.54, 0.19, 0.99),
+}
+#: The rows of the paper's table, in its order.
+ROWS: Final[tuple[tuple[str, str], ...]] = tuple(PAPER)
+#: Metric names of λs, λd, λl as stored.
+LAMBDAS: Final[tuple[str, str, str]] = ("smoothness", "range_deviation", "normalized_path_length")
+#: A state faster than this moves [m/s] (the F/T noise alone stays far below it).
+MOVING_SPEED: Final[float] = 0.01
+#: Longest running time of one pass before it is stopped as timed out [s].
+PASS_TIMEOUT_S: Final[float] = 90.0
+
+
+class SessionReportError(RuntimeError):
+    """The report could not be made (a process did not start, a session was refused)."""
+
+
+@dataclass
+class RowResult:
+    """The passes of one row.
+
+    Attributes:
+        mode: ``open-loop`` or ``closed-loop``.
+        path: path name.
+        session_id: the row's session.
+        passes: per pass: status and the stored metrics.
+        response_s: every response time measured in the row's passes [s].
+    """
+
+    mode: str
+    path: str
+    session_id: int
+    passes: list[dict[str, Any]] = field(default_factory=list)
+    response_s: list[float] = field(default_factory=list)
+
+    def mean(self, metric: str) -> float | None:
+        """Mean of ``metric`` over the completed passes (None if none was scored)."""
+        vals = [q["metrics"][metric] for q in self.passes
+                if q["status"] == "completed" and metric in q["metrics"]]  # fmt: skip
+        return float(np.mean(vals)) if vals else None
+
+
+def response_times(
+    t: npt.ArrayLike, xy: npt.ArrayLike, v: npt.ArrayLike, path_name: str
+) -> list[float]:
+    """Response times of one pass [s]: from each change of the wanted direction (the pass's
+    start, each corner the handle reaches) to the first state moving the new way (faster than
+    :data:`MOVING_SPEED`, heading within 45° of the path's direction after the change).
+
+    Args:
+        t: ``(n,)`` state times [s].
+        xy: ``(n, 2)`` handle positions [m].
+        v: ``(n, 2)`` handle velocities [m/s].
+        path_name: the pass's path.
+
+    Returns:
+        One time per change the handle answered within the pass (a change it never answered
+        is left out).
+    """
+    from myoreach.tasks import PathTracker, get_path
+    from myoreach.tasks.tracker import corner_arcs
+
+    path = get_path(path_name)
+    tt = np.asarray(t, dtype=np.float64)
+    pp = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    vv = np.asarray(v, dtype=np.float64).reshape(-1, 2)
+    if tt.size < 2:
+        return []
+    arcs = path.arc
+    tangent = np.diff(path.points, axis=0)
+    corners = corner_arcs(path)[:-1]  # the last entry is the path's end
+
+    def heading_at(s: float) -> npt.NDArray[np.float64]:
+        k = int(np.clip(np.searchsorted(arcs, s, side="right") - 1, 0, len(tangent) - 1))
+        d = tangent[k]
+        return d / max(float(np.hypot(*d)), 1e-12)
+
+    changes = [(float(tt[0]), heading_at(0.0))]
+    # the patient's tracker passes a corner once the handle comes within its tolerance of it
+    # (1 cm); its progress along the path tells which visit of a point (CO-PTP's centre)
+    tracker = PathTracker(path)
+    progress = np.array([tracker.update(q).progress for q in pp])
+    for s_c in corners:
+        reached = np.flatnonzero(progress >= s_c - 1e-9)
+        if reached.size:
+            changes.append((float(tt[reached[0]]), heading_at(float(s_c) + 1e-6)))
+    speed = np.hypot(vv[:, 0], vv[:, 1])
+    out = []
+    for t0, heading in changes:
+        after = tt > t0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = (vv @ heading) / speed
+        ok = np.flatnonzero(after & (speed > MOVING_SPEED) & (cos > math.cos(math.pi / 4)))
+        if ok.size:
+            out.append(float(tt[ok[0]] - t0))
+    return out
+
+
+async def run_rows(
+    url: str,
+    token: str,
+    database_url: str,
+    patient_id: int,
+    rows: Sequence[tuple[str, str]],
+    passes: int,
+    say: Callable[[str], None],
+) -> list[RowResult]:
+    """Run one session per row on the station at ``url``, back to back."""
+    from myoreach.live.peer import Peer
+
+    topics = ["presence", "trial.result", "session.event"]
+    peer = Peer(url, "api", token, name="session-report", subscribe=topics, timeout_s=5.0)
+    results: list[RowResult] = []
+    async with asyncio.TaskGroup() as tg:
+        link = tg.create_task(peer.run())
+        try:
+            await peer.wait_connected(10)
+            async with asyncio.timeout(120):
+                while not all(peer.alive(r) for r in ("robot", "host", "recorder", "sensor")):
+                    await asyncio.sleep(0.05)
+            for mode, path in rows:
+                sid = await asyncio.to_thread(_plan, database_url, patient_id, mode, path, passes)
+                say(f"session {sid}: {mode} {path}, {passes} pass(es)")
+                results.append(await _run_one(peer, sid, patient_id, mode, path, passes))
+        finally:
+            link.cancel()
+    return results
+
+
+async def _run_one(peer: Any, sid: int, patient_id: int, mode: str, path: str, passes: int
+                   ) -> RowResult:  # fmt: skip
+    from myoreach.live.conductor import HOST_READY_S, START_WAIT_S
+
+    peer.publish(p.StartSession(
+        session_id=sid, patient_id=patient_id, mode=mode,  # type: ignore[arg-type]
+        path=path, passes=passes, pass_duration_s=0.0, pass_timeout_s=PASS_TIMEOUT_S,
+        by="myoreach session-report",
+    ))  # fmt: skip
+    row = RowResult(mode, path, sid)
+    limit = HOST_READY_S + passes * (START_WAIT_S + PASS_TIMEOUT_S) + 30.0
+    async with asyncio.timeout(limit):
+        while True:
+            m = await peer.recv()
+            if isinstance(m, p.TrialResult) and m.session_id == sid:
+                row.passes.append({"index": m.trial, "status": m.status,
+                                   "metrics": dict(m.metrics)})  # fmt: skip
+            elif isinstance(m, p.CommandRefused) and m.session_id == sid:
+                raise SessionReportError(f"session {sid} refused: {m.command}: {m.reason}")
+            elif isinstance(m, p.SessionEnd) and m.session_id == sid:
+                if m.status != "completed":
+                    raise SessionReportError(f"session {sid} ended {m.status}: {m.reason}")
+                return row
+
+
+def _plan(database_url: str, patient_id: int, mode: str, path: str, passes: int) -> int:
+    from myoreach.services.sessions import plan_session
+    from myoreach.storage import make_engine, make_session_factory
+
+    engine = make_engine(database_url)
+    try:
+        with make_session_factory(engine)() as db:
+            s = plan_session(db, patient_id=patient_id, clinician_id=None, mode=mode, path=path,
+                             passes=passes, actor="myoreach session-report")  # fmt: skip
+            return int(s.id)
+    finally:
+        engine.dispose()
+
+
+def pass_states(database_url: str, session_id: int) -> dict[int, dict[str, np.ndarray]]:
+    """The stored robot states of each pass of a session: index → ``t`` (n,) [s], ``xy`` and
+    ``v`` (n, 2) [m, m/s]."""
+    from sqlalchemy import select
+
+    from myoreach.storage import RobotSample, Trial, make_engine
+
+    engine = make_engine(database_url)
+    out: dict[int, dict[str, np.ndarray]] = {}
+    try:
+        with engine.connect() as c:
+            trials = c.execute(select(Trial.index, Trial.t_start, Trial.t_end)
+                               .where(Trial.session_id == session_id)).all()  # fmt: skip
+            for index, t0, t1 in trials:
+                if t0 is None or t1 is None:
+                    continue
+                rows = c.execute(
+                    select(RobotSample.t, RobotSample.x, RobotSample.y, RobotSample.vx,
+                           RobotSample.vy)
+                    .where(RobotSample.session_id == session_id, RobotSample.t >= t0,
+                           RobotSample.t <= t1)
+                    .order_by(RobotSample.t)
+                ).all()  # fmt: skip
+                a = np.asarray(rows, dtype=np.float64).reshape(-1, 5)
+                out[int(index)] = {"t": a[:, 0], "xy": a[:, 1:3], "v": a[:, 3:5]}
+    finally:
+        engine.dispose()
+    return out
+
+
+def ideal_ceiling(rows: Sequence[tuple[str, str]]) -> dict[tuple[str, str], dict[str, float]]:
+    """λs, λd, λl of each row with ideal intents (the simulated station alone, 40 s)."""
+    from myoreach.tasks import get_path
+    from myoreach_sim.controller import Mode
+    from myoreach_sim.simulate import run_simulation, summarize
+
+    out = {}
+    for mode, name in rows:
+        path = get_path(name)
+        log = run_simulation(Mode(mode), path, 40.0)
+        s = summarize(log, path)
+        out[(mode, name)] = {"smoothness": s["smoothness"],
+                             "range_deviation": s["range_deviation"],
+                             "normalized_path_length": s["normalized_path_length"]}  # fmt: skip
+    return out
+
+
+@dataclass(frozen=True)
+class SessionReportRequest:
+    """What to run.
+
+    Attributes:
+        data_dir: station data directory (models, caches, logs).
+        database_url: SQLAlchemy URL of the station database.
+        out_dir: where the table (Markdown), the JSON and the trajectory plots go.
+        rows: (mode, path) rows (default: the paper's table).
+        passes: passes per row (each its own repetition, back to back).
+    """
+
+    data_dir: Path
+    database_url: str
+    out_dir: Path
+    rows: tuple[tuple[str, str], ...] = ROWS
+    passes: int = 3
+
+
+async def run_session_report(req: SessionReportRequest, say: Callable[[str], None]
+                             ) -> dict[str, Any]:  # fmt: skip
+    """Start the station, run every row, write ``metrics.json``, ``table.md`` and one
+    trajectory plot per row to ``req.out_dir``; return the report.
+
+    Raises:
+        SessionReportError: a process did not start, a session was refused or did not end
+            completed, or ``passes`` < 1.
+    """
+    from myoreach.live.processes import READY_LINE
+    from myoreach.live.session_runner import free_port, prepare_station
+    from myoreach.live.supervisor import ChildStartError, Supervisor
+
+    if req.passes < 1:
+        raise SessionReportError(f"passes must be >= 1, got {req.passes}")
+    req.out_dir.mkdir(parents=True, exist_ok=True)
+    patient_id = await asyncio.to_thread(prepare_station, req.data_dir, req.database_url, say)
+    port, token = free_port(), secrets.token_urlsafe(16)
+    env = {
+        "MYOREACH_DATA_DIR": str(req.data_dir),
+        "MYOREACH_DATABASE_URL": req.database_url,
+        "MYOREACH_RELAY_PORT": str(port),
+        "MYOREACH_STATION_TOKEN": token,
+        "MYOREACH_STATION_ID": "session-report",
+    }
+    sup = Supervisor(req.data_dir / "logs" / "session_report", env)
+    first_mode = req.rows[0][0]
+    try:
+        say("starting relay, robot, host, recorder, virtual patient")
+        await sup.start("relay", ["relay"], ready_line="relay listening")
+        for name, args in (
+            ("robot", ["robot-process", "--mode", first_mode]),
+            ("host", ["host-process", "--patient-id", str(patient_id)]),
+            ("recorder", ["recorder-process"]),
+            ("sensor", ["virtual-patient", "--path", req.rows[0][1], "--wait-for-trial"]),
+        ):
+            await sup.start(name, args, ready_line=READY_LINE, timeout=120.0)
+        results = await run_rows(f"ws://127.0.0.1:{port}", token, req.database_url, patient_id,
+                                 req.rows, req.passes, say)  # fmt: skip
+    except ChildStartError as exc:
+        raise SessionReportError(str(exc)) from exc
+    except BaseExceptionGroup as group:
+        match, _ = group.split((SessionReportError, TimeoutError))
+        if match is None:
+            raise
+        first = match.exceptions[0]
+        raise SessionReportError(str(first) or type(first).__name__) from first
+    finally:
+        await sup.stop_all(order=("sensor", "host", "robot", "recorder", "relay"))
+    say("ideal-intent ceiling (the simulated station alone)")
+    ceiling = await asyncio.to_thread(ideal_ceiling, req.rows)
+    report = await asyncio.to_thread(_finish, req, results, ceiling)
+    return report
+
+
+def _finish(req: SessionReportRequest, results: list[RowResult],
+            ceiling: dict[tuple[str, str], dict[str, float]]) -> dict[str, Any]:  # fmt: skip
+    from myoreach.metrics import compute_metrics
+    from myoreach.metrics.plots import plot_trajectory
+    from myoreach.patient.profiles import SubjectProfile
+    from myoreach.tasks import get_path
+
+    rows = []
+    for r in results:
+        states = pass_states(req.database_url, r.session_id)
+        durations = {q["index"]: q["metrics"].get("duration") for q in r.passes}
+        for index, s in sorted(states.items()):
+            # the pass as scored: its last `duration` seconds (before them, the robot brought
+            # the handle to the path's start)
+            d = durations.get(index)
+            if d is not None and s["t"].size:
+                keep = s["t"] >= s["t"][-1] - d - 1e-9
+                s = {k: v[keep] for k, v in s.items()}
+            r.response_s += response_times(s["t"], s["xy"], s["v"], r.path)
+            if index == 0 and s["t"].size >= 3:
+                path = get_path(r.path)
+                plot_trajectory(s["t"], s["xy"], path, compute_metrics(s["t"], s["xy"], path),
+                                req.out_dir / f"{r.mode}_{r.path}.png")  # fmt: skip
+        paper = PAPER.get((r.mode, r.path), (None, None, None))
+        resp = np.asarray(r.response_s)
+        rows.append({
+            "mode": r.mode, "path": r.path, "session_id": r.session_id,
+            "passes": r.passes,
+            "completed": sum(q["status"] == "completed" for q in r.passes),
+            "ours": {m: r.mean(m) for m in (*LAMBDAS, "n_speed_peaks", "sparc")},
+            "paper": dict(zip(LAMBDAS, paper, strict=True)),
+            "ideal": ceiling.get((r.mode, r.path)),
+            "response_s": {"n": int(resp.size),
+                           "p50": float(np.percentile(resp, 50)) if resp.size else None,
+                           "p95": float(np.percentile(resp, 95)) if resp.size else None},
+        })  # fmt: skip
+    report = {
+        "rows": rows,
+        "passes_per_row": req.passes,
+        "patient_reaction_time_s": SubjectProfile.from_seed(1, 0).onset_rt,
+        "beats_paper": beats_paper(rows),
+    }
+    (req.out_dir / "metrics.json").write_text(json.dumps(report, indent=1) + "\n")
+    (req.out_dir / "table.md").write_text(markdown_table(report) + "\n")
+    return report
+
+
+def _better(metric: str, ours: float | None, paper: float | None) -> bool | None:
+    """Ours better than the paper's: λs and λd higher, λl nearer 1 (None: nothing to compare)."""
+    if ours is None or paper is None:
+        return None
+    if metric == "normalized_path_length":
+        return abs(ours - 1.0) < abs(paper - 1.0)
+    return ours > paper
+
+
+def beats_paper(rows: Sequence[dict[str, Any]]) -> dict[str, bool | None]:
+    """Per metric: ours better than the paper in every row that has both (None: no row)."""
+    out: dict[str, bool | None] = {}
+    for m in LAMBDAS:
+        verdicts = [_better(m, r["ours"][m], r["paper"][m]) for r in rows]
+        known = [v for v in verdicts if v is not None]
+        out[m] = all(known) if known else None
+    return out
+
+
+def _f(v: float | None, nd: int = 3) -> str:
+    return "—" if v is None else f"{v:.{nd}f}"
+
+
+def markdown_table(report: dict[str, Any]) -> str:
+    """The report as a Markdown table: ours (live chain), the paper, the ideal ceiling."""
+    lines = [
+        "| mode | path | passes | λs ours | λs paper | λs ideal | λd ours | λd paper | λd ideal "
+        "| λl ours | λl paper | λl ideal | speed peaks | response p50 / p95 [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in report["rows"]:
+        o, pp, i = r["ours"], r["paper"], r["ideal"] or {}
+        resp = r["response_s"]
+        lines.append(
+            f"| {r['mode']} | {r['path']} | {r['completed']}/{len(r['passes'])} "
+            f"| {_f(o['smoothness'])} | {_f(pp['smoothness'])} | {_f(i.get('smoothness'))} "
+            f"| {_f(o['range_deviation'])} | {_f(pp['range_deviation'])} "
+            f"| {_f(i.get('range_deviation'))} "
+            f"| {_f(o['normalized_path_length'])} | {_f(pp['normalized_path_length'])} "
+            f"| {_f(i.get('normalized_path_length'))} | {_f(o['n_speed_peaks'], 0)} "
+            f"| {_f(resp['p50'], 2)} / {_f(resp['p95'], 2)} |"
+        )
+    return "\n".join(lines)
