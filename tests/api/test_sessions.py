@@ -258,6 +258,11 @@ def test_session_options_are_bounded_and_finite_and_a_refused_plan_stores_nothin
         {"k" * 1000: 1},  # (under the body limit, which answers 413 to a 100k key)
         {"note": "x" * 20_000},
         {"bad key!": 1},
+        # the pass timing the station acts on: seconds in [1, 3600]
+        {"pass_duration_s": 0.5},
+        {"pass_duration_s": "10"},
+        {"pass_timeout_s": 4000},
+        {"pass_timeout_s": True},
     )
     for options in bad_options:
         raw = json.dumps({**base, "options": options})  # NaN / Infinity written as such
@@ -266,6 +271,7 @@ def test_session_options_are_bounded_and_finite_and_a_refused_plan_stores_nothin
         assert r.status_code == 422, (next(iter(options))[:20], r.text[:200])
         assert all(d["loc"][:2] == ["body", "options"] for d in r.json()["error"]["detail"])
     assert clin.get(f"/api/v1/patients/{pid}/sessions").json()["total"] == 0
-    ok = _plan(clin, pid, options={"force_n": 4.0, "assist": True, "note": "left arm", "n": 3})
+    ok = _plan(clin, pid, options={"force_n": 4.0, "assist": True, "note": "left arm", "n": 3,
+                                   "pass_duration_s": 30, "pass_timeout_s": 90.0})  # fmt: skip
     assert ok["status"] == "planned"
     assert clin.get(f"/api/v1/patients/{pid}/sessions").json()["total"] == 1

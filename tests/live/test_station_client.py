@@ -12,7 +12,7 @@ from myoreach.api.station import StartCommand, StationUnavailableError
 from myoreach.live import protocol as p
 from myoreach.live.recorder import StationRecorder
 from myoreach.live.relay import Relay
-from myoreach.live.station_client import LiveStationClient
+from myoreach.live.station_client import LiveStationClient, timing_of
 from myoreach.services import sessions as services
 from myoreach.storage import (
     EmgChunk,
@@ -111,6 +111,46 @@ def test_stop_returns_once_the_station_ended_the_session(live_settings, factory)
 
     ended, status = asyncio.run(go())
     assert ended and status == "stopped"
+
+
+def test_a_timed_pass_from_the_session_options_ends_completed_after_its_duration(
+    live_settings, factory
+):
+    """``options.pass_duration_s`` (checked by the API when planned) reaches the station: the
+    pass runs that long and completes whether or not the path's end was reached."""
+    sid = plan(factory, passes=1)
+
+    async def go():
+        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
+            client = LiveStationClient(relay.url, TOKEN)
+            st = ScriptedStation(relay, tg, speed=0.0005)  # far too slow to finish the circle
+            rp = recorder_peer(relay)
+            recorder = StationRecorder(rp, factory, station_id="t", batch_s=0.05)
+            tasks = [tg.create_task(rp.run()), tg.create_task(recorder.run())]
+            await st.ready()
+            await rp.wait_connected()
+            await client.start_session(StartCommand(sid, 1, "open-loop", "circle",
+                                                    options={"pass_duration_s": 1.5}))  # fmt: skip
+            end = await st.until(p.SessionEnd, lambda m: m.session_id == sid)
+            st.stop()
+            for t in tasks:
+                t.cancel()
+            return end
+
+    end = asyncio.run(go())
+    assert end.status == "completed"
+    with factory() as db:
+        (trial,) = db.get(TrainingSession, sid).trials
+        assert trial.status == "completed"
+        assert 1.5 <= trial.t_end - trial.t_start < 10.0
+
+
+def test_pass_timing_options_become_the_start_messages_fields():
+    assert timing_of({"pass_duration_s": 30, "pass_timeout_s": 90.5, "force_n": 4}) == {
+        "pass_duration_s": 30.0, "pass_timeout_s": 90.5}  # fmt: skip
+    # values the API would refuse (an old row, a hand-edited one) leave the station's default
+    assert timing_of({"pass_duration_s": "30", "pass_timeout_s": True}) == {}
+    assert timing_of({"pass_duration_s": 0.2, "pass_timeout_s": 1e9}) == {}
 
 
 def test_unreachable_refused_or_unanswered_station(live_settings, factory):

@@ -423,14 +423,14 @@ def test_up_runs_a_session_on_an_lsl_amplifier(
         assert not [c for c in children if "virtual-patient" in c.cmdline()]
 
         api, patient_id = _clinician(api_port, tmp_path, env)
-        body = {"patient_id": patient_id, "mode": "open-loop", "path": "circle"}
+        # a timed pass of 10 s (the noise steers no path to its end)
+        body = {"patient_id": patient_id, "mode": "open-loop", "path": "circle",
+                "options": {"pass_duration_s": 10}}  # fmt: skip
         r = api.post("/api/v1/sessions", json=body)
         assert r.status_code == 201, r.text
         sid = int(r.json()["id"])
         r = api.post(f"/api/v1/sessions/{sid}/start")
         assert r.status_code == 200, r.text
-        # the API cannot shorten a pass: it ends at its 120 s timeout (the noise steers no
-        # path to its end), and the session completes
         ended = _until(lambda: (s := api.get(f"/api/v1/sessions/{sid}").json())["status"]
                        not in ("planned", "running") and s, 400, poll=1.0)  # fmt: skip
         assert ended and ended["status"] == "completed", (ended, "\n".join(seen))
@@ -455,7 +455,9 @@ def test_up_runs_a_session_on_an_lsl_amplifier(
                 )
                 for c in chunks
             ]
-        assert trial.status in ("completed", "stopped"), trial.status
+        assert trial.status == "completed", trial.status  # a timed pass completes
+        assert trial.t_end is not None and trial.t_start is not None
+        assert 10.0 <= trial.t_end - trial.t_start < 60.0  # 10 s after the move to the start
         kinds = [e.kind for e in events]
         assert "data_gap" not in kinds, [e.payload for e in events if e.kind == "data_gap"]
         (end,) = [e for e in events if e.kind == "session_end"]

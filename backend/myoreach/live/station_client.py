@@ -23,6 +23,7 @@ from websockets.exceptions import ConnectionClosed, InvalidHandshake
 
 from myoreach.api.station import StartCommand, StationUnavailableError
 from myoreach.live import protocol as p
+from myoreach.live.protocol.session import MAX_PASS_S
 from myoreach.live.settings import LiveSettings
 
 #: Longest wait for the robot to confirm an emergency-stop reset [s].
@@ -40,6 +41,18 @@ STOP_LATCHED: Final[str] = (
     "the robot's emergency or protective stop is latched: reset it (POST "
     "/api/v1/station/estop-reset, or Reset emergency stop on the dashboard), then start again"
 )
+
+
+def timing_of(options: dict[str, Any]) -> dict[str, Any]:
+    """The pass timing of a session's options (``pass_duration_s``, ``pass_timeout_s`` [s],
+    checked by the API when the session was planned), as :class:`StartSession` fields; a
+    value that is not a number in [1, ``MAX_PASS_S``] is left out (the station's default)."""
+    out: dict[str, Any] = {}
+    for name in ("pass_duration_s", "pass_timeout_s"):
+        v = options.get(name)
+        if isinstance(v, int | float) and not isinstance(v, bool) and 1.0 <= v <= MAX_PASS_S:
+            out[name] = float(v)
+    return out
 
 
 def _stopped(msg: p.RobotState) -> bool:
@@ -140,6 +153,7 @@ class LiveStationClient:
             await self._publish(ws, p.StartSession(
                 session_id=sid, patient_id=command.patient_id, mode=command.mode,  # type: ignore[arg-type]
                 path=command.path, passes=command.passes, by=command.by[:64],
+                **timing_of(command.options),
             ))  # fmt: skip
             answer, _ = await _watch(ws, ACCEPT_WAIT_S, lambda m: _answers_start(m, sid))
         if answer is None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from myoreach.api.schemas.common import InModel, OutModel, UtcDatetime
 
@@ -22,15 +22,38 @@ OptionValue = (
 )
 
 
+#: Options the station acts on: name → (lowest, highest) value [s]. ``pass_duration_s``: every
+#: pass runs exactly this long (a timed pass) instead of ending at the path's end;
+#: ``pass_timeout_s``: a pass not at the path's end after this long ends ``stopped``
+#: (default 120 s).
+TIMING_OPTIONS: dict[str, tuple[float, float]] = {
+    "pass_duration_s": (1.0, 3600.0),
+    "pass_timeout_s": (1.0, 3600.0),
+}
+
+
 class SessionCreate(InModel):
     """Plan a session for a patient: mode, task path (circle, co-ptp, sine1, sine2) and the
-    number of passes over it."""
+    number of passes over it. ``options`` are kept with the session; the station acts on
+    ``pass_duration_s`` (timed passes) and ``pass_timeout_s`` (seconds)."""
 
     patient_id: int = Field(ge=1)
     mode: Mode
     path: str = Field(pattern=r"^[a-z0-9_-]{1,64}$", examples=["circle"])
     passes: int = Field(default=1, ge=1, le=20, description="Passes over the path")
     options: dict[OptionKey, OptionValue] = Field(default_factory=dict, max_length=32)
+
+    @field_validator("options")
+    @classmethod
+    def _timing_options(cls, options: dict[str, Any]) -> dict[str, Any]:
+        for name, (lo, hi) in TIMING_OPTIONS.items():
+            if name not in options:
+                continue
+            v = options[name]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
+                raise ValueError(f"options.{name} must be a number of seconds in [{lo:g}, "
+                                 f"{hi:g}], got {v!r}")  # fmt: skip
+        return options
 
 
 class SessionOut(OutModel):
