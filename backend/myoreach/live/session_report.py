@@ -32,16 +32,15 @@ import numpy.typing as npt
 
 from myoreach.live import protocol as p
 
-#: The paper's values with a real subject: (mode, path) → (λs, λd, λl); None = not given.
-#: The paper gives one sine row per mode (sine 1 and sine 2 alike).
-PAPER: Final[dict[tuple[str, str], tuple[float | None, float | None, float | None]]] = {
-    ("open-loop", "circle"): (0.5388, 0.8885, None),
-    ("open-loop", "sine1"): (0.48, 0.32, 1.27),
+#: The paper's values with a real subject, seven trials each (section 5.2, Figs. 30-42):
+#: (mode, path) → (λs, λd, λl). It ran sine 2 in open loop and sine 1 in closed loop, and
+#: CO-PTP in closed loop only.
+PAPER: Final[dict[tuple[str, str], tuple[float, float, float]]] = {
+    ("open-loop", "circle"): (0.5388, 0.8885, 1.37),
     ("open-loop", "sine2"): (0.48, 0.32, 1.27),
-    ("closed-loop", "circle"): (0.5381, 0.8711, None),
+    ("closed-loop", "circle"): (0.5381, 0.8711, 1.10),
     ("closed-loop", "co-ptp"): (0.48, 0.03, 1.41),
     ("closed-loop", "sine1"): (0.54, 0.19, 0.99),
-    ("closed-loop", "sine2"): (0.54, 0.19, 0.99),
 }
 #: The rows of the paper's table, in its order.
 ROWS: Final[tuple[tuple[str, str], ...]] = tuple(PAPER)
@@ -352,7 +351,7 @@ def _finish(req: SessionReportRequest, results: list[RowResult],
                 path = get_path(r.path)
                 plot_trajectory(s["t"], s["xy"], path, compute_metrics(s["t"], s["xy"], path),
                                 req.out_dir / f"{r.mode}_{r.path}.png")  # fmt: skip
-        paper = PAPER.get((r.mode, r.path), (None, None, None))
+        paper: tuple[float | None, ...] = PAPER.get((r.mode, r.path), (None, None, None))
         resp = np.asarray(r.response_s)
         rows.append({
             "mode": r.mode, "path": r.path, "session_id": r.session_id,
