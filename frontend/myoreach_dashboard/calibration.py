@@ -214,6 +214,30 @@ def held_out_split(
     return data.subset(~test), data.subset(test)
 
 
+def report_epochs(clf: IntentClassifier, report: Callable[[float, str], None]) -> int:
+    """Make the networks in ``clf`` (itself, or an ensemble's members) call ``report(fraction,
+    text)`` after every epoch, ``fraction`` of all their epochs in [0, 1]; returns how many
+    networks report (0 for a classical model, which trains in seconds)."""
+    from myoreach_models.neural import NeuralClassifier
+
+    members = getattr(clf, "members", None)
+    nets = [m for m in (members if members is not None else [clf])
+            if isinstance(m, NeuralClassifier)]  # fmt: skip
+    total = sum(n.options.epochs for n in nets)
+    offset = 0
+    for k, net in enumerate(nets):
+
+        def on_epoch(epoch: int, acc: float, first: int = offset, k: int = k,
+                     net: NeuralClassifier = net) -> None:  # fmt: skip
+            name = net.architecture if len(nets) == 1 else f"{net.architecture} {k + 1}/{len(nets)}"
+            report(min(1.0, (first + epoch) / total),
+                   f"{name} epoch {epoch}/{net.options.epochs}, validation {100 * acc:.0f} %")
+
+        net.on_epoch = on_epoch
+        offset += net.options.epochs
+    return len(nets)
+
+
 def train_region_models(
     recordings: dict[str, list[Recording]],
     progress: Callable[[float, str], None] | None = None,
@@ -274,7 +298,18 @@ def train_region_models(
         train, test = held_out_split(windows)
         if len(test) == 0:
             raise ValueError(f"region {region}: cue holds too short to hold any window out")
-        clf, result = train_and_test(lambda: make_classifier(arch, seed=seed), train, test)
+        def make(region: str = region, i: int = i) -> IntentClassifier:
+            clf = make_classifier(arch, seed=seed)
+            if progress is not None:
+                report = progress
+
+                def epoch(f: float, what: str) -> None:
+                    report((i + f) / len(regions), f"training region {region} ({arch}): {what}")
+
+                report_epochs(clf, epoch)
+            return clf
+
+        clf, result = train_and_test(make, train, test)
         assert clf.classes_ is not None
         clf.spec = replace(spec_of(windows, clf.classes_), increment=DEFAULT_WINDOW_INCREMENT)
         cm = confusion_matrix(result.y_true, result.y_pred, labels=list(range(N_CLASSES)))

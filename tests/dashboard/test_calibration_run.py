@@ -312,3 +312,26 @@ def test_mvc_models_take_fractions_of_mvc_and_the_host_rescales_by_the_new_day(
         train_region_models(recordings, mvc={"M": []})
     with pytest.raises(ValueError, match="region L"):
         train_region_models(recordings, mvc={"L": [np.zeros(11)]})
+
+
+def test_a_network_reports_every_epoch_to_the_wizards_progress_bar() -> None:
+    """The wizard offers the networks too; they train for minutes, so the bar moves with
+    every epoch (of every network of an ensemble), not only from region to region."""
+    from myoreach_dashboard.calibration import report_epochs
+    from myoreach_models.factory import make_classifier
+    from myoreach_models.neural import TrainingOptions
+
+    rng = np.random.default_rng(0)
+    labels = np.repeat(np.arange(3), 40)
+    windows = (rng.normal(0, 1e-4, (120, 11, 450)) * (1 + labels)[:, None, None]).astype(
+        np.float32
+    )
+    options = TrainingOptions(epochs=3, patience=0, threads=1)
+    seen: list[tuple[float, str]] = []
+    ensemble = make_classifier("lda-td7+cnn+mlcnn", options=options)
+    assert report_epochs(ensemble, lambda f, m: seen.append((f, m))) == 2  # the LDA: none
+    ensemble.fit(windows[::2], labels[::2], (windows[1::2], labels[1::2]))
+    assert [round(f, 3) for f, _ in seen] == [round(k / 6, 3) for k in range(1, 7)]
+    assert seen[0][1].startswith("cnn 1/2 epoch 1/3, validation ")
+    assert seen[-1][1].startswith("mlcnn 2/2 epoch 3/3")
+    assert report_epochs(make_classifier(STATION_ARCH), lambda f, m: None) == 0
