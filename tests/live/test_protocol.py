@@ -62,6 +62,7 @@ EXAMPLES: list[p.Message] = [
                  models={"M": 3}, notes=["M: own"]),
     p.PeerStats(session_id=4, role="host", counters={"chunks": 10, "latency": {"p50": 1.0}}),
     p.EmgDone(session_id=4, samples=6000),
+    p.PatientIntent(session_id=4, cls=3, t_session=12.345),
     p.DataGap(session_id=4, stream="emg", first_index=100, n_samples=50, t=1.5,
               duration_s=0.025),
 ]

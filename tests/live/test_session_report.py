@@ -14,6 +14,7 @@ import pytest
 from myoreach.live.session_report import (
     SessionReportRequest,
     beats_paper,
+    intent_response_times,
     response_times,
     run_session_report,
 )
@@ -65,6 +66,22 @@ def test_a_handle_moving_the_wrong_way_has_not_responded():
     assert response_times(t, xy, np.zeros_like(v), "sine2") == []  # never answered
 
 
+def test_the_chains_response_runs_from_the_patients_intent_change_to_moving_that_way():
+    t = np.arange(0, 4, 0.01)
+    v = np.zeros((t.size, 2))
+    v[(t >= 0.35) & (t < 1.5)] = (0.06, 0.0)  # right (class 3) from 0.35 s
+    v[(t >= 1.5) & (t < 1.72)] = (0.02, 0.0)  # slowing down...
+    v[(t >= 1.72) & (t < 2.2)] = (0.005, 0.0)  # ...below 1 cm/s at 1.72 s
+    v[t >= 2.9] = (0.0, 0.05)  # forward (class 1) from 2.9 s
+    changes = [[0.1, 3], [1.5, 0], [2.5, 1], [3.95, 5]]
+    r = intent_response_times(changes, t, v)
+    # right 0.25 s after the change, at rest 0.22 s after, forward 0.4 s after; the last
+    # change (back, 5) is never answered before the states end
+    assert r == pytest.approx([0.25, 0.22, 0.4], abs=0.011)
+    # a change the handle already follows, and one outside the states, are not responses
+    assert intent_response_times([[1.0, 3], [9.0, 1]], t, v) == []
+
+
 def test_better_than_the_paper_means_higher_lambda_s_and_d_and_lambda_l_nearer_one():
     def row(s, d, length, paper=(0.5, 0.3, 1.27)):
         keys = ("smoothness", "range_deviation", "normalized_path_length")
@@ -101,6 +118,10 @@ def test_one_row_through_the_real_processes(tmp_path: Path):
     assert row["paper"]["smoothness"] == 0.48 and row["ideal"]["smoothness"] > 0.8
     # every pass starts with a response; the chain cannot answer before the patient reacts
     assert row["response_s"]["n"] >= 2 and row["response_s"]["p50"] > 0.05
+    # the chain's own, from the virtual patient's intent changes stored with the session: at
+    # least the EMG window's fill, well under the reaction-inclusive response
+    chain = row["chain_response_s"]
+    assert chain["n"] >= 2 and 0.02 < chain["p50"] < row["response_s"]["p50"]
     assert json.loads((out / "metrics.json").read_text())["rows"][0]["session_id"] == row[
         "session_id"
     ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -192,3 +193,29 @@ def test_mvc_request_of_an_unknown_muscle_is_refused(grid: ActivationGrid) -> No
     with pytest.raises(PatientInputError, match="unknown muscle"):
         manual.set(3, 1.0, mvc_muscle="deltoid")
     assert manual.command.direction == 2 and manual.command.mvc_muscle == ""
+
+
+def test_every_change_of_what_the_patient_pushes_toward_is_logged_with_its_time(
+    grid: ActivationGrid,
+) -> None:
+    """The log the live chain's response is measured from: each change once, in time
+    order, at the control step the force starts toward the new class."""
+    path = get_path("co-ptp")
+    vp = VirtualPatient(seed=2, path=path, grid=grid)
+    xy, k, dt = CENTRE.copy(), 0.006, 0.02
+    seen = []  # the patient's clock after each chunk in which the log grew
+    for _ in range(int(8.0 / dt)):
+        vp.set_robot_state(xy, k * vp.intent.force_xy, vp.time)
+        before = vp.n_intent_changes
+        vp.generate(int(dt * 2000))
+        xy = xy + k * vp.intent.force_xy * dt
+        if vp.n_intent_changes > before:
+            seen.append(vp.time)
+    log = list(vp.intent_changes)
+    assert len(log) == vp.n_intent_changes >= 3  # out, back, out again at least
+    times = [t for t, _ in log]
+    assert times == sorted(times) and times[0] > 0.1  # after a reaction time
+    assert all(a[1] != b[1] for a, b in itertools.pairwise(log))  # changes only
+    assert log[0][1] == 1  # CO-PTP goes forward first
+    # each change happened within the chunk after which it was first seen
+    assert all(any(s - dt - 1e-9 <= t <= s + 1e-9 for s in seen) for t in times)

@@ -11,6 +11,7 @@ import asyncio
 import contextlib
 import signal
 import sys
+import time
 from collections.abc import Coroutine
 from pathlib import Path
 from typing import Any
@@ -165,6 +166,9 @@ async def virtual_sensor_main(
     peer = make_peer(settings, "sensor", SENSOR_SUBSCRIPTIONS, name="virtual")
     started = asyncio.Event()
     session_id = -1
+    #: monotonic time of the patient's time 0 (the stream's start), and each session's start
+    stream_t0: float | None = None
+    session_t0: dict[int, float] = {}
     #: the pass the patient waits to start following: (index, path name)
     waiting: tuple[int, str] | None = None
     if not wait_for_trial:
@@ -179,6 +183,9 @@ async def virtual_sensor_main(
                 if waiting is not None and msg.trial == waiting[0]:
                     patient.set_path(get_path(waiting[1]))
                     waiting = None
+            elif isinstance(msg, p.SessionStart):
+                session_t0.clear()  # only the running session's is kept
+                session_t0[msg.session_id] = msg.t_mono
             elif isinstance(msg, p.TrialStart):
                 session_id = msg.session_id
                 try:
@@ -195,6 +202,7 @@ async def virtual_sensor_main(
                     patient.rest()
                     waiting = None
                 if isinstance(msg, p.SessionEnd):  # what was sent, for the EMG's accounting
+                    session_t0.pop(msg.session_id, None)
                     counters = {"samples_sent": source.samples_generated, "fs": source.fs}
                     peer.publish(p.PeerStats(session_id=msg.session_id, role="sensor",
                                              counters=counters))  # fmt: skip
@@ -207,12 +215,30 @@ async def virtual_sensor_main(
                     continue
                 started.set()
 
+    told = 0  # the patient's intent changes published (or skipped outside a session)
+
+    def tell_intents() -> None:
+        """Publish the intent changes in the chunk just sent, during a session."""
+        nonlocal told
+        new = min(patient.n_intent_changes - told, len(patient.intent_changes))
+        told = patient.n_intent_changes
+        if new <= 0 or session_id not in session_t0 or stream_t0 is None:
+            return
+        t0 = session_t0[session_id]
+        for t, cls in list(patient.intent_changes)[-new:]:
+            t_session = stream_t0 + t - t0
+            if t_session >= -60.0:  # the message's bound (a chunk is 25 ms: never reached)
+                peer.publish(p.PatientIntent(session_id=session_id, cls=cls,
+                                             t_session=t_session))  # fmt: skip
+
     async with asyncio.TaskGroup() as tg:
         tg.create_task(peer.run())
         tg.create_task(say_ready(peer))
         follower = tg.create_task(follow())
         await started.wait()
-        sent = await stream_source(source, peer, chunk_samples=50, realtime=True)
+        stream_t0 = time.monotonic()  # the source's sample 0 is due now (paced from here)
+        sent = await stream_source(source, peer, chunk_samples=50, realtime=True,
+                                   on_sent=lambda _n: tell_intents())  # fmt: skip
         peer.publish(p.EmgDone(session_id=session_id, samples=sent))
         await peer.drain()
         follower.cancel()

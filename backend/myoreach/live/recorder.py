@@ -55,6 +55,7 @@ _EVENT_KINDS: Final[dict[type[p.Message], str]] = {
     p.CommandRefused: "command_refused",
     p.PeerStats: "peer_stats",
     p.EmgDone: "emg_done",
+    p.PatientIntent: "patient_intent",
     p.SessionStart: "session_start",
     p.TrialStart: "trial_start",
     p.TrialEnd: "trial_end",

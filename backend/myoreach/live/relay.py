@@ -46,7 +46,8 @@ from myoreach.live.settings import LiveSettings
 
 #: Message types each role may publish.
 PUBLISH_RIGHTS: Final[dict[str, frozenset[type[p.Message]]]] = {
-    "sensor": frozenset({p.EmgChunk, p.EmgDone, p.CommandRefused, p.PeerStats}),
+    "sensor": frozenset({p.EmgChunk, p.EmgDone, p.CommandRefused, p.PeerStats,
+                         p.PatientIntent}),
     "host": frozenset({p.Intent, p.HostStatus, p.PeerStats}),
     "robot": frozenset({p.RobotState, p.CommandRefused, p.PeerStats}),
     "dashboard": frozenset(

@@ -13,7 +13,10 @@ and at every corner of the path (CO-PTP's turns back to the centre and out again
 wanted direction changes; the response time is from there to the first state moving the
 new way (speed above :data:`MOVING_SPEED`, heading within 45° of the path's direction
 after the change). It includes the virtual patient's own reaction time (its physiology,
-about 0.3 s), reported beside it.
+about 0.3 s), reported beside it. The chain's own response (open loop) runs from each change
+of the class the patient pushes toward, which the sensor reports at the session's end (its
+EMG changes from there), to the handle moving that way (or slowing below
+:data:`MOVING_SPEED` for rest).
 """
 
 from __future__ import annotations
@@ -66,6 +69,8 @@ class RowResult:
         session_id: the row's session.
         passes: per pass: status and the stored metrics.
         response_s: every response time measured in the row's passes [s].
+        chain_response_s: the chain's response times (from the patient's intent changes,
+            open loop only: in closed loop the simulated hand moves the arm itself) [s].
     """
 
     mode: str
@@ -73,6 +78,7 @@ class RowResult:
     session_id: int
     passes: list[dict[str, Any]] = field(default_factory=list)
     response_s: list[float] = field(default_factory=list)
+    chain_response_s: list[float] = field(default_factory=list)
 
     def mean(self, metric: str) -> float | None:
         """Mean of ``metric`` over the completed passes (None if none was scored)."""
@@ -135,6 +141,73 @@ def response_times(
         if ok.size:
             out.append(float(tt[ok[0]] - t0))
     return out
+
+
+def intent_response_times(
+    changes: Sequence[Sequence[float]],
+    t: npt.ArrayLike,
+    v: npt.ArrayLike,
+) -> list[float]:
+    """The chain's response times [s]: from each change of the class the virtual patient
+    pushes toward (its EMG changes from there: the reaction time is before it) to the first
+    state moving the new way: faster than :data:`MOVING_SPEED` within 45° of the class's
+    direction, or slower than it for rest.
+
+    Args:
+        changes: ``[t, class]`` pairs [s, session time] (the sensor's ``intent_changes``).
+        t: ``(n,)`` state times [s].
+        v: ``(n, 2)`` handle velocities [m/s].
+
+    Returns:
+        One time per change inside the states' span whose handle was not already moving the
+        new way at the change, and that it answered before the next change.
+    """
+    from myoreach.tasks import DIRECTIONS
+
+    tt = np.asarray(t, dtype=np.float64)
+    vv = np.asarray(v, dtype=np.float64).reshape(-1, 2)
+    if tt.size < 2:
+        return []
+    speed = np.hypot(vv[:, 0], vv[:, 1])
+    out = []
+    times = [float(c[0]) for c in changes]
+    for k, (tc, cls) in enumerate((float(c[0]), int(c[1])) for c in changes):
+        if not tt[0] <= tc < tt[-1]:
+            continue
+        if cls == 0:
+            ok = speed < MOVING_SPEED
+        else:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                cos = (vv @ DIRECTIONS[cls]) / speed
+            ok = (speed > MOVING_SPEED) & (cos > math.cos(math.pi / 4))
+        i0 = int(np.searchsorted(tt, tc))
+        if i0 < ok.size and ok[max(i0 - 1, 0)]:
+            continue  # already moving that way: nothing to answer
+        t_next = times[k + 1] if k + 1 < len(times) else np.inf
+        hit = np.flatnonzero(ok & (tt > tc) & (tt < t_next))
+        if hit.size:
+            out.append(float(tt[hit[0]] - tc))
+    return out
+
+
+def sensor_intent_changes(database_url: str, session_id: int) -> list[list[float]]:
+    """The virtual patient's intent changes stored with the session (its sensor's
+    ``patient_intent`` events), ``[t, class]`` in time order [s, session time]."""
+    from sqlalchemy import select
+
+    from myoreach.storage import SessionEvent, make_engine
+
+    engine = make_engine(database_url)
+    try:
+        with engine.connect() as c:
+            rows = c.execute(select(SessionEvent.payload).where(
+                SessionEvent.session_id == session_id, SessionEvent.kind == "patient_intent"
+            )).all()  # fmt: skip
+    finally:
+        engine.dispose()
+    out = [[float(q["t_session"]), float(q["cls"])] for (q,) in rows
+           if isinstance(q, dict) and "t_session" in q and "cls" in q]  # fmt: skip
+    return sorted(out)
 
 
 async def run_rows(
@@ -338,6 +411,7 @@ def _finish(req: SessionReportRequest, results: list[RowResult],
     rows = []
     for r in results:
         states = pass_states(req.database_url, r.session_id)
+        changes = sensor_intent_changes(req.database_url, r.session_id)
         durations = {q["index"]: q["metrics"].get("duration") for q in r.passes}
         for index, s in sorted(states.items()):
             # the pass as scored: its last `duration` seconds (before them, the robot brought
@@ -347,12 +421,15 @@ def _finish(req: SessionReportRequest, results: list[RowResult],
                 keep = s["t"] >= s["t"][-1] - d - 1e-9
                 s = {k: v[keep] for k, v in s.items()}
             r.response_s += response_times(s["t"], s["xy"], s["v"], r.path)
+            if r.mode == "open-loop":
+                r.chain_response_s += intent_response_times(changes, s["t"], s["v"])
             if index == 0 and s["t"].size >= 3:
                 path = get_path(r.path)
                 plot_trajectory(s["t"], s["xy"], path, compute_metrics(s["t"], s["xy"], path),
                                 req.out_dir / f"{r.mode}_{r.path}.png")  # fmt: skip
         paper: tuple[float | None, ...] = PAPER.get((r.mode, r.path), (None, None, None))
         resp = np.asarray(r.response_s)
+        chain = np.asarray(r.chain_response_s)
         rows.append({
             "mode": r.mode, "path": r.path, "session_id": r.session_id,
             "passes": r.passes,
@@ -360,9 +437,8 @@ def _finish(req: SessionReportRequest, results: list[RowResult],
             "ours": {m: r.mean(m) for m in (*LAMBDAS, "n_speed_peaks", "sparc")},
             "paper": dict(zip(LAMBDAS, paper, strict=True)),
             "ideal": ceiling.get((r.mode, r.path)),
-            "response_s": {"n": int(resp.size),
-                           "p50": float(np.percentile(resp, 50)) if resp.size else None,
-                           "p95": float(np.percentile(resp, 95)) if resp.size else None},
+            "response_s": _percentiles(resp),
+            "chain_response_s": _percentiles(chain),
         })  # fmt: skip
     report = {
         "rows": rows,
@@ -373,6 +449,13 @@ def _finish(req: SessionReportRequest, results: list[RowResult],
     (req.out_dir / "metrics.json").write_text(json.dumps(report, indent=1) + "\n")
     (req.out_dir / "table.md").write_text(markdown_table(report) + "\n")
     return report
+
+
+def _percentiles(x: npt.NDArray[np.float64]) -> dict[str, Any]:
+    """``n``, ``p50``, ``p95`` of ``x`` (None when empty)."""
+    return {"n": int(x.size),
+            "p50": float(np.percentile(x, 50)) if x.size else None,
+            "p95": float(np.percentile(x, 95)) if x.size else None}  # fmt: skip
 
 
 def _better(metric: str, ours: float | None, paper: float | None) -> bool | None:
@@ -402,12 +485,13 @@ def markdown_table(report: dict[str, Any]) -> str:
     """The report as a Markdown table: ours (live chain), the paper, the ideal ceiling."""
     lines = [
         "| mode | path | passes | λs ours | λs paper | λs ideal | λd ours | λd paper | λd ideal "
-        "| λl ours | λl paper | λl ideal | speed peaks | response p50 / p95 [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| λl ours | λl paper | λl ideal | speed peaks | response p50 / p95 [s] "
+        "| chain p50 / p95 [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in report["rows"]:
         o, pp, i = r["ours"], r["paper"], r["ideal"] or {}
-        resp = r["response_s"]
+        resp, chain = r["response_s"], r["chain_response_s"]
         lines.append(
             f"| {r['mode']} | {r['path']} | {r['completed']}/{len(r['passes'])} "
             f"| {_f(o['smoothness'])} | {_f(pp['smoothness'])} | {_f(i.get('smoothness'))} "
@@ -415,6 +499,7 @@ def markdown_table(report: dict[str, Any]) -> str:
             f"| {_f(i.get('range_deviation'))} "
             f"| {_f(o['normalized_path_length'])} | {_f(pp['normalized_path_length'])} "
             f"| {_f(i.get('normalized_path_length'))} | {_f(o['n_speed_peaks'], 0)} "
-            f"| {_f(resp['p50'], 2)} / {_f(resp['p95'], 2)} |"
+            f"| {_f(resp['p50'], 2)} / {_f(resp['p95'], 2)} "
+            f"| {_f(chain['p50'], 2)} / {_f(chain['p95'], 2)} (n {chain['n']}) |"
         )
     return "\n".join(lines)

@@ -14,6 +14,7 @@ enabled, replaces the decisions (a person drives the chain), keeping the same fo
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from typing import Final
 
@@ -33,6 +34,8 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Behaviour update period [s].
 CONTROL_DT: Final[float] = 0.005
+#: Intent changes kept in :attr:`VirtualPatient.intent_changes`.
+INTENT_LOG: Final[int] = 4096
 
 
 @dataclass(frozen=True)
@@ -143,6 +146,11 @@ class VirtualPatient:
         self._t = 0.0  # behaviour clock [s] (samples generated / fs)
         self._sub = 0.0  # time carried toward the next control step [s]
         self._cls = 0
+        self._acting = 0  # the class the force is driven toward (0 while hesitating)
+        #: (patient time [s], class) each time the class the patient pushes toward changed,
+        #: the newest :data:`INTENT_LOG` of them (what the classifier should follow)
+        self.intent_changes: deque[tuple[float, int]] = deque(maxlen=INTENT_LOG)
+        self.n_intent_changes = 0  # every change so far (the log keeps the newest)
         self._pending: list[tuple[float, int]] = []  # (time, class) switches scheduled
         self._hesitate_until = -1.0
         self._effort_dev = 0.0
@@ -286,6 +294,10 @@ class VirtualPatient:
             )
             effort = float(np.clip((st.effort_mean + self._effort_dev) * fat, 0.0, 1.0))
         cls = 0 if t < self._hesitate_until else self._cls
+        if cls != self._acting:
+            self._acting = cls
+            self.intent_changes.append((t, cls))
+            self.n_intent_changes += 1
         target = DIRECTIONS[cls] * effort * st.max_force
         self._force += (target - self._force) * (1 - np.exp(-dt / st.force_tau))
         # the level of a requested MVC rises and falls with the same time constant

@@ -23,6 +23,7 @@ from myoreach.live.protocol.session import (
     EstopReset,
     HostStatus,
     MoveTo,
+    PatientIntent,
     Pause,
     PeerStats,
     Resume,
@@ -75,6 +76,7 @@ Message = (
     | HostStatus
     | PeerStats
     | EmgDone
+    | PatientIntent
     | DataGap
     | TrialResult
 )

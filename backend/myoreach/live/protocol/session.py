@@ -17,7 +17,9 @@ the pass's start, then runs the pass), :class:`TrialEnd`, :class:`SessionEnd`, a
 :class:`SessionState` several times a second (what the dashboard and the API show).
 
 Answers of the station's processes: :class:`CommandRefused`, :class:`HostStatus`,
-:class:`PeerStats`, :class:`EmgDone`, :class:`DataGap`.
+:class:`PeerStats`, :class:`EmgDone`, :class:`DataGap`; and from the virtual patient's
+sensor, :class:`PatientIntent` (what the patient pushes toward, to measure the chain's
+response from).
 """
 
 from __future__ import annotations
@@ -246,6 +248,23 @@ class EmgDone(_SessionMessage, tag="emg_done"):
     samples: Count
 
 
+class PatientIntent(_SessionMessage, tag="patient_intent"):
+    """The virtual patient changed the class it pushes toward (its EMG changes from
+    ``t_session`` on; its reaction time is before it). Published by the virtual patient's
+    sensor during a session, stored with it; the chain's response is measured from it.
+
+    Attributes:
+        session_id: the running session.
+        cls: class 0 rest, 1..8 directions.
+        t_session: when the change is in the EMG stream, in seconds since the session's
+            start (its ``session_start``) [s].
+    """
+
+    session_id: RowId
+    cls: Annotated[int, msgspec.Meta(ge=0, le=8)]
+    t_session: Annotated[float, msgspec.Meta(ge=-60.0, le=1e7)]
+
+
 class DataGap(_SessionMessage, tag="data_gap"):
     """The recorder found samples of ``stream`` missing and stored the gap.
 
@@ -293,6 +312,7 @@ SESSION_TYPES: tuple[type[Base], ...] = (
     HostStatus,
     PeerStats,
     EmgDone,
+    PatientIntent,
     DataGap,
     TrialResult,
 )
