@@ -14,9 +14,9 @@ wanted direction changes; the response time is from there to the first state mov
 new way (speed above :data:`MOVING_SPEED`, heading within 45° of the path's direction
 after the change). It includes the virtual patient's own reaction time (its physiology,
 about 0.3 s), reported beside it. The chain's own response (open loop) runs from each change
-of the class the patient pushes toward, which the sensor reports at the session's end (its
-EMG changes from there), to the handle moving that way (or slowing below
-:data:`MOVING_SPEED` for rest).
+of the class the patient pushes toward (its EMG changes from there; the sensor publishes
+each as a :class:`~myoreach.live.protocol.PatientIntent`, stored with the session) to the
+handle moving that way (or slowing below :data:`MOVING_SPEED` for rest).
 """
 
 from __future__ import annotations
@@ -154,7 +154,8 @@ def intent_response_times(
     direction, or slower than it for rest.
 
     Args:
-        changes: ``[t, class]`` pairs [s, session time] (the sensor's ``intent_changes``).
+        changes: ``[t, class]`` pairs [s, session time], in time order (the sensor's
+            :class:`~myoreach.live.protocol.PatientIntent` messages, as stored).
         t: ``(n,)`` state times [s].
         v: ``(n, 2)`` handle velocities [m/s].
 
