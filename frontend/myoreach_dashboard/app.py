@@ -356,11 +356,13 @@ class DashboardApp:
             why = self.authenticator.change_own_password(
                 clinician, current.value, new.value, repeated.value, str(ctx.client.client_id)
             )
-            for f in (current, new, repeated):
-                f.value = ""  # type: ignore[misc]  # viser's setter follows another def
             if why is not None:
+                for f in (current, new, repeated):
+                    f.value = ""  # type: ignore[misc]  # viser's setter follows another def
                 message.content = f"**{why}**"
                 return
+            # changed: the log-out below removes the form and its fields with it (emptying
+            # them first told a watcher "refused" for a moment before the notice came)
             with ctx.logout_lock:
                 self._logout(ctx, "**Password changed: log in with the new one.**")
 
