@@ -31,6 +31,8 @@ from myoreach.storage import (
     make_session_factory,
 )
 
+from .up_output import log_in, read_lines, until, wait_line
+
 PASSWORD = "a-long-password"
 TOKEN = "up-test-token"
 #: Cheap password hashing on a loaded 2-core CI machine.
@@ -39,27 +41,6 @@ ENV = {
     "MYOREACH_ARGON2_MEMORY_KIB": "1024",
     "MYOREACH_ARGON2_PARALLELISM": "1",
 }
-
-
-def _lines(stream, out: queue.Queue[str]) -> None:  # type: ignore[no-untyped-def]
-    for raw in iter(stream.readline, b""):
-        out.put(raw.decode(errors="replace").rstrip())
-    out.put("<eof>")
-
-
-def _wait_line(lines: queue.Queue[str], text: str, timeout: float, seen: list[str]) -> str:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            line = lines.get(timeout=0.5)
-        except queue.Empty:
-            continue
-        seen.append(line)
-        if line == "<eof>":
-            raise AssertionError("myoreach up exited:\n" + "\n".join(seen))
-        if text in line:
-            return line
-    raise AssertionError(f"no {text!r} within {timeout} s:\n" + "\n".join(seen))
 
 
 def _count(factory, table, sid: int) -> int:  # type: ignore[no-untyped-def]
@@ -88,15 +69,6 @@ async def _peers(url: str) -> set[str]:
             await task
 
 
-def _until(cond, timeout: float) -> bool:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.1)
-    return bool(cond())
-
-
 @pytest.mark.slow
 @pytest.mark.timeout(400)
 def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
@@ -123,15 +95,15 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
     )
     lines: queue.Queue[str] = queue.Queue()
-    threading.Thread(target=_lines, args=(up.stderr, lines), daemon=True).start()
+    threading.Thread(target=read_lines, args=(up.stderr, lines), daemon=True).start()
     seen: list[str] = []
     children: list[psutil.Process] = []
     try:
-        line = _wait_line(lines, "Clinician dashboard:", 300, seen)
+        line = wait_line(lines, "Clinician dashboard:", 300, seen)
         startup_s = time.monotonic() - t0
         print(f"myoreach up ready in {startup_s:.1f} s")
         assert f"http://127.0.0.1:{dash_port}" in line
-        _wait_line(lines, "Ctrl-C stops everything", 10, seen)
+        wait_line(lines, "Ctrl-C stops everything", 10, seen)
         # first start: an admin account whose password is kept 0600, and not printed where
         # the output is not a terminal (a service's log), only the file's place
         admin_file = tmp_path / "initial_admin_password"
@@ -185,9 +157,7 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
         (lee,) = [u for u in users if u["username"] == "dr.lee"]
         r = api.put(f"/api/v1/patients/{vp['id']}/clinicians/{lee['id']}", headers=admin_auth)
         assert r.status_code == 204, r.text
-        r = api.post("/api/v1/auth/token", data={"username": "dr.lee", "password": PASSWORD})
-        assert r.status_code == 200, r.text
-        api.headers["Authorization"] = f"Bearer {r.json()['access_token']}"
+        log_in(api, "dr.lee", PASSWORD)
         # the virtual patient has its trained models (a patient without any: the station
         # ends the session at once, "the classifier cannot run")
         r = api.get("/api/v1/patients")
@@ -208,7 +178,7 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
                     _count(factory, RobotSample, sid) > 30 and _count(factory, EmgChunk, sid) > 30
                 )
 
-            recorded = _until(both, 20)
+            recorded = until(both, 20)
             assert recorded, (_count(factory, RobotSample, sid), _count(factory, EmgChunk, sid))
 
             r = api.post(f"/api/v1/sessions/{sid}/emergency-stop")
@@ -222,8 +192,8 @@ def test_up_runs_a_session_through_the_api(tmp_path: Path) -> None:
                     )
                     return bool(s.scalar(q))
 
-            assert _until(estop_recorded, 10)  # the robot latched it and says so
-            assert _until(lambda: _count(factory, Trial, sid) == 1, 10)
+            assert until(estop_recorded, 10)  # the robot latched it and says so
+            assert until(lambda: _count(factory, Trial, sid) == 1, 10)
             # the station closed the session: no more rows (60 Hz robot states would keep coming)
             counts = [_count(factory, RobotSample, sid)]
             while len(counts) < 20 and (len(counts) < 2 or counts[-1] != counts[-2]):

@@ -52,6 +52,8 @@ from myoreach.storage import (
     make_session_factory,
 )
 
+from .up_output import log_in, read_lines, until, wait_line
+
 MYOREACH = str(Path(sys.executable).parent / "myoreach")
 PASSWORD = "a-long-password"
 TOKEN = "up-lsl-test-token"
@@ -115,37 +117,6 @@ def _stop(proc: subprocess.Popen[Any]) -> None:
     proc.wait(10)
 
 
-def _lines(stream: Any, out: queue.Queue[str]) -> None:
-    for raw in iter(stream.readline, b""):
-        out.put(raw.decode(errors="replace").rstrip())
-    out.put("<eof>")
-
-
-def _wait_line(lines: queue.Queue[str], text: str, timeout: float, seen: list[str]) -> str:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            line = lines.get(timeout=0.5)
-        except queue.Empty:
-            continue
-        seen.append(line)
-        if line == "<eof>":
-            raise AssertionError("myoreach up exited:\n" + "\n".join(seen))
-        if text in line:
-            return line
-    raise AssertionError(f"no {text!r} within {timeout} s:\n" + "\n".join(seen))
-
-
-def _until(cond: Any, timeout: float, poll: float = 0.2) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = cond()
-        if value:
-            return value
-        time.sleep(poll)
-    return cond()
-
-
 def _station_env(tmp_path: Path) -> dict[str, str]:
     return {
         **os.environ, **ENV,
@@ -157,12 +128,6 @@ def _station_env(tmp_path: Path) -> dict[str, str]:
     }  # fmt: skip
 
 
-def _log_in(api: httpx.Client, username: str, password: str) -> None:
-    r = api.post("/api/v1/auth/token", data={"username": username, "password": password})
-    assert r.status_code == 200, r.text
-    api.headers["Authorization"] = f"Bearer {r.json()['access_token']}"
-
-
 def _clinician(api_port: int, data: Path, env: dict[str, str]) -> tuple[httpx.Client, int]:
     """A clinician on the virtual patient's care team, logged in; and that patient's id."""
     made = subprocess.run(
@@ -172,14 +137,14 @@ def _clinician(api_port: int, data: Path, env: dict[str, str]) -> tuple[httpx.Cl
     )  # fmt: skip
     assert made.returncode == 0, made.stderr
     with httpx.Client(base_url=f"http://127.0.0.1:{api_port}", timeout=30) as admin:
-        _log_in(admin, "admin", (data / "initial_admin_password").read_text().strip())
+        log_in(admin, "admin", (data / "initial_admin_password").read_text().strip())
         everyone = admin.get("/api/v1/patients").json()["items"]
         (vp,) = [x for x in everyone if x["code"] == "VIRTUAL-1"]
         (me,) = [u for u in admin.get("/api/v1/users").json() if u["username"] == "dr.lsl"]
         r = admin.put(f"/api/v1/patients/{vp['id']}/clinicians/{me['id']}")
         assert r.status_code == 204, r.text
     api = httpx.Client(base_url=f"http://127.0.0.1:{api_port}", timeout=30)
-    _log_in(api, "dr.lsl", PASSWORD)
+    log_in(api, "dr.lsl", PASSWORD)
     return api, int(vp["id"])
 
 
@@ -408,15 +373,15 @@ def test_up_runs_a_session_on_an_lsl_amplifier(
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
     )  # fmt: skip
     lines: queue.Queue[str] = queue.Queue()
-    threading.Thread(target=_lines, args=(up.stderr, lines), daemon=True).start()
+    threading.Thread(target=read_lines, args=(up.stderr, lines), daemon=True).start()
     seen: list[str] = []
     children: list[psutil.Process] = []
     engine = make_engine(env["MYOREACH_DATABASE_URL"])
     factory = make_session_factory(engine)
     try:
-        line = _wait_line(lines, f"LSL stream '{name}': 11 channels", 120, seen)
+        line = wait_line(lines, f"LSL stream '{name}': 11 channels", 120, seen)
         assert "2000 Hz in 'microvolts'" in line and "usable" in line, line
-        _wait_line(lines, "Ctrl-C stops everything", 400, seen)
+        wait_line(lines, "Ctrl-C stops everything", 400, seen)
         children = psutil.Process(up.pid).children(recursive=True)
         sensor_cmds = [" ".join(c.cmdline()) for c in children if "lsl-sensor" in c.cmdline()]
         assert len(sensor_cmds) == 1 and f"--stream {name}" in sensor_cmds[0], sensor_cmds
@@ -431,7 +396,7 @@ def test_up_runs_a_session_on_an_lsl_amplifier(
         sid = int(r.json()["id"])
         r = api.post(f"/api/v1/sessions/{sid}/start")
         assert r.status_code == 200, r.text
-        ended = _until(lambda: (s := api.get(f"/api/v1/sessions/{sid}").json())["status"]
+        ended = until(lambda: (s := api.get(f"/api/v1/sessions/{sid}").json())["status"]
                        not in ("planned", "running") and s, 400, poll=1.0)  # fmt: skip
         assert ended and ended["status"] == "completed", (ended, "\n".join(seen))
         api.close()
@@ -493,7 +458,7 @@ def test_up_runs_a_session_on_an_lsl_amplifier(
         # restarts it; once the outlet is back the sensor takes it again
         outlets[0].kill()
         outlets[0].wait(10)
-        _wait_line(lines, "sensor exited (code 3): restarting", 120, seen)
+        wait_line(lines, "sensor exited (code 3): restarting", 120, seen)
         sensor_log = (tmp_path / "logs" / "station" / "sensor.log").read_text()
         assert f"LSL stream '{name}' lost after" in " ".join(sensor_log.split()), sensor_log
         outlets.append(_outlet(cfg, name))
@@ -502,7 +467,7 @@ def test_up_runs_a_session_on_an_lsl_amplifier(
             h = read_health(tmp_path).children.get("sensor")
             return h is not None and h.state == "running" and h.restarts >= 1 and h.pid > 0
 
-        assert _until(back, 120), (read_health(tmp_path), "\n".join(seen))
+        assert until(back, 120, poll=0.2), (read_health(tmp_path), "\n".join(seen))
         sensor = psutil.Process(read_health(tmp_path).children["sensor"].pid)
         assert "lsl-sensor" in sensor.cmdline()
         children = psutil.Process(up.pid).children(recursive=True)
