@@ -363,6 +363,19 @@ def up(
     _fail(f"station stopped: {reason}")
 
 
+def _check_unit(option: str, unit: str | None) -> None:
+    """Exit 2 with the reason unless ``unit`` (given with ``option``) is one the station
+    converts to volts, or not given."""
+    from myoreach.live.lsl import LslUnitError, volts_per_unit
+
+    if unit is None:
+        return
+    try:
+        volts_per_unit(unit)
+    except LslUnitError as exc:
+        _fail(f"{option}: {exc}", code=2)
+
+
 def lsl_sensor(
     stream: Annotated[str, typer.Option(help="LSL stream name of the amplifier.")],
     unit: Annotated[
@@ -376,16 +389,12 @@ def lsl_sensor(
     """Stream an amplifier's LSL EMG (11 channels, 2000 Hz, V/mV/uV) to the relay, in volts;
     exits non-zero when the stream is missing, unfit or lost."""
     from myoreach.live.emg_source import ChunkError
-    from myoreach.live.lsl import LslError, LslUnitError, volts_per_unit
+    from myoreach.live.lsl import LslError
     from myoreach.live.processes import LSL_SENSOR_EXIT, lsl_sensor_main, run_until_signal
 
     if not stream.strip():
         _fail("--stream must name the LSL stream", code=2)
-    if unit is not None:
-        try:
-            volts_per_unit(unit)
-        except LslUnitError as exc:
-            _fail(f"--unit: {exc}", code=2)
+    _check_unit("--unit", unit)
     settings = _settings_or_exit()
     try:
         run_until_signal(lsl_sensor_main(settings, stream, unit, resolve_timeout))
@@ -409,20 +418,10 @@ def lsl_streams(
 
     from rich.table import Table
 
-    from myoreach.live.lsl import (
-        LslUnitError,
-        find_streams,
-        station_lsl_config,
-        use_local_lsl,
-        volts_per_unit,
-    )
+    from myoreach.live.lsl import find_streams, station_lsl_config, use_local_lsl
     from myoreach.live.settings import LiveSettings
 
-    if emg_unit is not None:
-        try:
-            volts_per_unit(emg_unit)
-        except LslUnitError as exc:
-            _fail(f"--emg-unit: {exc}", code=2)
+    _check_unit("--emg-unit", emg_unit)
     settings = LiveSettings()
     settings.ensure_data_dir()
     config = use_local_lsl(station_lsl_config(settings))
