@@ -21,7 +21,7 @@ sensors put on again), never seen in training (day 1).
 from __future__ import annotations
 
 import asyncio
-import secrets
+import contextlib
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -124,6 +124,16 @@ def offline_decisions(rec: Recording, model: IntentModel, config: HostConfig) ->
     return Decisions(ends, full, np.asarray(cls, dtype=np.int64))
 
 
+def matched(
+    live: Decisions, offline: Decisions
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """The windows both sides decided: ``(m,)`` their last samples' indices, and where each is
+    in ``live`` and in ``offline``."""
+    common, i_live, i_off = np.intersect1d(live.end_index, offline.end_index,
+                                           return_indices=True)  # fmt: skip
+    return common, i_live, i_off
+
+
 def compare(
     live: Decisions,
     offline: Decisions,
@@ -143,8 +153,7 @@ def compare(
         :data:`TIE_MARGIN` apart), ``max_abs_proba_diff``, ``scored`` (windows scored),
         ``offline_accuracy``, ``live_accuracy``, ``accuracy_difference`` (live - offline).
     """
-    common, i_live, i_off = np.intersect1d(live.end_index, offline.end_index,
-                                           return_indices=True)  # fmt: skip
+    common, i_live, i_off = matched(live, offline)
     lc, oc = live.cls[i_live], offline.cls[i_off]
     lp, op = live.proba[i_live], offline.proba[i_off]
     top2 = np.sort(op, axis=1)[:, -2:] if op.shape[0] else np.zeros((0, 2))
@@ -227,12 +236,15 @@ async def collect_live(
     n_windows = (rec.n_samples - config.window) // config.increment + 1
     last_end = config.window - 1 + (n_windows - 1) * config.increment
     got: dict[int, p.Intent] = {}
+    last_in = asyncio.Event()
 
     async def listen() -> None:
         while True:
             msg = await listener.recv()
             if isinstance(msg, p.Intent):
                 got[msg.window_end_index] = msg
+                if msg.window_end_index == last_end:
+                    last_in.set()
 
     async with asyncio.TaskGroup() as tg:
         tasks = [tg.create_task(listener.run()), tg.create_task(sensor.run())]
@@ -246,10 +258,9 @@ async def collect_live(
             say(f"streaming {rec.duration:.0f} s of EMG at {speed:g}x real time")
             sent = await publish_recording(sensor, rec, speed)
             await sensor.drain()
-            with _ignore_timeout():
+            with contextlib.suppress(TimeoutError):
                 async with asyncio.timeout(10.0 + rec.duration / speed):
-                    while last_end not in got:
-                        await asyncio.sleep(0.05)
+                    await last_in.wait()
             await asyncio.sleep(0.5)  # intents still on their way behind the last one
         finally:
             for t in tasks:
@@ -258,14 +269,6 @@ async def collect_live(
     proba = np.array([got[e].probabilities for e in ends], dtype=np.float64).reshape(-1, N_CLASSES)
     cls = np.array([got[e].cls for e in ends], dtype=np.int64)
     return Decisions(ends, proba, cls), sent
-
-
-class _ignore_timeout:  # noqa: N801
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, kind: object, *rest: object) -> bool:
-        return kind is TimeoutError
 
 
 @dataclass(frozen=True)
@@ -300,9 +303,9 @@ async def run_live_accuracy(req: LiveAccuracyRequest, say: Callable[[str], None]
     """
     from myoreach.live.patient_models import PatientPipelines
     from myoreach.live.processes import READY_LINE, grid_cache
-    from myoreach.live.session_runner import free_port, prepare_station
+    from myoreach.live.session_runner import prepare_station, private_station
     from myoreach.live.settings import LiveSettings
-    from myoreach.live.supervisor import ChildStartError, Supervisor
+    from myoreach.live.supervisor import ChildStartError
     from myoreach.live.virtual_source import load_or_build_grid
     from myoreach.signal import PreprocessConfig
     from myoreach.storage import make_engine
@@ -329,21 +332,14 @@ async def run_live_accuracy(req: LiveAccuracyRequest, say: Callable[[str], None]
     model = prepared.models.models["M"]
     offline = await asyncio.to_thread(offline_decisions, rec, model, prepared.pipeline.config)
 
-    port, token = free_port(), secrets.token_urlsafe(16)
-    env = {
-        "MYOREACH_DATA_DIR": str(req.data_dir),
-        "MYOREACH_DATABASE_URL": req.database_url,
-        "MYOREACH_RELAY_PORT": str(port),
-        "MYOREACH_STATION_TOKEN": token,
-        "MYOREACH_STATION_ID": "live-accuracy",
-    }
-    sup = Supervisor(req.data_dir / "logs" / "live_accuracy", env)
+    sup, url, token = private_station(req.data_dir, req.database_url, "live-accuracy",
+                                      "live_accuracy")  # fmt: skip
     try:
         say("starting relay and host")
         await sup.start("relay", ["relay"], ready_line="relay listening")
         await sup.start("host", ["host-process", "--patient-id", str(patient_id)],
                         ready_line=READY_LINE, timeout=120.0)  # fmt: skip
-        live, sent = await collect_live(f"ws://127.0.0.1:{port}", token, rec,
+        live, sent = await collect_live(url, token, rec,
                                         prepared.pipeline.config, req.speed, say)  # fmt: skip
     except ChildStartError as exc:
         raise LiveAccuracyError(str(exc)) from exc
@@ -396,8 +392,7 @@ def plot(
     files = [plot_confusion(report["confusion_live"], labels,
                             f"live chain, {what}: accuracy {acc:.3f}",
                             Path(out_dir) / "live_accuracy_confusion.png")]  # fmt: skip
-    common, i_live, i_off = np.intersect1d(live.end_index, offline.end_index,
-                                           return_indices=True)  # fmt: skip
+    common, i_live, i_off = matched(live, offline)
     files.append(plot_decision_timeline(
         common / rec.fs, np.asarray(rec.label)[common],
         {"live (relay + host)": live.cls[i_live], "offline (batch)": offline.cls[i_off]},
@@ -415,8 +410,7 @@ def per_class(
     settle_samples: int,
 ) -> Mapping[str, dict[str, float | int]]:
     """Per cued class: scored windows and the live and offline accuracy on them."""
-    common, i_live, i_off = np.intersect1d(live.end_index, offline.end_index,
-                                           return_indices=True)  # fmt: skip
+    common, i_live, i_off = matched(live, offline)
     scored, truth = scored_windows(label, common, window, settle_samples)
     out: dict[str, dict[str, float | int]] = {}
     for c in np.unique(truth[scored]):

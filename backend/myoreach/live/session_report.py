@@ -24,7 +24,6 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-import secrets
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -357,22 +356,15 @@ async def run_session_report(req: SessionReportRequest, say: Callable[[str], Non
             completed, or ``passes`` < 1.
     """
     from myoreach.live.processes import READY_LINE
-    from myoreach.live.session_runner import free_port, prepare_station
-    from myoreach.live.supervisor import ChildStartError, Supervisor
+    from myoreach.live.session_runner import prepare_station, private_station
+    from myoreach.live.supervisor import ChildStartError
 
     if req.passes < 1:
         raise SessionReportError(f"passes must be >= 1, got {req.passes}")
     req.out_dir.mkdir(parents=True, exist_ok=True)
     patient_id = await asyncio.to_thread(prepare_station, req.data_dir, req.database_url, say)
-    port, token = free_port(), secrets.token_urlsafe(16)
-    env = {
-        "MYOREACH_DATA_DIR": str(req.data_dir),
-        "MYOREACH_DATABASE_URL": req.database_url,
-        "MYOREACH_RELAY_PORT": str(port),
-        "MYOREACH_STATION_TOKEN": token,
-        "MYOREACH_STATION_ID": "session-report",
-    }
-    sup = Supervisor(req.data_dir / "logs" / "session_report", env)
+    sup, url, token = private_station(req.data_dir, req.database_url, "session-report",
+                                      "session_report")  # fmt: skip
     first_mode = req.rows[0][0]
     try:
         say("starting relay, robot, host, recorder, virtual patient")
@@ -384,7 +376,7 @@ async def run_session_report(req: SessionReportRequest, say: Callable[[str], Non
             ("sensor", ["virtual-patient", "--path", req.rows[0][1], "--wait-for-trial"]),
         ):
             await sup.start(name, args, ready_line=READY_LINE, timeout=120.0)
-        results = await run_rows(f"ws://127.0.0.1:{port}", token, req.database_url, patient_id,
+        results = await run_rows(url, token, req.database_url, patient_id,
                                  req.rows, req.passes, say)  # fmt: skip
     except ChildStartError as exc:
         raise SessionReportError(str(exc)) from exc

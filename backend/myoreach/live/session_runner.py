@@ -13,6 +13,7 @@ counters, stops everything and returns one JSON-able report.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import itertools
 import secrets
 import socket
@@ -66,6 +67,33 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def private_station(
+    data_dir: Path,
+    database_url: str,
+    station_id: str,
+    log_name: str,
+    relay_port: int | None = None,
+    token: str | None = None,
+) -> tuple[Supervisor, str, str]:
+    """A supervisor for a station of one's own (a measurement, ``myoreach session``): its
+    children get the data directory, the database, a relay port (``None``: a free one) and a
+    station token (``None``: a random one); logs in ``<data_dir>/logs/<log_name>``.
+
+    Returns:
+        The supervisor (nothing started yet), the relay's URL and the station token.
+    """
+    port = relay_port or free_port()
+    secret = token or secrets.token_urlsafe(16)
+    env = {
+        "MYOREACH_DATA_DIR": str(data_dir),
+        "MYOREACH_DATABASE_URL": database_url,
+        "MYOREACH_RELAY_PORT": str(port),
+        "MYOREACH_STATION_TOKEN": secret,
+        "MYOREACH_STATION_ID": station_id,
+    }
+    return Supervisor(data_dir / "logs" / log_name, env), f"ws://127.0.0.1:{port}", secret
 
 
 def prepare_station(
@@ -136,16 +164,10 @@ def prepare(req: SessionRequest, say: Callable[[str], None]) -> tuple[int, int]:
 async def run_session(req: SessionRequest, say: Callable[[str], None]) -> dict[str, Any]:
     """Run the session; return the report (see ``myoreach session --help``)."""
     session_id, patient_id = await asyncio.to_thread(prepare, req, say)
-    port = req.relay_port or free_port()
-    token = req.token or secrets.token_urlsafe(16)
-    env = {
-        "MYOREACH_DATA_DIR": str(req.data_dir),
-        "MYOREACH_DATABASE_URL": req.database_url,
-        "MYOREACH_RELAY_PORT": str(port),
-        "MYOREACH_STATION_TOKEN": token,
-        "MYOREACH_STATION_ID": f"session-{session_id}",
-    }
-    sup = Supervisor(req.data_dir / "logs" / f"session_{session_id:06d}", env)
+    sup, url, token = private_station(
+        req.data_dir, req.database_url, f"session-{session_id}", f"session_{session_id:06d}",
+        req.relay_port, req.token,
+    )  # fmt: skip
     report: dict[str, Any] = {}
     try:
         say("starting relay, robot, host, recorder, virtual patient")
@@ -155,7 +177,6 @@ async def run_session(req: SessionRequest, say: Callable[[str], None]) -> dict[s
         await sup.start("recorder", ["recorder-process"])
         await sup.start("sensor", ["virtual-patient", "--path", req.path, "--wait-for-trial"])
         try:
-            url = f"ws://127.0.0.1:{port}"
             report = await _drive(req, (session_id, patient_id), sup, url, token, say)
         except BaseExceptionGroup as group:  # from the task group: report the first reason
             match, _ = group.split((SessionError, TimeoutError))
@@ -210,7 +231,7 @@ async def _drive(
                         _raise_if_died(sup, "during the session")
                     await asyncio.sleep(0.05)
             # the host and the robot answer the session's end with their counters
-            with _ignore_timeout():
+            with contextlib.suppress(TimeoutError):
                 async with asyncio.timeout(10):
                     while any(
                         peer.alive(role) and role not in seen.stats
@@ -231,14 +252,6 @@ def _raise_if_died(sup: Supervisor, when: str) -> None:
         raise SessionError(
             f"{child.name} exited {when}: {child.last_line()} (log: {child.log_path})"
         )
-
-
-class _ignore_timeout:  # noqa: N801
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, kind: object, *rest: object) -> bool:
-        return kind is TimeoutError
 
 
 class _Seen:
