@@ -24,13 +24,14 @@ from myoreach.api.export.json_export import iter_session_json
 from myoreach.api.progress import patient_progress
 from myoreach.api.schemas.progress import ProgressOut
 from myoreach.recording import Recording, save_recording
-from myoreach.services import sessions
+from myoreach.services import patients, sessions
 from myoreach.services.audit import record_audit
-from myoreach.services.care_teams import assign, may_see, visible_patients
+from myoreach.services.care_teams import may_see, visible_patients
+from myoreach.services.patients import PatientFields, PatientRuleError, ScoreFields
 from myoreach.services.sessions import SessionRuleError
 from myoreach.storage.assets import RecordingRow
 from myoreach.storage.emg_chunks import EmgChunkError, make_emg_chunk
-from myoreach.storage.people import SEXES, SIDES, ClinicalScore, Patient
+from myoreach.storage.people import Patient
 from myoreach.storage.sessions import TrainingSession, Trial
 from myoreach.storage.timeseries import RobotSample
 
@@ -63,17 +64,11 @@ class RecordError(ValueError):
     """Invalid or conflicting patient/session data; nothing was written."""
 
 
-@dataclass(frozen=True)
-class PatientInput:
-    """Fields of a new patient. Age [years], height [cm], weight [kg]; None = unknown."""
+@dataclass(frozen=True, kw_only=True)
+class PatientInput(PatientFields):
+    """A new patient from the dashboard's form: its code and its fields."""
 
     code: str
-    age: int | None = None
-    sex: str = "unknown"
-    height_cm: float | None = None
-    weight_kg: float | None = None
-    affected_side: str = "none"
-    diagnosis: str = ""
 
 
 @dataclass(frozen=True)
@@ -121,30 +116,6 @@ class PatientDetail:
     notes: str
     scores: tuple[ScoreRow, ...]
     trials: tuple[TrialRow, ...]
-
-
-def _validate(p: PatientInput) -> PatientInput:
-    code = p.code.strip()
-    if not code or len(code) > 64:
-        raise RecordError("patient code must be 1 to 64 characters")
-    if p.sex not in SEXES:
-        raise RecordError(f"sex must be one of {', '.join(SEXES)}")
-    if p.affected_side not in SIDES:
-        raise RecordError(f"affected side must be one of {', '.join(SIDES)}")
-    if p.age is not None and not 0 <= p.age <= 150:
-        raise RecordError("age must be between 0 and 150 years")
-    for name, v in (("height", p.height_cm), ("weight", p.weight_kg)):
-        if v is not None and not v > 0:
-            raise RecordError(f"{name} must be positive")
-    return PatientInput(
-        code=code,
-        age=p.age,
-        sex=p.sex,
-        height_cm=p.height_cm,
-        weight_kg=p.weight_kg,
-        affected_side=p.affected_side,
-        diagnosis=p.diagnosis.strip()[:255],
-    )
 
 
 def _summary(p: Patient, n_sessions: int) -> PatientSummary:
@@ -212,44 +183,28 @@ class PatientRecords:
     def create_patient(
         self, new: PatientInput, actor: str = "dashboard", creator_id: int | None = None
     ) -> PatientSummary:
-        """Insert a patient (audited as ``actor``; account ``creator_id`` joins its care team);
-        :class:`RecordError` on invalid fields or a taken code."""
-        v = _validate(new)
+        """Register a patient by the rules of :mod:`myoreach.services.patients` (audited as
+        ``actor``; account ``creator_id`` joins its care team); :class:`RecordError` on an
+        invalid field or a taken code, with nothing written."""
         with self._factory() as db:
-            patient = Patient(
-                code=v.code,
-                age=v.age,
-                sex=v.sex,
-                height_cm=v.height_cm,
-                weight_kg=v.weight_kg,
-                affected_side=v.affected_side,
-                diagnosis=v.diagnosis,
-            )
-            db.add(patient)
             try:
-                db.flush()
-                if creator_id is not None:
-                    assign(db, patient.id, creator_id, actor, commit=False)
-                db.commit()
-            except IntegrityError as e:
-                db.rollback()
-                raise RecordError(f"a patient with code {v.code!r} already exists") from e
-            record_audit(db, actor[:64], "patient_create", f"patient/{patient.id}")
-            return _summary(patient, 0)
-
-    def add_score(self, patient_id: int, instrument: str, value: float, on: date) -> None:
-        """Record a clinical score (e.g. ``FMA-UE``) for a patient."""
-        if not instrument.strip():
-            raise RecordError("instrument must not be empty")
-        with self._factory() as db:
-            if db.get(Patient, patient_id) is None:
-                raise RecordError(f"no patient with id {patient_id}")
-            db.add(
-                ClinicalScore(
-                    patient_id=patient_id, instrument=instrument.strip(), value=value, date=on
+                created = patients.create_patient(
+                    db, new.code, new, actor=actor, creator_id=creator_id
                 )
-            )
-            db.commit()
+            except PatientRuleError as e:
+                raise RecordError(str(e)) from e
+            return _summary(created, 0)
+
+    def add_score(
+        self, patient_id: int, instrument: str, value: float, on: date, actor: str = "dashboard"
+    ) -> None:
+        """Record a clinical score (e.g. ``FMA-UE``) of a patient, audited as ``actor``;
+        :class:`RecordError` on bad input or an unknown patient."""
+        with self._factory() as db:
+            try:
+                patients.add_score(db, patient_id, ScoreFields(instrument, value, on), actor=actor)
+            except PatientRuleError as e:
+                raise RecordError(str(e)) from e
 
     def detail(self, patient_id: int, viewer: Viewer | None = None) -> PatientDetail:
         """Demographics, clinical scores and all past trials of a patient."""

@@ -60,7 +60,9 @@ def test_create_read_update_patient(clin: httpx.Client) -> None:
 def test_duplicate_code_conflict_changes_nothing(clin: httpx.Client) -> None:
     assert clin.post("/api/v1/patients", json={"code": "DUP-1", "age": 50}).status_code == 201
     before = clin.get("/api/v1/patients", params={"limit": 1}).json()["total"]
-    _err(clin.post("/api/v1/patients", json={"code": "DUP-1", "age": 51}), 409)
+    assert "already exists" in _err(
+        clin.post("/api/v1/patients", json={"code": "DUP-1", "age": 51}), 409
+    )["message"]
     assert clin.get("/api/v1/patients", params={"limit": 1}).json()["total"] == before
 
 
@@ -70,7 +72,8 @@ def test_validation_errors(clin: httpx.Client) -> None:
     assert ("body", "code") in locs and ("body", "age") in locs
     assert all("input" not in d for d in e["detail"])  # submitted values are not echoed
     _err(clin.post("/api/v1/patients", json={"code": "X1", "name": "Jane Doe"}), 422)
-    _err(clin.patch("/api/v1/patients/1", json={"sex": None}), 422)
+    # The services layer's rules answer through the same error body (nothing written).
+    assert "sex" in _err(clin.patch("/api/v1/patients/1", json={"sex": None}), 422)["message"]
 
 
 def test_pagination(clin: httpx.Client) -> None:

@@ -12,6 +12,8 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from myoreach.services.errors import ErrorKind, RuleError
+
 _log = logging.getLogger("myoreach.api")
 
 
@@ -70,6 +72,15 @@ def _validation_error(request: Request, exc: Exception) -> JSONResponse:
     return error_response(422, "request validation failed", detail=detail)
 
 
+#: The HTTP status of each kind of broken service rule.
+RULE_STATUS: dict[ErrorKind, int] = {"invalid": 422, "not_found": 404, "conflict": 409}
+
+
+def _rule_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RuleError)
+    return error_response(RULE_STATUS[exc.kind], str(exc))
+
+
 def _unhandled(request: Request, exc: Exception) -> JSONResponse:
     # Log the type and route only: the message may carry request data (patient fields).
     route = getattr(request.scope.get("route"), "path", "?")
@@ -78,9 +89,11 @@ def _unhandled(request: Request, exc: Exception) -> JSONResponse:
 
 
 def install_error_handlers(app: FastAPI) -> None:
-    """Route HTTP, validation and unexpected errors through :func:`error_response`."""
+    """Route HTTP, validation, broken service rules (:class:`~myoreach.services.errors.
+    RuleError`: nothing was written) and unexpected errors through :func:`error_response`."""
     app.add_exception_handler(StarletteHTTPException, _http_exception)
     app.add_exception_handler(RequestValidationError, _validation_error)
+    app.add_exception_handler(RuleError, _rule_error)
     app.add_exception_handler(Exception, _unhandled)
 
 

@@ -113,9 +113,10 @@ def prepare_station(
     from myoreach.live.recorder import ABANDONED_REASON
     from myoreach.live.virtual_model import VIRTUAL_PATIENT_CODE, ensure_virtual_model
     from myoreach.live.virtual_source import load_or_build_grid
+    from myoreach.services.patients import station_patient
     from myoreach.services.sessions import close_abandoned
     from myoreach.signal import PreprocessConfig
-    from myoreach.storage import Patient, make_engine, make_session_factory, upgrade_database
+    from myoreach.storage import make_engine, make_session_factory, upgrade_database
 
     settings = LiveSettings(data_dir=data_dir, database_url=database_url)
     upgrade_database(database_url)
@@ -127,13 +128,8 @@ def prepare_station(
                 closed = close_abandoned(db, reason=ABANDONED_REASON)
             if closed:
                 say(f"closed {len(closed)} session(s) left running: {closed} (interrupted)")
-        with factory.begin() as db:
-            patient = db.scalars(select(Patient).filter_by(code=VIRTUAL_PATIENT_CODE)).first()
-            if patient is None:
-                patient = Patient(code=VIRTUAL_PATIENT_CODE, notes="the virtual patient")
-                db.add(patient)
-                db.flush()
-            patient_id = int(patient.id)
+        with factory() as db:
+            patient_id = station_patient(db, VIRTUAL_PATIENT_CODE, "the virtual patient").id
         say("virtual patient: activation grid")
         grid = load_or_build_grid(grid_cache(settings))
         say("virtual patient: registered model (trained once if missing)")

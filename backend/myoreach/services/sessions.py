@@ -18,7 +18,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from typing import Any, Final, Literal
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -27,6 +27,7 @@ from sqlalchemy.orm import Session
 
 from myoreach.metrics import compute_metrics
 from myoreach.services.audit import record_audit
+from myoreach.services.errors import RuleError
 from myoreach.storage import (
     SESSION_MODES,
     Patient,
@@ -70,20 +71,9 @@ EXTRA_VALUES: Final[tuple[str, ...]] = (
     "n_samples",
 )
 
-ErrorKind = Literal["invalid", "not_found", "conflict"]
-
-
-class SessionRuleError(ValueError):
-    """A request that breaks a rule; nothing was written.
-
-    Attributes:
-        kind: ``invalid`` (bad input), ``not_found`` (no such row) or ``conflict`` (not
-            allowed in the session's state).
-    """
-
-    def __init__(self, kind: ErrorKind, message: str) -> None:
-        super().__init__(message)
-        self.kind: ErrorKind = kind
+class SessionRuleError(RuleError):
+    """A session or pass request that breaks a rule; nothing was written (``kind`` as in
+    :class:`~myoreach.services.errors.RuleError`)."""
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Response
 from sqlalchemy import select
-from sqlalchemy.exc import IntegrityError
 
 from myoreach.api.deps import AdminPrincipal, DbSession, ReadPrincipal, WritePrincipal
 from myoreach.api.errors import AUTH_ERRORS, ErrorBody
@@ -32,9 +31,9 @@ from myoreach.api.schemas.patients import (
 )
 from myoreach.api.schemas.progress import ProgressOut
 from myoreach.api.schemas.sessions import SessionOut
-from myoreach.services.audit import record_audit
+from myoreach.services import patients
 from myoreach.services.care_teams import CareTeamError, assign, team, unassign, visible_patients
-from myoreach.storage import Calibration, ClinicalScore, Patient, TrainingSession
+from myoreach.storage import Calibration, Patient, TrainingSession
 
 router = APIRouter(prefix="/patients", tags=["patients"], responses=AUTH_ERRORS)
 
@@ -45,17 +44,14 @@ router = APIRouter(prefix="/patients", tags=["patients"], responses=AUTH_ERRORS)
 def create_patient(body: PatientCreate, db: DbSession, who: WritePrincipal) -> PatientOut:
     """Register a patient under a pseudonymous code, with optional clinical scores; the
     creator joins its care team."""
-    patient = Patient(**body.model_dump(exclude={"scores"}))
-    patient.scores = [ClinicalScore(**s.model_dump()) for s in body.scores]
-    db.add(patient)
-    try:
-        db.flush()  # the id, for its first care team member: the creator
-        assign(db, patient.id, who.user_id, who.username, commit=False)
-        db.commit()
-    except IntegrityError:
-        db.rollback()
-        raise HTTPException(409, "a patient with this code already exists") from None
-    record_audit(db, who.username, "patient_create", f"patient/{patient.id}")
+    patient = patients.create_patient(
+        db,
+        body.code,
+        patients.PatientFields(**body.model_dump(exclude={"code", "scores"})),
+        actor=who.username,
+        creator_id=who.user_id,
+        scores=[patients.ScoreFields(**s.model_dump()) for s in body.scores],
+    )
     return PatientOut.model_validate(patient)
 
 
@@ -85,25 +81,19 @@ def update_patient(
 ) -> PatientOut:
     """Change the given fields of a patient (the code never changes)."""
     patient = patient_or_404(db, patient_id, who)
-    changed = body.model_dump(exclude_unset=True)
-    for key, value in changed.items():
-        if value is None and key in ("sex", "affected_side", "diagnosis", "notes"):
-            raise HTTPException(422, f"{key} cannot be null")
-        setattr(patient, key, value)
-    db.commit()
-    record_audit(
-        db, who.username, "patient_update", f"patient/{patient.id}", {"fields": sorted(changed)}
+    changed = patients.update_patient(
+        db, patient.id, body.model_dump(exclude_unset=True), actor=who.username
     )
-    return PatientOut.model_validate(patient)
+    return PatientOut.model_validate(changed)
 
 
 @router.post("/{patient_id}/scores", status_code=201)
 def add_score(patient_id: PatientId, body: ScoreIn, db: DbSession, who: WritePrincipal) -> ScoreOut:
     """Add a clinical score (e.g. FMA-UE) with its date."""
     patient = patient_or_404(db, patient_id, who)
-    score = ClinicalScore(patient_id=patient.id, **body.model_dump())
-    db.add(score)
-    db.commit()
+    score = patients.add_score(
+        db, patient.id, patients.ScoreFields(**body.model_dump()), actor=who.username
+    )
     return ScoreOut.model_validate(score)
 
 

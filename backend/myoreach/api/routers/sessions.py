@@ -58,13 +58,6 @@ _log = logging.getLogger("myoreach.api")
 _CONFLICT: dict[int | str, dict[str, Any]] = {
     409: {"model": ErrorBody, "description": "Not allowed in the session's state"}
 }
-_HTTP_STATUS = {"invalid": 422, "not_found": 404, "conflict": 409}
-
-
-def _http(exc: SessionRuleError) -> HTTPException:
-    return HTTPException(_HTTP_STATUS[exc.kind], str(exc))
-
-
 def _fresh(db: DbSession, session_id: int, who: Principal | None) -> SessionOut:
     """The session as stored now (the station's session service writes it too)."""
     db.expire_all()
@@ -75,14 +68,11 @@ def _fresh(db: DbSession, session_id: int, who: Principal | None) -> SessionOut:
 def create_session(body: SessionCreate, db: DbSession, who: WritePrincipal) -> SessionOut:
     """Plan a session (status ``planned``) for a patient: mode, path and number of passes."""
     patient_or_404(db, body.patient_id, who)  # one's care team's patients only
-    try:
-        s = services.plan_session(
-            db, patient_id=body.patient_id, clinician_id=who.user_id, mode=body.mode,
-            path=body.path, passes=body.passes, station={"options": body.options},
-            actor=who.username,
-        )  # fmt: skip
-    except SessionRuleError as exc:
-        raise _http(exc) from None
+    s = services.plan_session(
+        db, patient_id=body.patient_id, clinician_id=who.user_id, mode=body.mode,
+        path=body.path, passes=body.passes, station={"options": body.options},
+        actor=who.username,
+    )  # fmt: skip
     return SessionOut.model_validate(s)
 
 
@@ -100,10 +90,7 @@ def start_session(
     when no station takes it (the session stays ``planned``; the attempt is kept as a session
     event)."""
     session_or_404(db, session_id, who)
-    try:
-        s = services.check_startable(db, session_id)
-    except SessionRuleError as exc:
-        raise _http(exc) from None
+    s = services.check_startable(db, session_id)
     services.add_event(db, s.id, "start_requested", {"by": who.username})
     command = StartCommand(
         session_id=s.id, patient_id=s.patient_id, mode=s.mode, path=s.path,

@@ -8,6 +8,7 @@ from typing import Annotated, Literal
 from pydantic import Field
 
 from myoreach.api.schemas.common import InModel, OutModel, UtcDatetime
+from myoreach.services.patients import CODE_PATTERN, LIMITS
 
 Sex = Literal["female", "male", "other", "unknown"]
 Side = Literal["left", "right", "both", "none"]
@@ -16,8 +17,8 @@ Side = Literal["left", "right", "both", "none"]
 class ScoreIn(InModel):
     """A clinical score, e.g. Fugl-Meyer upper extremity: instrument "FMA-UE", 0..66."""
 
-    instrument: str = Field(min_length=1, max_length=64, examples=["FMA-UE"])
-    value: float = Field(ge=-1e6, le=1e6, allow_inf_nan=False)
+    instrument: str = Field(min_length=1, max_length=LIMITS.max_instrument, examples=["FMA-UE"])
+    value: float = Field(ge=-LIMITS.max_score, le=LIMITS.max_score, allow_inf_nan=False)
     date: dt.date
 
 
@@ -33,32 +34,40 @@ class ScoreOut(OutModel):
 class PatientBase(InModel):
     """Fields shared by creation and update. Age [years], height [cm], weight [kg]."""
 
-    age: int | None = Field(default=None, ge=0, le=150)
+    age: int | None = Field(default=None, ge=LIMITS.age[0], le=LIMITS.age[1])
     sex: Sex = "unknown"
-    height_cm: float | None = Field(default=None, gt=0, le=300, allow_inf_nan=False)
-    weight_kg: float | None = Field(default=None, gt=0, le=500, allow_inf_nan=False)
+    height_cm: float | None = Field(
+        default=None, gt=0, le=LIMITS.max_height_cm, allow_inf_nan=False
+    )
+    weight_kg: float | None = Field(
+        default=None, gt=0, le=LIMITS.max_weight_kg, allow_inf_nan=False
+    )
     affected_side: Side = "none"
-    diagnosis: str = Field(default="", max_length=255)
-    notes: str = Field(default="", max_length=10_000)
+    diagnosis: str = Field(default="", max_length=LIMITS.max_diagnosis)
+    notes: str = Field(default="", max_length=LIMITS.max_notes)
 
 
 class PatientCreate(PatientBase):
     """A new patient: a pseudonymous code (letters, digits, ``-``, ``_``), never a name."""
 
-    code: str = Field(pattern=r"^[A-Za-z0-9_-]{1,64}$", examples=["P001"])
+    code: str = Field(pattern=CODE_PATTERN, examples=["P001"])
     scores: list[ScoreIn] = Field(default_factory=list, max_length=100)
 
 
 class PatientUpdate(InModel):
     """Partial update: only the given fields change."""
 
-    age: int | None = Field(default=None, ge=0, le=150)
+    age: int | None = Field(default=None, ge=LIMITS.age[0], le=LIMITS.age[1])
     sex: Sex | None = None
-    height_cm: float | None = Field(default=None, gt=0, le=300, allow_inf_nan=False)
-    weight_kg: float | None = Field(default=None, gt=0, le=500, allow_inf_nan=False)
+    height_cm: float | None = Field(
+        default=None, gt=0, le=LIMITS.max_height_cm, allow_inf_nan=False
+    )
+    weight_kg: float | None = Field(
+        default=None, gt=0, le=LIMITS.max_weight_kg, allow_inf_nan=False
+    )
     affected_side: Side | None = None
-    diagnosis: str | None = Field(default=None, max_length=255)
-    notes: str | None = Field(default=None, max_length=10_000)
+    diagnosis: str | None = Field(default=None, max_length=LIMITS.max_diagnosis)
+    notes: str | None = Field(default=None, max_length=LIMITS.max_notes)
 
 
 class PatientOut(OutModel):

@@ -1,0 +1,274 @@
+"""Patients and their clinical scores: the one set of rules the API, the dashboard, the CLI
+and the station follow.
+
+A patient is known only by a pseudonymous code (:data:`CODE_PATTERN`: letters, digits,
+``-`` and ``_``, so a name with a space or an accent cannot be typed in by mistake). The
+code never changes. Demographics follow the paper's Table 2 with the limits of
+:data:`LIMITS`; sex and affected side are one of :data:`~myoreach.storage.people.SEXES` and
+:data:`~myoreach.storage.people.SIDES`.
+
+Every function takes an open SQLAlchemy session, validates its whole input first (bad input
+raises :class:`PatientRuleError` and writes nothing), commits its own change and writes one
+audit entry (ids only, never patient data).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
+from datetime import date
+from typing import Any, Final
+
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from myoreach.services.audit import record_audit
+from myoreach.services.care_teams import assign
+from myoreach.services.errors import RuleError
+from myoreach.storage.people import SEXES, SIDES, ClinicalScore, Patient
+
+#: A patient code: 1 to 64 letters, digits, ``-`` or ``_`` (pseudonymous, never a name).
+CODE_PATTERN: Final[str] = r"^[A-Za-z0-9_-]{1,64}$"
+_CODE = re.compile(CODE_PATTERN)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The accepted ranges: age [years], height [cm], weight [kg], text lengths [characters],
+    a clinical score's magnitude."""
+
+    age: tuple[int, int] = (0, 150)
+    max_height_cm: float = 300.0
+    max_weight_kg: float = 500.0
+    max_diagnosis: int = 255
+    max_notes: int = 10_000
+    max_instrument: int = 64
+    max_score: float = 1e6
+
+
+#: The one set of limits (the API's schemas quote them; the database checks a subset).
+LIMITS: Final[Limits] = Limits()
+
+
+class PatientRuleError(RuleError):
+    """A patient or score request that breaks a rule; nothing was written."""
+
+
+@dataclass(frozen=True)
+class PatientFields:
+    """A patient's editable fields. Age [years], height [cm], weight [kg]; ``None``: unknown."""
+
+    age: int | None = None
+    sex: str = "unknown"
+    height_cm: float | None = None
+    weight_kg: float | None = None
+    affected_side: str = "none"
+    diagnosis: str = ""
+    notes: str = ""
+
+
+@dataclass(frozen=True)
+class ScoreFields:
+    """A clinical score: instrument (e.g. ``FMA-UE``), value, date of the assessment."""
+
+    instrument: str
+    value: float
+    date: date
+
+
+_FIELD_NAMES: Final[frozenset[str]] = frozenset(f.name for f in fields(PatientFields))
+
+
+def check_code(code: str) -> str:
+    """The code, stripped of surrounding blanks.
+
+    Raises:
+        PatientRuleError: ``invalid`` unless it matches :data:`CODE_PATTERN`.
+    """
+    stripped = code.strip() if isinstance(code, str) else ""
+    if not _CODE.fullmatch(stripped):
+        raise PatientRuleError(
+            "invalid",
+            "patient code must be 1 to 64 letters, digits, '-' or '_' "
+            "(a pseudonymous code such as P001, never a name)",
+        )
+    return stripped
+
+
+def _positive(name: str, value: float | None, most: float, unit: str) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise PatientRuleError("invalid", f"{name} must be a number of {unit}")
+    if not (math.isfinite(value) and 0 < value <= most):
+        raise PatientRuleError("invalid", f"{name} must be above 0 and at most {most:g} {unit}")
+    return float(value)
+
+
+def _text(name: str, value: str, most: int) -> str:
+    if not isinstance(value, str):
+        raise PatientRuleError("invalid", f"{name} must be text")
+    stripped = value.strip()
+    if len(stripped) > most:
+        raise PatientRuleError("invalid", f"{name} must be at most {most} characters")
+    return stripped
+
+
+def check_fields(f: PatientFields) -> PatientFields:
+    """The fields with text stripped and numbers as floats.
+
+    Raises:
+        PatientRuleError: ``invalid``, naming the first field out of its range.
+    """
+    low, high = LIMITS.age
+    if f.age is not None and (
+        isinstance(f.age, bool) or not isinstance(f.age, int) or not low <= f.age <= high
+    ):
+        raise PatientRuleError("invalid", f"age must be a whole number of years, {low} to {high}")
+    if f.sex not in SEXES:
+        raise PatientRuleError("invalid", f"sex must be one of {', '.join(SEXES)}")
+    if f.affected_side not in SIDES:
+        raise PatientRuleError("invalid", f"affected side must be one of {', '.join(SIDES)}")
+    return replace(
+        f,
+        height_cm=_positive("height", f.height_cm, LIMITS.max_height_cm, "cm"),
+        weight_kg=_positive("weight", f.weight_kg, LIMITS.max_weight_kg, "kg"),
+        diagnosis=_text("diagnosis", f.diagnosis, LIMITS.max_diagnosis),
+        notes=_text("notes", f.notes, LIMITS.max_notes),
+    )
+
+
+def check_score(s: ScoreFields) -> ScoreFields:
+    """The score with its instrument stripped.
+
+    Raises:
+        PatientRuleError: ``invalid``: empty or over-long instrument, a value that is not a
+            finite number within ±:attr:`Limits.max_score`, or a date that is not a date.
+    """
+    instrument = _text("instrument", s.instrument, LIMITS.max_instrument)
+    if not instrument:
+        raise PatientRuleError("invalid", "instrument must not be empty (e.g. FMA-UE)")
+    v = s.value
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise PatientRuleError("invalid", "score value must be a finite number")
+    if abs(v) > LIMITS.max_score:
+        raise PatientRuleError("invalid", f"score value must be within ±{LIMITS.max_score:g}")
+    if not isinstance(s.date, date):
+        raise PatientRuleError("invalid", "score date must be a date")
+    return ScoreFields(instrument=instrument, value=float(v), date=s.date)
+
+
+def patient_or_error(db: Session, patient_id: int) -> Patient:
+    """The patient row.
+
+    Raises:
+        PatientRuleError: ``not_found``.
+    """
+    patient = db.get(Patient, patient_id)
+    if patient is None:
+        raise PatientRuleError("not_found", f"no patient with id {patient_id}")
+    return patient
+
+
+def create_patient(
+    db: Session,
+    code: str,
+    f: PatientFields | None = None,
+    *,
+    actor: str,
+    creator_id: int | None = None,
+    scores: Sequence[ScoreFields] = (),
+) -> Patient:
+    """Register a patient, with optional clinical scores, audited as ``actor``; the account
+    ``creator_id`` (if given) joins the patient's care team.
+
+    Raises:
+        PatientRuleError: ``invalid`` (code, a field or a score), ``conflict`` (code taken).
+    """
+    code = check_code(code)
+    v = check_fields(f or PatientFields())
+    checked = [check_score(s) for s in scores]
+    patient = Patient(code=code, **{name: getattr(v, name) for name in _FIELD_NAMES})
+    patient.scores = [
+        ClinicalScore(instrument=s.instrument, value=s.value, date=s.date) for s in checked
+    ]
+    db.add(patient)
+    try:
+        db.flush()  # the id, for its first care team member
+        if creator_id is not None:
+            assign(db, patient.id, creator_id, actor, commit=False)
+        db.commit()
+    except IntegrityError:
+        db.rollback()
+        raise PatientRuleError("conflict", "a patient with this code already exists") from None
+    record_audit(db, actor[:64], "patient_create", f"patient/{patient.id}")
+    return patient
+
+
+def update_patient(
+    db: Session, patient_id: int, changes: Mapping[str, Any], *, actor: str
+) -> Patient:
+    """Change the given fields of a patient (the code never changes), audited with the names
+    of the changed fields. ``None`` clears age, height or weight; text and choices cannot be
+    ``None``.
+
+    Raises:
+        PatientRuleError: ``not_found``; ``invalid`` (an unknown field, ``code``, a value out
+            of range).
+    """
+    unknown = sorted(set(changes) - _FIELD_NAMES)
+    if unknown:
+        raise PatientRuleError("invalid", f"cannot change {', '.join(unknown)} of a patient")
+    for key in ("sex", "affected_side", "diagnosis", "notes"):
+        if key in changes and changes[key] is None:
+            raise PatientRuleError("invalid", f"{key} cannot be empty (null)")
+    patient = patient_or_error(db, patient_id)
+    current = PatientFields(**{name: getattr(patient, name) for name in _FIELD_NAMES})
+    v = check_fields(replace(current, **dict(changes)))
+    for key in changes:
+        setattr(patient, key, getattr(v, key))
+    db.commit()
+    record_audit(
+        db, actor[:64], "patient_update", f"patient/{patient.id}", {"fields": sorted(changes)}
+    )
+    return patient
+
+
+def add_score(db: Session, patient_id: int, s: ScoreFields, *, actor: str) -> ClinicalScore:
+    """Record a clinical score of a patient, audited as ``actor``.
+
+    Raises:
+        PatientRuleError: ``not_found``, ``invalid``.
+    """
+    v = check_score(s)
+    patient = patient_or_error(db, patient_id)
+    score = ClinicalScore(
+        patient_id=patient.id, instrument=v.instrument, value=v.value, date=v.date
+    )
+    db.add(score)
+    db.commit()
+    record_audit(db, actor[:64], "score_add", f"patient/{patient.id}", {"instrument": v.instrument})
+    return score
+
+
+def station_patient(db: Session, code: str, notes: str) -> Patient:
+    """The station's own patient of ``code`` (the virtual patient), registered the first time
+    (audited as ``station``, on no care team: admins see it).
+
+    Raises:
+        PatientRuleError: ``invalid`` code.
+    """
+    code = check_code(code)
+    found = db.scalars(select(Patient).filter_by(code=code)).first()
+    if found is not None:
+        return found
+    try:
+        return create_patient(db, code, PatientFields(notes=notes), actor="station")
+    except PatientRuleError as exc:
+        if exc.kind != "conflict":
+            raise
+        # Another process registered it between the look-up and the insert.
+        return db.scalars(select(Patient).filter_by(code=code)).one()
