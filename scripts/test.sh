@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Quick start, command 2: set up .venv and run the whole check: ruff, mypy, the test suite.
+# Quick start, command 2: set up .venv and run the whole check: ruff, mypy, the import
+# layers, the test suite.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$root/scripts/bootstrap.sh"
@@ -10,5 +11,7 @@ echo "[test] ruff"
 .venv/bin/ruff check .
 echo "[test] mypy"
 .venv/bin/mypy
+echo "[test] import layers (lint-imports, contracts in pyproject.toml)"
+.venv/bin/lint-imports --no-cache
 echo "[test] pytest"
 .venv/bin/pytest "$@"

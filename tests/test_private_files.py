@@ -56,7 +56,7 @@ def test_a_loose_data_directory_is_made_private_and_new_files_start_private(
 def test_a_short_jwt_secret_is_refused_and_the_first_admin_file_is_0600(tmp_path: Path) -> None:
     from myoreach.api import ApiSettings
     from myoreach.api.accounts import FIRST_ADMIN_PASSWORD_FILE, ensure_first_admin
-    from myoreach.api.settings import JWT_SECRET_FILE, resolve_jwt_secret
+    from myoreach.services.access_settings import JWT_SECRET_FILE, resolve_jwt_secret
     from myoreach.storage import make_engine, make_session_factory, upgrade_database
 
     for short in ("x", "y" * 31):

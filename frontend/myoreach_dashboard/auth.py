@@ -17,8 +17,7 @@ from dataclasses import dataclass
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from myoreach.api.accounts import passwords_for
-from myoreach.api.settings import ApiSettings
+from myoreach.services.access_settings import AccessSettings
 from myoreach.services.accounts import (
     Account,
     AccountError,
@@ -67,12 +66,12 @@ class ClinicianAuthenticator:
     def __init__(
         self,
         session_factory: sessionmaker[Session],
-        settings: ApiSettings,
+        settings: AccessSettings,
         gate: LoginGate | None = None,
     ) -> None:
         self._factory = session_factory
         self.gate = gate or LoginGate(
-            session_factory, passwords_for(settings), settings.login_policy()
+            session_factory, settings.passwords(), settings.login_policy()
         )
 
     def authenticate(

@@ -30,9 +30,9 @@ from myoreach.live.patient_models import MvcScaledModel
 from myoreach.patient import ActivationGrid
 from myoreach.patient.protocol import REGION_HAND_XY
 from myoreach.recording import Recording
+from myoreach.services.calibrations import StoredCalibration
 from myoreach.signal import DEFAULT_WINDOW_INCREMENT, PreprocessConfig
 from myoreach.signal.errors import SignalError
-from myoreach_dashboard.calibration_store import StoredCalibration
 from myoreach_dashboard.emg_quality import ChannelQuality, check_quality
 from myoreach_dashboard.patient_emg import PatientEmg
 from myoreach_dashboard.protocol_cues import PROTOCOL_DURATION, Cue, check_protocol, cue_at

@@ -12,7 +12,7 @@ synthetic protocol); a skipped muscle's channel is estimated from the other tria
 co-contraction), and flagged so.
 
 :class:`MvcCalibration` keeps the wizard's progress through the muscles: record, skip, redo;
-nothing is stored until :mod:`myoreach_dashboard.calibration_store` saves the finished set.
+nothing is stored until :mod:`myoreach.services.calibrations` saves the finished set.
 """
 
 from __future__ import annotations

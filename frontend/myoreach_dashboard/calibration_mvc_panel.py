@@ -5,7 +5,7 @@ The clinician starts the step, then records the muscles in the order of
 manoeuvre, counts down ``get ready`` / ``contract`` / ``relax``, the live quality check runs
 on the trial's last 0.5 s), may skip the current muscle or pick one to redo. When every
 muscle is recorded or skipped, the per-channel MVC is computed and stored
-(:func:`~myoreach_dashboard.calibration_store.save_mvc_calibration`) and shown per muscle.
+(:func:`~myoreach.services.calibrations.save_mvc_calibration`) and shown per muscle.
 Stopping midway stores nothing.
 
 In-process, the trial is the virtual patient's (:class:`~myoreach_dashboard.calibration_mvc.
@@ -26,17 +26,17 @@ from sqlalchemy.orm import Session, sessionmaker
 from myoreach.channels import CHANNEL_NAMES
 from myoreach.patient import ActivationGrid
 from myoreach.patient.protocol import ProtocolSynthesizer
+from myoreach.services.calibrations import (
+    CalibrationStoreError,
+    StoredCalibration,
+    latest_mvc,
+    save_mvc_calibration,
+)
 from myoreach_dashboard.calibration_mvc import (
     MVC_MANOEUVRES,
     MvcCalibration,
     MvcTrial,
     MvcTrialRun,
-)
-from myoreach_dashboard.calibration_store import (
-    CalibrationStoreError,
-    StoredCalibration,
-    latest_mvc,
-    save_mvc_calibration,
 )
 from myoreach_dashboard.emg_quality import quality_summary
 from myoreach_dashboard.relay_emg import RelayEmgRecorder
@@ -276,8 +276,9 @@ class MvcPanel:
         assert self._pid is not None
         try:
             self.stored = save_mvc_calibration(
-                self._factory, self._pid, cal.trials, cal.result(), self._dir
-            )
+                self._factory, self._pid, cal.trials, cal.result(), self._dir,
+                actor=self._reader or "dashboard",
+            )  # fmt: skip
         except (CalibrationStoreError, ValueError) as e:
             return f"**Not saved:** {e}"
         return f"Saved MVC calibration #{self.stored.id} ({len(self.stored.files)} trials)."

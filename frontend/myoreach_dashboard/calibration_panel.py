@@ -29,6 +29,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from myoreach.patient import ActivationGrid
 from myoreach.patient.protocol import FORCE_LEVELS, PHASE_DURATION, REGION_NAMES
 from myoreach.recording import Recording
+from myoreach.services.calibrations import StoredCalibration, latest_mvc
 from myoreach.tasks import DIRECTION_NAMES
 from myoreach_dashboard.calibration import (
     QUALITY_WINDOW,
@@ -40,7 +41,6 @@ from myoreach_dashboard.calibration import (
 from myoreach_dashboard.calibration_mvc import percent_mvc, percent_mvc_line
 from myoreach_dashboard.calibration_mvc_panel import MvcPanel
 from myoreach_dashboard.calibration_relay import RelayProtocolRun
-from myoreach_dashboard.calibration_store import StoredCalibration, latest_mvc
 from myoreach_dashboard.emg_quality import quality_summary
 from myoreach_dashboard.records import PatientRecords, RecordError
 from myoreach_dashboard.relay_emg import RelayEmgRecorder

@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import viser
 
-from myoreach.api.schemas.progress import ProgressOut
+from myoreach.services.progress import ProgressOut
 from myoreach.storage.people import SEXES, SIDES
 from myoreach_dashboard.formatting import patient_page, patients_table
 from myoreach_dashboard.progress_chart import progress_figure

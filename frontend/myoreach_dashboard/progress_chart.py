@@ -1,6 +1,6 @@
 """Progress over time: a plotly chart of each metric per (path, mode) across sessions.
 
-The numbers are the API's (:func:`myoreach.api.progress.patient_progress`: session means of
+The numbers are the API's (:func:`myoreach.services.progress.patient_progress`: session means of
 the trial metrics, least-squares trend per day). The trend is drawn as the least-squares line,
 which passes through the mean point with the API's slope.
 """
@@ -14,8 +14,7 @@ import plotly.graph_objects as go
 from plotly.colors import qualitative
 from plotly.subplots import make_subplots
 
-from myoreach.api.progress import PROGRESS_METRICS
-from myoreach.api.schemas.progress import ProgressOut, ProgressSeries
+from myoreach.services.progress import PROGRESS_METRICS, ProgressOut, ProgressSeries
 
 _DAY_S = 86_400.0
 

@@ -18,16 +18,15 @@ from sqlalchemy import func, insert, or_, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, selectinload, sessionmaker
 
-from myoreach.api.export.csv_export import iter_session_csv
-from myoreach.api.export.edf_export import ExportError, edf_temp_file, write_session_edf
-from myoreach.api.export.json_export import iter_session_json
-from myoreach.api.progress import patient_progress
-from myoreach.api.schemas.progress import ProgressOut
 from myoreach.recording import Recording, save_recording
 from myoreach.services import patients, sessions
 from myoreach.services.audit import record_audit
 from myoreach.services.care_teams import may_see, visible_patients
+from myoreach.services.export.csv_export import iter_session_csv
+from myoreach.services.export.edf_export import ExportError, edf_temp_file, write_session_edf
+from myoreach.services.export.json_export import iter_session_json
 from myoreach.services.patients import PatientFields, PatientRuleError, ScoreFields
+from myoreach.services.progress import ProgressOut, patient_progress
 from myoreach.services.sessions import SessionRuleError
 from myoreach.storage.assets import RecordingRow
 from myoreach.storage.emg_chunks import EmgChunkError, make_emg_chunk

@@ -6,13 +6,14 @@ from typing import Literal
 
 from pydantic import Field
 
-from myoreach.api.settings import ApiSettings
+from myoreach.services.access_settings import AccessSettings
 
 
-class DashboardSettings(ApiSettings):
+class DashboardSettings(AccessSettings):
     """Settings of ``myoreach dashboard``.
 
-    It extends the API settings, so log-in uses the same password cost and throttling.
+    It extends the access settings (:class:`~myoreach.services.access_settings.
+    AccessSettings`), so log-in uses the API's password cost, throttling and Host check.
 
     Attributes:
         dashboard_host: Interface the clinician and patient screens bind to.

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 
-from myoreach.api.accounts import FIRST_ADMIN_PASSWORD_FILE, ensure_first_admin, passwords_for
+from myoreach.api.accounts import FIRST_ADMIN_PASSWORD_FILE, ensure_first_admin
 from myoreach.api.settings import ApiSettings
 from myoreach.services.accounts import AccountError, create_account
 from myoreach.storage import AuditEntry, User, make_engine, make_session_factory, upgrade_database
@@ -37,7 +37,7 @@ def test_first_admin_created_once_with_private_password_file(settings: ApiSettin
         assert stat.S_IMODE(path.stat().st_mode) == 0o600
         admin = db.scalar(select(User).where(User.username == "admin"))
         assert admin is not None and admin.role == "admin"
-        assert passwords_for(settings).verify(admin.password_hash, password)
+        assert settings.passwords().verify(admin.password_hash, password)
         assert password not in admin.password_hash
         # Second start: accounts exist, nothing changes.
         assert ensure_first_admin(db, settings) is None
@@ -52,7 +52,7 @@ def test_first_admin_created_once_with_private_password_file(settings: ApiSettin
 def test_no_first_admin_when_a_clinician_exists(settings: ApiSettings):
     engine = make_engine(settings.database_url)
     with make_session_factory(engine)() as db:
-        create_account(db, passwords_for(settings), "dr_ada", "clinician", "x" * 12, "test")
+        create_account(db, settings.passwords(), "dr_ada", "clinician", "x" * 12, "test")
         assert ensure_first_admin(db, settings) is None
         assert not (settings.data_dir / FIRST_ADMIN_PASSWORD_FILE).exists()
     engine.dispose()
@@ -73,7 +73,7 @@ def test_invalid_accounts_are_refused_and_nothing_written(
     engine = make_engine(settings.database_url)
     with make_session_factory(engine)() as db:
         with pytest.raises(AccountError, match=message):
-            create_account(db, passwords_for(settings), username, role, password, "test")
+            create_account(db, settings.passwords(), username, role, password, "test")
         assert db.scalars(select(User)).all() == []
         assert db.scalars(select(AuditEntry)).all() == []
     engine.dispose()
@@ -82,7 +82,7 @@ def test_invalid_accounts_are_refused_and_nothing_written(
 def test_duplicate_username_refused(settings: ApiSettings):
     engine = make_engine(settings.database_url)
     with make_session_factory(engine)() as db:
-        pw = passwords_for(settings)
+        pw = settings.passwords()
         create_account(db, pw, "dr_ada", "clinician", "x" * 12, "test")
         with pytest.raises(AccountError, match="already exists"):
             create_account(db, pw, "dr_ada", "admin", "y" * 12, "test")

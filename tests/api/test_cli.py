@@ -10,8 +10,9 @@ import pytest
 from sqlalchemy import select
 from typer.testing import CliRunner
 
-from myoreach.api import ApiSettings, resolve_jwt_secret
+from myoreach.api import ApiSettings
 from myoreach.cli.main import app
+from myoreach.services.access_settings import resolve_jwt_secret
 from myoreach.services.passwords import verify_password
 from myoreach.storage import User, make_engine, make_session_factory
 

@@ -14,8 +14,13 @@ import pyedflib
 import pytest
 from sqlalchemy import insert
 
-from myoreach.api.export import edf_label, iter_session_csv, iter_session_json, write_session_edf
 from myoreach.channels import CHANNEL_NAMES
+from myoreach.services.export import (
+    edf_label,
+    iter_session_csv,
+    iter_session_json,
+    write_session_edf,
+)
 from myoreach.storage import (
     IntentRow,
     Patient,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import pytest
 
-from myoreach.api.accounts import passwords_for
 from myoreach.services.accounts import update_account
 from myoreach.services.login import LoginGate, LoginRefused
 from myoreach.services.passwords import hash_password
@@ -36,7 +35,7 @@ def clock() -> FakeClock:
 
 @pytest.fixture
 def auth(session_factory, settings, clock) -> tuple[ClinicianAuthenticator, LoginGate]:
-    gate = LoginGate(session_factory, passwords_for(settings), settings.login_policy(), clock)
+    gate = LoginGate(session_factory, settings.passwords(), settings.login_policy(), clock)
     return ClinicianAuthenticator(session_factory, settings, gate=gate), gate
 
 

@@ -12,6 +12,12 @@ from sqlalchemy import select, text
 from myoreach.channels import CHANNEL_NAMES, EMG_FS
 from myoreach.patient.protocol import ProtocolSynthesizer
 from myoreach.recording import load_recording
+from myoreach.services.calibrations import (
+    CalibrationError,
+    CalibrationStoreError,
+    latest_mvc,
+    save_mvc_calibration,
+)
 from myoreach.storage import AuditEntry, Calibration, RecordingRow
 from myoreach_dashboard.calibration_mvc import (
     MVC_MANOEUVRES,
@@ -25,11 +31,6 @@ from myoreach_dashboard.calibration_mvc import (
     one_mvc_trial,
     percent_mvc,
     percent_mvc_line,
-)
-from myoreach_dashboard.calibration_store import (
-    CalibrationStoreError,
-    latest_mvc,
-    save_mvc_calibration,
 )
 from myoreach_dashboard.records import PatientInput, PatientRecords
 
@@ -210,9 +211,9 @@ def test_store_writes_trials_and_calibration(trials, session_factory, patient, t
 
 def test_store_failure_leaves_nothing(trials, session_factory, patient, tmp_path) -> None:
     res = compute_mvc(trials, 50.0)
-    with pytest.raises(CalibrationStoreError, match="no patient"):
+    with pytest.raises(CalibrationError, match="no patient"):
         save_mvc_calibration(session_factory, 999, trials, res, tmp_path)
-    with pytest.raises(CalibrationStoreError, match="no MVC trial"):
+    with pytest.raises(CalibrationError, match="no MVC trial"):
         save_mvc_calibration(session_factory, patient, {}, res, tmp_path)
     # the database refuses the calibration row after the files were written
     with session_factory() as db:

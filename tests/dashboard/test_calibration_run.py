@@ -212,7 +212,7 @@ def test_runner_chain_moves_the_arm_by_the_classified_intent(
 def _calibration(cal_id: int, mvc, estimated: tuple[str, ...] = ()) -> object:
     from datetime import UTC, datetime
 
-    from myoreach_dashboard.calibration_store import StoredCalibration
+    from myoreach.services.calibrations import StoredCalibration
 
     return StoredCalibration(cal_id, np.asarray(mvc, float), (), datetime.now(UTC), estimated)
 

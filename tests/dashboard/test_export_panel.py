@@ -12,8 +12,8 @@ import pyedflib
 import pytest
 from sqlalchemy import select
 
-from myoreach.api.export.edf_export import edf_label
 from myoreach.channels import CHANNEL_NAMES, EMG_FS, N_CHANNELS
+from myoreach.services.export.edf_export import edf_label
 from myoreach.storage import AuditEntry, iter_emg_chunks
 from myoreach_dashboard.app import DashboardApp
 from myoreach_dashboard.emg_recording import SessionEmgRecorder

@@ -7,8 +7,7 @@ from datetime import UTC, datetime, timedelta
 import numpy as np
 import pytest
 
-from myoreach.api.progress import metric_trend
-from myoreach.api.schemas.progress import ProgressOut, ProgressPoint, ProgressSeries
+from myoreach.services.progress import ProgressOut, ProgressPoint, ProgressSeries, metric_trend
 from myoreach_dashboard.formatting import (
     metrics_comparison,
     patients_table,

@@ -6,8 +6,13 @@ from datetime import UTC, datetime, timedelta
 
 import numpy as np
 
-from myoreach.api.progress import PROGRESS_METRICS, metric_trend
-from myoreach.api.schemas.progress import ProgressOut, ProgressPoint, ProgressSeries
+from myoreach.services.progress import (
+    PROGRESS_METRICS,
+    ProgressOut,
+    ProgressPoint,
+    ProgressSeries,
+    metric_trend,
+)
 from myoreach.tasks import PATH_NAMES
 from myoreach_dashboard.progress_chart import progress_figure, trend_label
 from myoreach_dashboard.runner import MODES

@@ -8,7 +8,7 @@ from datetime import date
 import numpy as np
 import pytest
 
-from myoreach.api.export.csv_export import csv_header
+from myoreach.services.export.csv_export import csv_header
 from myoreach.services.sessions import score_pass
 from myoreach.storage import AuditEntry, Patient, RobotSample, TrainingSession
 from myoreach.tasks import get_path

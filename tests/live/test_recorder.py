@@ -131,7 +131,7 @@ def test_passes_in_a_row_with_a_stop_in_pass_2_then_another_session(live_setting
         assert kinds.count("trial_start") == 2 and kinds.count("trial_end") == 2
     # progress and means see completed passes only
     with factory() as db:
-        from myoreach.api.progress import patient_progress
+        from myoreach.services.progress import patient_progress
 
         series = {(s.path, s.mode): s for s in patient_progress(db, 1).series}
         circle = series[("circle", "open-loop")].points
@@ -177,7 +177,7 @@ def test_missing_emg_is_stored_as_a_gap_with_its_exact_samples(live_settings, fa
     export holds zeros for the gap, annotated, so what follows stays on time."""
     import pyedflib
 
-    from myoreach.api.export.edf_export import write_session_edf
+    from myoreach.services.export.edf_export import write_session_edf
 
     sid = plan(factory, passes=1)
 

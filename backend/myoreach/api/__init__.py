@@ -1,7 +1,7 @@
 """The MyoReach REST API (FastAPI): accounts, patients, sessions, progress, exports."""
 
 from myoreach.api.app import API_PREFIX, create_app
-from myoreach.api.settings import ApiSettings, resolve_jwt_secret
+from myoreach.api.settings import ApiSettings
 from myoreach.api.station import NoStation, StartCommand, StationClient, StationUnavailableError
 
 __all__ = [
@@ -12,5 +12,4 @@ __all__ = [
     "StationClient",
     "StationUnavailableError",
     "create_app",
-    "resolve_jwt_secret",
 ]

@@ -1,4 +1,4 @@
-"""The station's first account, and the password hasher of the API's settings.
+"""The station's first account.
 
 Accounts are created and changed in :mod:`myoreach.services.accounts`.
 
@@ -16,23 +16,15 @@ from pathlib import Path
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from myoreach.api.settings import ApiSettings
+from myoreach.services.access_settings import AccessSettings
 from myoreach.services.accounts import create_account
-from myoreach.services.passwords import Passwords
 from myoreach.storage import User
 
 FIRST_ADMIN = "admin"
 FIRST_ADMIN_PASSWORD_FILE = "initial_admin_password"
 
 
-def passwords_for(settings: ApiSettings) -> Passwords:
-    """The password hasher with the cost configured in ``settings``."""
-    return Passwords(
-        settings.argon2_time_cost, settings.argon2_memory_kib, settings.argon2_parallelism
-    )
-
-
-def ensure_first_admin(db: Session, settings: ApiSettings) -> str | None:
+def ensure_first_admin(db: Session, settings: AccessSettings) -> str | None:
     """Create the ``admin`` account if the station has no account at all.
 
     Returns:
@@ -47,5 +39,5 @@ def ensure_first_admin(db: Session, settings: ApiSettings) -> str | None:
     os.fchmod(fd, 0o600)  # a file left by an earlier install keeps no looser mode
     with os.fdopen(fd, "w") as f:
         f.write(password + "\n")
-    create_account(db, passwords_for(settings), FIRST_ADMIN, "admin", password, actor="station")
+    create_account(db, settings.passwords(), FIRST_ADMIN, "admin", password, actor="station")
     return password

@@ -10,7 +10,6 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
-from myoreach.api.accounts import passwords_for
 from myoreach.api.docs_pages import API_POLICY, install_docs
 from myoreach.api.errors import install_error_handlers
 from myoreach.api.middleware import (
@@ -21,8 +20,9 @@ from myoreach.api.middleware import (
 )
 from myoreach.api.routers import audit, auth, health, models, patients, sessions, users
 from myoreach.api.routers import station as station_router
-from myoreach.api.settings import ApiSettings, resolve_jwt_secret
+from myoreach.api.settings import ApiSettings
 from myoreach.api.station import NoStation, StationClient
+from myoreach.services.access_settings import resolve_jwt_secret
 from myoreach.services.login import LoginGate
 from myoreach.storage import make_engine, make_session_factory, upgrade_database
 
@@ -64,7 +64,7 @@ def create_app(settings: ApiSettings, station: StationClient | None = None) -> F
     app.state.settings = settings
     app.state.station = station if station is not None else NoStation()
     app.state.jwt_secret = resolve_jwt_secret(settings)
-    app.state.passwords = passwords_for(settings)
+    app.state.passwords = settings.passwords()
     install_error_handlers(app)
     install_docs(app, "/openapi.json")
 

@@ -242,8 +242,8 @@ def bench_export(
     ] = True,
 ) -> None:
     """Export throughput (samples/s) and peak memory of CSV, JSON and EDF+ for one session."""
-    from myoreach.api.export import edf_temp_file, iter_session_csv, iter_session_json
-    from myoreach.api.export.edf_export import write_session_edf
+    from myoreach.services.export import edf_temp_file, iter_session_csv, iter_session_json
+    from myoreach.services.export.edf_export import write_session_edf
     from myoreach.storage import (
         TrainingSession,
         iter_emg_chunks,

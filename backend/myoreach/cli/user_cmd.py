@@ -8,8 +8,7 @@ account's tokens at once.
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from typing import Annotated, NoReturn, TypeVar
 
 import typer
@@ -17,6 +16,8 @@ from rich.console import Console
 from rich.table import Table
 from sqlalchemy import select
 from sqlalchemy.orm import Session
+
+from myoreach.cli.database import open_database
 
 user_app = typer.Typer(help="Clinician and admin accounts.", no_args_is_help=True)
 _console = Console(stderr=True)
@@ -34,25 +35,6 @@ def _fail(message: str) -> NoReturn:
     raise typer.Exit(code=1)
 
 
-@contextmanager
-def _database(url: str | None) -> Iterator[Session]:
-    from myoreach.api.settings import ApiSettings
-    from myoreach.storage import make_engine, make_session_factory, upgrade_database
-
-    settings = ApiSettings()
-    if url is None:
-        if settings.database_url.startswith("sqlite"):
-            settings.ensure_data_dir()
-        url = settings.database_url
-    upgrade_database(url)
-    engine = make_engine(url)
-    try:
-        with make_session_factory(engine)() as db:
-            yield db
-    finally:
-        engine.dispose()
-
-
 def _password(password_stdin: bool) -> str:
     if not password_stdin:
         _fail("pass --password-stdin and pipe the password in")
@@ -64,7 +46,7 @@ def _on_account(url: str | None, username: str, change: Callable[[Session, int],
     from myoreach.services.accounts import AccountError
     from myoreach.storage import User
 
-    with _database(url) as db:
+    with open_database(url) as db:
         user_id = db.scalar(select(User.id).where(User.username == username))
         if user_id is None:
             _fail(f"no account {username!r}")
@@ -82,14 +64,13 @@ def create(
     url: Url = None,
 ) -> None:
     """Create an account. The password is read from stdin (never from the command line)."""
-    from myoreach.api.accounts import passwords_for
-    from myoreach.api.settings import ApiSettings
+    from myoreach.services.access_settings import AccessSettings
     from myoreach.services.accounts import AccountError, create_account
 
     password = _password(password_stdin)
-    with _database(url) as db:
+    with open_database(url) as db:
         try:
-            create_account(db, passwords_for(ApiSettings()), username, role, password, "cli")
+            create_account(db, AccessSettings().passwords(), username, role, password, "cli")
         except AccountError as exc:
             _fail(str(exc))
     typer.echo(f"created {role} {username}")
@@ -101,7 +82,7 @@ def list_users(url: Url = None) -> None:
     from myoreach.services.accounts import list_accounts
 
     table = Table("id", "username", "role", "active", "created (UTC)")
-    with _database(url) as db:
+    with open_database(url) as db:
         for u in list_accounts(db):
             table.add_row(str(u.id), u.username, u.role, "yes" if u.active else "no",
                           f"{u.created_at:%Y-%m-%d %H:%M}")  # fmt: skip
@@ -144,12 +125,11 @@ def reset_password(
     username: Username, password_stdin: PasswordStdin = False, url: Url = None
 ) -> None:
     """Set a new password (read from stdin); the account's tokens are revoked."""
-    from myoreach.api.accounts import passwords_for
-    from myoreach.api.settings import ApiSettings
+    from myoreach.services.access_settings import AccessSettings
     from myoreach.services.accounts import set_password
 
     password = _password(password_stdin)
-    pw = passwords_for(ApiSettings())
+    pw = AccessSettings().passwords()
     _on_account(
         url, username, lambda db, uid: set_password(db, pw, uid, password, "cli", own=False)
     )

@@ -5,9 +5,13 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException, Response
 from sqlalchemy import select
 
-from myoreach.api.deps import AdminPrincipal, DbSession, ReadPrincipal, WritePrincipal
+from myoreach.api.deps import (
+    AdminPrincipal,
+    DbSession,
+    ReadPrincipal,
+    WritePrincipal,
+)
 from myoreach.api.errors import AUTH_ERRORS, ErrorBody
-from myoreach.api.progress import patient_progress, progress_png
 from myoreach.api.routers._common import (
     Limit,
     Offset,
@@ -29,10 +33,10 @@ from myoreach.api.schemas.patients import (
     ScoreIn,
     ScoreOut,
 )
-from myoreach.api.schemas.progress import ProgressOut
 from myoreach.api.schemas.sessions import SessionOut
-from myoreach.services import patients
+from myoreach.services import calibrations, patients
 from myoreach.services.care_teams import CareTeamError, assign, team, unassign, visible_patients
+from myoreach.services.progress import ProgressOut, patient_progress, progress_png
 from myoreach.storage import Calibration, Patient, TrainingSession
 
 router = APIRouter(prefix="/patients", tags=["patients"], responses=AUTH_ERRORS)
@@ -128,14 +132,10 @@ def add_calibration(
 ) -> CalibrationOut:
     """Store an MVC calibration (one value per channel, same order as the names)."""
     patient = patient_or_404(db, patient_id, who)
-    if len(body.mvc) != len(body.channel_names):
-        raise HTTPException(422, "mvc and channel_names must have the same length")
-    est = body.estimated_channels
-    if not set(est) <= set(body.channel_names) or len(set(est)) != len(est):
-        raise HTTPException(422, f"estimated_channels must be distinct channel names, got {est}")
-    cal = Calibration(patient_id=patient.id, **body.model_dump())
-    db.add(cal)
-    db.commit()
+    values = calibrations.check_calibration(
+        body.mvc, body.channel_names, body.fs, body.estimated_channels
+    )
+    cal = calibrations.add_calibration(db, patient.id, values, actor=who.username)
     return CalibrationOut.model_validate(cal)
 
 

@@ -30,13 +30,6 @@ from myoreach.api.deps import (
     get_session_factory,
 )
 from myoreach.api.errors import AUTH_ERRORS, ErrorBody
-from myoreach.api.export import (
-    ExportError,
-    edf_temp_file,
-    iter_session_csv,
-    iter_session_json,
-    write_session_edf,
-)
 from myoreach.api.routers._common import (
     MAX_ID,
     UNAVAILABLE,
@@ -49,6 +42,13 @@ from myoreach.api.schemas.sessions import SessionCreate, SessionOut, TrialOut
 from myoreach.api.station import StartCommand, StationUnavailableError
 from myoreach.services import sessions as services
 from myoreach.services.audit import record_audit
+from myoreach.services.export import (
+    ExportError,
+    edf_temp_file,
+    iter_session_csv,
+    iter_session_json,
+    write_session_edf,
+)
 from myoreach.services.sessions import ENDED_STATUSES, SessionRuleError
 from myoreach.storage import TrainingSession, Trial
 
@@ -58,6 +58,8 @@ _log = logging.getLogger("myoreach.api")
 _CONFLICT: dict[int | str, dict[str, Any]] = {
     409: {"model": ErrorBody, "description": "Not allowed in the session's state"}
 }
+
+
 def _fresh(db: DbSession, session_id: int, who: Principal | None) -> SessionOut:
     """The session as stored now (the station's session service writes it too)."""
     db.expire_all()

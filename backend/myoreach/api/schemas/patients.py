@@ -8,6 +8,7 @@ from typing import Annotated, Literal
 from pydantic import Field
 
 from myoreach.api.schemas.common import InModel, OutModel, UtcDatetime
+from myoreach.services.calibrations import CHANNEL_PATTERN, MAX_CHANNELS, MAX_FS_HZ, MAX_MVC_V
 from myoreach.services.patients import CODE_PATTERN, LIMITS
 
 Sex = Literal["female", "male", "other", "unknown"]
@@ -87,19 +88,19 @@ class PatientOut(OutModel):
 
 
 #: An MVC reference [V]: finite, positive, at most 10 V (sEMG amplitudes are µV to mV).
-MvcVolts = Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)]
+MvcVolts = Annotated[float, Field(gt=0.0, le=MAX_MVC_V, allow_inf_nan=False)]
 #: A channel (muscle) name.
-ChannelName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_. -]{1,64}$")]
+ChannelName = Annotated[str, Field(pattern=CHANNEL_PATTERN)]
 
 
 class CalibrationIn(InModel):
     """MVC of each channel [V], in the order of ``channel_names``; ``fs`` [Hz];
     ``estimated_channels``: the channels whose MVC was estimated, not measured (default none)."""
 
-    mvc: list[MvcVolts] = Field(min_length=1, max_length=64)
-    channel_names: list[ChannelName] = Field(min_length=1, max_length=64)
-    fs: float = Field(gt=0, le=1e6, allow_inf_nan=False)
-    estimated_channels: list[ChannelName] = Field(default_factory=list, max_length=64)
+    mvc: list[MvcVolts] = Field(min_length=1, max_length=MAX_CHANNELS)
+    channel_names: list[ChannelName] = Field(min_length=1, max_length=MAX_CHANNELS)
+    fs: float = Field(gt=0, le=MAX_FS_HZ, allow_inf_nan=False)
+    estimated_channels: list[ChannelName] = Field(default_factory=list, max_length=MAX_CHANNELS)
 
 
 class CalibrationOut(OutModel):

@@ -15,7 +15,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
-from myoreach.api.export.rows import (
+from myoreach.services.export.rows import (
     EVENT_COLUMNS,
     INTENT_COLUMNS,
     METRIC_COLUMNS,

@@ -2,7 +2,7 @@
 
 Document: ``{"format": "myoreach.session", "version": 1, "session": {...}, "trials": [...],
 "robot_samples": [...], "intents": [...], "events": [...]}``; each sample an object with the
-column names of :mod:`myoreach.api.export.rows`. Units: [s], [m], [m/s], [N].
+column names of :mod:`myoreach.services.export.rows`. Units: [s], [m], [m/s], [N].
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
-from myoreach.api.export.rows import (
+from myoreach.services.export.rows import (
     EVENT_COLUMNS,
     INTENT_COLUMNS,
     METRIC_COLUMNS,

@@ -29,8 +29,8 @@ import numpy as np
 import pyedflib
 from sqlalchemy.orm import Session
 
-from myoreach.api.export.rows import iter_events, iter_intents, session_trials
 from myoreach.channels import CHANNEL_NAMES
+from myoreach.services.export.rows import iter_events, iter_intents, session_trials
 from myoreach.storage import TrainingSession, Trial, iter_emg_chunks
 from myoreach.tasks import DIRECTION_NAMES
 
@@ -90,9 +90,7 @@ class _Scan:
     """(onset [s] from the first sample, samples missing) of each gap."""
 
 
-def _placed(
-    db: Session, session_id: int, batch: int
-) -> Iterator[tuple[int, np.ndarray, int]]:
+def _placed(db: Session, session_id: int, batch: int) -> Iterator[tuple[int, np.ndarray, int]]:
     """(samples missing before it, its samples, block seq) of each chunk on the timeline
     that starts at the first chunk's ``t0``: a chunk whose ``t0`` lies later than the
     previous one's end follows a gap; samples overlapping the previous chunk are dropped."""
@@ -277,8 +275,8 @@ def write_session_edf(
                 pos = 0
                 while pos < n:  # a gap is written as zeros, one record at a time
                     take = min(spr - fill, n - pos)
-                    record[fill : fill + take] = 0.0 if isinstance(part, int) else (
-                        part[pos : pos + take]
+                    record[fill : fill + take] = (
+                        0.0 if isinstance(part, int) else (part[pos : pos + take])
                     )
                     fill += take
                     pos += take

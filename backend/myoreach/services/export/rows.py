@@ -8,22 +8,14 @@ from typing import Any
 from sqlalchemy import and_, or_, select
 from sqlalchemy.orm import Session
 
+from myoreach.services.sessions import SCORED_COLUMNS
 from myoreach.storage import IntentRow, RobotSample, SessionEvent, Trial
 
 ROBOT_COLUMNS: tuple[str, ...] = ("t", "x", "y", "vx", "vy", "fx", "fy", "intent", "safety_state")
 INTENT_COLUMNS: tuple[str, ...] = ("t", "intent_class", "intensity", "applied", "probabilities")
 EVENT_COLUMNS: tuple[str, ...] = ("t", "kind", "payload")
-METRIC_COLUMNS: tuple[str, ...] = (
-    "smoothness",
-    "range_deviation",
-    "normalized_path_length",
-    "sparc",
-    "n_speed_peaks",
-    "movement_time",
-    "mean_speed",
-    "max_speed",
-    "classifier_accuracy",
-)
+#: Every ``trial_metrics`` column: the scored ones, then the classifier's accuracy.
+METRIC_COLUMNS: tuple[str, ...] = (*SCORED_COLUMNS, "classifier_accuracy")
 
 
 def _iter_by_time(

@@ -1,4 +1,8 @@
-"""A patient's progress: per (path, mode), session means of the trial metrics and trends."""
+"""A patient's progress: per (path, mode), session means of the trial metrics and trends.
+
+The one computation behind the API's ``/patients/{id}/progress`` (and its chart) and the
+dashboard's progress charts. Dates are UTC.
+"""
 
 from __future__ import annotations
 
@@ -9,10 +13,10 @@ from datetime import UTC, datetime
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from pydantic import BaseModel
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from myoreach.api.schemas.progress import MetricTrend, ProgressOut, ProgressPoint, ProgressSeries
 from myoreach.services.sessions import completed_filter
 from myoreach.storage import TrainingSession, Trial, TrialMetrics
 
@@ -26,6 +30,49 @@ PROGRESS_METRICS: tuple[str, ...] = (
 )
 _SECONDS_PER_DAY = 86_400.0
 _FLAT_TOL = 1e-9
+
+
+class ProgressPoint(BaseModel):
+    """Means over the trials of one session (None when no trial had the value)."""
+
+    session_id: int
+    date: datetime
+    n_trials: int
+    smoothness: float | None
+    range_deviation: float | None
+    normalized_path_length: float | None
+    sparc: float | None
+    classifier_accuracy: float | None
+
+
+class MetricTrend(BaseModel):
+    """Least-squares trend of one metric over the sessions.
+
+    ``slope_per_day`` [unit/day] and ``change`` (last − first) are None with fewer than two
+    sessions. ``improving`` reads the slope in the metric's good direction (higher is better
+    for smoothness, range deviation, SPARC and accuracy; for normalised path length the
+    distance to 1 must shrink).
+    """
+
+    slope_per_day: float | None
+    change: float | None
+    improving: bool | None
+
+
+class ProgressSeries(BaseModel):
+    """The sessions of one path in one mode, oldest first, and the trend of each metric."""
+
+    path: str
+    mode: str
+    points: list[ProgressPoint]
+    trend: dict[str, MetricTrend]
+
+
+class ProgressOut(BaseModel):
+    """Progress of a patient: one series per (path, mode)."""
+
+    patient_id: int
+    series: list[ProgressSeries]
 
 
 def _utc(value: datetime) -> datetime:

@@ -1,14 +1,14 @@
 """Session exports (CSV, JSON, EDF+) streamed from the database in bounded memory."""
 
-from myoreach.api.export.csv_export import csv_header, iter_session_csv
-from myoreach.api.export.edf_export import (
+from myoreach.services.export.csv_export import csv_header, iter_session_csv
+from myoreach.services.export.edf_export import (
     ExportError,
     edf_label,
     edf_temp_file,
     iter_file_and_delete,
     write_session_edf,
 )
-from myoreach.api.export.json_export import iter_session_json
+from myoreach.services.export.json_export import iter_session_json
 
 __all__ = [
     "ExportError",
