@@ -83,8 +83,19 @@ class PatientsPanel:
             self.export_session = gui.add_dropdown("Session", options=(NO_PATIENT,))
             self.export_format = gui.add_dropdown("Format", options=EXPORT_FORMATS)
             self.export_button = gui.add_button("Download session")
+            self.session_report_button = gui.add_button(
+                "Print session report", hint="A PDF of the chosen session, to print or file"
+            )
+            self.patient_report_button = gui.add_button(
+                "Print patient report", hint="A PDF of all the patient's sessions, progress, "
+                "scores and notes"
+            )  # fmt: skip
         self._open_id: int | None = None
+        self._open_code = ""
+        self._sessions: dict[str, int] = {}
         self.export_button.on_click(lambda _: self._interact(self._export))
+        self.session_report_button.on_click(lambda _: self._interact(self._session_report))
+        self.patient_report_button.on_click(lambda _: self._interact(self._patient_report))
 
         self.search.on_update(lambda _: self._interact(self.refresh))
         self.open_button.on_click(lambda _: self._interact(self._open))
@@ -120,15 +131,42 @@ class PatientsPanel:
         detail = self.records.detail(patient_id, self.viewer)
         self.detail.content = patient_page(detail)
         self.progress.figure = progress_figure(self.records.progress(patient_id, self.viewer))
-        ids = tuple(str(i) for i in reversed(self.records.session_ids(patient_id)))
-        self.export_session.options = ids or (NO_PATIENT,)
+        self._sessions = {label: sid for sid, label in self.records.session_choices(patient_id)}
+        self.export_session.options = tuple(self._sessions) or (NO_PATIENT,)
+        self._open_code = detail.patient.code
         return detail.patient.code
 
-    def _export(self) -> None:
-        if self._open_id is None or self.export_session.value == NO_PATIENT:
+    def _chosen_session(self) -> int | None:
+        sid = self._sessions.get(self.export_session.value)
+        if self._open_id is None or sid is None:
             self.message.content = "**Open a patient with a session first.**"
+        return sid
+
+    def _session_report(self) -> None:
+        sid = self._chosen_session()
+        if sid is not None and self._open_id is not None:
+            self._send_report(self._open_id, sid, f"myoreach_session_{sid}_report.pdf")
+
+    def _patient_report(self) -> None:
+        if self._open_id is None:
+            self.message.content = "**Open a patient first.**"
             return
-        sid, fmt = int(self.export_session.value), self.export_format.value
+        self._send_report(self._open_id, None, f"myoreach_patient_{self._open_code}_report.pdf")
+
+    def _send_report(self, patient_id: int, session_id: int | None, name: str) -> None:
+        try:
+            pdf = self.records.report_pdf(patient_id, session_id, self.actor, self.viewer)
+        except RecordError as e:
+            self.message.content = f"**No report:** {e}"
+            return
+        self.client.send_file_download(name, pdf, save_immediately=True)
+        self.message.content = f"Report {name} ready ({len(pdf) // 1024} kB): open it to print."
+
+    def _export(self) -> None:
+        sid = self._chosen_session()
+        if sid is None:
+            return
+        fmt = self.export_format.value
         try:
             data = self.records.export_session(sid, fmt, self.actor, self.viewer)
         except RecordError as e:

@@ -18,8 +18,9 @@ from sqlalchemy import func, insert, or_, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, selectinload, sessionmaker
 
+from myoreach.metrics.guide import PATH_TITLES
 from myoreach.recording import Recording, save_recording
-from myoreach.services import patients, sessions
+from myoreach.services import patients, reports, sessions
 from myoreach.services.audit import record_audit
 from myoreach.services.care_teams import may_see, visible_patients
 from myoreach.services.export.csv_export import iter_session_csv
@@ -346,16 +347,47 @@ class PatientRecords:
             )
             db.commit()
 
-    def session_ids(self, patient_id: int) -> list[int]:
-        """Ids of the patient's sessions, oldest first."""
+    def session_choices(self, patient_id: int) -> list[tuple[int, str]]:
+        """The patient's sessions, newest first, each with a label naming it by date, path,
+        mode and status: ``#12 · 2026-03-02 09:30 UTC · Circle, closed-loop · completed``."""
         with self._factory() as db:
-            return list(
-                db.scalars(
-                    select(TrainingSession.id)
-                    .where(TrainingSession.patient_id == patient_id)
-                    .order_by(TrainingSession.id)
-                )
-            )
+            rows = db.execute(
+                select(TrainingSession.id, TrainingSession.started_at,
+                       TrainingSession.created_at, TrainingSession.path,
+                       TrainingSession.mode, TrainingSession.status)
+                .where(TrainingSession.patient_id == patient_id)
+                .order_by(TrainingSession.id.desc())
+            ).all()  # fmt: skip
+        out = []
+        for sid, started, created, path, mode, status in rows:
+            when = started or created
+            when = when.replace(tzinfo=UTC) if when.tzinfo is None else when.astimezone(UTC)
+            day = when.strftime("%Y-%m-%d %H:%M UTC")
+            title = PATH_TITLES.get(path, path)
+            out.append((sid, f"#{sid} · {day} · {title}, {mode} · {status.replace('_', ' ')}"))
+        return out
+
+    def report_pdf(
+        self, patient_id: int, session_id: int | None, actor: str, viewer: Viewer | None = None
+    ) -> bytes:
+        """A printable PDF (:mod:`myoreach.services.reports`) of one of the patient's sessions,
+        or of the patient over all dates (``session_id=None``), audited as ``actor``.
+
+        Raises:
+            RecordError: a patient ``viewer`` may not see, or a session not the patient's.
+        """
+        with self._factory() as db:
+            if viewer is not None and not may_see(db, viewer.user_id, viewer.role, patient_id):
+                raise RecordError(f"no patient with id {patient_id}")
+            try:
+                if session_id is None:
+                    return reports.patient_report_pdf(db, patient_id, actor=actor)
+                s = db.get(TrainingSession, session_id)
+                if s is None or s.patient_id != patient_id:
+                    raise RecordError(f"no session {session_id} of this patient")
+                return reports.session_report_pdf(db, session_id, actor=actor)
+            except reports.ReportError as e:
+                raise RecordError(str(e)) from e
 
     def save_protocol_recording(self, patient_id: int, rec: Recording, directory: Path) -> Path:
         """Write ``rec`` (.npz, the project's format) under ``directory`` and register it in

@@ -3,6 +3,7 @@ the dashboard records for it (:class:`SessionEmgRecorder`)."""
 
 from __future__ import annotations
 
+import io
 import time
 from pathlib import Path
 from typing import get_args
@@ -10,14 +11,21 @@ from typing import get_args
 import numpy as np
 import pyedflib
 import pytest
+from pypdf import PdfReader
 from sqlalchemy import select
 
 from myoreach.channels import CHANNEL_NAMES, EMG_FS, N_CHANNELS
 from myoreach.services.export.edf_export import edf_label
-from myoreach.storage import AuditEntry, iter_emg_chunks
+from myoreach.storage import AuditEntry, TrainingSession, iter_emg_chunks
 from myoreach_dashboard.app import DashboardApp
 from myoreach_dashboard.emg_recording import SessionEmgRecorder
-from myoreach_dashboard.records import EXPORT_FORMATS, PatientInput, PatientRecords, RecordError
+from myoreach_dashboard.records import (
+    EXPORT_FORMATS,
+    PatientInput,
+    PatientRecords,
+    RecordError,
+    Viewer,
+)
 
 from .conftest import CLINICIAN_ID
 from .test_browser import (  # the browser fixtures and helpers of the main browser tests
@@ -106,6 +114,27 @@ def test_edf_export_carries_the_11_channels_and_is_logged(session_factory, tmp_p
         records.add_emg_chunk(sid, 2, 2.0, EMG_FS, data[:10])
 
 
+def test_reports_are_the_services_pdfs_for_the_care_team_only(session_factory) -> None:
+    records = PatientRecords(session_factory)
+    sid = _session(records, "P-REP")
+    with session_factory() as db:
+        pid = db.get(TrainingSession, sid).patient_id
+    mine = Viewer(CLINICIAN_ID, "dr_ada", "clinician")
+    one = PdfReader(io.BytesIO(records.report_pdf(pid, sid, "dr_ada", mine)))
+    assert f"Training session #{sid}: P-REP" in one.pages[0].extract_text()
+    whole = PdfReader(io.BytesIO(records.report_pdf(pid, None, "dr_ada", mine)))
+    assert "Rehabilitation report: P-REP" in whole.pages[0].extract_text()
+    other = records.create_patient(PatientInput(code="P-OTHER")).id  # nobody's care team
+    with pytest.raises(RecordError, match="no patient"):
+        records.report_pdf(other, None, "dr_ada", mine)
+    with pytest.raises(RecordError, match="of this patient"):
+        records.report_pdf(other, sid, "dr_ada", None)
+    with session_factory() as db:
+        made = db.scalars(select(AuditEntry).where(AuditEntry.action == "report")).all()
+    assert [(e.actor, e.target) for e in made] == [("dr_ada", f"session/{sid}"),
+                                                   ("dr_ada", f"patient/{pid}")]  # fmt: skip
+
+
 @pytest.mark.browser
 @pytest.mark.slow
 def test_run_a_session_then_download_its_edf(
@@ -150,3 +179,11 @@ def test_run_a_session_then_download_its_edf(
     assert 1.5 <= duration <= 10.0  # [s] whole 1-s records over the ~2 s run
     assert float(np.std(emg[:, :FS])) > 0.0, "the virtual patient's EMG is not flat"
     assert _exports(session_factory, sid) == [("dr_ada", {"format": "edf"})]
+    # the same session's printable report, one click away
+    with page.expect_download() as download:
+        page.get_by_role("button", name="Print session report").click()
+    report = artifacts_dir / download.value.suggested_filename
+    download.value.save_as(report)
+    assert report.name == f"myoreach_session_{sid}_report.pdf"
+    assert f"Training session #{sid}: P-600" in PdfReader(report).pages[0].extract_text()
+    page.get_by_text(f"Report {report.name} ready").wait_for()

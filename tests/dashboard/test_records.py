@@ -173,7 +173,9 @@ def test_progress_is_the_apis_and_counts_completed_passes_only(session_factory) 
     assert [(s.path, s.mode) for s in p.series] == [("circle", "open-loop")]
     point = p.series[0].points[0]
     assert point.n_trials == 1 and point.smoothness == METRICS["smoothness"]
-    assert r.session_ids(pid)[-1] == point.session_id
+    newest, label = r.session_choices(pid)[0]  # newest first, named by date and path
+    assert newest == point.session_id
+    assert label.startswith(f"#{newest} · ") and "Circle, open-loop · stopped" in label
     with pytest.raises(RecordError):
         r.progress(pid + 100)
 

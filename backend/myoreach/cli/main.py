@@ -27,6 +27,7 @@ _COMMAND_MODULES = (
     "myoreach_models.cli",
     "myoreach.cli.api_cmd",
     "myoreach.cli.user_cmd",
+    "myoreach.cli.report_cmd",
     "myoreach_dashboard.cli",
 )
 

@@ -33,21 +33,16 @@ import numpy as np
 import numpy.typing as npt
 
 from myoreach.live import protocol as p
+from myoreach.metrics.guide import PAPER_METRICS, PAPER_SESSION_RESULTS
 
 #: The paper's values with a real subject, seven trials each (section 5.2, Figs. 30-42):
 #: (mode, path) → (λs, λd, λl). It ran sine 2 in open loop and sine 1 in closed loop, and
 #: CO-PTP in closed loop only.
-PAPER: Final[dict[tuple[str, str], tuple[float, float, float]]] = {
-    ("open-loop", "circle"): (0.5388, 0.8885, 1.37),
-    ("open-loop", "sine2"): (0.48, 0.32, 1.27),
-    ("closed-loop", "circle"): (0.5381, 0.8711, 1.10),
-    ("closed-loop", "co-ptp"): (0.48, 0.03, 1.41),
-    ("closed-loop", "sine1"): (0.54, 0.19, 0.99),
-}
+PAPER: Final[dict[tuple[str, str], tuple[float, float, float]]] = PAPER_SESSION_RESULTS
 #: The rows of the paper's table, in its order.
 ROWS: Final[tuple[tuple[str, str], ...]] = tuple(PAPER)
 #: Metric names of λs, λd, λl as stored.
-LAMBDAS: Final[tuple[str, str, str]] = ("smoothness", "range_deviation", "normalized_path_length")
+LAMBDAS: Final[tuple[str, str, str]] = PAPER_METRICS
 #: A state faster than this moves [m/s] (the F/T noise alone stays far below it).
 MOVING_SPEED: Final[float] = 0.01
 #: Longest running time of one pass before it is stopped as timed out [s].

@@ -9,6 +9,10 @@ the dashboard.
 - :mod:`~myoreach.services.progress`: a patient's session means and trends per path and mode.
 - :mod:`~myoreach.services.export`: a session as CSV, JSON or EDF+, streamed from the
   database.
+- :mod:`~myoreach.services.reports`: printable PDF reports of a session or a patient.
+- :mod:`~myoreach.services.calibrations`: MVC calibrations (values, the MVC step's trials).
+- :mod:`~myoreach.services.access_settings`: log-in, token and Host settings of the
+  listeners.
 - :mod:`~myoreach.services.care_teams`: who may see which patient.
 - :mod:`~myoreach.services.accounts`: roles and scopes, creating and changing accounts,
   revoking their tokens, the per-request authority check.

@@ -24,7 +24,7 @@ from myoreach.storage import USER_ROLES, User
 SCOPES: Final[dict[str, str]] = {
     "read": "Read patients, sessions, metrics, progress and models.",
     "write": "Create and update patients, scores, calibrations; run sessions.",
-    "export": "Export session data (CSV, JSON, EDF+).",
+    "export": "Export session data (CSV, JSON, EDF+) and print reports (PDF).",
     "admin": "Read the audit log; create, change and deactivate accounts.",
 }
 

@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Response
+import datetime as dt
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Query, Response
 from sqlalchemy import select
 
 from myoreach.api.deps import (
     AdminPrincipal,
     DbSession,
+    ExportPrincipal,
     ReadPrincipal,
     WritePrincipal,
 )
@@ -34,9 +38,10 @@ from myoreach.api.schemas.patients import (
     ScoreOut,
 )
 from myoreach.api.schemas.sessions import SessionOut
-from myoreach.services import calibrations, patients
+from myoreach.services import calibrations, patients, reports
 from myoreach.services.care_teams import CareTeamError, assign, team, unassign, visible_patients
 from myoreach.services.progress import ProgressOut, patient_progress, progress_png
+from myoreach.services.reports import PDF_MEDIA_TYPE
 from myoreach.storage import Calibration, Patient, TrainingSession
 
 router = APIRouter(prefix="/patients", tags=["patients"], responses=AUTH_ERRORS)
@@ -170,6 +175,34 @@ def progress_chart(patient_id: PatientId, db: DbSession, who: ReadPrincipal) -> 
     """The progress of :func:`read_progress` as a PNG chart."""
     patient_read(db, patient_id, who, "progress_read")
     return Response(progress_png(patient_progress(db, patient_id)), media_type="image/png")
+
+
+@router.get(
+    "/{patient_id}/report.pdf",
+    response_class=Response,
+    responses={200: {"content": {PDF_MEDIA_TYPE: {}}, "description": "Printable PDF report"}},
+)
+def patient_report(
+    patient_id: PatientId,
+    db: DbSession,
+    who: ExportPrincipal,
+    date_from: Annotated[
+        dt.date | None, Query(alias="from", description="first day (UTC), YYYY-MM-DD")
+    ] = None,
+    date_to: Annotated[
+        dt.date | None, Query(alias="to", description="last day (UTC), YYYY-MM-DD")
+    ] = None,
+) -> Response:
+    """A printable PDF of the patient over the period (both days included; default: all):
+    demographics, sessions with their means, progress charts with trends, clinical scores,
+    notes. Audited like an export (``report``)."""
+    patient = patient_or_404(db, patient_id, who)
+    pdf = reports.patient_report_pdf(
+        db, patient.id, reports.Period(date_from, date_to), actor=who.username
+    )
+    name = f"patient-{patient.code}-report.pdf"
+    return Response(pdf, media_type=PDF_MEDIA_TYPE,
+                    headers={"Content-Disposition": f'attachment; filename="{name}"'})  # fmt: skip
 
 
 @router.get("/{patient_id}/clinicians")

@@ -14,7 +14,7 @@ import logging
 from typing import Annotated, Any, Literal
 
 import anyio.from_thread
-from fastapi import APIRouter, HTTPException, Path, Query, Request
+from fastapi import APIRouter, HTTPException, Path, Query, Request, Response
 from fastapi.responses import FileResponse, StreamingResponse
 from sqlalchemy import select
 from starlette.background import BackgroundTask
@@ -40,6 +40,7 @@ from myoreach.api.routers._common import (
 )
 from myoreach.api.schemas.sessions import SessionCreate, SessionOut, TrialOut
 from myoreach.api.station import StartCommand, StationUnavailableError
+from myoreach.services import reports
 from myoreach.services import sessions as services
 from myoreach.services.audit import record_audit
 from myoreach.services.export import (
@@ -49,6 +50,7 @@ from myoreach.services.export import (
     iter_session_json,
     write_session_edf,
 )
+from myoreach.services.reports import PDF_MEDIA_TYPE
 from myoreach.services.sessions import ENDED_STATUSES, SessionRuleError
 from myoreach.storage import TrainingSession, Trial
 
@@ -222,6 +224,22 @@ def read_trial(
     if trial is None:
         raise HTTPException(404, "trial not found")
     return TrialOut.model_validate(trial)
+
+
+@router.get(
+    "/{session_id}/report.pdf",
+    response_class=Response,
+    responses={200: {"content": {PDF_MEDIA_TYPE: {}}, "description": "Printable PDF report"}},
+)
+def session_report(session_id: SessionId, db: DbSession, who: ExportPrincipal) -> Response:
+    """A printable PDF of the session: patient code, date, duration, path, mode, status;
+    each pass's metrics under plain names next to the paper's values; the hand's
+    trajectories over the path. Audited like an export (``report``)."""
+    s = session_or_404(db, session_id, who)
+    pdf = reports.session_report_pdf(db, s.id, actor=who.username)
+    name = f"session-{s.id}-report.pdf"
+    return Response(pdf, media_type=PDF_MEDIA_TYPE,
+                    headers={"Content-Disposition": f'attachment; filename="{name}"'})  # fmt: skip
 
 
 ExportFormat = Literal["csv", "json", "edf"]
