@@ -7,15 +7,26 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from myoreach.metrics.guide import GUIDES, PATH_TITLES
 from myoreach.tasks import DIRECTION_NAMES
 from myoreach_dashboard.records import METRIC_NAMES, PatientDetail, PatientSummary, TrialRow
 
-METRIC_LABELS: dict[str, str] = {
-    "smoothness": "Smoothness λs",
-    "range_deviation": "Range deviation λd",
-    "normalized_path_length": "Norm. path length λl",
+#: Each shown metric's plain-language name with its paper symbol (:mod:`myoreach.metrics.guide`).
+METRIC_LABELS: dict[str, str] = {k: GUIDES[k].label for k in METRIC_NAMES}
+#: Short column heads of the past-passes table, explained by :func:`metrics_legend`.
+_SHORT: dict[str, str] = {
+    "smoothness": "λs",
+    "range_deviation": "λd",
+    "normalized_path_length": "λl",
     "sparc": "SPARC",
 }
+
+
+def metrics_legend() -> str:
+    """One line naming each short column head in words, with which way is better."""
+    return " · ".join(
+        f"{_SHORT[k]}: {GUIDES[k].name.lower()} ({GUIDES[k].better_text})" for k in METRIC_NAMES
+    )
 
 
 def _opt(v: object, unit: str = "") -> str:
@@ -56,17 +67,19 @@ def patient_page(d: PatientDetail) -> str:
         lines.append("_none recorded_")
     lines += ["", f"**Past sessions** ({p.n_sessions})"]
     if d.trials:
+        heads = " | ".join(_SHORT[k] for k in METRIC_NAMES)
         lines += [
-            "| Session | Trial | Path | Mode | Status | λs | λd | λl | SPARC |",
-            "|---|---|---|---|---|---|---|---|---|",
+            f"| Date | Session | Pass | Path | Mode | Status | {heads} |",
+            "|---|---|---|---|---|---|" + "---|" * len(METRIC_NAMES),
         ]
         for t in d.trials:
             m = [f"{t.metrics[k]:.3f}" if k in t.metrics else "–" for k in METRIC_NAMES]
+            when = "–" if t.started_at is None else t.started_at.strftime("%Y-%m-%d")
             lines.append(
-                f"| {t.session_id} | {t.index} | {t.path} | {t.mode} | {t.status} | "
-                + " | ".join(m)
-                + " |"
+                f"| {when} | {t.session_id} | {t.index + 1} | {PATH_TITLES.get(t.path, t.path)} "
+                f"| {t.mode} | {t.status} | " + " | ".join(m) + " |"
             )
+        lines += ["", f"_{metrics_legend()}_"]
     else:
         lines.append("_no sessions yet_")
     return "\n".join(lines)
@@ -91,13 +104,13 @@ def metrics_comparison(
     lines = [
         f"{title} ({path}, {mode})",
         "",
-        f"| Metric | This pass | Previous mean (n={len(prev)}) |",
-        "|---|---|---|",
+        f"| Metric | This pass | Previous mean (n={len(prev)}) | |",
+        "|---|---|---|---|",
     ]
     for k in METRIC_NAMES:
         now = f"{current[k]:.3f}" if k in current else "–"
         before = f"{np.mean([m[k] for m in prev]):.3f}" if prev else "–"
-        lines.append(f"| {METRIC_LABELS[k]} | {now} | {before} |")
+        lines.append(f"| {METRIC_LABELS[k]} | {now} | {before} | {GUIDES[k].better_text} |")
     return "\n".join(lines)
 
 

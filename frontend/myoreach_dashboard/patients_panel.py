@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from datetime import date
 
 import viser
 
+from myoreach.services.patients import INSTRUMENT_RANGES
 from myoreach.services.progress import ProgressOut
 from myoreach.storage.people import SEXES, SIDES
 from myoreach_dashboard.formatting import patient_page, patients_table
@@ -19,6 +21,8 @@ from myoreach_dashboard.records import (
 )
 
 NO_PATIENT = "(none)"
+#: The instruments offered for a clinical score.
+SCORE_INSTRUMENTS: tuple[str, ...] = tuple(INSTRUMENT_RANGES)
 
 
 def _optional_number(text: str, name: str, kind: type[float] | type[int]) -> float | int | None:
@@ -78,6 +82,19 @@ class PatientsPanel:
             self.create_button = gui.add_button("Create patient")
         self.message = gui.add_markdown("")
         self.detail = gui.add_markdown("_Open a patient to see demographics and sessions._")
+        with gui.add_folder("Notes and clinical scores", expand_by_default=False):
+            self.notes = gui.add_text(
+                "Patient notes", "", multiline=True, hint="Free text about the patient"
+            )
+            self.save_notes_button = gui.add_button("Save notes")
+            self.score_instrument = gui.add_dropdown(
+                "Instrument", options=SCORE_INSTRUMENTS, initial_value=SCORE_INSTRUMENTS[0]
+            )
+            self.score_value = gui.add_text("Score", "", hint="The instrument's total score")
+            self.score_date = gui.add_text("Assessed on", "", hint="YYYY-MM-DD (empty: today)")
+            self.add_score_button = gui.add_button("Add score")
+        self.save_notes_button.on_click(lambda _: self._interact(self._save_notes))
+        self.add_score_button.on_click(lambda _: self._interact(self._add_score))
         with gui.add_folder("Progress and export", expand_by_default=False):
             self.progress = gui.add_plotly(progress_figure(_empty_progress()), aspect=1.8)
             self.export_session = gui.add_dropdown("Session", options=(NO_PATIENT,))
@@ -134,11 +151,45 @@ class PatientsPanel:
         self._sessions = {label: sid for sid, label in self.records.session_choices(patient_id)}
         self.export_session.options = tuple(self._sessions) or (NO_PATIENT,)
         self._open_code = detail.patient.code
+        self.notes.value = detail.notes  # type: ignore[misc]  # viser's setter follows another def
         return detail.patient.code
 
+    def _save_notes(self) -> None:
+        if self._open_id is None:
+            self.message.content = "**Open a patient first.**"
+            return
+        try:
+            self.records.set_notes(self._open_id, self.notes.value, self.actor, self.viewer)
+        except RecordError as e:
+            self.message.content = f"**Notes not saved:** {e}"
+            return
+        self.message.content = f"Saved the notes of **{self._open_code}**."
+
+    def _add_score(self) -> None:
+        if self._open_id is None:
+            self.message.content = "**Open a patient first.**"
+            return
+        try:
+            value = _optional_number(self.score_value.value, "score", float)
+            if value is None:
+                raise RecordError("enter the score")
+            text = self.score_date.value.strip()
+            try:
+                on = date.fromisoformat(text) if text else date.today()
+            except ValueError:
+                raise RecordError(f"the date must be YYYY-MM-DD, got {text!r}") from None
+            instrument = self.score_instrument.value
+            self.records.add_score(self._open_id, instrument, value, on, self.actor, self.viewer)
+        except RecordError as e:
+            self.message.content = f"**Score not added:** {e}"
+            return
+        self.score_value.value = ""  # type: ignore[misc]  # viser's setter follows another def
+        self.show(self._open_id)
+        self.message.content = f"Added {instrument} {value:g} ({on}) for **{self._open_code}**."
+
     def _chosen_session(self) -> int | None:
-        sid = self._sessions.get(self.export_session.value)
-        if self._open_id is None or sid is None:
+        sid = None if self._open_id is None else self._sessions.get(self.export_session.value)
+        if sid is None:
             self.message.content = "**Open a patient with a session first.**"
         return sid
 
@@ -194,6 +245,9 @@ class PatientsPanel:
         self.message.content = f"Created patient **{created.code}**."
         for field in (self.code, self.age, self.height, self.weight, self.diagnosis):
             field.value = ""  # type: ignore[misc]  # viser's setter follows another def
+        # the next patient starts from the defaults, not from this one's sex and side
+        self.sex.value = "unknown"  # type: ignore[misc]  # viser's setter follows another def
+        self.side.value = "none"  # type: ignore[misc]  # viser's setter follows another def
         self.search.value = ""  # type: ignore[misc]  # viser's setter follows another def
         self.refresh()
         self.choice.value = created.code  # type: ignore[misc]  # viser's setter follows another def

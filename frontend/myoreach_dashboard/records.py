@@ -196,15 +196,40 @@ class PatientRecords:
             return _summary(created, 0)
 
     def add_score(
-        self, patient_id: int, instrument: str, value: float, on: date, actor: str = "dashboard"
+        self,
+        patient_id: int,
+        instrument: str,
+        value: float,
+        on: date,
+        actor: str = "dashboard",
+        viewer: Viewer | None = None,
     ) -> None:
         """Record a clinical score (e.g. ``FMA-UE``) of a patient, audited as ``actor``;
-        :class:`RecordError` on bad input or an unknown patient."""
+        :class:`RecordError` on bad input or a patient ``viewer`` may not see."""
         with self._factory() as db:
+            self._refuse_unseen(db, viewer, patient_id)
             try:
                 patients.add_score(db, patient_id, ScoreFields(instrument, value, on), actor=actor)
             except PatientRuleError as e:
                 raise RecordError(str(e)) from e
+
+    def set_notes(
+        self, patient_id: int, notes: str, actor: str, viewer: Viewer | None = None
+    ) -> None:
+        """Replace the patient's notes (free text, at most 10,000 characters), audited as
+        ``actor`` (``patient_update``); :class:`RecordError` on bad input or a patient
+        ``viewer`` may not see."""
+        with self._factory() as db:
+            self._refuse_unseen(db, viewer, patient_id)
+            try:
+                patients.update_patient(db, patient_id, {"notes": notes}, actor=actor)
+            except PatientRuleError as e:
+                raise RecordError(str(e)) from e
+
+    def _refuse_unseen(self, db: Session, viewer: Viewer | None, patient_id: int) -> None:
+        """RecordError unless ``viewer`` (None: the station itself) may see the patient."""
+        if viewer is not None and not may_see(db, viewer.user_id, viewer.role, patient_id):
+            raise RecordError(f"no patient with id {patient_id}")
 
     def detail(self, patient_id: int, viewer: Viewer | None = None) -> PatientDetail:
         """Demographics, clinical scores and all past trials of a patient."""
@@ -377,8 +402,7 @@ class PatientRecords:
             RecordError: a patient ``viewer`` may not see, or a session not the patient's.
         """
         with self._factory() as db:
-            if viewer is not None and not may_see(db, viewer.user_id, viewer.role, patient_id):
-                raise RecordError(f"no patient with id {patient_id}")
+            self._refuse_unseen(db, viewer, patient_id)
             try:
                 if session_id is None:
                     return reports.patient_report_pdf(db, patient_id, actor=actor)

@@ -155,11 +155,14 @@ class SessionPanel:
             (
                 uplot.Series(label="t [s]"),
                 *(
-                    uplot.Series(label=name, stroke=_COLORS[i], width=1)
+                    uplot.Series(label=name.replace("_", " "), stroke=_COLORS[i], width=1)
                     for i, name in enumerate(CHANNEL_NAMES)
                 ),
             ),
             title="EMG RMS envelope [mV]",
+            # session seconds, not dates (uPlot reads an x scale as UNIX time by default)
+            scales={"x": uplot.Scale(time=False)},
+            axes=(uplot.Axis(label="time [s]"), uplot.Axis(label="mV")),
             aspect=1.6,
         )
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
+from playwright.sync_api import expect
 
 from myoreach_dashboard.app import DashboardApp
 from myoreach_dashboard.records import PatientInput
@@ -175,9 +176,24 @@ def test_login_session_metrics_patient_screen_and_emergency_stop(
     field(page, "Code").fill("P-100")
     field(page, "Age [years]").fill("57")
     field(page, "Diagnosis").fill("stroke")
+    choose(page, "Sex", "female")
     page.get_by_role("button", name="Create patient").click()
     page.get_by_text("Created patient").wait_for()
     page.get_by_text("Patient P-100").first.wait_for()
+    # the form starts the next patient from the defaults, not from P-100's sex
+    expect(field(page, "Sex")).to_have_value("unknown", timeout=30_000)
+    # notes and a clinical score, entered on the open patient
+    page.get_by_text("Notes and clinical scores").click()
+    page.locator("xpath=//label[normalize-space()='Patient notes']/following::textarea[1]").fill(
+        "Tires after 20 minutes."
+    )
+    page.get_by_role("button", name="Save notes").click()
+    page.get_by_text("Saved the notes of P-100").wait_for()
+    field(page, "Score").fill("38")
+    field(page, "Assessed on").fill("2026-02-01")
+    page.get_by_role("button", name="Add score").click()
+    page.get_by_text("Added FMA-UE 38 (2026-02-01) for P-100").wait_for()
+    page.get_by_role("cell", name="FMA-UE").first.wait_for()  # in the patient's page
     page.screenshot(path=artifacts_dir / "02_patients.png")
 
     page.get_by_role("tab", name="Session").click()
@@ -185,6 +201,8 @@ def test_login_session_metrics_patient_screen_and_emergency_stop(
     page.get_by_role("button", name="Start session").click()
     page.get_by_text("Session: running").wait_for()
     wait_until_moved(page, cursor(page))
+    # the EMG plot's legend names the muscles in words, not in snake_case
+    page.get_by_text("biceps brachii", exact=True).first.wait_for()
     page.screenshot(path=artifacts_dir / "03_session_running.png")
 
     screen = new_page()
@@ -198,7 +216,12 @@ def test_login_session_metrics_patient_screen_and_emergency_stop(
     page.get_by_text("Pass metrics").wait_for(timeout=90_000)
     # the comparison with the patient's earlier passes read them: audited as the clinician's
     assert patient_reads(app) > reads_before
-    for label in ("Smoothness λs", "Range deviation λd", "Norm. path length λl", "SPARC"):
+    for label in (
+        "Smoothness (λs)",
+        "Staying on the path (λd)",
+        "Path length ratio (λl)",
+        "Movement smoothness (SPARC)",
+    ):
         assert page.get_by_role("cell", name=label).count() == 1
     page.screenshot(path=artifacts_dir / "05_trial_metrics.png")
 

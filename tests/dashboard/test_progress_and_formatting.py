@@ -90,4 +90,23 @@ def test_metrics_comparison_uses_same_path_and_mode_only() -> None:
         "open-loop",
     )
     assert "Previous mean (n=2)" in text
-    assert "| Smoothness λs | 0.700 | 0.500 |" in text
+    assert "| Smoothness (λs) | 0.700 | 0.500 | higher is better |" in text
+    assert "| Path length ratio (λl) | 1.100 | 1.000 | closest to 1 is best |" in text
+
+
+def test_the_patient_page_dates_its_passes_and_explains_the_metric_heads() -> None:
+    from datetime import UTC, datetime
+
+    from myoreach_dashboard.formatting import patient_page
+    from myoreach_dashboard.records import PatientDetail
+
+    m = {"smoothness": 0.61, "range_deviation": 0.9, "normalized_path_length": 1.2, "sparc": -3}
+    when = datetime(2026, 3, 2, 9, 30, tzinfo=UTC)
+    detail = PatientDetail(
+        PatientSummary(1, "P-1", 60, "female", "left", "stroke", 1), None, None, "", (),
+        (TrialRow(7, 0, "sine1", "closed-loop", when, "completed", m),),
+    )  # fmt: skip
+    page = patient_page(detail)
+    assert "| 2026-03-02 | 7 | 1 | Wave, two periods | closed-loop | completed | 0.610 |" in page
+    assert "λd: staying on the path (higher is better)" in page
+    assert "λl: path length ratio (closest to 1 is best)" in page

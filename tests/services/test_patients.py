@@ -141,3 +141,45 @@ def test_the_dashboard_refuses_a_name(migrated_factory) -> None:
         records.create_patient(PatientInput(code="P-7"))
     with migrated_factory() as s:
         assert [p.code for p in s.scalars(select(Patient))] == ["P-7"]
+
+
+def test_a_known_instruments_score_stays_in_its_range(db) -> None:
+    p = svc.create_patient(db, "P-1", actor="a")
+    for instrument, bad in [("FMA-UE", 67.0), ("ARAT", -1.0), ("MAS", 5.0)]:
+        with pytest.raises(PatientRuleError, match=f"a {instrument} score is"):
+            svc.add_score(db, p.id, ScoreFields(instrument, bad, date(2026, 2, 1)), actor="a")
+    svc.add_score(db, p.id, ScoreFields("MAS", 1.5, date(2026, 2, 1)), actor="a")  # "1+"
+    svc.add_score(db, p.id, ScoreFields("MoCA", 26, date(2026, 2, 1)), actor="a")  # any other
+    assert [s.instrument for s in db.scalars(select(ClinicalScore))] == ["MAS", "MoCA"]
+
+
+def test_the_dashboard_writes_notes_and_scores_for_its_care_team_only(migrated_factory) -> None:
+    from myoreach_dashboard.records import Viewer
+
+    with migrated_factory() as s:
+        user = User(username="dr_ada", password_hash="x", role="clinician")
+        s.add(user)
+        s.commit()
+        uid = user.id
+    records = PatientRecords(migrated_factory)
+    mine = records.create_patient(PatientInput(code="P-MINE"), "dr_ada", creator_id=uid).id
+    other = records.create_patient(PatientInput(code="P-OTHER")).id
+    ada = Viewer(uid, "dr_ada", "clinician")
+    records.set_notes(mine, "  Walks with a cane. ", "dr_ada", ada)
+    records.add_score(mine, "FMA-UE", 38, date(2026, 2, 1), "dr_ada", ada)
+    for write in (
+        lambda: records.set_notes(other, "x", "dr_ada", ada),
+        lambda: records.add_score(other, "FMA-UE", 30, date(2026, 2, 1), "dr_ada", ada),
+    ):
+        with pytest.raises(RecordError, match="no patient"):
+            write()
+    with pytest.raises(RecordError, match="FMA-UE score is 0 to 66"):
+        records.add_score(mine, "FMA-UE", 70, date(2026, 2, 1), "dr_ada", ada)
+    detail = records.detail(mine)
+    assert detail.notes == "Walks with a cane." and [s.value for s in detail.scores] == [38.0]
+    assert records.detail(other).notes == "" and records.detail(other).scores == ()
+    with migrated_factory() as s:
+        updates = s.scalars(select(AuditEntry).where(AuditEntry.action == "patient_update"))
+        assert [(e.actor, e.target, e.detail) for e in updates] == [
+            ("dr_ada", f"patient/{mine}", {"fields": ["notes"]})
+        ]

@@ -52,6 +52,17 @@ class Limits:
 #: The one set of limits (the API's schemas quote them; the database checks a subset).
 LIMITS: Final[Limits] = Limits()
 
+#: Upper-limb scales a clinic commonly records, with the range of their total score: Fugl-Meyer
+#: upper extremity (0–66), Action Research Arm Test (0–57), Box and Block Test (blocks in a
+#: minute), Modified Ashworth Scale (0–4, "1+" entered as 1.5). Another instrument's name is
+#: accepted with the general limit only.
+INSTRUMENT_RANGES: Final[dict[str, tuple[float, float]]] = {
+    "FMA-UE": (0.0, 66.0),
+    "ARAT": (0.0, 57.0),
+    "BBT": (0.0, 150.0),
+    "MAS": (0.0, 4.0),
+}
+
 
 class PatientRuleError(RuleError):
     """A patient or score request that breaks a rule; nothing was written."""
@@ -156,6 +167,11 @@ def check_score(s: ScoreFields) -> ScoreFields:
         raise PatientRuleError("invalid", "score value must be a finite number")
     if abs(v) > LIMITS.max_score:
         raise PatientRuleError("invalid", f"score value must be within ±{LIMITS.max_score:g}")
+    span = INSTRUMENT_RANGES.get(instrument)
+    if span is not None and not span[0] <= v <= span[1]:
+        raise PatientRuleError(
+            "invalid", f"a {instrument} score is {span[0]:g} to {span[1]:g}, got {v:g}"
+        )
     if not isinstance(s.date, date):
         raise PatientRuleError("invalid", "score date must be a date")
     return ScoreFields(instrument=instrument, value=float(v), date=s.date)

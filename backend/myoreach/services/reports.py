@@ -408,7 +408,7 @@ def session_report_pdf(db: Session, session_id: int, *, actor: str) -> bytes:
     patient = db.get(Patient, s.patient_id)
     code = "?" if patient is None else patient.code
     story: list[Flowable] = [_p(f"Training session #{s.id}: {_esc(code)}", "title")]
-    story += _session_story(db, s, _esc(code))
+    story += _session_story(db, s, code)
     pdf = _build(story, _footer(code, actor))
     record_audit(db, actor[:64], "report", f"session/{s.id}", {"format": "pdf"})
     return pdf
