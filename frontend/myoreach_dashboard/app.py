@@ -86,6 +86,8 @@ class ClientContext:
     refreshed_session: int | None = None
     banner: viser.GuiHtmlHandle | None = None
     banner_html: str = ""
+    own_password: tuple[viser.GuiTextHandle, ...] = ()
+    """The "My password" fields: current, new, repeated."""
     lock: threading.Lock = field(default_factory=threading.Lock)
     logout_lock: threading.Lock = field(default_factory=threading.Lock)
     """Held while the tab decides to log out on its own (a changed account) or because of
@@ -331,6 +333,11 @@ class DashboardApp:
             client.camera.position = (0.45, -1.1, 0.55)
             client.camera.look_at = (0.0, -0.45, 0.1)
 
+    def contexts(self) -> list[ClientContext]:
+        """The open tabs' states (a snapshot of the list)."""
+        with self._contexts_lock:
+            return list(self._contexts.values())
+
     def _use_models(self, models: list[RegionModel]) -> None:
         """Trained L/M/R models drive the ``chain`` intent source from now on."""
         fitted = {m.region: live for m in models if (live := m.live_model()) is not None}
@@ -347,6 +354,7 @@ class DashboardApp:
             repeated = gui.add_text("Repeat the new password", "")
             button = gui.add_button("Change my password")
             message = gui.add_markdown("")
+        ctx.own_password = (current, new, repeated)
 
         def change(_: object) -> None:
             ctx.login.touch()

@@ -157,11 +157,10 @@ class PatientRecords:
 
     def _check(self, db: Session, viewer: Viewer | None, patient_id: int, what: str) -> None:
         """RecordError unless ``viewer`` may see the patient; audits the read as ``what``."""
-        if viewer is None:
-            return
-        if not may_see(db, viewer.user_id, viewer.role, patient_id):
-            raise RecordError(f"no patient with id {patient_id}")
-        record_audit(db, viewer.username[:64], what, f"patient/{patient_id}", {"via": "dashboard"})
+        self._refuse_unseen(db, viewer, patient_id)
+        if viewer is not None:
+            record_audit(db, viewer.username[:64], what, f"patient/{patient_id}",
+                         {"via": "dashboard"})  # fmt: skip
 
     def list_patients(self, search: str = "", viewer: Viewer | None = None) -> list[PatientSummary]:
         """Patients whose code or diagnosis contains ``search`` (case-insensitive), by code;

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -63,6 +63,29 @@ def new_page(chromium) -> Iterator:
 def field(page, label: str):
     """The input right after the GUI label ``label``."""
     return page.locator(f"xpath=//label[normalize-space()='{label}']/following::input[1]").first
+
+
+def fill_synced(
+    locator, value: str, server_value: Callable[[], str], timeout_s: float = 60.0
+) -> None:  # type: ignore[no-untyped-def]
+    """Fill ``locator`` with ``value`` and wait until the server holds it.
+
+    viser's client sends GUI updates through one 50 ms throttle that keeps only the newest
+    message: a second field filled, or a button clicked, within 50 ms replaces the first
+    field's pending update, which then never reaches the server. Waiting for each value on
+    the server makes the order certain at any load."""
+    locator.fill(value)
+    deadline = time.monotonic() + timeout_s
+    while server_value() != value:
+        assert time.monotonic() < deadline, f"the server never received {value!r}"
+        time.sleep(0.02)
+
+
+def newest_tab(app: DashboardApp):  # type: ignore[no-untyped-def]
+    """The state of the most recently opened logged-in tab."""
+    tabs = [c for c in app.contexts() if c.own_password]
+    assert tabs, "no logged-in tab"
+    return max(tabs, key=lambda c: c.client.client_id)
 
 
 def choose(page, label: str, option: str) -> None:
@@ -142,8 +165,14 @@ def patient_reads(app: DashboardApp) -> int:
     from myoreach.storage import AuditEntry
 
     with app.session_factory() as db:
-        return int(db.scalar(select(func.count()).select_from(AuditEntry).where(
-            AuditEntry.actor == CLINICIAN[0], AuditEntry.action == "patient_read")) or 0)
+        return int(
+            db.scalar(
+                select(func.count())
+                .select_from(AuditEntry)
+                .where(AuditEntry.actor == CLINICIAN[0], AuditEntry.action == "patient_read")
+            )
+            or 0
+        )
 
 
 def joints(page) -> str:
@@ -184,13 +213,13 @@ def test_login_session_metrics_patient_screen_and_emergency_stop(
     expect(field(page, "Sex")).to_have_value("unknown", timeout=30_000)
     # notes and a clinical score, entered on the open patient
     page.get_by_text("Notes and clinical scores").click()
-    page.locator("xpath=//label[normalize-space()='Patient notes']/following::textarea[1]").fill(
-        "Tires after 20 minutes."
-    )
+    panel = newest_tab(app).patients
+    notes = page.locator("xpath=//label[normalize-space()='Patient notes']/following::textarea[1]")
+    fill_synced(notes, "Tires after 20 minutes.", lambda: panel.notes.value)
     page.get_by_role("button", name="Save notes").click()
     page.get_by_text("Saved the notes of P-100").wait_for()
-    field(page, "Score").fill("38")
-    field(page, "Assessed on").fill("2026-02-01")
+    fill_synced(field(page, "Score"), "38", lambda: panel.score_value.value)
+    fill_synced(field(page, "Assessed on"), "2026-02-01", lambda: panel.score_date.value)
     page.get_by_role("button", name="Add score").click()
     page.get_by_text("Added FMA-UE 38 (2026-02-01) for P-100").wait_for()
     page.get_by_role("cell", name="FMA-UE").first.wait_for()  # in the patient's page

@@ -18,7 +18,9 @@ from .test_browser import (  # the browser fixtures and helpers of the main brow
     app,  # noqa: F401
     choose,
     field,
+    fill_synced,
     new_page,  # noqa: F401
+    newest_tab,
 )
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -123,25 +125,23 @@ def test_a_clinician_changes_their_own_password_in_the_dashboard(
         field(page, label).wait_for()
         assert field(page, label).get_attribute("type") == "password"  # masked
     new = "my-own-new-password"
-    field(page, labels[0]).fill("not-my-password")
-    field(page, labels[1]).fill(new)
-    field(page, labels[2]).fill(new)
+    # each field reaches the server before the next is filled (fill_synced: viser's client
+    # throttle would drop a field's update overtaken by the next one)
+    held = newest_tab(app).own_password
+
+    def fill_all(values: tuple[str, str, str]) -> None:
+        for label, value, handle in zip(labels, values, held, strict=True):
+            fill_synced(field(page, label), value, lambda h=handle: h.value)
+
+    fill_all(("not-my-password", new, new))
     page.get_by_role("button", name="Change my password").click()
     page.get_by_text("The current password is wrong.").wait_for()
-    # (the three fields reach the server as separate updates; a click that overtakes the
-    # last one finds them unequal, says so and empties them: then they are filled again)
-    done = page.get_by_text("Password changed: log in with the new one.")
-    for _ in range(3):
-        field(page, labels[0]).fill(CLINICIAN[1])
-        field(page, labels[1]).fill(new)
-        field(page, labels[2]).fill(new)
-        page.get_by_role("button", name="Change my password").click()
-        # the answer: the log-out notice (the fields are gone then) or the fields emptied
-        answer = page.wait_for_function(ANSWERED_JS, arg=labels[2], timeout=30_000)
-        if answer.json_value() == "done":
-            break
+    # the refusal empties the fields on the server; then the right password
+    page.wait_for_function(ANSWERED_JS, arg=labels[2], timeout=60_000)
+    fill_all((CLINICIAN[1], new, new))
+    page.get_by_role("button", name="Change my password").click()
     # logged out, told why; the old password no longer opens the dashboard, the new one does
-    done.wait_for()
+    page.get_by_text("Password changed: log in with the new one.").wait_for()
     field(page, "Password").fill(CLINICIAN[1])
     field(page, "Username").fill(CLINICIAN[0])
     page.get_by_role("button", name="Log in").click()
