@@ -523,6 +523,9 @@ def _patient_story(db: Session, patient: Patient, period: Period) -> list[Flowab
         )
         if period.holds(s.started_at or s.created_at)
     ]
+    # the session means of the completed passes: the progress's own (one rule, one query)
+    progress = _in_period(patient_progress(db, patient.id), period)
+    points = {pt.session_id: pt for series in progress.series for pt in series.points}
     story.append(_p(f"Sessions ({len(sessions)})", "h2"))
     if sessions:
         rows: list[list[Any]] = [
@@ -536,7 +539,8 @@ def _patient_story(db: Session, patient: Patient, period: Period) -> list[Flowab
             ]
         ]
         for s in sessions:
-            means = _session_means(s.trials, SESSION_METRICS)
+            point = points.get(s.id)
+            means = {k: None if point is None else getattr(point, k) for k in SESSION_METRICS}
             done = sum(t.status == "completed" for t in s.trials)
             rows.append(
                 [
@@ -558,7 +562,6 @@ def _patient_story(db: Session, patient: Patient, period: Period) -> list[Flowab
         ]
     else:
         story.append(_p("No session in this period."))
-    progress = _in_period(patient_progress(db, patient.id), period)
     if progress.series:
         block: list[Flowable] = [_p("Progress", "h2")]
         block += [
