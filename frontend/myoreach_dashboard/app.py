@@ -284,9 +284,15 @@ class DashboardApp:
                 ctx.patient_id = pid
                 ctx.patient_code = code
 
+            def plan_changed() -> None:  # the Session tab re-reads today's plan
+                if ctx.session is not None:
+                    ctx.session.plan_changed()
+
             with tabs.add_tab("Patients"):
                 viewer = Viewer(clinician.id, clinician.username, clinician.role)
-                ctx.patients = PatientsPanel(client, self.records, opened, ctx.login.touch, viewer)
+                ctx.patients = PatientsPanel(
+                    client, self.records, opened, ctx.login.touch, viewer, plan_changed
+                )
             with tabs.add_tab("Session"):
                 ctx.session = SessionPanel(
                     client,

@@ -1,4 +1,5 @@
-"""Patients tab of the clinician dashboard: list, search, create, open one."""
+"""Patients tab of the clinician dashboard: list, search, create, open one; its notes and
+scores, treatment plan, progress and exports."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from myoreach.services.patients import INSTRUMENT_RANGES
 from myoreach.services.progress import ProgressOut
 from myoreach.storage.people import SEXES, SIDES
 from myoreach_dashboard.formatting import patient_page, patients_table
+from myoreach_dashboard.plan_panel import PlanPanel
 from myoreach_dashboard.progress_chart import progress_figure
 from myoreach_dashboard.records import (
     EXPORT_FORMATS,
@@ -49,6 +51,7 @@ class PatientsPanel:
         touch: called on every interaction (resets the idle timer).
         viewer: the logged-in account: only its care teams' patients are listed, opened and
             exported (an admin's: all), and each read is audited.
+        on_plan_change: called after a treatment plan was prescribed or ended.
     """
 
     def __init__(
@@ -58,6 +61,7 @@ class PatientsPanel:
         on_open: Callable[[int, str], None],
         touch: Callable[[], None],
         viewer: Viewer,
+        on_plan_change: Callable[[], None] = lambda: None,
     ) -> None:
         self.client = client
         self.viewer = viewer
@@ -95,6 +99,7 @@ class PatientsPanel:
             self.add_score_button = gui.add_button("Add score")
         self.save_notes_button.on_click(lambda _: self._interact(self._save_notes))
         self.add_score_button.on_click(lambda _: self._interact(self._add_score))
+        self.plan = PlanPanel(client, records, touch, viewer, on_change=on_plan_change)
         with gui.add_folder("Progress and export", expand_by_default=False):
             self.progress = gui.add_plotly(progress_figure(_empty_progress()), aspect=1.8)
             self.export_session = gui.add_dropdown("Session", options=(NO_PATIENT,))
@@ -152,6 +157,7 @@ class PatientsPanel:
         self.export_session.options = tuple(self._sessions) or (NO_PATIENT,)
         self._open_code = detail.patient.code
         self.notes.value = detail.notes  # type: ignore[misc]  # viser's setter follows another def
+        self.plan.show(patient_id, detail.patient.code)
         return detail.patient.code
 
     def _save_notes(self) -> None:

@@ -20,9 +20,10 @@ from sqlalchemy.orm import Session, selectinload, sessionmaker
 
 from myoreach.metrics.guide import PATH_TITLES
 from myoreach.recording import Recording, save_recording
-from myoreach.services import patients, reports, sessions
+from myoreach.services import patients, plans, reports, sessions
 from myoreach.services.audit import record_audit
 from myoreach.services.care_teams import may_see, visible_patients
+from myoreach.services.errors import RuleError
 from myoreach.services.export.csv_export import iter_session_csv
 from myoreach.services.export.edf_export import ExportError, edf_temp_file, write_session_edf
 from myoreach.services.export.json_export import iter_session_json
@@ -131,6 +132,18 @@ def _summary(p: Patient, n_sessions: int) -> PatientSummary:
 
 
 @dataclass(frozen=True)
+class Treatment:
+    """A patient's treatment on a day: the plan covering it (``None``: none), the session it
+    prescribes, its adherence so far, and the next plan to come."""
+
+    plan: plans.PlanFields | None
+    plan_id: int | None
+    prescription: plans.Prescription | None
+    adherence: plans.Adherence | None
+    next_plan: plans.PlanFields | None
+
+
+@dataclass(frozen=True)
 class Viewer:
     """Who is looking: the logged-in account's id, name and role. A clinician sees only the
     patients of their care teams (:mod:`myoreach.services.care_teams`); an admin all."""
@@ -225,6 +238,51 @@ class PatientRecords:
             except PatientRuleError as e:
                 raise RecordError(str(e)) from e
 
+    def prescribe_plan(
+        self, patient_id: int, plan: plans.PlanFields, actor: str, viewer: Viewer | None = None
+    ) -> int:
+        """Prescribe a treatment plan by the rules of :mod:`myoreach.services.plans`
+        (audited as ``actor``); its id. :class:`RecordError` on a bad or overlapping plan or
+        a patient ``viewer`` may not see, with nothing written."""
+        with self._factory() as db:
+            self._refuse_unseen(db, viewer, patient_id)
+            try:
+                return int(plans.prescribe(db, patient_id, plan, actor=actor).id)
+            except RuleError as e:
+                raise RecordError(str(e)) from e
+
+    def end_plan(
+        self, patient_id: int, plan_id: int, last_day: date, actor: str,
+        viewer: Viewer | None = None,
+    ) -> None:  # fmt: skip
+        """End the plan early: ``last_day`` becomes its end date (audited ``plan_update``);
+        :class:`RecordError` on a day before the plan's start or a plan ``viewer`` may not
+        see."""
+        with self._factory() as db:
+            self._refuse_unseen(db, viewer, patient_id)
+            try:
+                plans.update_plan(db, patient_id, plan_id, {"end_date": last_day}, actor=actor)
+            except RuleError as e:
+                raise RecordError(str(e)) from e
+
+    def treatment(
+        self, patient_id: int, viewer: Viewer | None = None, day: date | None = None
+    ) -> Treatment:
+        """The patient's plan covering ``day`` (default today, UTC) with its prescription and
+        adherence, and the next plan to come (audited ``plans_read``)."""
+        day = day or plans.utc_today()
+        with self._factory() as db:
+            self._check(db, viewer, patient_id, "plans_read")
+            current = plans.plan_on(db, patient_id, day)
+            coming = [p for p in plans.plans_of(db, patient_id) if p.start_date > day]
+            return Treatment(
+                plan=None if current is None else plans.fields_of(current),
+                plan_id=None if current is None else current.id,
+                prescription=plans.prescription(db, patient_id, day),
+                adherence=None if current is None else plans.adherence(db, current, day),
+                next_plan=None if not coming else plans.fields_of(coming[-1]),
+            )
+
     def _refuse_unseen(self, db: Session, viewer: Viewer | None, patient_id: int) -> None:
         """RecordError unless ``viewer`` (None: the station itself) may see the patient."""
         if viewer is not None and not may_see(db, viewer.user_id, viewer.role, patient_id):
@@ -277,21 +335,25 @@ class PatientRecords:
         path: str,
         actor: str = "dashboard",
         passes: int = 1,
+        plan_id: int | None = None,
     ) -> int:
         """Plan a session and start it at once (the in-process station takes it); its id.
-        Audited as created and started (:mod:`myoreach.services.sessions`).
+        Audited as created and started (:mod:`myoreach.services.sessions`); ``plan_id``: the
+        treatment plan it is given under.
 
         Raises:
-            RecordError: no such patient, or a bad plan; nothing is written.
+            RecordError: no such patient, a bad plan, or one that does not fit the treatment
+                plan; nothing is written.
         """
         with self._factory() as db:
             try:
                 s = sessions.plan_session(
                     db, patient_id=patient_id, clinician_id=clinician_id, mode=mode, path=path,
-                    passes=passes, station={"source": "myoreach_dashboard"}, actor=actor,
+                    passes=passes, station={"source": "myoreach_dashboard"}, plan_id=plan_id,
+                    actor=actor,
                 )  # fmt: skip
                 sessions.mark_running(db, s.id, actor=actor)
-            except SessionRuleError as e:
+            except RuleError as e:
                 raise RecordError(str(e)) from e
             return int(s.id)
 
@@ -303,20 +365,23 @@ class PatientRecords:
         path: str,
         actor: str,
         passes: int = 1,
+        plan_id: int | None = None,
     ) -> int:
         """Plan a session for the live station (status ``planned``: the station's session
-        service starts it); its id.
+        service starts it); its id. ``plan_id``: the treatment plan it is given under.
 
         Raises:
-            RecordError: no such patient, or a bad plan; nothing is written.
+            RecordError: no such patient, a bad plan, or one that does not fit the treatment
+                plan; nothing is written.
         """
         with self._factory() as db:
             try:
                 s = sessions.plan_session(
                     db, patient_id=patient_id, clinician_id=clinician_id, mode=mode, path=path,
-                    passes=passes, station={"source": "myoreach_dashboard"}, actor=actor,
+                    passes=passes, station={"source": "myoreach_dashboard"}, plan_id=plan_id,
+                    actor=actor,
                 )  # fmt: skip
-            except SessionRuleError as e:
+            except RuleError as e:
                 raise RecordError(str(e)) from e
             return int(s.id)
 

@@ -35,7 +35,7 @@ from myoreach.tasks import PATH_NAMES, PathTracker, TaskPath, direction_class, g
 from myoreach_dashboard.calibration import MAX_FORCE
 from myoreach_dashboard.emg_chain import EmgChain
 from myoreach_dashboard.patient_emg import PatientEmg
-from myoreach_dashboard.records import PatientRecords, RobotSampleRow
+from myoreach_dashboard.records import PatientRecords, RecordError, RobotSampleRow
 from myoreach_dashboard.station import StationState, StationView
 
 Mode = Literal["open-loop", "closed-loop"]
@@ -72,7 +72,7 @@ class RunnerError(RuntimeError):
 @dataclass(frozen=True)
 class SessionPlan:
     """What to run: patient, clinician (id and user name for the audit log), mode, path name,
-    number of passes, intent source."""
+    number of passes, intent source; the treatment plan it is given under (``None``: none)."""
 
     patient_id: int
     clinician_id: int | None
@@ -81,6 +81,7 @@ class SessionPlan:
     n_trials: int = 1
     source: IntentSource = "virtual"
     actor: str = "dashboard"
+    plan_id: int | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -176,10 +177,13 @@ class SessionRunner:
                 self.patient = self.patient_for(plan.patient_id)
             if self.chain is not None:
                 self.chain = self.chain.fresh()
-            self.session_id = self.records.start_session(
-                plan.patient_id, plan.clinician_id, plan.mode, plan.path, plan.actor,
-                passes=plan.n_trials,
-            )  # fmt: skip
+            try:
+                self.session_id = self.records.start_session(
+                    plan.patient_id, plan.clinician_id, plan.mode, plan.path, plan.actor,
+                    passes=plan.n_trials, plan_id=plan.plan_id,
+                )  # fmt: skip
+            except RecordError as e:  # nothing was written: the clinician reads why
+                raise RunnerError(str(e)) from e
             self.plan = plan
             self.path = get_path(plan.path)
             self.results = []

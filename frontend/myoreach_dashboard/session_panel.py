@@ -4,7 +4,9 @@ The controls follow the session's state: the plan (mode, path, source, passes) a
 enabled only when no session runs, Pause/Resume and Stop only while one does, Reset
 emergency stop only while a stop is latched, and the deliberate "Move arm to centre" (a
 motion, confirmed in a dialog) only when the arm is free. The metrics shown after a pass
-are the ones the station stored for it.
+are the ones the station stored for it. "Use today's plan" sets the controls to the session
+the open patient's treatment plan prescribes today; a session in the plan's exercise and on
+one of its paths is given under the plan (it counts in the adherence).
 """
 
 from __future__ import annotations
@@ -17,8 +19,11 @@ import viser.uplot as uplot
 from numpy.typing import NDArray
 
 from myoreach.channels import CHANNEL_NAMES, EMG_FS
+from myoreach.metrics.guide import PATH_TITLES
+from myoreach.services.plans import Prescription
 from myoreach.tasks import DIRECTION_NAMES, PATH_NAMES
 from myoreach_dashboard.formatting import metrics_comparison, probabilities_bar
+from myoreach_dashboard.plan_panel import week_text
 from myoreach_dashboard.records import PatientRecords, RecordError, Viewer
 from myoreach_dashboard.runner import RunnerError, SessionPlan, SessionRunner
 from myoreach_dashboard.station import StationState
@@ -72,6 +77,16 @@ class EmgEnvelopeBuffer:
         """(time axis [s], channel 0, ..., channel 10) for ``add_uplot``."""
         t = (np.arange(EMG_HISTORY) - EMG_HISTORY + 1) * EMG_WINDOW / EMG_FS
         return (t, *(self.values[:, c].copy() for c in range(self.values.shape[1])))
+
+
+def plan_line(rx: Prescription | None) -> str:
+    """Markdown line of today's prescribed session (empty: no plan covers today)."""
+    if rx is None:
+        return "_No treatment plan covers today._"
+    mode = next(k for k, v in MODE_LABELS.items() if v == rx.mode)
+    passes = f"{rx.passes} pass" + ("" if rx.passes == 1 else "es")
+    path = PATH_TITLES.get(rx.path, rx.path)
+    return f"Today's plan: **{path}**, {mode}, {passes} ({week_text(rx)})"
 
 
 def host_status_text(runner: Runner) -> str:
@@ -130,6 +145,17 @@ class SessionPanel:
         """(session id, passes) whose metrics are shown; a new session's replace them."""
         gui = client.gui
         self.patient_label = gui.add_markdown("_No patient opened (Patients tab)._")
+        self.plan_line = gui.add_markdown("")
+        self.use_plan_button = gui.add_button(
+            "Use today's plan", disabled=True,
+            hint="Sets the exercise, path and passes the patient's treatment plan prescribes "
+            "today; the session counts towards the plan.",
+        )  # fmt: skip
+        self._rx: Prescription | None = None
+        """The prescription of the open patient's plan today (None: no plan covers today)."""
+        self._plan_paths: tuple[str, ...] = ()
+        self._plan_key: tuple[int | None, int | None, str] | None = None
+        """(patient, session, status) the plan line was read for."""
         self.mode = gui.add_dropdown("Mode", options=tuple(MODE_LABELS))
         self.path = gui.add_dropdown("Path", options=PATH_NAMES)
         self.source = gui.add_dropdown("Intent source", options=tuple(SOURCE_LABELS))
@@ -172,8 +198,12 @@ class SessionPanel:
         self.stop_button.on_click(lambda _: self._command(runner.stop))
         self.reset_button.on_click(lambda _: self._command(runner.reset))
         self.home_button.on_click(lambda _: self._confirm_home())
+        self.use_plan_button.on_click(lambda _: self._command(self._use_plan))
         self.steer.on_click(lambda e: self._command(lambda: self._steer(e.target.value)))
-        self._plan_inputs = (self.mode, self.path, self.source, self.n_trials, self.start_button)
+        self._plan_inputs = (
+            self.mode, self.path, self.source, self.n_trials, self.start_button,
+            self.use_plan_button,
+        )  # fmt: skip
 
     def _confirm_home(self) -> None:
         """Moving the arm is a motion: the clinician confirms it in a dialog first."""
@@ -198,7 +228,11 @@ class SessionPanel:
         active = status in ("running", "paused")
         stopped = safety == "emergency_stop"
         for handle in self._plan_inputs:
-            disabled = active or (handle is self.start_button and stopped)
+            disabled = (
+                active
+                or (handle is self.start_button and stopped)
+                or (handle is self.use_plan_button and self._rx is None)
+            )
             if handle.disabled != disabled:
                 handle.disabled = disabled
         for handle, disabled in (
@@ -226,17 +260,50 @@ class SessionPanel:
         pid = self._patient_id()
         if pid is None:
             raise RunnerError("open a patient first (Patients tab)")
+        mode = MODE_LABELS[self.mode.value]
+        rx = self._rx
+        # a session in the plan's exercise, on one of its paths, counts towards the plan
+        fits = rx is not None and mode == rx.mode and self.path.value in self._plan_paths
         plan = SessionPlan(
             patient_id=pid,
             clinician_id=self._clinician_id,
-            mode=MODE_LABELS[self.mode.value],  # type: ignore[arg-type]
+            mode=mode,  # type: ignore[arg-type]
             path=self.path.value,
             n_trials=int(self.n_trials.value),
             source=SOURCE_LABELS[self.source.value],  # type: ignore[arg-type]
             actor=self._actor,
+            plan_id=rx.plan_id if fits and rx is not None else None,
         )
         self.metrics.content = ""
         self.runner.start(plan)
+
+    def _use_plan(self) -> None:
+        """Set the controls to today's prescribed session."""
+        rx = self._rx
+        if rx is None:
+            raise RunnerError("no treatment plan covers today (Patients tab, Treatment plan)")
+        self.mode.value = next(k for k, v in MODE_LABELS.items() if v == rx.mode)  # type: ignore[misc]
+        self.path.value = rx.path  # type: ignore[misc,assignment]  # viser: a path name
+        self.n_trials.value = rx.passes  # type: ignore[misc]
+
+    def plan_changed(self) -> None:
+        """A plan was prescribed or ended: re-read today's plan at the next update."""
+        self._plan_key = None
+
+    def _refresh_plan(self, patient_id: int | None) -> None:
+        """Read the open patient's prescription for today (audited) into the plan line."""
+        self._rx, self._plan_paths = None, ()
+        if patient_id is None:
+            self.plan_line.content = ""
+            return
+        try:
+            t = self.records.treatment(patient_id, self._viewer)
+        except RecordError:
+            self.plan_line.content = ""
+            return
+        self._rx = t.prescription
+        self._plan_paths = t.plan.paths if t.plan is not None else ()
+        self.plan_line.content = plan_line(t.prescription)
 
     def _pause_resume(self) -> None:
         if self.runner.status == "paused":
@@ -259,6 +326,10 @@ class SessionPanel:
             f"Patient **{patient_code}**" if patient_code else "_No patient opened (Patients tab)._"
         )
         status, n_done, progress = r.snapshot()
+        key = (self._patient_id(), r.session_id, status)
+        if key != self._plan_key:  # another patient, or a session started or ended
+            self._plan_key = key
+            self._refresh_plan(key[0])
         self._enable(status, state.safety)
         self.host.content = host_status_text(r)
         x, y = state.handle_xy

@@ -120,7 +120,7 @@ class StationSessionRunner:
         try:
             sid = self.records.plan_session(
                 plan.patient_id, plan.clinician_id, plan.mode, plan.path, plan.actor,
-                passes=plan.n_trials,
+                passes=plan.n_trials, plan_id=plan.plan_id,
             )  # fmt: skip
         except RecordError as e:
             raise RunnerError(str(e)) from e

@@ -51,6 +51,12 @@ RULES: dict[tuple[str, str], str] = {
     ("GET", "/api/v1/patients/{patient_id}/progress.png"): "read",
     ("GET", "/api/v1/patients/{patient_id}/report.pdf"): "export",
     ("GET", "/api/v1/patients/{patient_id}/clinicians"): "read",
+    ("POST", "/api/v1/patients/{patient_id}/plans"): "write",
+    ("GET", "/api/v1/patients/{patient_id}/plans"): "read",
+    ("GET", "/api/v1/patients/{patient_id}/plans/today"): "read",
+    ("GET", "/api/v1/patients/{patient_id}/plans/{plan_id}"): "read",
+    ("PATCH", "/api/v1/patients/{patient_id}/plans/{plan_id}"): "write",
+    ("GET", "/api/v1/patients/{patient_id}/plans/{plan_id}/adherence"): "read",
     ("PUT", "/api/v1/patients/{patient_id}/clinicians/{user_id}"): "admin",
     ("DELETE", "/api/v1/patients/{patient_id}/clinicians/{user_id}"): "admin",
     ("POST", "/api/v1/sessions"): "write",
@@ -155,6 +161,10 @@ BODIES: dict[tuple[str, str], dict[str, object]] = {
                                                        "date": "2026-12-01"},
     ("POST", "/api/v1/patients/{patient_id}/calibrations"): {"mvc": [0.5], "fs": 2000.0,
                                                              "channel_names": ["biceps"]},
+    ("POST", "/api/v1/patients/{patient_id}/plans"): {"mode": "closed-loop", "paths": ["circle"],
+        "sessions_per_week": 3, "passes_per_session": 2, "start_date": "2027-01-04",
+        "end_date": "2027-01-31"},
+    ("PATCH", "/api/v1/patients/{patient_id}/plans/{plan_id}"): {"goal": "reach further"},
 }  # fmt: skip
 _counter = itertools.count()
 
@@ -190,7 +200,8 @@ def test_each_caller_gets_exactly_what_the_rules_allow(
     wrong = []
     for key in sorted(RULES):
         method, path = key
-        url = path.format(user_id=1, patient_id=pid, session_id=sid, model_id=1, index=0)
+        url = path.format(user_id=1, patient_id=pid, session_id=sid, model_id=1, index=0,
+                          plan_id=1)
         with live.client(_token_for(live, caller, pid)) as c:
             r = c.request(method, url, json=BODIES.get(key))
         if _answer(r) != _expected(key, caller) or r.status_code == 500:  # 503: no station

@@ -307,3 +307,39 @@ def test_the_emergency_stop_does_not_wait_for_the_runner_lock(
     release.set()
     holder.join(5)
     assert done.wait(5) and runner.status == "emergency_stop"
+
+
+def test_a_session_under_the_patients_plan_is_stored_with_it_or_refused(
+    runner: SessionRunner, patient_id: int
+) -> None:
+    from datetime import timedelta
+
+    from myoreach.services.plans import PlanFields, utc_today
+
+    today = utc_today()
+    records = runner.records
+    plan = PlanFields("closed-loop", ("circle", "sine1"), 3, 1, today, today + timedelta(days=6))
+    plan_id = records.prescribe_plan(patient_id, plan, "dr_ada")
+    t = records.treatment(patient_id)
+    assert t.plan_id == plan_id and t.prescription is not None
+    assert (t.prescription.path, t.prescription.passes) == ("circle", 1)
+    # the service's rules, as the dashboard's message: another exercise than the plan's
+    base = {"patient_id": patient_id, "clinician_id": None, "path": "circle",
+            "plan_id": plan_id}  # fmt: skip
+    with pytest.raises(RunnerError, match="prescribes closed-loop"):
+        runner.start(SessionPlan(mode="open-loop", **base))  # type: ignore[arg-type]
+    with runner.records.session_factory() as db:
+        assert db.query(TrainingSession).count() == 0  # nothing written
+    sid = runner.start(SessionPlan(mode="closed-loop", **base))  # type: ignore[arg-type]
+    runner.stop()
+    with runner.records.session_factory() as db:
+        s = db.get(TrainingSession, sid)
+        assert s is not None and s.plan_id == plan_id
+    # an overlapping plan is refused with the service's message, nothing stored
+    from myoreach_dashboard.records import RecordError
+
+    with pytest.raises(RecordError, match="may not overlap"):
+        records.prescribe_plan(patient_id, plan, "dr_ada")
+    records.end_plan(patient_id, plan_id, today, "dr_ada")
+    assert records.treatment(patient_id).plan is not None
+    assert records.treatment(patient_id, day=today + timedelta(days=1)).plan is None

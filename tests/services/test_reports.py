@@ -15,6 +15,7 @@ from myoreach.metrics.guide import GUIDES, paper_reference
 from myoreach.services import reports
 from myoreach.services import sessions as svc
 from myoreach.services.patients import PatientFields, ScoreFields, add_score, create_patient
+from myoreach.services.plans import PlanFields, prescribe
 from myoreach.services.reports import Period, ReportError
 from myoreach.storage import AuditEntry, RobotSample, TrainingSession
 from myoreach.tasks import get_path
@@ -96,8 +97,12 @@ def test_a_session_report_holds_every_pass_in_plain_words_with_the_paper_and_is_
 def test_a_patient_report_covers_its_period_only(db) -> None:
     p = create_patient(db, "P-7", PatientFields(diagnosis="stroke", notes="Uses a cane."),
                        actor="dr_ada")  # fmt: skip
+    plan = prescribe(db, p.id, PlanFields("closed-loop", ("circle",), 2, 1, date(2026, 2, 2),
+                     date(2026, 2, 22), goal="Reach the far side"), actor="dr_ada")  # fmt: skip
     for day, wobble in [(3, 0.06), (10, 0.03), (17, 0.01)]:
-        run_session(db, p.id, [wobble], datetime(2026, 2, day, 10, tzinfo=UTC))
+        s = run_session(db, p.id, [wobble], datetime(2026, 2, day, 10, tzinfo=UTC))
+        s.plan_id = plan.id  # given under the plan (its days are past: set here)
+        db.commit()
     run_session(db, p.id, [0.0], datetime(2026, 4, 1, 10, tzinfo=UTC))  # outside the period
     add_score(db, p.id, ScoreFields("FMA-UE", 31, date(2026, 2, 2)), actor="dr_ada")
     add_score(db, p.id, ScoreFields("FMA-UE", 38, date(2026, 4, 2)), actor="dr_ada")
@@ -109,6 +114,11 @@ def test_a_patient_report_covers_its_period_only(db) -> None:
     assert "Staying on the path: improving" in text  # the wobble shrank over February
     assert "FMA-UE" in text and "31" in text and "2026-04-02" not in text
     assert "Uses a cane." in text
+    # the plan: three weeks of two sessions, one took place in each
+    assert "2026-02-02 to 2026-02-22: 2 sessions a week of 1 pass" in text
+    assert "Goal: Reach the far side" in text and "prescribed by dr_ada" in text
+    assert "Adherence: 3 of 6 prescribed sessions took place" in text and "(50%)" in text
+    assert "2026-02-16 to 2026-02-22 1 of 2" in text
     entry = db.scalars(select(AuditEntry).where(AuditEntry.action == "report")).one()
     assert entry.target == f"patient/{p.id}"
     assert entry.detail == {"format": "pdf", "from": "2026-02-01", "to": "2026-02-28"}
@@ -118,6 +128,7 @@ def test_an_empty_period_and_bad_requests(db) -> None:
     p = create_patient(db, "P-8", actor="dr_ada")
     text = text_of(reports.patient_report_pdf(db, p.id, Period(date(2030, 1, 1)), actor="x"))
     assert "No session in this period." in text and "No clinical score" in text
+    assert "No treatment plan covers this period." in text
     with pytest.raises(ReportError, match="after it ends"):
         Period(date(2026, 2, 2), date(2026, 2, 1))
     for make in (lambda: reports.session_report_pdf(db, 99, actor="x"),

@@ -37,6 +37,7 @@ EXPECTED_TABLES = {
     "sessions",
     "trials",
     "trial_metrics",
+    "treatment_plans",
     "robot_samples",
     "intents",
     "session_events",

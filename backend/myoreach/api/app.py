@@ -18,7 +18,16 @@ from myoreach.api.middleware import (
     SecurityHeadersMiddleware,
     UnhandledErrorMiddleware,
 )
-from myoreach.api.routers import audit, auth, health, models, patients, sessions, users
+from myoreach.api.routers import (
+    audit,
+    auth,
+    health,
+    models,
+    patients,
+    plans,
+    sessions,
+    users,
+)
 from myoreach.api.routers import station as station_router
 from myoreach.api.settings import ApiSettings
 from myoreach.api.station import NoStation, StationClient
@@ -68,7 +77,7 @@ def create_app(settings: ApiSettings, station: StationClient | None = None) -> F
     install_error_handlers(app)
     install_docs(app, "/openapi.json")
 
-    for module in (health, auth, users, patients, sessions, models, audit, station_router):
+    for module in (health, auth, users, patients, plans, sessions, models, audit, station_router):
         app.include_router(module.router, prefix=API_PREFIX)
 
     app.add_middleware(UnhandledErrorMiddleware)

@@ -6,6 +6,8 @@ the dashboard.
   demographic limits), clinical scores.
 - :mod:`~myoreach.services.sessions`: plan, start and end sessions; begin, end and score
   passes; close sessions a crash left running.
+- :mod:`~myoreach.services.plans`: treatment plans (the prescribed dose), the day's
+  prescription, adherence (prescribed against done, week by week).
 - :mod:`~myoreach.services.progress`: a patient's session means and trends per path and mode.
 - :mod:`~myoreach.services.export`: a session as CSV, JSON or EDF+, streamed from the
   database.

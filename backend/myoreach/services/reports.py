@@ -8,9 +8,11 @@ path. It names the patient by code only, like the database.
 - **Session** (:func:`session_report_pdf`): patient code, date, duration, path, mode, status;
   each pass with its status and metrics next to the paper's values and the session mean of the
   completed passes; the hand's trajectories drawn over the path.
-- **Patient** (:func:`patient_report_pdf`): patient code and demographics, the sessions of the
-  period with their completed-pass means, the progress charts of the period with their trends
-  (:mod:`myoreach.services.progress`), clinical scores and the patient's notes.
+- **Patient** (:func:`patient_report_pdf`): patient code and demographics, the treatment
+  plans of the period with their adherence week by week (:mod:`myoreach.services.plans`),
+  the sessions of the period with their completed-pass means, the progress charts of the
+  period with their trends (:mod:`myoreach.services.progress`), clinical scores and the
+  patient's notes.
 
 Like an export, every report is written to the audit log (action ``report``). The PDF is
 built in memory (a session of 20 passes is a few hundred kB).
@@ -60,6 +62,7 @@ from myoreach.metrics.guide import (
 )
 from myoreach.services.audit import record_audit
 from myoreach.services.errors import RuleError
+from myoreach.services.plans import adherence, plans_of, utc_today
 from myoreach.services.progress import (
     ProgressOut,
     ProgressSeries,
@@ -497,6 +500,78 @@ def _trend_text(series: ProgressSeries) -> str:
     return "; ".join(parts)
 
 
+def _count(n: int, one: str, many: str | None = None) -> str:
+    """``1 pass``, ``3 passes``."""
+    return f"{n} {one if n == 1 else many or one + 's'}"
+
+
+def _plans_story(db: Session, patient: Patient, period: Period) -> list[Flowable]:
+    """The treatment plans overlapping the period, each with its adherence week by week up
+    to the period's end (or today, if sooner)."""
+    day = min(utc_today(), period.end) if period.end else utc_today()
+    shown = [
+        p
+        for p in reversed(plans_of(db, patient.id))
+        if (period.end is None or p.start_date <= period.end)
+        and (period.start is None or p.end_date >= period.start)
+    ]
+    if not shown:
+        return [_p("Treatment plan", "h2"), _p("No treatment plan covers this period.")]
+    story: list[Flowable] = [_p("Treatment plan and adherence", "h2")]
+    for plan in shown:
+        a = adherence(db, plan, day)
+        paths = " → ".join(PATH_TITLES.get(x, x) for x in plan.paths)
+        dose = (
+            f"<b>{plan.start_date} to {plan.end_date}</b>: "
+            f"{_count(plan.sessions_per_week, 'session')} a week of "
+            f"{_count(plan.passes_per_session, 'pass', 'passes')}; "
+            f"exercise: {_esc(MODE_NAMES.get(plan.mode, plan.mode))}; "
+            f"paths in turn: {_esc(paths)} (prescribed by {_esc(plan.prescribed_by or '–')})."
+        )
+        block: list[Flowable] = [_p(dose)]
+        if plan.goal:
+            block.append(_p(f"Goal: {_esc(plan.goal)}"))
+        ratio = a.ratio
+        block.append(
+            _p(
+                "Adherence: no plan week has ended yet."
+                if ratio is None
+                else f"Adherence: {a.sessions_done_to_date} of {a.sessions_planned_to_date} "
+                f"prescribed sessions took place in the weeks that have ended ({ratio:.0%}); "
+                f"{a.passes_done_to_date} of {a.passes_planned_to_date} passes."
+            )
+        )
+        weeks = [
+            w
+            for w in a.weeks
+            if w.state != "coming"
+            and (period.start is None or w.end >= period.start)
+            and (period.end is None or w.start <= period.end)
+        ]
+        if weeks:
+            rows: list[list[Any]] = [["Week", "Days", "Sessions done", "Passes done", ""]]
+            rows += [
+                [
+                    str(w.index + 1),
+                    f"{w.start} to {w.end}",
+                    f"{w.sessions_done} of {w.sessions_planned}",
+                    f"{w.passes_done} of {w.passes_planned}",
+                    "under way" if w.state == "current" else "",
+                ]
+                for w in weeks
+            ]
+            block += [Spacer(1, 2), _table(rows, [14 * mm, 50 * mm, 30 * mm, 30 * mm, 24 * mm])]
+        block.append(
+            _p(
+                "A session took place when it was given under the plan and completed at least "
+                "one pass; a week counts at most its prescribed sessions.",
+                "small",
+            )
+        )
+        story.append(KeepTogether(block))
+    return story
+
+
 def _patient_story(db: Session, patient: Patient, period: Period) -> list[Flowable]:
     sex = patient.sex if patient.sex != "unknown" else "–"
     facts = [
@@ -510,6 +585,7 @@ def _patient_story(db: Session, patient: Patient, period: Period) -> list[Flowab
         ],
     ]
     story: list[Flowable] = [_table(facts, [26 * mm, 62 * mm, 22 * mm, _WIDTH - 110 * mm])]
+    story += _plans_story(db, patient, period)
     sessions = [
         s
         for s in db.scalars(

@@ -28,6 +28,7 @@ from sqlalchemy.orm import Session
 from myoreach.metrics import compute_metrics
 from myoreach.services.audit import record_audit
 from myoreach.services.errors import RuleError
+from myoreach.services.plans import check_session_under_plan
 from myoreach.storage import (
     SESSION_MODES,
     Patient,
@@ -124,16 +125,22 @@ def plan_session(
     path: str,
     passes: int = 1,
     station: dict[str, Any] | None = None,
+    plan_id: int | None = None,
     actor: str,
 ) -> TrainingSession:
-    """Plan a session (status ``planned``), audited as ``session_create`` by ``actor``.
+    """Plan a session (status ``planned``), audited as ``session_create`` by ``actor``;
+    ``plan_id``: the treatment plan it is given under (the patient's, covering today, in its
+    mode and on one of its paths: :func:`myoreach.services.plans.check_session_under_plan`).
 
     Raises:
         SessionRuleError: ``not_found`` (patient), ``invalid`` (plan).
+        PlanRuleError: the session does not fit the treatment plan ``plan_id``.
     """
     check_plan(mode, path, passes)
     if db.get(Patient, patient_id) is None:
         raise SessionRuleError("not_found", f"no patient {patient_id}")
+    if plan_id is not None:
+        check_session_under_plan(db, patient_id, plan_id, mode, path)
     s = TrainingSession(
         patient_id=patient_id,
         clinician_id=clinician_id,
@@ -142,6 +149,7 @@ def plan_session(
         status="planned",
         planned_passes=int(passes),
         station=dict(station or {}),
+        plan_id=plan_id,
     )
     db.add(s)
     db.commit()

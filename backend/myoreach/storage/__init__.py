@@ -31,6 +31,7 @@ from myoreach.storage.people import (
     PatientClinician,
     User,
 )
+from myoreach.storage.plans import TreatmentPlan
 from myoreach.storage.recordings import load_stored_recording, store_recording
 from myoreach.storage.registry import activate_classifier, active_classifier
 from myoreach.storage.sessions import (
@@ -70,6 +71,7 @@ __all__ = [
     "RobotSample",
     "SessionEvent",
     "TrainingSession",
+    "TreatmentPlan",
     "Trial",
     "TrialMetrics",
     "User",

@@ -39,7 +39,8 @@ class TrainingSession(IdMixin, CreatedAtMixin, Base):
     ``path`` names the task path (e.g. ``"circle"``, ``"co-ptp"``, ``"sine1"``, ``"sine2"``);
     ``planned_passes`` is the number of passes over it the session was planned with;
     ``end_reason`` says why it ended as it did (empty for a completed session); ``station``
-    holds free station information (station id, relay, software versions).
+    holds free station information (station id, relay, software versions); ``plan_id`` the
+    treatment plan the session was given under (``None``: outside any plan).
     """
 
     __tablename__ = "sessions"
@@ -62,6 +63,9 @@ class TrainingSession(IdMixin, CreatedAtMixin, Base):
     station: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     planned_passes: Mapped[int] = mapped_column(Integer, default=1, server_default=text("1"))
     end_reason: Mapped[str] = mapped_column(String(255), default="", server_default=text("''"))
+    plan_id: Mapped[int | None] = mapped_column(
+        ForeignKey("treatment_plans.id", ondelete="SET NULL"), index=True
+    )
 
     trials: Mapped[list[Trial]] = relationship(
         back_populates="session", cascade="all, delete-orphan", order_by="Trial.index"

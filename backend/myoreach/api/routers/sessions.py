@@ -75,7 +75,7 @@ def create_session(body: SessionCreate, db: DbSession, who: WritePrincipal) -> S
     s = services.plan_session(
         db, patient_id=body.patient_id, clinician_id=who.user_id, mode=body.mode,
         path=body.path, passes=body.passes, station={"options": body.options},
-        actor=who.username,
+        plan_id=body.plan_id, actor=who.username,
     )  # fmt: skip
     return SessionOut.model_validate(s)
 

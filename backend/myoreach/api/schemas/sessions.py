@@ -34,13 +34,17 @@ TIMING_OPTIONS: dict[str, tuple[float, float]] = {
 
 class SessionCreate(InModel):
     """Plan a session for a patient: mode, task path (circle, co-ptp, sine1, sine2) and the
-    number of passes over it. ``options`` are kept with the session; the station acts on
-    ``pass_duration_s`` (timed passes) and ``pass_timeout_s`` (seconds)."""
+    number of passes over it; ``plan_id``: the treatment plan it is given under (today within
+    the plan, its mode, one of its paths). ``options`` are kept with the session; the station
+    acts on ``pass_duration_s`` (timed passes) and ``pass_timeout_s`` (seconds)."""
 
     patient_id: int = Field(ge=1)
     mode: Mode
     path: str = Field(pattern=r"^[a-z0-9_-]{1,64}$", examples=["circle"])
     passes: int = Field(default=1, ge=1, le=20, description="Passes over the path")
+    plan_id: int | None = Field(
+        default=None, ge=1, description="The patient's treatment plan the session is given under"
+    )
     options: dict[OptionKey, OptionValue] = Field(default_factory=dict, max_length=32)
 
     @field_validator("options")
@@ -66,6 +70,7 @@ class SessionOut(OutModel):
     path: str
     status: str
     planned_passes: int
+    plan_id: int | None
     end_reason: str
     started_at: UtcDatetime | None
     ended_at: UtcDatetime | None

@@ -1,0 +1,73 @@
+"""A treatment plan in the dashboard, in headless Chromium: the clinician prescribes a plan
+on the Patients tab, the Session tab offers today's prescribed session, and the session run
+from it is stored under the plan and counted in the week."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from playwright.sync_api import expect
+from sqlalchemy import select
+
+from myoreach.storage import TrainingSession, TreatmentPlan
+from myoreach_dashboard.app import DashboardApp
+from myoreach_dashboard.records import PatientInput
+
+from .conftest import CLINICIAN_ID
+from .test_browser import (  # the browser fixtures and helpers of the main browser tests
+    app,  # noqa: F401
+    choose,
+    field,
+    fill_synced,
+    new_page,  # noqa: F401
+    newest_tab,
+    open_patient,
+)
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+
+def test_a_prescribed_plan_gives_todays_session_and_counts_it(
+    app: DashboardApp,  # noqa: F811
+    new_page,  # noqa: F811
+    artifacts_dir: Path,
+) -> None:
+    app.records.create_patient(PatientInput(code="P-PLAN"), creator_id=CLINICIAN_ID)
+    page = new_page()
+    open_patient(page, app.url, "P-PLAN")
+    page.get_by_text("Treatment plan", exact=True).click()
+    page.get_by_text("No treatment plan covers today.").first.wait_for()
+    plan = newest_tab(app).patients.plan
+    fill_synced(field(page, "Passes a session"), "1", lambda: str(int(plan.passes.value)))
+    fill_synced(field(page, "Goal"), "Reach the far side", lambda: plan.goal.value)
+    page.get_by_role("button", name="Prescribe plan").click()
+    page.get_by_text("Prescribed for P-PLAN").wait_for()
+    page.get_by_text("session 1 of 3 this week").first.wait_for()
+    page.screenshot(path=artifacts_dir / "plan_01_prescribed.png")
+    with app.session_factory() as db:
+        stored = db.scalars(select(TreatmentPlan)).one()
+        assert (stored.paths, stored.passes_per_session, stored.goal) == (
+            ["circle"],
+            1,
+            "Reach the far side",
+        )
+        assert (stored.end_date - stored.start_date).days == 27
+
+    # the Session tab offers the plan's session: the controls follow it at one click
+    page.get_by_role("tab", name="Session").click()
+    page.get_by_text("Today's plan: Circle").wait_for()
+    choose(page, "Path", "co-ptp")
+    expect(field(page, "Path")).to_have_value("co-ptp", timeout=30_000)
+    page.get_by_role("button", name="Use today's plan").click()
+    expect(field(page, "Path")).to_have_value("circle", timeout=30_000)
+    expect(field(page, "Trials")).to_have_value("1", timeout=30_000)
+    page.get_by_role("button", name="Start session").click()
+    page.get_by_text("Session: running").wait_for()
+    page.get_by_text("Pass metrics").wait_for(timeout=120_000)
+    # the pass took place: the week's next session is the second
+    page.locator("text=session 2 of 3 this week >> visible=true").first.wait_for(timeout=60_000)
+    page.screenshot(path=artifacts_dir / "plan_02_session_counted.png")
+    with app.session_factory() as db:
+        (s,) = db.scalars(select(TrainingSession)).all()
+        assert s.plan_id == stored.id and s.status == "completed"
