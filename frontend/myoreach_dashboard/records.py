@@ -238,6 +238,21 @@ class PatientRecords:
             except PatientRuleError as e:
                 raise RecordError(str(e)) from e
 
+    def set_session_notes(
+        self, session_id: int, notes: str, actor: str, viewer: Viewer | None = None
+    ) -> None:
+        """Replace the clinician's notes on a session (audited ``session_notes``);
+        :class:`RecordError` on too long a text or a session ``viewer`` may not see."""
+        with self._factory() as db:
+            s = db.get(TrainingSession, session_id)
+            if s is None:
+                raise RecordError(f"no session {session_id}")
+            self._refuse_unseen(db, viewer, s.patient_id)
+            try:
+                sessions.set_session_notes(db, session_id, notes, actor=actor)
+            except RuleError as e:
+                raise RecordError(str(e)) from e
+
     def prescribe_plan(
         self, patient_id: int, plan: plans.PlanFields, actor: str, viewer: Viewer | None = None
     ) -> int:

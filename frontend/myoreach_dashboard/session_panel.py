@@ -175,6 +175,15 @@ class SessionPanel:
         self.host = gui.add_markdown("")
         self.status = gui.add_markdown("")
         self.metrics = gui.add_markdown("")
+        self.session_notes = gui.add_text(
+            "Session notes", "", multiline=True,
+            hint="How the patient felt, what you changed; kept with the session and printed "
+            "in its report",
+        )  # fmt: skip
+        self.save_notes_button = gui.add_button("Save session notes", disabled=True)
+        self.notes_message = gui.add_markdown("")
+        self._notes_for: int | None = None
+        """The session the notes field belongs to (the runner's current or last one)."""
         self.probabilities = gui.add_markdown("")
         self.emg_plot = gui.add_uplot(
             EmgEnvelopeBuffer().uplot_data(),
@@ -199,6 +208,7 @@ class SessionPanel:
         self.reset_button.on_click(lambda _: self._command(runner.reset))
         self.home_button.on_click(lambda _: self._confirm_home())
         self.use_plan_button.on_click(lambda _: self._command(self._use_plan))
+        self.save_notes_button.on_click(lambda _: self._command(self._save_notes))
         self.steer.on_click(lambda e: self._command(lambda: self._steer(e.target.value)))
         self._plan_inputs = (
             self.mode, self.path, self.source, self.n_trials, self.start_button,
@@ -286,6 +296,17 @@ class SessionPanel:
         self.path.value = rx.path  # type: ignore[misc,assignment]  # viser: a path name
         self.n_trials.value = rx.passes  # type: ignore[misc]
 
+    def _save_notes(self) -> None:
+        sid = self._notes_for
+        if sid is None:
+            raise RunnerError("no session yet: notes belong to a session")
+        try:
+            self.records.set_session_notes(sid, self.session_notes.value, self._actor,
+                                           self._viewer)  # fmt: skip
+        except RecordError as e:
+            raise RunnerError(f"notes not saved: {e}") from e
+        self.notes_message.content = f"Saved the notes of session #{sid}."
+
     def plan_changed(self) -> None:
         """A plan was prescribed or ended: re-read today's plan at the next update."""
         self._plan_key = None
@@ -330,6 +351,11 @@ class SessionPanel:
         if key != self._plan_key:  # another patient, or a session started or ended
             self._plan_key = key
             self._refresh_plan(key[0])
+        if r.session_id != self._notes_for:  # a new session: its notes start empty
+            self._notes_for = r.session_id
+            self.session_notes.value = ""  # type: ignore[misc]  # viser's setter
+            self.notes_message.content = ""
+            self.save_notes_button.disabled = r.session_id is None
         self._enable(status, state.safety)
         self.host.content = host_status_text(r)
         x, y = state.handle_xy

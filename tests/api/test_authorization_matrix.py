@@ -61,6 +61,7 @@ RULES: dict[tuple[str, str], str] = {
     ("DELETE", "/api/v1/patients/{patient_id}/clinicians/{user_id}"): "admin",
     ("POST", "/api/v1/sessions"): "write",
     ("GET", "/api/v1/sessions/{session_id}"): "read",
+    ("PUT", "/api/v1/sessions/{session_id}/notes"): "write",
     ("POST", "/api/v1/sessions/{session_id}/start"): "write",
     ("POST", "/api/v1/sessions/{session_id}/stop"): "write",
     # anyone who can see the station may stop it
@@ -165,6 +166,7 @@ BODIES: dict[tuple[str, str], dict[str, object]] = {
         "sessions_per_week": 3, "passes_per_session": 2, "start_date": "2027-01-04",
         "end_date": "2027-01-31"},
     ("PATCH", "/api/v1/patients/{patient_id}/plans/{plan_id}"): {"goal": "reach further"},
+    ("PUT", "/api/v1/sessions/{session_id}/notes"): {"notes": "Tired after pass 2."},
 }  # fmt: skip
 _counter = itertools.count()
 

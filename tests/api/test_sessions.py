@@ -275,3 +275,19 @@ def test_session_options_are_bounded_and_finite_and_a_refused_plan_stores_nothin
                                    "pass_duration_s": 30, "pass_timeout_s": 90.0})  # fmt: skip
     assert ok["status"] == "planned"
     assert clin.get(f"/api/v1/patients/{pid}/sessions").json()["total"] == 1
+
+
+def test_session_notes_are_set_through_the_api_and_refused_when_too_long(
+    clin: httpx.Client, live: LiveServer
+) -> None:
+    pid = add_patient(live.db, "NOTES-1")
+    sid = clin.post("/api/v1/sessions", json={"patient_id": pid, "mode": "open-loop",
+                                              "path": "circle"}).json()["id"]  # fmt: skip
+    r = clin.put(f"/api/v1/sessions/{sid}/notes", json={"notes": "Tired after pass 2."})
+    assert r.status_code == 200, r.text
+    assert r.json()["notes"] == "Tired after pass 2."
+    assert clin.get(f"/api/v1/sessions/{sid}").json()["notes"] == "Tired after pass 2."
+    for bad in ({"notes": "x" * 10_001}, {"notes": None}, {"note": "x"}):
+        assert clin.put(f"/api/v1/sessions/{sid}/notes", json=bad).status_code == 422
+    assert clin.get(f"/api/v1/sessions/{sid}").json()["notes"] == "Tired after pass 2."
+    assert clin.put("/api/v1/sessions/999999/notes", json={"notes": "x"}).status_code == 404

@@ -1,6 +1,7 @@
 """A treatment plan in the dashboard, in headless Chromium: the clinician prescribes a plan
-on the Patients tab, the Session tab offers today's prescribed session, and the session run
-from it is stored under the plan and counted in the week."""
+on the Patients tab, the Session tab offers today's prescribed session, the session run
+from it is stored under the plan and counted in the week, and the clinician's notes on it
+are kept with it."""
 
 from __future__ import annotations
 
@@ -67,7 +68,14 @@ def test_a_prescribed_plan_gives_todays_session_and_counts_it(
     page.get_by_text("Pass metrics").wait_for(timeout=120_000)
     # the pass took place: the week's next session is the second
     page.locator("text=session 2 of 3 this week >> visible=true").first.wait_for(timeout=60_000)
+    # notes on the session just run, kept with it
+    session = newest_tab(app).session
+    notes = page.locator("xpath=//label[normalize-space()='Session notes']/following::textarea[1]")
+    fill_synced(notes, "Tired after the pass.", lambda: session.session_notes.value)
+    page.get_by_role("button", name="Save session notes").click()
+    page.get_by_text("Saved the notes of session").wait_for()
     page.screenshot(path=artifacts_dir / "plan_02_session_counted.png")
     with app.session_factory() as db:
         (s,) = db.scalars(select(TrainingSession)).all()
         assert s.plan_id == stored.id and s.status == "completed"
+        assert s.notes == "Tired after the pass."

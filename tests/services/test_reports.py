@@ -74,10 +74,12 @@ def test_a_session_report_holds_every_pass_in_plain_words_with_the_paper_and_is_
 ) -> None:
     p = create_patient(db, "P-042", PatientFields(age=63, affected_side="left"), actor="dr_ada")
     s = run_session(db, p.id, [0.0, 0.04], datetime(2026, 3, 2, 9, 30, tzinfo=UTC))
+    svc.set_session_notes(db, s.id, "Tired after pass 2.", actor="dr_ada")
     pdf = reports.session_report_pdf(db, s.id, actor="dr_ada")
     text = text_of(pdf)
     assert "P-042" in text and f"#{s.id}" in text and "2026-03-02 09:30 UTC" in text
     assert "3 min 07 s" in text and "2 completed of 2 planned" in text
+    assert "Notes Tired after pass 2." in text
     for key in reports.PASS_METRICS:  # plain names, symbol, which way is better
         assert GUIDES[key].name in text and GUIDES[key].better_text in text
     assert "Smoothness (λs)" in text and "Staying on the path (λd)" in text
@@ -103,6 +105,7 @@ def test_a_patient_report_covers_its_period_only(db) -> None:
         s = run_session(db, p.id, [wobble], datetime(2026, 2, day, 10, tzinfo=UTC))
         s.plan_id = plan.id  # given under the plan (its days are past: set here)
         db.commit()
+    svc.set_session_notes(db, s.id, "Reached the far side unaided.", actor="dr_ada")
     run_session(db, p.id, [0.0], datetime(2026, 4, 1, 10, tzinfo=UTC))  # outside the period
     add_score(db, p.id, ScoreFields("FMA-UE", 31, date(2026, 2, 2)), actor="dr_ada")
     add_score(db, p.id, ScoreFields("FMA-UE", 38, date(2026, 4, 2)), actor="dr_ada")
@@ -114,6 +117,7 @@ def test_a_patient_report_covers_its_period_only(db) -> None:
     assert "Staying on the path: improving" in text  # the wobble shrank over February
     assert "FMA-UE" in text and "31" in text and "2026-04-02" not in text
     assert "Uses a cane." in text
+    assert "Session notes 2026-02-17 (Circle): Reached the far side unaided." in text
     # the plan: three weeks of two sessions, one took place in each
     assert "2026-02-02 to 2026-02-22: 2 sessions a week of 1 pass" in text
     assert "Goal: Reach the far side" in text and "prescribed by dr_ada" in text

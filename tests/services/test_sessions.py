@@ -138,3 +138,23 @@ def test_ending_a_session_with_a_pass_open_scores_it_from_the_stored_samples(db)
     assert trial.metrics is not None and trial.metrics.smoothness == pytest.approx(1.0, abs=1e-4)
     assert db.get(TrainingSession, other.id).status == "running"  # another station's
     assert svc.close_abandoned(db, reason="start-up") == [other.id]  # all of them
+
+
+def test_session_notes_are_replaced_in_any_state_audited_and_bounded(db) -> None:
+    s = plan(db)
+    svc.mark_running(db, s.id, actor="dr_ada")
+    svc.finish_session(db, s.id, "completed")
+    noted = svc.set_session_notes(db, s.id, "  Tired after pass 2.\nShoulder pain 3/10.  ",
+                                  actor="dr_bo")  # fmt: skip
+    assert noted.notes == "Tired after pass 2.\nShoulder pain 3/10." and noted.status == "completed"
+    for bad, kind in (("x" * 10_001, "invalid"), (None, "invalid")):
+        with pytest.raises(SessionRuleError) as info:
+            svc.set_session_notes(db, s.id, bad, actor="dr_bo")  # type: ignore[arg-type]
+        assert info.value.kind == kind
+    with pytest.raises(SessionRuleError) as info:
+        svc.set_session_notes(db, 999, "x", actor="dr_bo")
+    assert info.value.kind == "not_found"
+    db.refresh(s)
+    assert s.notes == "Tired after pass 2.\nShoulder pain 3/10."  # the refused ones changed nothing
+    actions = db.scalars(select(AuditEntry.action).where(AuditEntry.actor == "dr_bo")).all()
+    assert actions == ["session_notes"]

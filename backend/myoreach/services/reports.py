@@ -5,14 +5,14 @@ speaks the clinic's language: every metric under its plain name (:mod:`myoreach.
 guide`) with its paper symbol, which way is better and the paper's value for the same mode and
 path. It names the patient by code only, like the database.
 
-- **Session** (:func:`session_report_pdf`): patient code, date, duration, path, mode, status;
-  each pass with its status and metrics next to the paper's values and the session mean of the
-  completed passes; the hand's trajectories drawn over the path.
+- **Session** (:func:`session_report_pdf`): patient code, date, duration, path, mode, status,
+  the clinician's notes; each pass with its status and metrics next to the paper's values and
+  the session mean of the completed passes; the hand's trajectories drawn over the path.
 - **Patient** (:func:`patient_report_pdf`): patient code and demographics, the treatment
   plans of the period with their adherence week by week (:mod:`myoreach.services.plans`),
-  the sessions of the period with their completed-pass means, the progress charts of the
-  period with their trends (:mod:`myoreach.services.progress`), clinical scores and the
-  patient's notes.
+  the sessions of the period with their completed-pass means and notes, the progress charts
+  of the period with their trends (:mod:`myoreach.services.progress`), clinical scores and
+  the patient's notes.
 
 Like an export, every report is written to the audit log (action ``report``). The PDF is
 built in memory (a session of 20 passes is a few hundred kB).
@@ -172,6 +172,11 @@ def _p(text: str, style: str = "body") -> Paragraph:
 
 def _esc(text: str) -> str:
     return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def _multiline(text: str) -> str:
+    """``text`` escaped for a paragraph, its line breaks kept."""
+    return _esc(text.strip()).replace("\n", "<br/>")
 
 
 def _table(rows: list[list[Any]], widths: Sequence[float] | None = None) -> Table:
@@ -346,6 +351,8 @@ def _session_story(db: Session, s: TrainingSession, code: str) -> list[Flowable]
         ["Exercise", mode, "Passes", f"{done} completed of {s.planned_passes} planned"],
     ]
     story: list[Flowable] = [_table(facts, [22 * mm, 66 * mm, 22 * mm, _WIDTH - 110 * mm])]
+    if s.notes.strip():
+        story += [_p("Notes", "h2"), _p(_multiline(s.notes))]
     story.append(_p("Passes", "h2"))
     head = ["Pass", "Status", *(GUIDES[k].label for k in PASS_METRICS)]
     rows: list[list[Any]] = [head]
@@ -638,6 +645,16 @@ def _patient_story(db: Session, patient: Patient, period: Period) -> list[Flowab
         ]
     else:
         story.append(_p("No session in this period."))
+    noted = [s for s in sessions if s.notes.strip()]
+    if noted:
+        story.append(_p("Session notes", "h2"))
+        story += [
+            _p(
+                f"<b>{_utc(s.started_at or s.created_at):%Y-%m-%d}</b> "
+                f"({_esc(PATH_TITLES.get(s.path, s.path))}): {_multiline(s.notes)}"
+            )
+            for s in noted
+        ]
     if progress.series:
         block: list[Flowable] = [_p("Progress", "h2")]
         block += [
@@ -674,7 +691,7 @@ def _patient_story(db: Session, patient: Patient, period: Period) -> list[Flowab
         KeepTogether(
             [
                 _p("Notes", "h2"),
-                _p(_esc(notes).replace("\n", "<br/>") if notes else "No notes."),
+                _p(_multiline(notes) if notes else "No notes."),
             ]
         )
     )

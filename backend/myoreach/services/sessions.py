@@ -220,6 +220,29 @@ def mark_running(
     return started
 
 
+#: Longest session notes [characters] (as a patient's notes).
+MAX_SESSION_NOTES: Final[int] = 10_000
+
+
+def set_session_notes(db: Session, session_id: int, notes: str, *, actor: str) -> TrainingSession:
+    """Replace the clinician's notes on a session (in any state: notes are often written
+    after it ended), audited ``session_notes`` by ``actor``.
+
+    Raises:
+        SessionRuleError: ``not_found``; ``invalid`` unless a text of at most
+            :data:`MAX_SESSION_NOTES` characters.
+    """
+    if not isinstance(notes, str) or len(notes.strip()) > MAX_SESSION_NOTES:
+        raise SessionRuleError(
+            "invalid", f"session notes must be a text of at most {MAX_SESSION_NOTES} characters"
+        )
+    s = session_or_error(db, session_id)
+    s.notes = notes.strip()
+    db.commit()
+    record_audit(db, actor[:64], "session_notes", f"session/{s.id}")
+    return s
+
+
 def tag_station(db: Session, session_id: int, **info: Any) -> None:
     """Merge ``info`` into the session's station information (e.g. the recording station's
     id) and commit."""

@@ -14,6 +14,7 @@ from sqlalchemy import (
     Index,
     Integer,
     String,
+    Text,
     text,
 )
 from sqlalchemy.orm import Mapped, mapped_column, relationship
@@ -40,7 +41,8 @@ class TrainingSession(IdMixin, CreatedAtMixin, Base):
     ``planned_passes`` is the number of passes over it the session was planned with;
     ``end_reason`` says why it ended as it did (empty for a completed session); ``station``
     holds free station information (station id, relay, software versions); ``plan_id`` the
-    treatment plan the session was given under (``None``: outside any plan).
+    treatment plan the session was given under (``None``: outside any plan); ``notes`` the
+    clinician's notes on the session (free text).
     """
 
     __tablename__ = "sessions"
@@ -66,6 +68,7 @@ class TrainingSession(IdMixin, CreatedAtMixin, Base):
     plan_id: Mapped[int | None] = mapped_column(
         ForeignKey("treatment_plans.id", ondelete="SET NULL"), index=True
     )
+    notes: Mapped[str] = mapped_column(Text, default="", server_default=text("''"))
 
     trials: Mapped[list[Trial]] = relationship(
         back_populates="session", cascade="all, delete-orphan", order_by="Trial.index"

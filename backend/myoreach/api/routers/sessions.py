@@ -38,7 +38,7 @@ from myoreach.api.routers._common import (
     session_or_404,
     session_read,
 )
-from myoreach.api.schemas.sessions import SessionCreate, SessionOut, TrialOut
+from myoreach.api.schemas.sessions import SessionCreate, SessionNotes, SessionOut, TrialOut
 from myoreach.api.station import StartCommand, StationUnavailableError
 from myoreach.services import reports
 from myoreach.services import sessions as services
@@ -84,6 +84,17 @@ def create_session(body: SessionCreate, db: DbSession, who: WritePrincipal) -> S
 def read_session(session_id: SessionId, db: DbSession, who: ReadPrincipal) -> SessionOut:
     """One session."""
     return SessionOut.model_validate(session_read(db, session_id, who, "session_read"))
+
+
+@router.put("/{session_id}/notes")
+def set_notes(
+    session_id: SessionId, body: SessionNotes, db: DbSession, who: WritePrincipal
+) -> SessionOut:
+    """Replace the clinician's notes on the session (in any state), audited
+    ``session_notes``."""
+    s = session_or_404(db, session_id, who)
+    return SessionOut.model_validate(services.set_session_notes(db, s.id, body.notes,
+                                                                actor=who.username))  # fmt: skip
 
 
 @router.post("/{session_id}/start", responses={**_CONFLICT, **UNAVAILABLE})

@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, field_validator
 
 from myoreach.api.schemas.common import InModel, OutModel, UtcDatetime
+from myoreach.services.sessions import MAX_SESSION_NOTES
 
 Mode = Literal["open-loop", "closed-loop"]
 
@@ -60,6 +61,12 @@ class SessionCreate(InModel):
         return options
 
 
+class SessionNotes(InModel):
+    """The clinician's notes on a session (replace the previous ones)."""
+
+    notes: str = Field(max_length=MAX_SESSION_NOTES, examples=["Tired after pass 2."])
+
+
 class SessionOut(OutModel):
     """A session as the API shows it."""
 
@@ -71,6 +78,7 @@ class SessionOut(OutModel):
     status: str
     planned_passes: int
     plan_id: int | None
+    notes: str
     end_reason: str
     started_at: UtcDatetime | None
     ended_at: UtcDatetime | None
