@@ -6,7 +6,8 @@ emergency stop only while a stop is latched, and the deliberate "Move arm to cen
 motion, confirmed in a dialog) only when the arm is free. The metrics shown after a pass
 are the ones the station stored for it. "Use today's plan" sets the controls to the session
 the open patient's treatment plan prescribes today; a session in the plan's exercise and on
-one of its paths is given under the plan (it counts in the adherence).
+one of its paths is given under the plan (it counts in the adherence). "Session notes" belong
+to the runner's current or last session and are saved with it.
 """
 
 from __future__ import annotations
