@@ -12,6 +12,7 @@ from myoreach.services.patients import INSTRUMENT_RANGES
 from myoreach.services.progress import ProgressOut
 from myoreach.storage.people import SEXES, SIDES
 from myoreach_dashboard.formatting import patient_page, patients_table
+from myoreach_dashboard.patient_edit import PatientEditPanel, optional_number
 from myoreach_dashboard.plan_panel import PlanPanel
 from myoreach_dashboard.progress_chart import progress_figure
 from myoreach_dashboard.records import (
@@ -25,16 +26,6 @@ from myoreach_dashboard.records import (
 NO_PATIENT = "(none)"
 #: The instruments offered for a clinical score.
 SCORE_INSTRUMENTS: tuple[str, ...] = tuple(INSTRUMENT_RANGES)
-
-
-def _optional_number(text: str, name: str, kind: type[float] | type[int]) -> float | int | None:
-    text = text.strip()
-    if not text:
-        return None
-    try:
-        return kind(text)
-    except ValueError as e:
-        raise RecordError(f"{name} must be a number, got {text!r}") from e
 
 
 def _empty_progress() -> ProgressOut:
@@ -86,6 +77,7 @@ class PatientsPanel:
             self.create_button = gui.add_button("Create patient")
         self.message = gui.add_markdown("")
         self.detail = gui.add_markdown("_Open a patient to see demographics and sessions._")
+        self.edit = PatientEditPanel(client, records, touch, viewer, self._saved)
         with gui.add_folder("Notes and clinical scores", expand_by_default=False):
             self.notes = gui.add_text(
                 "Patient notes", "", multiline=True, hint="Free text about the patient"
@@ -152,13 +144,21 @@ class PatientsPanel:
         self._open_id = patient_id
         detail = self.records.detail(patient_id, self.viewer)
         self.detail.content = patient_page(detail)
-        self.progress.figure = progress_figure(self.records.progress(patient_id, self.viewer))
+        self.progress.figure = progress_figure(
+            self.records.progress(patient_id, self.viewer), detail.scores
+        )
         self._sessions = {label: sid for sid, label in self.records.session_choices(patient_id)}
         self.export_session.options = tuple(self._sessions) or (NO_PATIENT,)
         self._open_code = detail.patient.code
         self.notes.value = detail.notes  # type: ignore[misc]  # viser's setter follows another def
         self.plan.show(patient_id, detail.patient.code)
+        self.edit.show(detail)
         return detail.patient.code
+
+    def _saved(self, patient_id: int) -> None:
+        """A patient's details changed: the list and the page show the stored ones."""
+        self.refresh()
+        self.show(patient_id)
 
     def _save_notes(self) -> None:
         if self._open_id is None:
@@ -176,7 +176,7 @@ class PatientsPanel:
             self.message.content = "**Open a patient first.**"
             return
         try:
-            value = _optional_number(self.score_value.value, "score", float)
+            value = optional_number(self.score_value.value, "score", float)
             if value is None:
                 raise RecordError("enter the score")
             text = self.score_date.value.strip()
@@ -234,13 +234,13 @@ class PatientsPanel:
 
     def _create(self) -> None:
         try:
-            age = _optional_number(self.age.value, "age", int)
+            age = optional_number(self.age.value, "age", int)
             new = PatientInput(
                 code=self.code.value,
                 age=None if age is None else int(age),
                 sex=self.sex.value,
-                height_cm=_optional_number(self.height.value, "height", float),
-                weight_kg=_optional_number(self.weight.value, "weight", float),
+                height_cm=optional_number(self.height.value, "height", float),
+                weight_kg=optional_number(self.weight.value, "weight", float),
                 affected_side=self.side.value,
                 diagnosis=self.diagnosis.value,
             )

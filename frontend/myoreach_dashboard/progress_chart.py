@@ -2,11 +2,13 @@
 
 The numbers are the API's (:func:`myoreach.services.progress.patient_progress`: session means of
 the trial metrics, least-squares trend per day). The trend is drawn as the least-squares line,
-which passes through the mean point with the API's slope.
+which passes through the mean point with the API's slope. The patient's clinical scores can
+be drawn below, on the same dates.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from datetime import UTC, datetime, timedelta
 
 import numpy as np
@@ -15,6 +17,7 @@ from plotly.colors import qualitative
 from plotly.subplots import make_subplots
 
 from myoreach.services.progress import PROGRESS_METRICS, ProgressOut, ProgressSeries
+from myoreach_dashboard.records import ScoreRow
 
 _DAY_S = 86_400.0
 
@@ -46,6 +49,8 @@ def trend_line(series: ProgressSeries, metric: str) -> tuple[list[datetime], lis
 
 #: One colour per (path, mode) series: 10 ≥ 4 paths × 2 modes, so no two series share one.
 PALETTE: tuple[str, ...] = tuple(qualitative.D3)
+#: Colours of the clinical scores' instruments (apart from the sessions' series).
+SCORE_PALETTE: tuple[str, ...] = tuple(qualitative.Dark2)
 #: Marker of each training mode (a second cue beside the colour).
 MODE_SYMBOLS: dict[str, str] = {"open-loop": "circle", "closed-loop": "square"}
 
@@ -73,18 +78,40 @@ def shown_metrics(progress: ProgressOut) -> tuple[str, ...]:
     return tuple(have) or PROGRESS_METRICS
 
 
-def progress_figure(progress: ProgressOut) -> go.Figure:
+def progress_figure(progress: ProgressOut, scores: Sequence[ScoreRow] = ()) -> go.Figure:
     """One panel per metric with values (:func:`shown_metrics`; the others are named in the
     title); per (path, mode) the session means (markers) and the least-squares trend
-    (dashed, its slope and verdict on hover)."""
+    (dashed, its slope and verdict on hover). With ``scores``, a last panel on the same date
+    axis holds the clinical scores, one line per instrument, so a change in the robot's
+    metrics can be read next to the clinical assessments of the same weeks."""
     metrics = shown_metrics(progress)
+    titles = [m.replace("_", " ") for m in metrics]
+    if scores:
+        titles.append("clinical scores")
     fig = make_subplots(
-        rows=len(metrics),
+        rows=len(titles),
         cols=1,
         shared_xaxes=True,
-        subplot_titles=[m.replace("_", " ") for m in metrics],
-        vertical_spacing=0.05 if len(metrics) > 2 else 0.1,
+        subplot_titles=titles,
+        vertical_spacing=0.05 if len(titles) > 2 else 0.1,
     )
+    by_instrument: dict[str, list[ScoreRow]] = {}
+    for score in sorted(scores, key=lambda sc: sc.date):
+        by_instrument.setdefault(score.instrument, []).append(score)
+    for k, (instrument, rows) in enumerate(sorted(by_instrument.items())):
+        fig.add_trace(
+            go.Scatter(
+                x=[datetime(r.date.year, r.date.month, r.date.day, tzinfo=UTC) for r in rows],
+                y=[r.value for r in rows],
+                mode="markers+lines",
+                name=f"{instrument} (score)",
+                legendgroup="scores",
+                line={"color": SCORE_PALETTE[k % len(SCORE_PALETTE)], "width": 2},
+                marker={"symbol": "diamond", "size": 9},
+            ),
+            row=len(titles),
+            col=1,
+        )
     for i, s in enumerate(progress.series):
         color = PALETTE[i % len(PALETTE)]
         name = f"{s.path} / {s.mode}"

@@ -225,6 +225,24 @@ class PatientRecords:
             except PatientRuleError as e:
                 raise RecordError(str(e)) from e
 
+    def update_patient(
+        self,
+        patient_id: int,
+        changes: dict[str, object],
+        actor: str,
+        viewer: Viewer | None = None,
+    ) -> None:
+        """Change the given fields of a patient by the rules of
+        :mod:`myoreach.services.patients` (the code never changes; audited as ``actor``);
+        :class:`RecordError` on an invalid field or a patient ``viewer`` may not see, with
+        nothing changed."""
+        with self._factory() as db:
+            self._refuse_unseen(db, viewer, patient_id)
+            try:
+                patients.update_patient(db, patient_id, changes, actor=actor)
+            except PatientRuleError as e:
+                raise RecordError(str(e)) from e
+
     def set_notes(
         self, patient_id: int, notes: str, actor: str, viewer: Viewer | None = None
     ) -> None:

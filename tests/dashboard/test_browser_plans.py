@@ -79,3 +79,47 @@ def test_a_prescribed_plan_gives_todays_session_and_counts_it(
         (s,) = db.scalars(select(TrainingSession)).all()
         assert s.plan_id == stored.id and s.status == "completed"
         assert s.notes == "Tired after the pass."
+
+
+def second_field(page, label: str):  # type: ignore[no-untyped-def]
+    """The input after the second GUI label ``label`` (the Edit folder repeats the New
+    patient form's labels)."""
+    xpath = f"xpath=(//label[normalize-space()='{label}'])[2]/following::input[1]"
+    return page.locator(xpath).first
+
+
+def test_a_patients_details_are_edited_whole_or_not_at_all(
+    app: DashboardApp,  # noqa: F811
+    new_page,  # noqa: F811
+    artifacts_dir: Path,
+) -> None:
+    from myoreach.storage import Patient
+
+    created = app.records.create_patient(
+        PatientInput(code="P-EDIT", age=60, diagnosis="stroke"), creator_id=CLINICIAN_ID
+    )
+    page = new_page()
+    open_patient(page, app.url, "P-EDIT")
+    page.get_by_text("Edit patient", exact=True).click()
+    page.get_by_text("the code never changes").wait_for()
+    edit = newest_tab(app).patients.edit
+    expect(second_field(page, "Age [years]")).to_have_value("60", timeout=30_000)
+    # a bad age: refused with the reason, nothing changed
+    fill_synced(second_field(page, "Diagnosis"), "ischaemic stroke", lambda: edit.diagnosis.value)
+    fill_synced(second_field(page, "Age [years]"), "sixty", lambda: edit.age.value)
+    page.get_by_role("button", name="Save patient details").click()
+    page.get_by_text("Not saved: age must be a number").wait_for()
+    with app.session_factory() as db:
+        p = db.get(Patient, created.id)
+        assert p is not None and (p.age, p.diagnosis) == (60, "stroke")
+    fill_synced(second_field(page, "Age [years]"), "61", lambda: edit.age.value)
+    fill_synced(second_field(page, "Height [cm]"), "172.5", lambda: edit.height.value)
+    page.get_by_role("button", name="Save patient details").click()
+    page.get_by_text("Saved the details of P-EDIT").wait_for()
+    page.get_by_text("ischaemic stroke").first.wait_for()  # the page shows the stored value
+    page.screenshot(path=artifacts_dir / "patient_edit.png")
+    with app.session_factory() as db:
+        p = db.get(Patient, created.id)
+        assert p is not None
+        assert (p.code, p.age, p.diagnosis, p.height_cm) == ("P-EDIT", 61, "ischaemic stroke",
+                                                             172.5)  # fmt: skip

@@ -103,3 +103,24 @@ def test_a_metric_without_values_gets_no_panel_so_the_dates_show() -> None:
     assert [t.name for t in bottom] == ["circle / open-loop", "circle / open-loop trend"]
     full = progress_figure(ProgressOut(patient_id=1, series=[_series("circle", "open-loop", ALL)]))
     assert full.layout.title.text is None and len(full.layout.annotations) == 5
+
+
+def test_clinical_scores_are_charted_below_the_metrics_on_the_same_dates() -> None:
+    from datetime import date
+
+    from myoreach_dashboard.records import ScoreRow
+
+    s = _series("circle", "closed-loop", ALL)
+    scores = [ScoreRow("FMA-UE", 38.0, date(2026, 3, 11)), ScoreRow("MAS", 2.0, date(2026, 3, 1)),
+              ScoreRow("FMA-UE", 31.0, date(2026, 3, 1))]  # fmt: skip
+    fig = progress_figure(ProgressOut(patient_id=1, series=[s]), scores)
+    fma, mas = (next(t for t in fig.data if t.name == f"{i} (score)") for i in ("FMA-UE", "MAS"))
+    # the sixth panel, under the five metrics, sharing their date axis; oldest first
+    assert fma.yaxis == mas.yaxis == "y6" and fig.layout.xaxis.matches == "x6"
+    assert list(fma.y) == [31.0, 38.0] and list(mas.y) == [2.0]
+    assert [d.date() for d in fma.x] == [date(2026, 3, 1), date(2026, 3, 11)]
+    assert fig.layout.annotations[-1].text == "clinical scores"
+    # without scores there is no such panel
+    plain = progress_figure(ProgressOut(patient_id=1, series=[s]))
+    assert not any(t.name.endswith("(score)") for t in plain.data)
+    assert "clinical scores" not in [a.text for a in plain.layout.annotations]

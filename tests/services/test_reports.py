@@ -183,3 +183,32 @@ def test_myoreach_report_writes_the_pdfs_and_refuses_bad_requests(
         made = db.scalars(select(AuditEntry).where(AuditEntry.action == "report")).all()
     assert [(e.actor, e.target) for e in made] == [("cli", f"patient/{p.id}"),
                                                    ("cli", f"session/{s.id}")]  # fmt: skip
+
+
+def test_the_progress_chart_draws_the_clinical_scores_in_a_panel_of_their_own(db) -> None:
+    import struct
+
+    from myoreach.services.progress import ProgressOut, patient_progress
+    from myoreach.storage import ClinicalScore
+
+    p = create_patient(db, "P-9", actor="dr_ada")
+    for day, wobble in [(3, 0.06), (10, 0.03)]:
+        run_session(db, p.id, [wobble], datetime(2026, 2, day, 10, tzinfo=UTC))
+    add_score(db, p.id, ScoreFields("FMA-UE", 31, date(2026, 2, 2)), actor="dr_ada")
+    add_score(db, p.id, ScoreFields("FMA-UE", 36, date(2026, 2, 11)), actor="dr_ada")
+    progress = patient_progress(db, p.id)
+    scores = db.scalars(select(ClinicalScore)).all()
+
+    def height(png: bytes) -> int:  # the IHDR chunk: width, height [px]
+        assert png.startswith(b"\x89PNG")
+        return int(struct.unpack(">II", png[16:24])[1])
+
+    def panels(png: bytes) -> float:  # the figure is 1 in + 1.55 in a panel, at 130 dpi
+        return (height(png) / 130 - 1.0) / 1.55
+
+    # λs, λd, λl and SPARC of the two sessions; then the same and a panel of the scores
+    assert panels(reports.progress_chart_png(progress)) == pytest.approx(4, abs=0.01)
+    assert panels(reports.progress_chart_png(progress, scores)) == pytest.approx(5, abs=0.01)
+    # scores without a scored session: the empty panel and the scores'
+    empty = ProgressOut(patient_id=p.id, series=[])
+    assert panels(reports.progress_chart_png(empty, scores)) == pytest.approx(2, abs=0.01)

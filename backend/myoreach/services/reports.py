@@ -446,17 +446,29 @@ def _in_period(progress: ProgressOut, period: Period) -> ProgressOut:
 CHART_METRICS: Final[tuple[str, ...]] = (*SESSION_METRICS, "sparc")
 
 
-def progress_chart_png(progress: ProgressOut) -> bytes:
+def progress_chart_png(progress: ProgressOut, scores: Sequence[ClinicalScore] = ()) -> bytes:
     """One panel per metric of :data:`CHART_METRICS` that has values: each (path, mode)'s
     session means over the dates, with its least-squares trend (dashed) from two sessions
-    on, as a PNG."""
+    on; with ``scores``, a last panel of the clinical scores (one line per instrument) on the
+    same dates; as a PNG."""
     keys = [
         k
         for k in CHART_METRICS
         if any(getattr(p, k) is not None for s in progress.series for p in s.points)
     ]
-    fig = Figure(figsize=(7.0, 1.0 + 1.55 * max(1, len(keys))), dpi=130)
-    axes = fig.subplots(max(1, len(keys)), 1, sharex=True, squeeze=False)[:, 0]
+    n = max(1, len(keys)) + bool(scores)
+    fig = Figure(figsize=(7.0, 1.0 + 1.55 * n), dpi=130)
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+    if scores:
+        ax = axes[-1]
+        for instrument in sorted({c.instrument for c in scores}):
+            mine = sorted((c for c in scores if c.instrument == instrument), key=lambda c: c.date)
+            when = [datetime(c.date.year, c.date.month, c.date.day, tzinfo=UTC) for c in mine]
+            ax.plot(when, [c.value for c in mine], "D-", ms=4, lw=1.4, label=instrument)
+        ax.set_ylabel("clinical scores", fontsize=7.5)
+        ax.legend(fontsize=7, loc="best")
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=7.5)
     for ax, key in zip(axes, keys, strict=False):
         for i, series in enumerate(progress.series):
             pts = [(p.date, v) for p in series.points if (v := getattr(p, key)) is not None]
@@ -486,7 +498,10 @@ def progress_chart_png(progress: ProgressOut) -> bytes:
     if keys:
         axes[0].legend(fontsize=7, loc="best")
     else:
-        axes[0].text(0.5, 0.5, "no scored session", ha="center", va="center")
+        axes[0].text(0.5, 0.5, "no scored session", ha="center", va="center",
+                     transform=axes[0].transAxes)  # fmt: skip
+        if len(axes) > 1:  # nothing to draw in the first panel but the scores' dates
+            axes[0].set_yticks([])
     axes[-1].set_xlabel("session date (dashed: trend)", fontsize=8)
     fig.autofmt_xdate()
     fig.tight_layout()
@@ -655,21 +670,6 @@ def _patient_story(db: Session, patient: Patient, period: Period) -> list[Flowab
             )
             for s in noted
         ]
-    if progress.series:
-        block: list[Flowable] = [_p("Progress", "h2")]
-        block += [
-            _p(f"<b>{_esc(PATH_TITLES.get(s.path, s.path))}, {s.mode}</b>: {_esc(_trend_text(s))}.")
-            for s in progress.series
-        ]
-        block += [
-            _image(progress_chart_png(progress), _WIDTH * 0.9),
-            _p(
-                "One point per session (mean of its completed passes); a trend needs two "
-                "sessions or more.",
-                "small",
-            ),
-        ]
-        story.append(KeepTogether(block))
     scores = [
         c
         for c in db.scalars(
@@ -679,6 +679,22 @@ def _patient_story(db: Session, patient: Patient, period: Period) -> list[Flowab
         )
         if period.holds(datetime(c.date.year, c.date.month, c.date.day, tzinfo=UTC))
     ]
+    if progress.series:
+        block: list[Flowable] = [_p("Progress", "h2")]
+        block += [
+            _p(f"<b>{_esc(PATH_TITLES.get(s.path, s.path))}, {s.mode}</b>: {_esc(_trend_text(s))}.")
+            for s in progress.series
+        ]
+        block += [
+            _image(progress_chart_png(progress, scores), _WIDTH * 0.9),
+            _p(
+                "One point per session (mean of its completed passes); a trend needs two "
+                "sessions or more. The clinical scores of the period, if any, are drawn last "
+                "on the same dates.",
+                "small",
+            ),
+        ]
+        story.append(KeepTogether(block))
     if scores:
         rows = [["Date", "Instrument", "Score"]]
         rows += [[str(c.date), c.instrument, f"{c.value:g}"] for c in scores]

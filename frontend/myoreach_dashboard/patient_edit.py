@@ -1,0 +1,106 @@
+"""Edit folder of the Patients tab: change the open patient's demographics (the code never
+changes; rules: :mod:`myoreach.services.patients`)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import viser
+
+from myoreach.storage.people import SEXES, SIDES
+from myoreach_dashboard.records import PatientDetail, PatientRecords, RecordError, Viewer
+
+
+def optional_number(text: str, name: str, kind: type[float] | type[int]) -> float | int | None:
+    """``text`` as a number of ``kind``; ``None`` when empty (unknown).
+
+    Raises:
+        RecordError: not a number.
+    """
+    text = text.strip()
+    if not text:
+        return None
+    try:
+        return kind(text)
+    except ValueError as e:
+        raise RecordError(f"{name} must be a number, got {text!r}") from e
+
+
+def _shown(value: float | None) -> str:
+    return "" if value is None else f"{value:g}"
+
+
+class PatientEditPanel:
+    """Builds the edit widgets in ``client``'s GUI (call inside the Patients tab).
+
+    Args:
+        client: the logged-in browser tab.
+        records: the patient store.
+        touch: called on every interaction (resets the idle timer).
+        viewer: the logged-in account (care-team rule; the change is audited as it).
+        on_saved: called with the patient's id after a change was stored (the page
+            re-reads it).
+    """
+
+    def __init__(
+        self,
+        client: viser.ClientHandle,
+        records: PatientRecords,
+        touch: Callable[[], None],
+        viewer: Viewer,
+        on_saved: Callable[[int], None],
+    ) -> None:
+        self.records = records
+        self.viewer = viewer
+        self._touch = touch
+        self._on_saved = on_saved
+        self._patient: tuple[int, str] | None = None
+        gui = client.gui
+        with gui.add_folder("Edit patient", expand_by_default=False):
+            self.title = gui.add_markdown("_Open a patient to change its details._")
+            self.age = gui.add_text("Age [years]", "", hint="Empty: unknown")
+            self.sex = gui.add_dropdown("Sex", options=SEXES, initial_value="unknown")
+            self.height = gui.add_text("Height [cm]", "", hint="Empty: unknown")
+            self.weight = gui.add_text("Weight [kg]", "", hint="Empty: unknown")
+            self.side = gui.add_dropdown("Affected side", options=SIDES, initial_value="none")
+            self.diagnosis = gui.add_text("Diagnosis", "")
+            self.save_button = gui.add_button("Save patient details", disabled=True)
+            self.message = gui.add_markdown("")
+        self.save_button.on_click(lambda _: self._save())
+
+    def show(self, detail: PatientDetail) -> None:
+        """Fill the fields with the open patient's stored details."""
+        p = detail.patient
+        self._patient = (p.id, p.code)
+        self.title.content = f"Patient **{p.code}** (the code never changes)"
+        self.age.value = "" if p.age is None else str(p.age)  # type: ignore[misc]
+        self.sex.value = p.sex  # type: ignore[misc]  # viser's setter follows another def
+        self.height.value = _shown(detail.height_cm)  # type: ignore[misc]
+        self.weight.value = _shown(detail.weight_kg)  # type: ignore[misc]
+        self.side.value = p.affected_side  # type: ignore[misc]
+        self.diagnosis.value = p.diagnosis  # type: ignore[misc]
+        self.save_button.disabled = False
+        self.message.content = ""
+
+    def _save(self) -> None:
+        self._touch()
+        if self._patient is None:
+            self.message.content = "**Open a patient first.**"
+            return
+        pid, code = self._patient
+        try:
+            age = optional_number(self.age.value, "age", int)
+            changes: dict[str, object] = {
+                "age": age,
+                "sex": self.sex.value,
+                "height_cm": optional_number(self.height.value, "height", float),
+                "weight_kg": optional_number(self.weight.value, "weight", float),
+                "affected_side": self.side.value,
+                "diagnosis": self.diagnosis.value,
+            }
+            self.records.update_patient(pid, changes, self.viewer.username, self.viewer)
+        except RecordError as e:
+            self.message.content = f"**Not saved:** {e}"
+            return
+        self._on_saved(pid)
+        self.message.content = f"Saved the details of **{code}**."
