@@ -41,10 +41,22 @@ def run_migrations_offline() -> None:
 
 
 def run_migrations_online() -> None:
-    """Run the migrations on a live connection."""
+    """Run the migrations on a live connection.
+
+    On SQLite, foreign keys are off while the migrations run: batch mode rebuilds a table it
+    cannot ALTER (a new foreign key, a changed constraint) by copying it and dropping the
+    old one, and with foreign keys on, dropping ``patients`` or ``sessions`` would cascade
+    to every calibration, pass and sample that refers to them. The pragma only takes effect
+    outside a transaction, so it is set before the migrations' transaction begins; after
+    it, ``PRAGMA foreign_key_check`` must find no dangling reference.
+    """
     engine = make_engine(_url())
     try:
         with engine.connect() as connection:
+            sqlite = connection.dialect.name == "sqlite"
+            if sqlite:
+                connection.exec_driver_sql("PRAGMA foreign_keys=OFF")
+                connection.commit()
             context.configure(
                 connection=connection,
                 target_metadata=target_metadata,
@@ -53,6 +65,13 @@ def run_migrations_online() -> None:
             )
             with context.begin_transaction():
                 context.run_migrations()
+            if sqlite:
+                connection.commit()
+                dangling = connection.exec_driver_sql("PRAGMA foreign_key_check").all()
+                connection.exec_driver_sql("PRAGMA foreign_keys=ON")
+                connection.commit()
+                if dangling:
+                    raise RuntimeError(f"the migration left dangling references: {dangling[:5]}")
     finally:
         engine.dispose()
 

@@ -42,7 +42,8 @@ def patients_table(patients: Sequence[PatientSummary]) -> str:
         "|---|---|---|---|---|---|",
     ]
     rows += [
-        f"| {p.code} | {_opt(p.age)} | {p.sex} | {p.affected_side} | {_opt(p.diagnosis)} "
+        f"| {p.code}{' (archived)' if p.archived else ''} | {_opt(p.age)} | {p.sex} "
+        f"| {p.affected_side} | {_opt(p.diagnosis)} "
         f"| {p.n_sessions} |"
         for p in patients
     ]

@@ -1,5 +1,5 @@
 """Edit folder of the Patients tab: change the open patient's demographics (the code never
-changes; rules: :mod:`myoreach.services.patients`)."""
+changes), archive or restore the patient (rules: :mod:`myoreach.services.patients`)."""
 
 from __future__ import annotations
 
@@ -65,8 +65,16 @@ class PatientEditPanel:
             self.side = gui.add_dropdown("Affected side", options=SIDES, initial_value="none")
             self.diagnosis = gui.add_text("Diagnosis", "")
             self.save_button = gui.add_button("Save patient details", disabled=True)
+            self.archive_button = gui.add_button(
+                "Archive patient", disabled=True, color="gray",
+                hint="Treatment over: every record stays; the patient leaves the list and gets "
+                "no new session or plan until restored.",
+            )  # fmt: skip
             self.message = gui.add_markdown("")
+        self._client = client
+        self._archived = False
         self.save_button.on_click(lambda _: self._save())
+        self.archive_button.on_click(lambda _: self._archive_or_restore())
 
     def show(self, detail: PatientDetail) -> None:
         """Fill the fields with the open patient's stored details."""
@@ -80,7 +88,48 @@ class PatientEditPanel:
         self.side.value = p.affected_side  # type: ignore[misc]
         self.diagnosis.value = p.diagnosis  # type: ignore[misc]
         self.save_button.disabled = False
+        self._archived = p.archived
+        self.archive_button.label = "Restore patient" if p.archived else "Archive patient"
+        self.archive_button.disabled = False
+        if p.archived:
+            self.title.content += "  \n**Archived**: restore the patient to treat again."
         self.message.content = ""
+
+    def _archive_or_restore(self) -> None:
+        self._touch()
+        if self._patient is None:
+            self.message.content = "**Open a patient first.**"
+            return
+        if self._archived:
+            self._set_archived(False)
+            return
+        _, code = self._patient
+        with self._client.gui.add_modal(f"Archive patient {code}?") as modal:
+            self._client.gui.add_markdown(
+                "Every record stays (sessions, scores, plans, exports). The patient leaves the "
+                "list (tick *Show archived patients* to find it) and gets no new session or "
+                "plan until restored."
+            )
+            go = self._client.gui.add_button("Archive", color="orange")
+            cancel = self._client.gui.add_button("Cancel")
+
+        def archive(_: object) -> None:
+            modal.close()
+            self._set_archived(True)
+
+        go.on_click(archive)
+        cancel.on_click(lambda _: modal.close())
+
+    def _set_archived(self, archived: bool) -> None:
+        assert self._patient is not None
+        pid, code = self._patient
+        try:
+            self.records.set_archived(pid, archived, self.viewer.username, self.viewer)
+        except RecordError as e:
+            self.message.content = f"**Not {'archived' if archived else 'restored'}:** {e}"
+            return
+        self._on_saved(pid)
+        self.message.content = f"{'Archived' if archived else 'Restored'} **{code}**."
 
     def _save(self) -> None:
         self._touch()

@@ -63,6 +63,7 @@ class PatientsPanel:
         self._ids: dict[str, int] = {}
         gui = client.gui
         self.search = gui.add_text("Search", "", hint="Part of a patient code or diagnosis")
+        self.show_archived = gui.add_checkbox("Show archived patients", initial_value=False)
         self.table = gui.add_markdown("")
         self.choice = gui.add_dropdown("Patient", options=(NO_PATIENT,))
         self.open_button = gui.add_button("Open patient")
@@ -112,6 +113,7 @@ class PatientsPanel:
         self.patient_report_button.on_click(lambda _: self._interact(self._patient_report))
 
         self.search.on_update(lambda _: self._interact(self.refresh))
+        self.show_archived.on_update(lambda _: self._interact(self.refresh))
         self.open_button.on_click(lambda _: self._interact(self._open))
         self.create_button.on_click(lambda _: self._interact(self._create))
         self.refresh()
@@ -122,7 +124,9 @@ class PatientsPanel:
 
     def refresh(self) -> None:
         """Re-read the list with the current search text."""
-        patients = self.records.list_patients(self.search.value, self.viewer)
+        patients = self.records.list_patients(
+            self.search.value, self.viewer, include_archived=self.show_archived.value
+        )
         self.table.content = patients_table(patients)
         self._ids = {p.code: p.id for p in patients}
         options = tuple(self._ids) or (NO_PATIENT,)

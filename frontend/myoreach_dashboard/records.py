@@ -83,6 +83,7 @@ class PatientSummary:
     affected_side: str
     diagnosis: str
     n_sessions: int
+    archived: bool = False
 
 
 @dataclass(frozen=True)
@@ -128,6 +129,7 @@ def _summary(p: Patient, n_sessions: int) -> PatientSummary:
         affected_side=p.affected_side,
         diagnosis=p.diagnosis,
         n_sessions=n_sessions,
+        archived=p.archived_at is not None,
     )
 
 
@@ -175,15 +177,20 @@ class PatientRecords:
             record_audit(db, viewer.username[:64], what, f"patient/{patient_id}",
                          {"via": "dashboard"})  # fmt: skip
 
-    def list_patients(self, search: str = "", viewer: Viewer | None = None) -> list[PatientSummary]:
+    def list_patients(
+        self, search: str = "", viewer: Viewer | None = None, include_archived: bool = False
+    ) -> list[PatientSummary]:
         """Patients whose code or diagnosis contains ``search`` (case-insensitive), by code;
-        those of ``viewer``'s care teams only."""
+        those of ``viewer``'s care teams only; the archived ones only with
+        ``include_archived``."""
         n_sessions = (
             select(func.count(TrainingSession.id))
             .where(TrainingSession.patient_id == Patient.id)
             .scalar_subquery()
         )
         stmt = select(Patient, n_sessions).order_by(Patient.code)
+        if not include_archived:
+            stmt = stmt.where(Patient.archived_at.is_(None))
         if viewer is not None:
             stmt = stmt.where(visible_patients(viewer.user_id, viewer.role))
         if search.strip():
@@ -222,6 +229,20 @@ class PatientRecords:
             self._refuse_unseen(db, viewer, patient_id)
             try:
                 patients.add_score(db, patient_id, ScoreFields(instrument, value, on), actor=actor)
+            except PatientRuleError as e:
+                raise RecordError(str(e)) from e
+
+    def set_archived(
+        self, patient_id: int, archived: bool, actor: str, viewer: Viewer | None = None
+    ) -> None:
+        """Archive (``archived``) or restore a patient by the rules of
+        :mod:`myoreach.services.patients` (audited as ``actor``); :class:`RecordError` when
+        refused (a session not ended, already so) or a patient ``viewer`` may not see."""
+        with self._factory() as db:
+            self._refuse_unseen(db, viewer, patient_id)
+            change = patients.archive_patient if archived else patients.restore_patient
+            try:
+                change(db, patient_id, actor=actor)
             except PatientRuleError as e:
                 raise RecordError(str(e)) from e
 

@@ -42,6 +42,8 @@ RULES: dict[tuple[str, str], str] = {
     ("GET", "/api/v1/patients"): "read",
     ("GET", "/api/v1/patients/{patient_id}"): "read",
     ("PATCH", "/api/v1/patients/{patient_id}"): "write",
+    ("POST", "/api/v1/patients/{patient_id}/archive"): "write",
+    ("POST", "/api/v1/patients/{patient_id}/restore"): "write",
     ("POST", "/api/v1/patients/{patient_id}/scores"): "write",
     ("GET", "/api/v1/patients/{patient_id}/scores"): "read",
     ("GET", "/api/v1/patients/{patient_id}/sessions"): "read",

@@ -268,3 +268,32 @@ def test_a_foreign_host_name_is_refused(live: LiveServer) -> None:
         assert c.get("/api/v1/health", headers={"Host": f"evil.example:{port}"}).status_code == 400
         assert c.get("/api/v1/health", headers={"Host": f"localhost:{port}"}).status_code == 200
         assert c.get("/api/v1/health").status_code == 200  # 127.0.0.1
+
+
+def test_an_archived_patient_is_listed_on_request_and_gets_no_new_session(
+    clin: httpx.Client,
+) -> None:
+    pid = clin.post("/api/v1/patients", json={"code": "ARCH-1"}).json()["id"]
+    sid = clin.post("/api/v1/sessions", json={"patient_id": pid, "mode": "open-loop",
+                                              "path": "circle"}).json()["id"]  # fmt: skip
+    r = clin.post(f"/api/v1/patients/{pid}/archive")
+    assert r.status_code == 409 and f"session {sid}" in r.json()["error"]["message"]
+    assert clin.post(f"/api/v1/sessions/{sid}/stop").status_code == 200
+    r = clin.post(f"/api/v1/patients/{pid}/archive")
+    assert r.status_code == 200, r.text
+    assert r.json()["archived_at"] is not None and r.json()["archived_by"] == "clin"
+    assert clin.post(f"/api/v1/patients/{pid}/archive").status_code == 409
+
+    def listed(**params: object) -> set[int]:
+        items = clin.get("/api/v1/patients", params={"limit": 200, **params}).json()["items"]
+        return {p["id"] for p in items}
+
+    assert pid not in listed() and pid in listed(archived="true")
+    assert clin.get(f"/api/v1/patients/{pid}").json()["code"] == "ARCH-1"  # still readable
+    r = clin.post("/api/v1/sessions", json={"patient_id": pid, "mode": "open-loop",
+                                            "path": "circle"})  # fmt: skip
+    assert r.status_code == 409 and "is archived" in r.json()["error"]["message"]
+    r = clin.post(f"/api/v1/patients/{pid}/restore")
+    assert r.status_code == 200 and r.json()["archived_at"] is None
+    assert pid in listed()
+    assert clin.post(f"/api/v1/patients/{pid}/restore").status_code == 409

@@ -88,7 +88,7 @@ def second_field(page, label: str):  # type: ignore[no-untyped-def]
     return page.locator(xpath).first
 
 
-def test_a_patients_details_are_edited_whole_or_not_at_all(
+def test_a_patients_details_are_edited_whole_or_not_at_all_and_it_is_archived(
     app: DashboardApp,  # noqa: F811
     new_page,  # noqa: F811
     artifacts_dir: Path,
@@ -123,3 +123,18 @@ def test_a_patients_details_are_edited_whole_or_not_at_all(
         assert p is not None
         assert (p.code, p.age, p.diagnosis, p.height_cm) == ("P-EDIT", 61, "ischaemic stroke",
                                                              172.5)  # fmt: skip
+
+    # archived after a confirmation: it leaves the list, keeps its record, and comes back
+    page.get_by_role("button", name="Archive patient").click()
+    page.get_by_role("button", name="Archive", exact=True).click()
+    page.get_by_text("Archived P-EDIT").wait_for()
+    with app.session_factory() as db:
+        p = db.get(Patient, created.id)
+        assert p is not None and p.archived_at is not None and p.archived_by == "dr_ada"
+    expect(page.get_by_role("cell", name="P-EDIT", exact=True)).to_have_count(0, timeout=30_000)
+    page.get_by_role("button", name="Restore patient").click()
+    page.get_by_text("Restored P-EDIT").wait_for()
+    page.get_by_role("cell", name="P-EDIT", exact=True).wait_for()
+    with app.session_factory() as db:
+        p = db.get(Patient, created.id)
+        assert p is not None and p.archived_at is None

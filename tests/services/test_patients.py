@@ -183,3 +183,48 @@ def test_the_dashboard_writes_notes_and_scores_for_its_care_team_only(migrated_f
         assert [(e.actor, e.target, e.detail) for e in updates] == [
             ("dr_ada", f"patient/{mine}", {"fields": ["notes"]})
         ]
+
+
+def test_an_archived_patient_keeps_its_records_and_gets_no_new_session_or_plan(
+    db, migrated_factory
+) -> None:
+    from datetime import timedelta
+
+    from myoreach.services import plans, sessions
+    from myoreach.storage import TrainingSession
+
+    p = svc.create_patient(db, "P-ARCH", actor="dr_ada")
+    s = sessions.plan_session(db, patient_id=p.id, clinician_id=None, mode="open-loop",
+                              path="circle", actor="dr_ada")  # fmt: skip
+    # a session not yet ended holds the archive back
+    with pytest.raises(PatientRuleError, match=f"session {s.id} .* has not ended") as info:
+        svc.archive_patient(db, p.id, actor="dr_ada")
+    assert info.value.kind == "conflict" and db.get(Patient, p.id).archived_at is None
+    sessions.finish_session(db, s.id, "stopped", reason="test")
+    archived = svc.archive_patient(db, p.id, actor="dr_bo")
+    assert archived.archived_at is not None and archived.archived_by == "dr_bo"
+    with pytest.raises(PatientRuleError, match="already archived"):
+        svc.archive_patient(db, p.id, actor="dr_bo")
+    today = plans.utc_today()
+    for make in (
+        lambda: sessions.plan_session(db, patient_id=p.id, clinician_id=None, mode="open-loop",
+                                      path="circle", actor="dr_ada"),
+        lambda: plans.prescribe(db, p.id, plans.PlanFields("open-loop", ("circle",), 3, 1, today,
+                                today + timedelta(days=6)), actor="dr_ada"),
+    ):  # fmt: skip
+        with pytest.raises(PatientRuleError, match="is archived: restore it") as info:
+            make()
+        assert info.value.kind == "conflict"
+    assert count(db, TrainingSession) == 1  # its session is kept, no new one
+    # the dashboard lists it only when asked
+    records = PatientRecords(migrated_factory)
+    assert [x.code for x in records.list_patients()] == []
+    assert [x.code for x in records.list_patients(include_archived=True)] == ["P-ARCH"]
+    restored = svc.restore_patient(db, p.id, actor="dr_ada")
+    assert restored.archived_at is None and restored.archived_by == ""
+    with pytest.raises(PatientRuleError, match="not archived"):
+        svc.restore_patient(db, p.id, actor="dr_ada")
+    assert sessions.plan_session(db, patient_id=p.id, clinician_id=None, mode="open-loop",
+                                 path="circle", actor="dr_ada").id != s.id  # fmt: skip
+    actions = db.scalars(select(AuditEntry.action).where(AuditEntry.action.like("patient_%")))
+    assert list(actions) == ["patient_create", "patient_archive", "patient_restore"]

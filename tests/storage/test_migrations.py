@@ -171,3 +171,70 @@ def test_0002_keeps_calibrations_and_marks_them_measured(tmp_path: Path) -> None
     finally:
         eng.dispose()
     assert len(rows) == 2 and "estimated_channels" not in cols
+
+
+def test_upgrading_a_stations_database_keeps_every_session_and_its_children(
+    tmp_path: Path,
+) -> None:
+    """A database at 0006 with a patient, a calibration, a session, a pass with metrics,
+    robot samples and an event upgrades to the head and back to 0006 without losing a row.
+    On SQLite, batch mode rebuilds ``sessions`` (0007 adds a foreign key) and ``patients``;
+    with foreign keys on, dropping the old table cascaded to the rows below it."""
+    url = f"sqlite:///{tmp_path / 'station.db'}"
+    upgrade_database(url, "0006")
+    rows = [
+        "INSERT INTO patients (code, sex, affected_side, diagnosis, notes, created_at)"
+        " VALUES ('P-OLD', 'unknown', 'none', '', '', '2026-12-01 10:00:00')",
+        "INSERT INTO calibrations (patient_id, mvc, channel_names, fs, estimated_channels,"
+        " created_at) VALUES (1, '[0.0004]', '[\"a\"]', 2000.0, '[]', '2026-12-01 10:05:00')",
+        "INSERT INTO sessions (patient_id, mode, path, status, station, planned_passes,"
+        " end_reason, created_at) VALUES (1, 'closed-loop', 'circle', 'completed', '{}', 1, '',"
+        " '2026-12-01 10:10:00')",
+        "INSERT INTO trials (session_id, trial_index, path, status, end_reason)"
+        " VALUES (1, 0, 'circle', 'completed', '')",
+        "INSERT INTO trial_metrics (trial_id, smoothness, range_deviation, normalized_path_length,"
+        " sparc, n_speed_peaks, movement_time, mean_speed, max_speed, extra)"
+        " VALUES (1, 0.5, 0.9, 1.1, -3.0, 4, 10.0, 0.05, 0.1, '{}')",
+        *(
+            "INSERT INTO robot_samples (session_id, t, x, y, vx, vy, fx, fy, intent, safety_state)"
+            f" VALUES (1, {k / 60}, 0.1, 0.2, 0, 0, 0, 0, 0, 'ok')"
+            for k in range(3)
+        ),
+        "INSERT INTO session_events (session_id, t, kind, payload, created_at)"
+        " VALUES (1, 0.0, 'started', '{}', '2026-12-01 10:10:00')",
+    ]
+    eng = make_engine(url)
+    try:
+        with eng.begin() as conn:
+            for sql in rows:
+                conn.execute(text(sql))
+    finally:
+        eng.dispose()
+    counted = ("patients", "calibrations", "sessions", "trials", "trial_metrics",
+               "robot_samples", "session_events")  # fmt: skip
+
+    def counts() -> dict[str, int]:
+        e = make_engine(url)
+        try:
+            with e.connect() as conn:
+                return {t: conn.execute(text(f"SELECT count(*) FROM {t}")).scalar_one()
+                        for t in counted}  # fmt: skip
+        finally:
+            e.dispose()
+
+    before = {"patients": 1, "calibrations": 1, "sessions": 1, "trials": 1, "trial_metrics": 1,
+              "robot_samples": 3, "session_events": 1}  # fmt: skip
+    assert counts() == before
+    upgrade_database(url)
+    assert counts() == before
+    e = make_engine(url)
+    try:
+        with e.connect() as conn:
+            plan, notes = conn.execute(text("SELECT plan_id, notes FROM sessions")).one()
+            assert (plan, notes) == (None, "")
+            fks = conn.execute(text("PRAGMA foreign_keys")).scalar_one()
+            assert fks == 1  # the station's connections still enforce them
+    finally:
+        e.dispose()
+    downgrade_database(url, "0006")
+    assert counts() == before

@@ -3,9 +3,10 @@ and the station follow.
 
 A patient is known only by a pseudonymous code (:data:`CODE_PATTERN`: letters, digits,
 ``-`` and ``_``, so a name with a space or an accent cannot be typed in by mistake). The
-code never changes. Demographics follow the paper's Table 2 with the limits of
-:data:`LIMITS`; sex and affected side are one of :data:`~myoreach.storage.people.SEXES` and
-:data:`~myoreach.storage.people.SIDES`.
+code never changes. A patient is archived (:func:`archive_patient`) rather than deleted:
+every record stays, and it gets no new session or plan until restored. Demographics follow
+the paper's Table 2 with the limits of :data:`LIMITS`; sex and affected side are one of
+:data:`~myoreach.storage.people.SEXES` and :data:`~myoreach.storage.people.SIDES`.
 
 Every function takes an open SQLAlchemy session, validates its whole input first (bad input
 raises :class:`PatientRuleError` and writes nothing), commits its own change and writes one
@@ -18,7 +19,7 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
-from datetime import date
+from datetime import UTC, date, datetime
 from typing import Any, Final
 
 from sqlalchemy import select
@@ -29,6 +30,7 @@ from myoreach.services.audit import record_audit
 from myoreach.services.care_teams import assign
 from myoreach.services.errors import RuleError
 from myoreach.storage.people import SEXES, SIDES, ClinicalScore, Patient
+from myoreach.storage.sessions import TrainingSession
 
 #: A patient code: 1 to 64 letters, digits, ``-`` or ``_`` (pseudonymous, never a name).
 CODE_PATTERN: Final[str] = r"^[A-Za-z0-9_-]{1,64}$"
@@ -268,6 +270,64 @@ def add_score(db: Session, patient_id: int, s: ScoreFields, *, actor: str) -> Cl
     db.commit()
     record_audit(db, actor[:64], "score_add", f"patient/{patient.id}", {"instrument": v.instrument})
     return score
+
+
+def refuse_archived(patient: Patient, what: str) -> None:
+    """Refuse ``what`` (``"a new session"``, ``"a treatment plan"``) for an archived patient.
+
+    Raises:
+        PatientRuleError: ``conflict`` when the patient is archived.
+    """
+    if patient.archived_at is not None:
+        raise PatientRuleError(
+            "conflict", f"patient {patient.code} is archived: restore it before {what}"
+        )
+
+
+def archive_patient(db: Session, patient_id: int, *, actor: str) -> Patient:
+    """Archive a patient (treatment over, moved away): every record stays, the patient is
+    listed only on request and gets no new session or plan until :func:`restore_patient`.
+    Audited ``patient_archive``.
+
+    Raises:
+        PatientRuleError: ``not_found``; ``conflict`` when already archived or while one of
+            its sessions is planned or running (stop it or let it end first).
+    """
+    patient = patient_or_error(db, patient_id)
+    if patient.archived_at is not None:
+        raise PatientRuleError("conflict", f"patient {patient.code} is already archived")
+    open_ = db.scalars(
+        select(TrainingSession.id).where(
+            TrainingSession.patient_id == patient_id,
+            TrainingSession.status.in_(("planned", "running")),
+        )
+    ).first()
+    if open_ is not None:
+        raise PatientRuleError(
+            "conflict",
+            f"session {open_} of patient {patient.code} has not ended: stop it before archiving",
+        )
+    patient.archived_at = datetime.now(UTC)
+    patient.archived_by = actor[:64]
+    db.commit()
+    record_audit(db, actor[:64], "patient_archive", f"patient/{patient.id}")
+    return patient
+
+
+def restore_patient(db: Session, patient_id: int, *, actor: str) -> Patient:
+    """Make an archived patient active again, audited ``patient_restore``.
+
+    Raises:
+        PatientRuleError: ``not_found``; ``conflict`` unless archived.
+    """
+    patient = patient_or_error(db, patient_id)
+    if patient.archived_at is None:
+        raise PatientRuleError("conflict", f"patient {patient.code} is not archived")
+    patient.archived_at = None
+    patient.archived_by = ""
+    db.commit()
+    record_audit(db, actor[:64], "patient_restore", f"patient/{patient.id}")
+    return patient
 
 
 def station_patient(db: Session, code: str, notes: str) -> Patient:

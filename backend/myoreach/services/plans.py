@@ -33,6 +33,7 @@ from sqlalchemy.orm import Session
 
 from myoreach.services.audit import record_audit
 from myoreach.services.errors import RuleError
+from myoreach.services.patients import refuse_archived
 from myoreach.storage import SESSION_MODES, Patient, TrainingSession, TreatmentPlan, Trial
 from myoreach.tasks import PATH_NAMES
 
@@ -148,10 +149,13 @@ def prescribe(db: Session, patient_id: int, f: PlanFields, *, actor: str) -> Tre
     Raises:
         PlanRuleError: ``invalid`` (:func:`check_plan`), ``not_found`` (patient),
             ``conflict`` (it overlaps another plan of the patient).
+        PatientRuleError: ``conflict``: the patient is archived.
     """
     f = check_plan(f)
-    if db.get(Patient, patient_id) is None:
+    patient = db.get(Patient, patient_id)
+    if patient is None:
         raise PlanRuleError("not_found", f"no patient {patient_id}")
+    refuse_archived(patient, "a treatment plan")
     _refuse_overlap(db, patient_id, f, None)
     values = asdict(f)
     values["paths"] = list(f.paths)

@@ -28,6 +28,7 @@ from sqlalchemy.orm import Session
 from myoreach.metrics import compute_metrics
 from myoreach.services.audit import record_audit
 from myoreach.services.errors import RuleError
+from myoreach.services.patients import refuse_archived
 from myoreach.services.plans import check_session_under_plan
 from myoreach.storage import (
     SESSION_MODES,
@@ -134,11 +135,14 @@ def plan_session(
 
     Raises:
         SessionRuleError: ``not_found`` (patient), ``invalid`` (plan).
+        PatientRuleError: ``conflict``: the patient is archived.
         PlanRuleError: the session does not fit the treatment plan ``plan_id``.
     """
     check_plan(mode, path, passes)
-    if db.get(Patient, patient_id) is None:
+    patient = db.get(Patient, patient_id)
+    if patient is None:
         raise SessionRuleError("not_found", f"no patient {patient_id}")
+    refuse_archived(patient, "a new session")
     if plan_id is not None:
         check_session_under_plan(db, patient_id, plan_id, mode, path)
     s = TrainingSession(

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from datetime import date
+from datetime import date, datetime
 
 from sqlalchemy import (
     Boolean,
     CheckConstraint,
     Date,
+    DateTime,
     Float,
     ForeignKey,
     Integer,
@@ -80,6 +81,9 @@ class Patient(IdMixin, CreatedAtMixin, Base):
     """A patient, known only by a pseudonymous code (no names in the database).
 
     Demographics follow the paper's Table 2: age [years], height [cm], weight [kg].
+    ``archived_at`` (UTC) and ``archived_by`` (account name): an archived patient (treatment
+    over, moved away) keeps every record but is listed only on request and gets no new
+    session or plan until restored.
     """
 
     __tablename__ = "patients"
@@ -99,6 +103,8 @@ class Patient(IdMixin, CreatedAtMixin, Base):
     affected_side: Mapped[str] = mapped_column(String(16), default="none")
     diagnosis: Mapped[str] = mapped_column(String(255), default="")
     notes: Mapped[str] = mapped_column(Text, default="")
+    archived_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    archived_by: Mapped[str] = mapped_column(String(64), default="", server_default=text("''"))
 
     scores: Mapped[list[ClinicalScore]] = relationship(
         back_populates="patient", cascade="all, delete-orphan", order_by="ClinicalScore.date"

@@ -1,4 +1,5 @@
-"""``/api/v1/patients``: create, list, read, update; clinical scores; calibrations."""
+"""``/api/v1/patients``: create, list, read, update, archive and restore; clinical scores;
+calibrations."""
 
 from __future__ import annotations
 
@@ -66,11 +67,19 @@ def create_patient(body: PatientCreate, db: DbSession, who: WritePrincipal) -> P
 
 @router.get("")
 def list_patients(
-    db: DbSession, who: ReadPrincipal, offset: Offset = 0, limit: Limit = 50
+    db: DbSession,
+    who: ReadPrincipal,
+    offset: Offset = 0,
+    limit: Limit = 50,
+    archived: Annotated[
+        bool, Query(description="list the archived patients too (default: active only)")
+    ] = False,
 ) -> Page[PatientOut]:
     """The patients one may see (one's care teams'; an admin: all), by id, one page at a
-    time."""
+    time; archived ones only with ``archived=true``."""
     q = select(Patient).where(visible_patients(who.user_id, who.role)).order_by(Patient.id)
+    if not archived:
+        q = q.where(Patient.archived_at.is_(None))
     items, total = paginate(db, q, offset, limit)
     audit_read(db, who, "patients_list", f"patients?offset={offset}&limit={limit}")
     return Page[PatientOut](
@@ -94,6 +103,28 @@ def update_patient(
         db, patient.id, body.model_dump(exclude_unset=True), actor=who.username
     )
     return PatientOut.model_validate(changed)
+
+
+@router.post(
+    "/{patient_id}/archive",
+    responses={409: {"model": ErrorBody, "description": "Already archived, or a session open"}},
+)
+def archive_patient(patient_id: PatientId, db: DbSession, who: WritePrincipal) -> PatientOut:
+    """Archive the patient: every record stays; it is listed only with ``archived=true`` and
+    gets no new session or plan until restored. 409 while one of its sessions is planned or
+    running."""
+    patient = patient_or_404(db, patient_id, who)
+    return PatientOut.model_validate(patients.archive_patient(db, patient.id, actor=who.username))
+
+
+@router.post(
+    "/{patient_id}/restore",
+    responses={409: {"model": ErrorBody, "description": "The patient is not archived"}},
+)
+def restore_patient(patient_id: PatientId, db: DbSession, who: WritePrincipal) -> PatientOut:
+    """Make an archived patient active again."""
+    patient = patient_or_404(db, patient_id, who)
+    return PatientOut.model_validate(patients.restore_patient(db, patient.id, actor=who.username))
 
 
 @router.post("/{patient_id}/scores", status_code=201)

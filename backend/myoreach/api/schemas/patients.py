@@ -84,6 +84,8 @@ class PatientOut(OutModel):
     diagnosis: str
     notes: str
     created_at: UtcDatetime
+    archived_at: UtcDatetime | None
+    archived_by: str
     scores: list[ScoreOut]
 
 
