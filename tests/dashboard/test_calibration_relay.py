@@ -24,7 +24,11 @@ from myoreach_dashboard.relay_station import RelayStation
 from .station_processes import station_processes
 
 TOKEN = "station-secret"
-PHASE = 0.5  # calibration_speedup 10: 0.5 s phases, an 8.5 s protocol
+#: calibration_speedup 5: 1 s phases, a 17 s protocol. The sensor's patient turns to a cue
+#: when the cue reaches it, after the EMG it answers reached the dashboard: its pushes lag the
+#: labels by that round trip. The loudness check reads the second half of each phase, so it
+#: holds for a lag up to half a phase (0.5 s phases failed once on a loaded CI machine).
+PHASE = 1.0
 
 
 def test_manual_input_mvc_field_round_trips() -> None:
@@ -97,7 +101,7 @@ def test_protocol_over_the_relay_records_the_sensor_emg_under_the_cues(
         recorder.wait_connected(5)
         run = RelayProtocolRun("L", 25.0, 50.0, relay_station, recorder, phase_duration=PHASE)
         assert run.cue().cls == 0 and run.cue().text().startswith("0 rest")
-        states = _run(run, 40)
+        states = _run(run, 80)
         rec = run.recording()
         q = run.quality()
         sources, lost, first = recorder.sources, recorder.lost, recorder.first_index
