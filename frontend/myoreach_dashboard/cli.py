@@ -86,8 +86,10 @@ def bench_tick(
     the bare station step (same process); with ``--chain`` also the be-the-patient chain
     (EMG → host pipeline → wizard model → post-processing)."""
     import tempfile
+    from datetime import date
     from pathlib import Path
 
+    from myoreach.services.consents import ConsentFields
     from myoreach.settings import Settings
     from myoreach.storage import make_engine, make_session_factory, upgrade_database
     from myoreach_dashboard.patient_emg import PatientEmg, load_grid
@@ -103,7 +105,8 @@ def bench_tick(
         url = f"sqlite:///{Path(d) / 'bench.db'}"
         upgrade_database(url)
         records = PatientRecords(make_session_factory(make_engine(url)))
-        pid = records.create_patient(PatientInput(code="BENCH")).id
+        simulated = ConsentFields(date.today(), ("treatment",), "benchmark: simulated patient")
+        pid = records.create_patient(PatientInput(code="BENCH"), consent=simulated).id
         st: StationView = SimStation() if station == "sim" else LocalStation(speed=0.08)
         st.set_intent(3)
         t0 = time.perf_counter()

@@ -8,22 +8,8 @@ from collections.abc import Callable
 import viser
 
 from myoreach.storage.people import SEXES, SIDES
+from myoreach_dashboard.form_fields import optional_number
 from myoreach_dashboard.records import PatientDetail, PatientRecords, RecordError, Viewer
-
-
-def optional_number(text: str, name: str, kind: type[float] | type[int]) -> float | int | None:
-    """``text`` as a number of ``kind``; ``None`` when empty (unknown).
-
-    Raises:
-        RecordError: not a number.
-    """
-    text = text.strip()
-    if not text:
-        return None
-    try:
-        return kind(text)
-    except ValueError as e:
-        raise RecordError(f"{name} must be a number, got {text!r}") from e
 
 
 def _shown(value: float | None) -> str:

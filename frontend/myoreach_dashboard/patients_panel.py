@@ -8,9 +8,12 @@ from datetime import date
 
 import viser
 
+from myoreach.services.consents import ConsentFields
 from myoreach.services.patients import INSTRUMENT_RANGES
+from myoreach.services.plans import utc_today
 from myoreach.services.progress import ProgressOut
 from myoreach.storage.people import SEXES, SIDES
+from myoreach_dashboard.consent_panel import ConsentPanel, parse_day
 from myoreach_dashboard.formatting import patient_page, patients_table
 from myoreach_dashboard.patient_edit import PatientEditPanel, optional_number
 from myoreach_dashboard.plan_panel import PlanPanel
@@ -75,6 +78,10 @@ class PatientsPanel:
             self.weight = gui.add_text("Weight [kg]", "")
             self.side = gui.add_dropdown("Affected side", options=SIDES, initial_value="none")
             self.diagnosis = gui.add_text("Diagnosis", "")
+            self.consent_on = gui.add_text(
+                "Treatment consent given on", "",
+                hint="YYYY-MM-DD, as on the signed form (empty: none yet; sessions need one)",
+            )  # fmt: skip
             self.create_button = gui.add_button("Create patient")
         self.message = gui.add_markdown("")
         self.detail = gui.add_markdown("_Open a patient to see demographics and sessions._")
@@ -92,6 +99,7 @@ class PatientsPanel:
             self.add_score_button = gui.add_button("Add score")
         self.save_notes_button.on_click(lambda _: self._interact(self._save_notes))
         self.add_score_button.on_click(lambda _: self._interact(self._add_score))
+        self.consent = ConsentPanel(client, records, touch, viewer, today=utc_today)
         self.plan = PlanPanel(client, records, touch, viewer, on_change=on_plan_change)
         with gui.add_folder("Progress and export", expand_by_default=False):
             self.progress = gui.add_plotly(progress_figure(_empty_progress()), aspect=1.8)
@@ -155,6 +163,7 @@ class PatientsPanel:
         self.export_session.options = tuple(self._sessions) or (NO_PATIENT,)
         self._open_code = detail.patient.code
         self.notes.value = detail.notes  # type: ignore[misc]  # viser's setter follows another def
+        self.consent.show(patient_id, detail.patient.code)
         self.plan.show(patient_id, detail.patient.code)
         self.edit.show(detail)
         return detail.patient.code
@@ -183,11 +192,7 @@ class PatientsPanel:
             value = optional_number(self.score_value.value, "score", float)
             if value is None:
                 raise RecordError("enter the score")
-            text = self.score_date.value.strip()
-            try:
-                on = date.fromisoformat(text) if text else date.today()
-            except ValueError:
-                raise RecordError(f"the date must be YYYY-MM-DD, got {text!r}") from None
+            on = parse_day(self.score_date.value, "the date") or date.today()
             instrument = self.score_instrument.value
             self.records.add_score(self._open_id, instrument, value, on, self.actor, self.viewer)
         except RecordError as e:
@@ -248,12 +253,17 @@ class PatientsPanel:
                 affected_side=self.side.value,
                 diagnosis=self.diagnosis.value,
             )
-            created = self.records.create_patient(new, self.actor, self.viewer.user_id)
+            given = parse_day(self.consent_on.value, "the consent's day")
+            consent = None if given is None else ConsentFields(
+                given, ("treatment",), "recorded at registration"
+            )  # fmt: skip
+            created = self.records.create_patient(new, self.actor, self.viewer.user_id, consent)
         except RecordError as e:
             self.message.content = f"**Not created:** {e}"
             return
         self.message.content = f"Created patient **{created.code}**."
-        for field in (self.code, self.age, self.height, self.weight, self.diagnosis):
+        for field in (self.code, self.age, self.height, self.weight, self.diagnosis,
+                      self.consent_on):  # fmt: skip
             field.value = ""  # type: ignore[misc]  # viser's setter follows another def
         # the next patient starts from the defaults, not from this one's sex and side
         self.sex.value = "unknown"  # type: ignore[misc]  # viser's setter follows another def

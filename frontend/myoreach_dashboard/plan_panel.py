@@ -17,6 +17,7 @@ from myoreach.services.plans import (
     utc_today,
 )
 from myoreach.tasks import PATH_NAMES
+from myoreach_dashboard.form_fields import parse_day
 from myoreach_dashboard.records import PatientRecords, RecordError, Treatment, Viewer
 
 #: Default length of a new plan [days]: four weeks.
@@ -80,13 +81,6 @@ def treatment_markdown(t: Treatment) -> str:
             f"{w.sessions_done} of {w.sessions_planned} | {w.passes_done} of {w.passes_planned} |"
         )
     return "  \n".join(lines) + "\n\n" + "\n".join(rows)
-
-
-def _day(text: str, name: str) -> date:
-    try:
-        return date.fromisoformat(text.strip())
-    except ValueError:
-        raise RecordError(f"{name} must be a date YYYY-MM-DD, got {text.strip()!r}") from None
 
 
 class PlanPanel:
@@ -163,12 +157,9 @@ class PlanPanel:
 
     def _fields(self) -> PlanFields:
         modes = {name: m for m, name in MODE_NAMES.items()}
-        first = _day(self.start.value, "the first day") if self.start.value.strip() else None
-        first = first or self._today()
-        last = (
-            _day(self.end.value, "the last day")
-            if self.end.value.strip()
-            else first + timedelta(days=DEFAULT_PLAN_DAYS - 1)
+        first = parse_day(self.start.value, "the first day") or self._today()
+        last = parse_day(self.end.value, "the last day") or first + timedelta(
+            days=DEFAULT_PLAN_DAYS - 1
         )
         return PlanFields(
             mode=modes[self.mode.value],

@@ -20,9 +20,10 @@ from sqlalchemy.orm import Session, selectinload, sessionmaker
 
 from myoreach.metrics.guide import PATH_TITLES
 from myoreach.recording import Recording, save_recording
-from myoreach.services import patients, plans, reports, sessions
+from myoreach.services import consents, patients, plans, reports, sessions
 from myoreach.services.audit import record_audit
 from myoreach.services.care_teams import may_see, visible_patients
+from myoreach.services.consents import ConsentFields
 from myoreach.services.errors import RuleError
 from myoreach.services.export.csv_export import iter_session_csv
 from myoreach.services.export.edf_export import ExportError, edf_temp_file, write_session_edf
@@ -134,6 +135,18 @@ def _summary(p: Patient, n_sessions: int) -> PatientSummary:
 
 
 @dataclass(frozen=True)
+class ConsentRow:
+    """A recorded consent: id, day given, scopes, note, who recorded it, day withdrawn."""
+
+    id: int
+    given_on: date
+    scopes: tuple[str, ...]
+    note: str
+    recorded_by: str
+    withdrawn_on: date | None
+
+
+@dataclass(frozen=True)
 class Treatment:
     """A patient's treatment on a day: the plan covering it (``None``: none), the session it
     prescribes, its adherence so far, and the next plan to come."""
@@ -200,19 +213,58 @@ class PatientRecords:
             return [_summary(p, int(n)) for p, n in db.execute(stmt).all()]
 
     def create_patient(
-        self, new: PatientInput, actor: str = "dashboard", creator_id: int | None = None
+        self,
+        new: PatientInput,
+        actor: str = "dashboard",
+        creator_id: int | None = None,
+        consent: ConsentFields | None = None,
     ) -> PatientSummary:
         """Register a patient by the rules of :mod:`myoreach.services.patients` (audited as
-        ``actor``; account ``creator_id`` joins its care team); :class:`RecordError` on an
-        invalid field or a taken code, with nothing written."""
+        ``actor``; account ``creator_id`` joins its care team), with the ``consent`` given
+        at registration (a treatment consent is needed before its first session);
+        :class:`RecordError` on an invalid field or consent or a taken code, with nothing
+        written."""
         with self._factory() as db:
             try:
                 created = patients.create_patient(
-                    db, new.code, new, actor=actor, creator_id=creator_id
+                    db, new.code, new, actor=actor, creator_id=creator_id, consent=consent
                 )
-            except PatientRuleError as e:
+            except RuleError as e:
                 raise RecordError(str(e)) from e
             return _summary(created, 0)
+
+    def record_consent(
+        self, patient_id: int, consent: ConsentFields, actor: str, viewer: Viewer | None = None
+    ) -> None:
+        """Record a consent the patient gave (audited ``consent_record``);
+        :class:`RecordError` on a bad consent or a patient ``viewer`` may not see."""
+        with self._factory() as db:
+            self._refuse_unseen(db, viewer, patient_id)
+            try:
+                consents.record_consent(db, patient_id, consent, actor=actor)
+            except RuleError as e:
+                raise RecordError(str(e)) from e
+
+    def withdraw_consent(
+        self, patient_id: int, consent_id: int, actor: str, viewer: Viewer | None = None
+    ) -> None:
+        """Withdraw a consent from today (audited ``consent_withdraw``); the record stays."""
+        with self._factory() as db:
+            self._refuse_unseen(db, viewer, patient_id)
+            try:
+                consents.withdraw_consent(db, patient_id, consent_id, actor=actor)
+            except RuleError as e:
+                raise RecordError(str(e)) from e
+
+    def consents(self, patient_id: int, viewer: Viewer | None = None) -> list[ConsentRow]:
+        """The patient's consents, latest given first (audited ``consents_read``)."""
+        with self._factory() as db:
+            self._check(db, viewer, patient_id, "consents_read")
+            rows = consents.consents_of(db, patient_id)
+            return [
+                ConsentRow(c.id, c.given_on, tuple(c.scopes), c.note, c.recorded_by, c.withdrawn_on)
+                for c in rows
+            ]
 
     def add_score(
         self,

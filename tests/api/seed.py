@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from datetime import UTC, datetime, timedelta
+from datetime import UTC, date, datetime, timedelta
 
 import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from myoreach.services.care_teams import assign
+from myoreach.services.consents import ConsentFields, record_consent
 from myoreach.storage import (
     IntentRow,
     Patient,
@@ -24,12 +25,13 @@ from myoreach.storage import (
 
 
 def add_patient(db: sessionmaker[Session], code: str, team: tuple[str, ...] = ("clin",)) -> int:
-    """A patient, on the care team of the accounts named ``team`` (the test server's
-    clinician by default)."""
+    """A patient with a treatment consent, on the care team of the accounts named ``team``
+    (the test server's clinician by default)."""
     with db() as s:
         p = Patient(code=code, age=40, sex="female")
         s.add(p)
         s.commit()
+        record_consent(s, p.id, ConsentFields(date(2026, 1, 5), ("treatment",)), actor="test")
         for name in team:
             user = s.scalar(select(User).where(User.username == name))
             assert user is not None, name

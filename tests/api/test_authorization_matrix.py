@@ -53,6 +53,9 @@ RULES: dict[tuple[str, str], str] = {
     ("GET", "/api/v1/patients/{patient_id}/progress.png"): "read",
     ("GET", "/api/v1/patients/{patient_id}/report.pdf"): "export",
     ("GET", "/api/v1/patients/{patient_id}/clinicians"): "read",
+    ("POST", "/api/v1/patients/{patient_id}/consents"): "write",
+    ("GET", "/api/v1/patients/{patient_id}/consents"): "read",
+    ("POST", "/api/v1/patients/{patient_id}/consents/{consent_id}/withdraw"): "write",
     ("POST", "/api/v1/patients/{patient_id}/plans"): "write",
     ("GET", "/api/v1/patients/{patient_id}/plans"): "read",
     ("GET", "/api/v1/patients/{patient_id}/plans/today"): "read",
@@ -169,6 +172,9 @@ BODIES: dict[tuple[str, str], dict[str, object]] = {
         "end_date": "2027-01-31"},
     ("PATCH", "/api/v1/patients/{patient_id}/plans/{plan_id}"): {"goal": "reach further"},
     ("PUT", "/api/v1/sessions/{session_id}/notes"): {"notes": "Tired after pass 2."},
+    ("POST", "/api/v1/patients/{patient_id}/consents"): {"given_on": "2026-12-02",
+                                                         "scopes": ["research"]},
+    ("POST", "/api/v1/patients/{patient_id}/consents/{consent_id}/withdraw"): {},
 }  # fmt: skip
 _counter = itertools.count()
 
@@ -189,7 +195,8 @@ def _token_for(live: LiveServer, caller: str, patient_id: int) -> str | None:
 @pytest.fixture(scope="module")
 def subject(live: LiveServer, admin) -> tuple[int, int]:  # type: ignore[no-untyped-def]
     """A patient (created by an admin: no clinician on its team yet) and a session of it."""
-    pid = admin.post("/api/v1/patients", json={"code": "MATRIX-1"}).json()["id"]
+    pid = admin.post("/api/v1/patients", json={"code": "MATRIX-1", "consent": {
+        "given_on": "2026-12-01"}}).json()["id"]  # fmt: skip
     r = admin.post("/api/v1/sessions", json={"patient_id": pid, "mode": "open-loop",
                                              "path": "circle"})  # fmt: skip
     assert r.status_code == 201, r.text
@@ -204,8 +211,15 @@ def test_each_caller_gets_exactly_what_the_rules_allow(
     wrong = []
     for key in sorted(RULES):
         method, path = key
-        url = path.format(user_id=1, patient_id=pid, session_id=sid, model_id=1, index=0,
-                          plan_id=1)
+        url = path.format(
+            user_id=1,
+            patient_id=pid,
+            session_id=sid,
+            model_id=1,
+            index=0,
+            plan_id=1,
+            consent_id=999,
+        )
         with live.client(_token_for(live, caller, pid)) as c:
             r = c.request(method, url, json=BODIES.get(key))
         if _answer(r) != _expected(key, caller) or r.status_code == 500:  # 503: no station

@@ -22,7 +22,8 @@ def test_a_clinician_sees_only_their_care_teams_patients(live: LiveServer, admin
     a_id, a = _clinician(live, "dr_a")
     b_id, b = _clinician(live, "dr_b")
     with a, b:
-        pid = a.post("/api/v1/patients", json={"code": "TEAM-A"}).json()["id"]
+        pid = a.post("/api/v1/patients", json={"code": "TEAM-A", "consent": {
+            "given_on": "2026-12-01"}}).json()["id"]  # fmt: skip
         sid = a.post("/api/v1/sessions", json={"patient_id": pid, "mode": "open-loop",
                                                "path": "circle"}).json()["id"]  # fmt: skip
         assert [u["username"] for u in a.get(f"/api/v1/patients/{pid}/clinicians").json()] == [

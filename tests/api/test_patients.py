@@ -273,7 +273,8 @@ def test_a_foreign_host_name_is_refused(live: LiveServer) -> None:
 def test_an_archived_patient_is_listed_on_request_and_gets_no_new_session(
     clin: httpx.Client,
 ) -> None:
-    pid = clin.post("/api/v1/patients", json={"code": "ARCH-1"}).json()["id"]
+    pid = clin.post("/api/v1/patients", json={"code": "ARCH-1", "consent": {
+        "given_on": "2026-12-01"}}).json()["id"]  # fmt: skip
     sid = clin.post("/api/v1/sessions", json={"patient_id": pid, "mode": "open-loop",
                                               "path": "circle"}).json()["id"]  # fmt: skip
     r = clin.post(f"/api/v1/patients/{pid}/archive")

@@ -5,11 +5,13 @@ from __future__ import annotations
 import shutil
 import socket
 from collections.abc import Iterator
+from datetime import date
 from pathlib import Path
 
 import pytest
 from sqlalchemy.orm import Session, sessionmaker
 
+from myoreach.services.consents import ConsentFields
 from myoreach.services.passwords import hash_password
 from myoreach.storage import User, make_engine, make_session_factory, upgrade_database
 
@@ -25,6 +27,8 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 CLINICIAN = ("dr_ada", "correct horse battery")
+#: The treatment consent the tests' patients gave (a session needs one).
+CONSENT = ConsentFields(date(2026, 1, 5))
 CLINICIAN_ID = 1
 """The account id of :data:`CLINICIAN` (the first account): pass it as a patient's creator
 to put the patient on the clinician's care team."""

@@ -21,7 +21,7 @@ from myoreach_dashboard.records import PatientInput
 from myoreach_dashboard.settings import DashboardSettings
 from myoreach_models.model_choice import STATION_ARCH
 
-from .conftest import CLINICIAN, CLINICIAN_ID, free_port
+from .conftest import CLINICIAN, CLINICIAN_ID, CONSENT, free_port
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -182,7 +182,9 @@ def joints(page) -> str:
 def test_login_session_metrics_patient_screen_and_emergency_stop(
     app: DashboardApp, new_page, artifacts_dir: Path
 ) -> None:
-    app.records.create_patient(PatientInput(code="HIDDEN-007"), creator_id=CLINICIAN_ID)
+    app.records.create_patient(
+        PatientInput(code="HIDDEN-007"), consent=CONSENT, creator_id=CLINICIAN_ID
+    )
     page = new_page()
     page.goto(app.url)
     page.get_by_role("button", name="Log in").wait_for()
@@ -205,6 +207,7 @@ def test_login_session_metrics_patient_screen_and_emergency_stop(
     field(page, "Code").fill("P-100")
     field(page, "Age [years]").fill("57")
     field(page, "Diagnosis").fill("stroke")
+    field(page, "Treatment consent given on").fill("2026-12-01")  # sessions need a consent
     choose(page, "Sex", "female")
     page.get_by_role("button", name="Create patient").click()
     page.get_by_text("Created patient").wait_for()
@@ -283,7 +286,7 @@ def test_login_session_metrics_patient_screen_and_emergency_stop(
 def test_be_the_patient_with_on_screen_arrows(
     app: DashboardApp, new_page, artifacts_dir: Path
 ) -> None:
-    app.records.create_patient(PatientInput(code="P-200"), creator_id=CLINICIAN_ID)
+    app.records.create_patient(PatientInput(code="P-200"), consent=CONSENT, creator_id=CLINICIAN_ID)
     page = new_page()
     log_in(page, app.url)
     page.get_by_role("button", name="Log out").wait_for()
@@ -342,7 +345,9 @@ def test_calibration_wizard_records_trains_and_drives_the_chain(
     # machine slows the refresh (at 20x a phase lasts 0.25 s and could be stepped over)
     app = _app(db_url, tmp_path, grid, calibration_speedup=5.0)
     try:
-        app.records.create_patient(PatientInput(code="P-300"), creator_id=CLINICIAN_ID)
+        app.records.create_patient(
+            PatientInput(code="P-300"), consent=CONSENT, creator_id=CLINICIAN_ID
+        )
         page = new_page()
         open_patient(page, app.url, "P-300")
         page.get_by_role("tab", name="Calibration").click()

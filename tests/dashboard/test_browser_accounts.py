@@ -13,7 +13,7 @@ from myoreach.services.passwords import Passwords
 from myoreach_dashboard.app import DashboardApp
 from myoreach_dashboard.records import PatientInput
 
-from .conftest import CLINICIAN
+from .conftest import CLINICIAN, CONSENT
 from .test_browser import (  # the browser fixtures and helpers of the main browser tests
     app,  # noqa: F401
     choose,
@@ -54,7 +54,9 @@ def test_an_admin_manages_accounts_and_a_deactivated_tab_is_logged_out(
 ) -> None:
     with app.session_factory() as db:
         create_account(db, Passwords(1, 1024, 1), *ADMIN[:1], "admin", ADMIN[1], "test")
-    app.records.create_patient(PatientInput(code="P-TEAM"))  # on nobody's care team yet
+    app.records.create_patient(
+        PatientInput(code="P-TEAM"), consent=CONSENT
+    )  # on nobody's care team yet
 
     clinician = new_page()
     log_in_as(clinician, app.url, *CLINICIAN)

@@ -19,7 +19,7 @@ from myoreach.storage import Calibration, RecordingRow
 from myoreach_dashboard.calibration_panel import CalibrationPanel
 from myoreach_dashboard.records import PatientInput, PatientRecords
 
-from .conftest import CLINICIAN_ID, free_port
+from .conftest import CLINICIAN_ID, CONSENT, free_port
 from .test_browser import _app, chain_moves_right, choose, new_page, open_patient
 from .test_calibration_relay import live_sensor, relay_station
 
@@ -52,7 +52,9 @@ def test_mvc_step_records_skips_redoes_and_stores(
 ) -> None:
     app = _app(db_url, tmp_path, grid, calibration_speedup=5.0)
     try:
-        pid = app.records.create_patient(PatientInput(code="P-MVC"), creator_id=CLINICIAN_ID).id
+        pid = app.records.create_patient(
+            PatientInput(code="P-MVC"), consent=CONSENT, creator_id=CLINICIAN_ID
+        ).id
         page = new_page()
         open_patient(page, app.url, "P-MVC")
         page.get_by_role("tab", name="Calibration").click()
@@ -111,7 +113,9 @@ def test_wizard_trains_on_the_mvc_step_and_the_chain_uses_it(
 
     app = _app(db_url, tmp_path, grid, calibration_speedup=20.0)
     try:
-        pid = app.records.create_patient(PatientInput(code="P-NORM"), creator_id=CLINICIAN_ID).id
+        pid = app.records.create_patient(
+            PatientInput(code="P-NORM"), consent=CONSENT, creator_id=CLINICIAN_ID
+        ).id
         page = new_page()
         open_patient(page, app.url, "P-NORM")
         page.get_by_role("tab", name="Calibration").click()
@@ -154,7 +158,9 @@ def test_relay_mode_panel_records_the_station_sensor(
     an MVC trial and the protocol are performed by the station's sensor process and recorded
     from the relay (real relay, robot and virtual-patient processes)."""
     records = PatientRecords(session_factory)
-    pid = records.create_patient(PatientInput(code="P-RELAY-CAL"), creator_id=CLINICIAN_ID).id
+    pid = records.create_patient(
+        PatientInput(code="P-RELAY-CAL"), consent=CONSENT, creator_id=CLINICIAN_ID
+    ).id
     panels: list[CalibrationPanel] = []
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
 

@@ -18,7 +18,7 @@ from myoreach_dashboard.app import DashboardApp
 from myoreach_dashboard.browser_script import browser_script_html
 from myoreach_dashboard.records import PatientInput
 
-from .conftest import CLINICIAN_ID
+from .conftest import CLINICIAN_ID, CONSENT
 from .test_browser import (  # the browser fixtures and helpers of the main browser tests
     app,  # noqa: F401
     choose,
@@ -94,7 +94,7 @@ def test_masked_password_and_arrow_keys_steer_the_station(
     new_page,  # noqa: F811
     artifacts_dir: Path,
 ) -> None:
-    app.records.create_patient(PatientInput(code="P-400"), creator_id=CLINICIAN_ID)
+    app.records.create_patient(PatientInput(code="P-400"), consent=CONSENT, creator_id=CLINICIAN_ID)
     page = new_page()
     log_in(page, app.url, password="wrong")
     page.get_by_text("Invalid username or password.").wait_for()

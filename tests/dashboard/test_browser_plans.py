@@ -15,7 +15,7 @@ from myoreach.storage import TrainingSession, TreatmentPlan
 from myoreach_dashboard.app import DashboardApp
 from myoreach_dashboard.records import PatientInput
 
-from .conftest import CLINICIAN_ID
+from .conftest import CLINICIAN_ID, CONSENT
 from .test_browser import (  # the browser fixtures and helpers of the main browser tests
     app,  # noqa: F401
     choose,
@@ -34,7 +34,9 @@ def test_a_prescribed_plan_gives_todays_session_and_counts_it(
     new_page,  # noqa: F811
     artifacts_dir: Path,
 ) -> None:
-    app.records.create_patient(PatientInput(code="P-PLAN"), creator_id=CLINICIAN_ID)
+    app.records.create_patient(
+        PatientInput(code="P-PLAN"), consent=CONSENT, creator_id=CLINICIAN_ID
+    )
     page = new_page()
     open_patient(page, app.url, "P-PLAN")
     page.get_by_text("Treatment plan", exact=True).click()
@@ -96,7 +98,9 @@ def test_a_patients_details_are_edited_whole_or_not_at_all_and_it_is_archived(
     from myoreach.storage import Patient
 
     created = app.records.create_patient(
-        PatientInput(code="P-EDIT", age=60, diagnosis="stroke"), creator_id=CLINICIAN_ID
+        PatientInput(code="P-EDIT", age=60, diagnosis="stroke"),
+        consent=CONSENT,
+        creator_id=CLINICIAN_ID,
     )
     page = new_page()
     open_patient(page, app.url, "P-EDIT")
@@ -138,3 +142,43 @@ def test_a_patients_details_are_edited_whole_or_not_at_all_and_it_is_archived(
     with app.session_factory() as db:
         p = db.get(Patient, created.id)
         assert p is not None and p.archived_at is None
+
+
+def test_without_a_consent_the_session_is_refused_until_one_is_recorded(
+    app: DashboardApp,  # noqa: F811
+    new_page,  # noqa: F811
+    artifacts_dir: Path,
+) -> None:
+    from myoreach.storage import Consent
+
+    app.records.create_patient(PatientInput(code="P-NOCONS"), creator_id=CLINICIAN_ID)
+    page = new_page()
+    open_patient(page, app.url, "P-NOCONS")
+    page.get_by_role("tab", name="Session").click()
+    page.get_by_role("button", name="Start session").click()
+    page.get_by_text("has no treatment consent on record").first.wait_for()
+    with app.session_factory() as db:
+        assert db.scalars(select(TrainingSession)).all() == []  # nothing was written
+    page.get_by_role("tab", name="Patients").click()
+    page.get_by_text("Consent", exact=True).click()
+    page.get_by_text("no treatment consent on record; sessions are refused").wait_for()
+    consent = newest_tab(app).patients.consent
+    fill_synced(field(page, "Consent given on"), "2026-12-01", lambda: consent.given_on.value)
+    fill_synced(field(page, "Consent note"), "form in file 12", lambda: consent.note.value)
+    page.get_by_role("button", name="Record consent").click()
+    page.get_by_text("treatment consent in force since 2026-12-01").wait_for()
+    page.screenshot(path=artifacts_dir / "consent_recorded.png")
+    with app.session_factory() as db:
+        (c,) = db.scalars(select(Consent)).all()
+        assert (c.given_on.isoformat(), c.scopes, c.note, c.recorded_by) == (
+            "2026-12-01",
+            ["treatment"],
+            "form in file 12",
+            "dr_ada",
+        )
+    page.get_by_role("button", name="Withdraw consent").click()
+    page.get_by_text("Withdrew consent").wait_for()
+    page.get_by_text("no treatment consent on record; sessions are refused").wait_for()
+    with app.session_factory() as db:
+        (c,) = db.scalars(select(Consent)).all()
+        assert c.withdrawn_on is not None and c.withdrawn_by == "dr_ada"

@@ -34,6 +34,8 @@ from myoreach_dashboard.calibration_mvc import (
 )
 from myoreach_dashboard.records import PatientInput, PatientRecords
 
+from .conftest import CONSENT
+
 SEED = 4
 
 
@@ -176,7 +178,8 @@ def test_skip_redo_and_complete(trials) -> None:
 
 @pytest.fixture
 def patient(session_factory) -> int:
-    return PatientRecords(session_factory).create_patient(PatientInput(code="P-MVC")).id
+    records = PatientRecords(session_factory)
+    return records.create_patient(PatientInput(code="P-MVC"), consent=CONSENT).id
 
 
 def test_store_writes_trials_and_calibration(trials, session_factory, patient, tmp_path) -> None:

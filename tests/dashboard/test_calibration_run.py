@@ -16,6 +16,8 @@ from myoreach_dashboard.calibration import (
 )
 from myoreach_models.model_choice import STATION_ARCH
 
+from .conftest import CONSENT
+
 
 @pytest.fixture(scope="module")
 def recordings(grid) -> dict:
@@ -127,7 +129,8 @@ def test_registered_models_are_what_the_live_host_loads(models, db_url, tmp_path
     from myoreach_models.registry import ModelRegistry
 
     engine = make_engine(db_url)
-    pid = PatientRecords(make_session_factory(engine)).create_patient(PatientInput(code="P-R")).id
+    records = PatientRecords(make_session_factory(engine))
+    pid = records.create_patient(PatientInput(code="P-R"), consent=CONSENT).id
     registry = ModelRegistry(engine, tmp_path / "models")
     ids = {
         m.region: registry.register(m.classifier, patient_id=pid, region=m.region) for m in models
@@ -189,7 +192,7 @@ def test_runner_chain_moves_the_arm_by_the_classified_intent(
     from myoreach_dashboard.station import LocalStation
 
     records = PatientRecords(session_factory)
-    pid = records.create_patient(PatientInput(code="P-CHAIN")).id
+    pid = records.create_patient(PatientInput(code="P-CHAIN"), consent=CONSENT).id
     runner = SessionRunner(LocalStation(speed=0.1), records, patient=PatientEmg(grid, seed=1))
     plan = SessionPlan(pid, None, "open-loop", "sine2", source="chain")
     with pytest.raises(RunnerError, match="trained models"):
@@ -286,7 +289,7 @@ def test_mvc_models_take_fractions_of_mvc_and_the_host_rescales_by_the_new_day(
 
     engine = make_engine(db_url)
     factory = make_session_factory(engine)
-    pid = PatientRecords(factory).create_patient(PatientInput(code="P-MVC")).id
+    pid = PatientRecords(factory).create_patient(PatientInput(code="P-MVC"), consent=CONSENT).id
     registry = ModelRegistry(engine, tmp_path / "models")
     for m in out:
         registry.register(m.classifier, patient_id=pid, region=m.region)

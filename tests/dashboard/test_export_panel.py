@@ -27,7 +27,7 @@ from myoreach_dashboard.records import (
     Viewer,
 )
 
-from .conftest import CLINICIAN_ID
+from .conftest import CLINICIAN_ID, CONSENT
 from .test_browser import (  # the browser fixtures and helpers of the main browser tests
     app,  # noqa: F401
     choose,
@@ -40,7 +40,8 @@ FS = int(EMG_FS)  #: [Hz] as an integer sample count per second
 
 
 def _session(records: PatientRecords, code: str = "P-500") -> int:
-    pid = records.create_patient(PatientInput(code=code), creator_id=CLINICIAN_ID).id
+    new = PatientInput(code=code)
+    pid = records.create_patient(new, consent=CONSENT, creator_id=CLINICIAN_ID).id
     return records.start_session(pid, None, "open-loop", "circle", actor="dr_ada")
 
 
@@ -124,7 +125,8 @@ def test_reports_are_the_services_pdfs_for_the_care_team_only(session_factory) -
     assert f"Training session #{sid}: P-REP" in one.pages[0].extract_text()
     whole = PdfReader(io.BytesIO(records.report_pdf(pid, None, "dr_ada", mine)))
     assert "Rehabilitation report: P-REP" in whole.pages[0].extract_text()
-    other = records.create_patient(PatientInput(code="P-OTHER")).id  # nobody's care team
+    # nobody's care team
+    other = records.create_patient(PatientInput(code="P-OTHER"), consent=CONSENT).id
     with pytest.raises(RecordError, match="no patient"):
         records.report_pdf(other, None, "dr_ada", mine)
     with pytest.raises(RecordError, match="of this patient"):
@@ -145,7 +147,7 @@ def test_run_a_session_then_download_its_edf(
 ) -> None:
     """A short session run from the dashboard (virtual patient), stopped, then its EDF+
     downloaded from the Patients tab: the virtual patient's 11 channels, as long as the run."""
-    app.records.create_patient(PatientInput(code="P-600"), creator_id=CLINICIAN_ID)
+    app.records.create_patient(PatientInput(code="P-600"), consent=CONSENT, creator_id=CLINICIAN_ID)
     page = new_page()
     log_in(page, app.url)
     page.get_by_role("button", name="Log out").wait_for()

@@ -14,6 +14,8 @@ from myoreach.storage import AuditEntry, Patient, RobotSample, TrainingSession
 from myoreach.tasks import get_path
 from myoreach_dashboard.records import PatientInput, PatientRecords, RecordError, RobotSampleRow
 
+from .conftest import CONSENT
+
 
 def _circle_pass() -> tuple[np.ndarray, np.ndarray]:
     """A handle that goes once around the circle in 8 s, at 60 Hz: times (n,), xy (n, 2)."""
@@ -76,7 +78,7 @@ def test_duplicate_code_is_refused(session_factory) -> None:
 
 def test_detail_scores_sessions_and_metrics_round_trip(session_factory) -> None:
     r = PatientRecords(session_factory)
-    pid = r.create_patient(PatientInput(code="P-9", age=50, height_cm=172.0)).id
+    pid = r.create_patient(PatientInput(code="P-9", age=50, height_cm=172.0), consent=CONSENT).id
     r.add_score(pid, "FMA-UE", 38.0, date(2026, 1, 5))
     sid = r.start_session(pid, None, "open-loop", "circle", passes=2)
     _stored_pass(r, sid, 0, "completed", moved=True)
@@ -111,7 +113,7 @@ def test_unknown_ids_raise(session_factory) -> None:
 
 
 def _session_with_samples(r: PatientRecords) -> tuple[int, int]:
-    pid = r.create_patient(PatientInput(code="P-X"), actor="dr_ada").id
+    pid = r.create_patient(PatientInput(code="P-X"), consent=CONSENT, actor="dr_ada").id
     sid = r.start_session(pid, None, "closed-loop", "sine1", actor="dr_ada")
     r.add_robot_samples(
         sid,
@@ -153,6 +155,7 @@ def test_actions_are_audited_like_the_api(session_factory) -> None:
         log = [(e.actor, e.action, e.target) for e in db.query(AuditEntry).order_by(AuditEntry.id)]
     assert log == [
         ("dr_ada", "patient_create", f"patient/{pid}"),
+        ("dr_ada", "consent_record", f"patient/{pid}"),  # given at registration
         ("dr_ada", "session_create", f"session/{sid}"),
         ("dr_ada", "session_start", f"session/{sid}"),
         ("dr_ada", "session_emergency_stop", f"session/{sid}"),
@@ -187,7 +190,7 @@ def test_protocol_recording_is_saved_and_registered(session_factory, tmp_path) -
     from myoreach.storage import RecordingRow
 
     r = PatientRecords(session_factory)
-    pid = r.create_patient(PatientInput(code="P-R")).id
+    pid = r.create_patient(PatientInput(code="P-R"), consent=CONSENT).id
     rec = Recording(
         emg=np.ones((100, 11), np.float32),
         label=np.zeros(100, np.int8),

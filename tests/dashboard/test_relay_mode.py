@@ -23,6 +23,7 @@ from myoreach_dashboard.relay_station import RelayStation
 from myoreach_dashboard.runner import RunnerError, SessionPlan
 from myoreach_dashboard.station_runner import StationSessionRunner
 
+from .conftest import CONSENT
 from .station_processes import station_processes
 
 pytestmark = pytest.mark.slow
@@ -178,7 +179,8 @@ def test_no_station_refuses_the_start_and_writes_nothing(session_factory) -> Non
     records = PatientRecords(session_factory)
     from myoreach_dashboard.records import PatientInput
 
-    pid = records.create_patient(PatientInput(code="P-OFF"), creator_id=CLINICIAN_ID).id
+    new = PatientInput(code="P-OFF")
+    pid = records.create_patient(new, consent=CONSENT, creator_id=CLINICIAN_ID).id
     view = RelayStation(f"ws://127.0.0.1:{free_port()}/", TOKEN)
     try:
         runner = StationSessionRunner(view, records)

@@ -11,6 +11,8 @@ from myoreach_dashboard.runner import SessionPlan, SessionRunner
 from myoreach_dashboard.sim_station import SimStation
 from myoreach_sim.kinematics import HandleKinematics
 
+from .conftest import CONSENT
+
 DT = 1.0 / 60.0
 
 
@@ -71,7 +73,7 @@ def test_pause_holds_and_mode_switch_rebuilds(station: SimStation) -> None:
 
 def test_virtual_patient_session_on_the_real_controller(session_factory) -> None:
     records = PatientRecords(session_factory)
-    pid = records.create_patient(PatientInput(code="P-SIM")).id
+    pid = records.create_patient(PatientInput(code="P-SIM"), consent=CONSENT).id
     runner = SessionRunner(SimStation(), records, trial_timeout=30.0)
     runner.start(SessionPlan(pid, None, "closed-loop", "sine2"))
     n = 0

@@ -16,6 +16,8 @@ from myoreach_dashboard.station import LocalStation, one_hot_probabilities
 from myoreach_sim.kinematics import HandleKinematics
 from myoreach_sim.ur5_model import HANDLE_HEIGHT
 
+from .conftest import CONSENT
+
 DT = 1.0 / 60.0
 
 
@@ -36,7 +38,7 @@ def runner(station: LocalStation, session_factory, grid) -> SessionRunner:
 
 @pytest.fixture
 def patient_id(runner: SessionRunner) -> int:
-    return runner.records.create_patient(PatientInput(code="P-1")).id
+    return runner.records.create_patient(PatientInput(code="P-1"), consent=CONSENT).id
 
 
 def test_intent_moves_handle_and_joints_follow_by_ik(station: LocalStation) -> None:

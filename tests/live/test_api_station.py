@@ -136,7 +136,8 @@ def test_api_start_pause_estop_reset_and_move_reach_the_robot(live_settings, tmp
                     )
                     assert r.status_code == 200, r.text
                     c.headers["Authorization"] = f"Bearer {r.json()['access_token']}"
-                    r = await c.post("/api/v1/patients", json={"code": "P001"})
+                    r = await c.post("/api/v1/patients", json={"code": "P001", "consent": {
+                        "given_on": "2026-12-01"}})  # fmt: skip
                     assert r.status_code == 201, r.text
                     body = {"patient_id": r.json()["id"], "mode": "open-loop", "path": "circle",
                             "passes": 2}  # fmt: skip

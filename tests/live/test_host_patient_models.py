@@ -13,6 +13,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
+from datetime import date
 from pathlib import Path
 
 import msgspec
@@ -29,6 +30,7 @@ from myoreach.live.peer import Peer
 from myoreach.live.relay import Relay
 from myoreach.live.settings import LiveSettings
 from myoreach.live.virtual_model import load_patient_models
+from myoreach.services.consents import ConsentFields
 from myoreach.signal import PreprocessConfig, preprocess, sliding_windows
 from myoreach.storage import Patient, make_engine, make_session_factory, upgrade_database
 from myoreach_models.registry import ModelRegistry, RegionModels, RegistryError
@@ -36,6 +38,8 @@ from myoreach_models.stream_spec import StreamSpec
 
 from .conftest import TOKEN
 from .synthetic import cue_recording
+
+CONSENT = ConsentFields(date(2026, 1, 5))  # the patients' treatment consent
 
 #: Label maps of the test models: cue k (channel k-1 loud) → class.
 IDENTITY: dict[int, int] = {}
@@ -415,8 +419,8 @@ def test_dashboard_runner_shows_the_host_status(db, live_settings) -> None:
     _, engine, registry = db
     factory = make_session_factory(engine)
     records = PatientRecords(factory)
-    trained = records.create_patient(PatientInput(code="P-TRAINED")).id
-    fresh = records.create_patient(PatientInput(code="P-FRESH")).id
+    trained = records.create_patient(PatientInput(code="P-TRAINED"), consent=CONSENT).id
+    fresh = records.create_patient(PatientInput(code="P-FRESH"), consent=CONSENT).id
     only_r = registry.register(model(IDENTITY), patient_id=trained, region="R")
     patients = PatientPipelines(engine, registry.artifact_dir, HostConfig())
     settings = live_settings.model_copy(update={"station_token": SecretStr(TOKEN)})

@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import itertools
 from collections.abc import Awaitable
+from datetime import date
 
 import numpy as np
 import pytest
@@ -22,6 +23,7 @@ from myoreach.live.recorder import ABANDONED_REASON, StationRecorder
 from myoreach.live.relay import Relay
 from myoreach.services import sessions as services
 from myoreach.storage import (
+    Consent,
     EmgChunk,
     IntentRow,
     Patient,
@@ -48,6 +50,8 @@ def factory(tmp_path):
     f = make_session_factory(engine)
     with f() as db:
         db.add(Patient(code="VP-TEST"))
+        db.commit()
+        db.add(Consent(patient_id=1, given_on=date(2026, 1, 5), scopes=["treatment"]))
         db.commit()
     yield f
     engine.dispose()

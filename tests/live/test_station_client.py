@@ -4,6 +4,7 @@ session service) and scripted robot, host and sensor peers."""
 from __future__ import annotations
 
 import asyncio
+from datetime import date
 
 import pytest
 from sqlalchemy import func, select
@@ -15,6 +16,7 @@ from myoreach.live.relay import Relay
 from myoreach.live.station_client import LiveStationClient, timing_of
 from myoreach.services import sessions as services
 from myoreach.storage import (
+    Consent,
     EmgChunk,
     Patient,
     SessionEvent,
@@ -36,6 +38,8 @@ def factory(tmp_path):
     f = make_session_factory(engine)
     with f() as db:
         db.add(Patient(code="P-1"))
+        db.commit()
+        db.add(Consent(patient_id=1, given_on=date(2026, 1, 5), scopes=["treatment"]))
         db.commit()
     yield f
     engine.dispose()

@@ -191,9 +191,10 @@ def test_an_archived_patient_keeps_its_records_and_gets_no_new_session_or_plan(
     from datetime import timedelta
 
     from myoreach.services import plans, sessions
+    from myoreach.services.consents import ConsentFields
     from myoreach.storage import TrainingSession
 
-    p = svc.create_patient(db, "P-ARCH", actor="dr_ada")
+    p = svc.create_patient(db, "P-ARCH", actor="dr_ada", consent=ConsentFields(date(2026, 1, 5)))
     s = sessions.plan_session(db, patient_id=p.id, clinician_id=None, mode="open-loop",
                               path="circle", actor="dr_ada")  # fmt: skip
     # a session not yet ended holds the archive back

@@ -13,7 +13,7 @@ from sqlalchemy import func, select
 from myoreach.services import plans as svc
 from myoreach.services.plans import PlanFields, PlanRuleError
 from myoreach.services.sessions import plan_session
-from myoreach.storage import AuditEntry, Patient, TrainingSession, TreatmentPlan, Trial
+from myoreach.storage import AuditEntry, Consent, Patient, TrainingSession, TreatmentPlan, Trial
 
 START = date(2026, 11, 2)  # a Monday
 END = date(2026, 11, 24)  # 23 days: weeks of 7, 7, 7 and 2 days
@@ -34,6 +34,8 @@ def patient(db) -> Patient:
     p = Patient(code="P-PLAN")
     db.add(p)
     db.commit()
+    db.add(Consent(patient_id=p.id, given_on=date(2026, 1, 5), scopes=["treatment"]))
+    db.commit()  # (not through the service: the tests count the audit entries)
     return p
 
 
@@ -238,6 +240,8 @@ def test_a_session_under_a_plan_must_fit_it(db, patient) -> None:
     plan = svc.prescribe(db, patient.id, fields(start_date=today, end_date=today), actor="dr_ada")
     other = Patient(code="P-OTHER")
     db.add(other)
+    db.commit()
+    db.add(Consent(patient_id=other.id, given_on=date(2026, 1, 5), scopes=["treatment"]))
     db.commit()
     for patient_id, mode, path, message in (
         (patient.id, "open-loop", "circle", "prescribes closed-loop"),

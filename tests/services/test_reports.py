@@ -14,11 +14,15 @@ from myoreach.metrics import compute_metrics
 from myoreach.metrics.guide import GUIDES, paper_reference
 from myoreach.services import reports
 from myoreach.services import sessions as svc
+from myoreach.services.consents import ConsentFields
 from myoreach.services.patients import PatientFields, ScoreFields, add_score, create_patient
 from myoreach.services.plans import PlanFields, prescribe
 from myoreach.services.reports import Period, ReportError
 from myoreach.storage import AuditEntry, RobotSample, TrainingSession
 from myoreach.tasks import get_path
+
+#: The treatment consent the report tests' patients gave (needed before a session).
+CONSENT = ConsentFields(date(2026, 1, 5))
 
 
 def text_of(pdf: bytes) -> str:
@@ -72,7 +76,9 @@ def db(migrated_factory):
 def test_a_session_report_holds_every_pass_in_plain_words_with_the_paper_and_is_audited(
     db,
 ) -> None:
-    p = create_patient(db, "P-042", PatientFields(age=63, affected_side="left"), actor="dr_ada")
+    p = create_patient(
+        db, "P-042", PatientFields(age=63, affected_side="left"), actor="dr_ada", consent=CONSENT
+    )
     s = run_session(db, p.id, [0.0, 0.04], datetime(2026, 3, 2, 9, 30, tzinfo=UTC))
     svc.set_session_notes(db, s.id, "Tired after pass 2.", actor="dr_ada")
     pdf = reports.session_report_pdf(db, s.id, actor="dr_ada")
@@ -98,7 +104,7 @@ def test_a_session_report_holds_every_pass_in_plain_words_with_the_paper_and_is_
 
 def test_a_patient_report_covers_its_period_only(db) -> None:
     p = create_patient(db, "P-7", PatientFields(diagnosis="stroke", notes="Uses a cane."),
-                       actor="dr_ada")  # fmt: skip
+                       actor="dr_ada", consent=CONSENT)  # fmt: skip
     plan = prescribe(db, p.id, PlanFields("closed-loop", ("circle",), 2, 1, date(2026, 2, 2),
                      date(2026, 2, 22), goal="Reach the far side"), actor="dr_ada")  # fmt: skip
     for day, wobble in [(3, 0.06), (10, 0.03), (17, 0.01)]:
@@ -129,7 +135,7 @@ def test_a_patient_report_covers_its_period_only(db) -> None:
 
 
 def test_an_empty_period_and_bad_requests(db) -> None:
-    p = create_patient(db, "P-8", actor="dr_ada")
+    p = create_patient(db, "P-8", consent=CONSENT, actor="dr_ada")
     text = text_of(reports.patient_report_pdf(db, p.id, Period(date(2030, 1, 1)), actor="x"))
     assert "No session in this period." in text and "No clinical score" in text
     assert "No treatment plan covers this period." in text
@@ -152,7 +158,7 @@ def test_myoreach_report_writes_the_pdfs_and_refuses_bad_requests(
     from myoreach.cli.main import app
 
     with migrated_factory() as db:
-        p = create_patient(db, "P-CLI", actor="dr_ada")
+        p = create_patient(db, "P-CLI", consent=CONSENT, actor="dr_ada")
         s = run_session(db, p.id, [0.02], datetime(2026, 2, 3, 10, tzinfo=UTC))
         url = str(db.get_bind().url)
     runner = CliRunner()
@@ -191,7 +197,7 @@ def test_the_progress_chart_draws_the_clinical_scores_in_a_panel_of_their_own(db
     from myoreach.services.progress import ProgressOut, patient_progress
     from myoreach.storage import ClinicalScore
 
-    p = create_patient(db, "P-9", actor="dr_ada")
+    p = create_patient(db, "P-9", consent=CONSENT, actor="dr_ada")
     for day, wobble in [(3, 0.06), (10, 0.03)]:
         run_session(db, p.id, [wobble], datetime(2026, 2, day, 10, tzinfo=UTC))
     add_score(db, p.id, ScoreFields("FMA-UE", 31, date(2026, 2, 2)), actor="dr_ada")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from datetime import date
+
 import numpy as np
 import pytest
 from sqlalchemy import select
@@ -10,6 +12,7 @@ from myoreach.services import sessions as svc
 from myoreach.services.sessions import SessionRuleError
 from myoreach.storage import (
     AuditEntry,
+    Consent,
     Patient,
     RobotSample,
     TrainingSession,
@@ -23,6 +26,8 @@ def db(migrated_factory):
     with migrated_factory() as s:
         s.add(Patient(code="P-SVC"))
         s.commit()
+        s.add(Consent(patient_id=1, given_on=date(2026, 1, 5), scopes=["treatment"]))
+        s.commit()  # (not through the service: the tests count the audit entries)
     with migrated_factory() as s:
         yield s
 

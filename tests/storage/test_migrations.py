@@ -31,6 +31,7 @@ EXPECTED_TABLES = {
     "patient_clinicians",
     "login_failures",
     "clinical_scores",
+    "consents",
     "calibrations",
     "recordings",
     "classifier_models",

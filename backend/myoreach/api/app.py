@@ -21,6 +21,7 @@ from myoreach.api.middleware import (
 from myoreach.api.routers import (
     audit,
     auth,
+    consents,
     health,
     models,
     patients,
@@ -77,7 +78,9 @@ def create_app(settings: ApiSettings, station: StationClient | None = None) -> F
     install_error_handlers(app)
     install_docs(app, "/openapi.json")
 
-    for module in (health, auth, users, patients, plans, sessions, models, audit, station_router):
+    for module in (
+        health, auth, users, patients, consents, plans, sessions, models, audit, station_router,
+    ):  # fmt: skip
         app.include_router(module.router, prefix=API_PREFIX)
 
     app.add_middleware(UnhandledErrorMiddleware)

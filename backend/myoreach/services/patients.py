@@ -26,6 +26,7 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from myoreach.services import consents
 from myoreach.services.audit import record_audit
 from myoreach.services.care_teams import assign
 from myoreach.services.errors import RuleError
@@ -199,30 +200,38 @@ def create_patient(
     actor: str,
     creator_id: int | None = None,
     scores: Sequence[ScoreFields] = (),
+    consent: consents.ConsentFields | None = None,
 ) -> Patient:
-    """Register a patient, with optional clinical scores, audited as ``actor``; the account
-    ``creator_id`` (if given) joins the patient's care team.
+    """Register a patient, with optional clinical scores and the consent recorded at
+    registration, audited as ``actor``; the account ``creator_id`` (if given) joins the
+    patient's care team. All of it is written together, or nothing.
 
     Raises:
         PatientRuleError: ``invalid`` (code, a field or a score), ``conflict`` (code taken).
+        ConsentRuleError: ``invalid`` consent.
     """
     code = check_code(code)
     v = check_fields(f or PatientFields())
     checked = [check_score(s) for s in scores]
+    given = None if consent is None else consents.check_consent(consent)
     patient = Patient(code=code, **{name: getattr(v, name) for name in _FIELD_NAMES})
     patient.scores = [
         ClinicalScore(instrument=s.instrument, value=s.value, date=s.date) for s in checked
     ]
     db.add(patient)
     try:
-        db.flush()  # the id, for its first care team member
+        db.flush()  # the id, for its first care team member and its consent
         if creator_id is not None:
             assign(db, patient.id, creator_id, actor, commit=False)
+        if given is not None:
+            db.add(consents.consent_row(patient.id, given, actor))
         db.commit()
     except IntegrityError:
         db.rollback()
         raise PatientRuleError("conflict", "a patient with this code already exists") from None
     record_audit(db, actor[:64], "patient_create", f"patient/{patient.id}")
+    if given is not None:
+        record_audit(db, actor[:64], "consent_record", f"patient/{patient.id}")
     return patient
 
 
@@ -332,19 +341,26 @@ def restore_patient(db: Session, patient_id: int, *, actor: str) -> Patient:
 
 def station_patient(db: Session, code: str, notes: str) -> Patient:
     """The station's own patient of ``code`` (the virtual patient), registered the first time
-    (audited as ``station``, on no care team: admins see it).
+    (audited as ``station``, on no care team: admins see it). It is a simulation, not a
+    person: the station records its treatment consent itself (once), so that its sessions
+    follow the same rule as a real patient's.
 
     Raises:
         PatientRuleError: ``invalid`` code.
     """
     code = check_code(code)
     found = db.scalars(select(Patient).filter_by(code=code)).first()
-    if found is not None:
-        return found
-    try:
-        return create_patient(db, code, PatientFields(notes=notes), actor="station")
-    except PatientRuleError as exc:
-        if exc.kind != "conflict":
-            raise
-        # Another process registered it between the look-up and the insert.
-        return db.scalars(select(Patient).filter_by(code=code)).one()
+    if found is None:
+        try:
+            found = create_patient(db, code, PatientFields(notes=notes), actor="station")
+        except PatientRuleError as exc:
+            if exc.kind != "conflict":
+                raise
+            # Another process registered it between the look-up and the insert.
+            found = db.scalars(select(Patient).filter_by(code=code)).one()
+    if consents.in_force(db, found.id, consents.TREATMENT) is None:
+        consents.record_consent(
+            db, found.id, consents.ConsentFields(date(2000, 1, 1), (consents.TREATMENT,),
+            "the station's simulated patient, not a person"), actor="station",
+        )  # fmt: skip
+    return found

@@ -27,6 +27,7 @@ from sqlalchemy.orm import Session
 
 from myoreach.metrics import compute_metrics
 from myoreach.services.audit import record_audit
+from myoreach.services.consents import require_consent
 from myoreach.services.errors import RuleError
 from myoreach.services.patients import refuse_archived
 from myoreach.services.plans import check_session_under_plan
@@ -136,6 +137,7 @@ def plan_session(
     Raises:
         SessionRuleError: ``not_found`` (patient), ``invalid`` (plan).
         PatientRuleError: ``conflict``: the patient is archived.
+        ConsentRuleError: ``conflict``: no treatment consent in force.
         PlanRuleError: the session does not fit the treatment plan ``plan_id``.
     """
     check_plan(mode, path, passes)
@@ -143,6 +145,7 @@ def plan_session(
     if patient is None:
         raise SessionRuleError("not_found", f"no patient {patient_id}")
     refuse_archived(patient, "a new session")
+    require_consent(db, patient)
     if plan_id is not None:
         check_session_under_plan(db, patient_id, plan_id, mode, path)
     s = TrainingSession(

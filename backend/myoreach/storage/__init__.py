@@ -22,10 +22,12 @@ from myoreach.storage.emg_chunks import (
     make_emg_chunk,
 )
 from myoreach.storage.people import (
+    CONSENT_SCOPES,
     SEXES,
     SIDES,
     USER_ROLES,
     ClinicalScore,
+    Consent,
     LoginFailure,
     Patient,
     PatientClinician,
@@ -45,6 +47,7 @@ from myoreach.storage.sessions import (
 from myoreach.storage.timeseries import EmgChunk, IntentRow, RobotSample, SessionEvent
 
 __all__ = [
+    "CONSENT_SCOPES",
     "MIGRATIONS_DIR",
     "NAMING_CONVENTION",
     "SESSION_MODES",
@@ -60,6 +63,7 @@ __all__ = [
     "Calibration",
     "ClassifierModel",
     "ClinicalScore",
+    "Consent",
     "EmgBlock",
     "EmgChunk",
     "EmgChunkError",

@@ -1,10 +1,12 @@
-"""Tables of people: clinician accounts, patients and their clinical scores."""
+"""Tables of people: clinician accounts, patients, their clinical scores and consents."""
 
 from __future__ import annotations
 
 from datetime import date, datetime
+from typing import Any
 
 from sqlalchemy import (
+    JSON,
     Boolean,
     CheckConstraint,
     Date,
@@ -124,3 +126,29 @@ class ClinicalScore(IdMixin, CreatedAtMixin, Base):
     date: Mapped[date] = mapped_column(Date)
 
     patient: Mapped[Patient] = relationship(back_populates="scores")
+
+
+CONSENT_SCOPES: tuple[str, ...] = ("treatment", "data_export", "research")
+
+
+class Consent(IdMixin, CreatedAtMixin, Base):
+    """A patient's informed consent as the clinic recorded it: the day it was given, what it
+    covers (``scopes``: ``treatment`` — robot sessions; ``data_export`` — the session data
+    leaving the station; ``research`` — use in studies), who recorded it and a note (where
+    the signed form is). A withdrawal keeps the row and sets ``withdrawn_on`` / ``withdrawn_by``.
+    """
+
+    __tablename__ = "consents"
+    __table_args__ = (
+        CheckConstraint("withdrawn_on IS NULL OR withdrawn_on >= given_on", name="dates"),
+    )
+
+    patient_id: Mapped[int] = mapped_column(
+        ForeignKey("patients.id", ondelete="CASCADE"), index=True
+    )
+    given_on: Mapped[date] = mapped_column(Date)
+    scopes: Mapped[list[Any]] = mapped_column(JSON, default=list)
+    note: Mapped[str] = mapped_column(Text, default="")
+    recorded_by: Mapped[str] = mapped_column(String(64), default="")
+    withdrawn_on: Mapped[date | None] = mapped_column(Date)
+    withdrawn_by: Mapped[str] = mapped_column(String(64), default="", server_default=text("''"))

@@ -25,6 +25,7 @@ PatientId = Annotated[int, Path(ge=1, le=MAX_ID, description="Patient id")]
 SessionId = Annotated[int, Path(ge=1, le=MAX_ID, description="Session id")]
 UserId = Annotated[int, Path(ge=1, le=MAX_ID, description="Account id")]
 PlanId = Annotated[int, Path(ge=1, le=MAX_ID, description="Treatment plan id")]
+ConsentId = Annotated[int, Path(ge=1, le=MAX_ID, description="Consent id")]
 #: OpenAPI entry of the 503 a station command answers when no station takes it.
 UNAVAILABLE: dict[int | str, dict[str, Any]] = {
     503: {"model": ErrorBody, "description": "No station connected"}

@@ -41,6 +41,7 @@ from myoreach.api.schemas.patients import (
 from myoreach.api.schemas.sessions import SessionOut
 from myoreach.services import calibrations, patients, reports
 from myoreach.services.care_teams import CareTeamError, assign, team, unassign, visible_patients
+from myoreach.services.consents import ConsentFields
 from myoreach.services.progress import ProgressOut, patient_progress, progress_png
 from myoreach.services.reports import PDF_MEDIA_TYPE
 from myoreach.storage import Calibration, Patient, TrainingSession
@@ -52,15 +53,18 @@ router = APIRouter(prefix="/patients", tags=["patients"], responses=AUTH_ERRORS)
     "", status_code=201, responses={409: {"model": ErrorBody, "description": "Code already used"}}
 )
 def create_patient(body: PatientCreate, db: DbSession, who: WritePrincipal) -> PatientOut:
-    """Register a patient under a pseudonymous code, with optional clinical scores; the
+    """Register a patient under a pseudonymous code, with optional clinical scores and the
+    consent given at registration (a treatment consent is needed before any session); the
     creator joins its care team."""
+    c = body.consent
     patient = patients.create_patient(
         db,
         body.code,
-        patients.PatientFields(**body.model_dump(exclude={"code", "scores"})),
+        patients.PatientFields(**body.model_dump(exclude={"code", "scores", "consent"})),
         actor=who.username,
         creator_id=who.user_id,
         scores=[patients.ScoreFields(**s.model_dump()) for s in body.scores],
+        consent=None if c is None else ConsentFields(c.given_on, tuple(c.scopes), c.note),
     )
     return PatientOut.model_validate(patient)
 

@@ -8,6 +8,7 @@ from typing import Annotated, Literal
 from pydantic import Field
 
 from myoreach.api.schemas.common import InModel, OutModel, UtcDatetime
+from myoreach.api.schemas.consents import ConsentIn
 from myoreach.services.calibrations import CHANNEL_PATTERN, MAX_CHANNELS, MAX_FS_HZ, MAX_MVC_V
 from myoreach.services.patients import CODE_PATTERN, LIMITS
 
@@ -53,6 +54,9 @@ class PatientCreate(PatientBase):
 
     code: str = Field(pattern=CODE_PATTERN, examples=["P001"])
     scores: list[ScoreIn] = Field(default_factory=list, max_length=100)
+    consent: ConsentIn | None = Field(
+        default=None, description="The consent given at registration (needed before sessions)"
+    )
 
 
 class PatientUpdate(InModel):
