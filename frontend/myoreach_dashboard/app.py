@@ -319,6 +319,7 @@ class DashboardApp:
                     station=self.station,
                     session_factory=self.session_factory,
                     reader=clinician.username,
+                    patient_code=lambda: ctx.patient_code,
                 )
             masked = self._add_own_password(ctx)
             if clinician.role == "admin":

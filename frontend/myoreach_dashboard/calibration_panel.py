@@ -86,6 +86,7 @@ class CalibrationPanel:
             mode (cues drive the station's sensor, the relay's EMG is recorded).
         session_factory: database sessions for the MVC calibration (default: the store's).
         reader: the logged-in account: its reads of the stored calibration are audited.
+        patient_code: returns the code of the patient opened on this tab (shown at the top).
     """
 
     def __init__(
@@ -103,8 +104,10 @@ class CalibrationPanel:
         station: StationView | RelayStation | None = None,
         session_factory: sessionmaker[Session] | None = None,
         reader: str | None = None,
+        patient_code: Callable[[], str | None] = lambda: None,
     ) -> None:
         self._reader = reader
+        self._patient_code = patient_code
         self.records = records
         self._patient_id = patient_id
         self._dir = recordings_dir
@@ -129,6 +132,8 @@ class CalibrationPanel:
         self.models: list[RegionModel] = []
         self._training: threading.Thread | None = None
         gui = client.gui
+        self.patient_label = gui.add_markdown("_No patient opened (Patients tab)._")
+        self._shown_code: str | None = None
         if self.relay is not None:
             gui.add_markdown("_Relay mode: the station's patient performs the cues._")
         # PatientRecords keeps its session factory private; the MVC store needs the same one
@@ -298,6 +303,12 @@ class CalibrationPanel:
     def update(self) -> None:
         """Advance a running MVC trial or protocol by the wall time since the last call;
         refresh widgets."""
+        code = self._patient_code()
+        if code != self._shown_code:  # the tab names whom it calibrates
+            self._shown_code = code
+            self.patient_label.content = (
+                f"Calibrating patient **{code}**" if code else "_No patient opened (Patients tab)._"
+            )
         self.mvc.update()
         with self._lock:
             run = self.run

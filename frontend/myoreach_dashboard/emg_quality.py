@@ -94,8 +94,18 @@ def check_quality(
     return out
 
 
+#: What to do about each problem, in the clinic's words.
+ADVICE: dict[str, str] = {
+    "flat": "no signal: check that the electrode touches the skin and its cable is plugged in",
+    "saturated": "the signal is clipped: re-seat the electrode, or lower the amplifier's gain",
+    "mains noise": "mains hum: clean the skin, press the electrode on, keep its cable away "
+    "from power cables and check the reference electrode",
+}
+
+
 def quality_summary(report: list[ChannelQuality]) -> str:
-    """Markdown: ``all 11 channels OK`` or one line per problem channel."""
+    """Markdown: ``all 11 channels OK`` or one line per problem channel (the muscle in
+    words, the problem, and what to do about it: :data:`ADVICE`)."""
     bad = [q for q in report if not q.ok]
     if not bad:
         return f"EMG quality: all {len(report)} channels OK"
@@ -106,5 +116,6 @@ def quality_summary(report: list[ChannelQuality]) -> str:
             for n, v in (("flat", q.flat), ("saturated", q.saturated), ("mains noise", q.mains))
             if v
         ]
-        lines.append(f"- **{q.channel}**: {', '.join(what)}")
+        advice = "; ".join(ADVICE[n] for n in what)
+        lines.append(f"- **{q.channel.replace('_', ' ')}**: {', '.join(what)} ({advice})")
     return "\n".join(lines)

@@ -50,8 +50,17 @@ def patients_table(patients: Sequence[PatientSummary]) -> str:
     return "\n".join(rows)
 
 
+def _duration(seconds: float | None) -> str:
+    """``3 min 07 s``; ``–`` when unknown."""
+    if seconds is None:
+        return "–"
+    minutes, rest = divmod(round(seconds), 60)
+    return f"{minutes} min {rest:02d} s" if minutes else f"{rest} s"
+
+
 def patient_page(d: PatientDetail) -> str:
-    """Demographics, clinical scores and past trials of one patient as markdown."""
+    """Demographics, clinical scores, past sessions (newest first, with their duration,
+    status, passes done, plan and notes) and their passes of one patient as markdown."""
     p = d.patient
     lines = [
         f"### Patient {p.code}",
@@ -67,6 +76,22 @@ def patient_page(d: PatientDetail) -> str:
     else:
         lines.append("_none recorded_")
     lines += ["", f"**Past sessions** ({p.n_sessions})"]
+    if d.sessions:
+        lines += [
+            "| Date | Session | Path | Exercise | Status | Duration | Passes done | Plan | Notes |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for s in reversed(d.sessions):  # newest first
+            when = "–" if s.started_at is None else s.started_at.strftime("%Y-%m-%d %H:%M")
+            notes = s.notes.replace("\n", " ").replace("|", "/")
+            lines.append(
+                f"| {when} | {s.session_id} | {PATH_TITLES.get(s.path, s.path)} | {s.mode} "
+                f"| {s.status.replace('_', ' ')} | {_duration(s.duration_s)} "
+                f"| {s.passes_done} of {s.passes_planned} "
+                f"| {'–' if s.plan_id is None else f'plan {s.plan_id}'} "
+                f"| {notes[:60] + ('…' if len(notes) > 60 else '') or '–'} |"
+            )
+        lines += ["", "**Passes**"]
     if d.trials:
         heads = " | ".join(_SHORT[k] for k in METRIC_NAMES)
         lines += [

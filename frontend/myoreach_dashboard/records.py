@@ -110,6 +110,40 @@ class TrialRow:
 
 
 @dataclass(frozen=True)
+class SessionRow:
+    """A past session: id, start (UTC; ``None``: never started), path, mode, status, how
+    long it ran [s] (``None``: not ended), passes completed of planned, the treatment plan it
+    was given under, the clinician's notes."""
+
+    session_id: int
+    started_at: datetime | None
+    path: str
+    mode: str
+    status: str
+    duration_s: float | None
+    passes_done: int
+    passes_planned: int
+    plan_id: int | None
+    notes: str
+
+
+def _session_row(s: TrainingSession) -> SessionRow:
+    start, end = s.started_at, s.ended_at
+    return SessionRow(
+        session_id=s.id,
+        started_at=start,
+        path=s.path,
+        mode=s.mode,
+        status=s.status,
+        duration_s=None if start is None or end is None else (end - start).total_seconds(),
+        passes_done=sum(t.status == "completed" for t in s.trials),
+        passes_planned=s.planned_passes,
+        plan_id=s.plan_id,
+        notes=s.notes,
+    )
+
+
+@dataclass(frozen=True)
 class PatientDetail:
     """Everything the patient page shows."""
 
@@ -119,6 +153,7 @@ class PatientDetail:
     notes: str
     scores: tuple[ScoreRow, ...]
     trials: tuple[TrialRow, ...]
+    sessions: tuple[SessionRow, ...] = ()
 
 
 def _summary(p: Patient, n_sessions: int) -> PatientSummary:
@@ -395,7 +430,7 @@ class PatientRecords:
             raise RecordError(f"no patient with id {patient_id}")
 
     def detail(self, patient_id: int, viewer: Viewer | None = None) -> PatientDetail:
-        """Demographics, clinical scores and all past trials of a patient."""
+        """Demographics, clinical scores, all past sessions and their trials of a patient."""
         with self._factory() as db:
             p = db.get(Patient, patient_id, options=[selectinload(Patient.scores)])
             if p is None:
@@ -431,6 +466,7 @@ class PatientRecords:
                 notes=p.notes,
                 scores=tuple(ScoreRow(s.instrument, s.value, s.date) for s in p.scores),
                 trials=trials,
+                sessions=tuple(_session_row(s) for s in sessions),
             )
 
     def start_session(

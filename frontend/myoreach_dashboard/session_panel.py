@@ -7,7 +7,9 @@ motion, confirmed in a dialog) only when the arm is free. The metrics shown afte
 are the ones the station stored for it. "Use today's plan" sets the controls to the session
 the open patient's treatment plan prescribes today; a session in the plan's exercise and on
 one of its paths is given under the plan (it counts in the adherence). "Session notes" belong
-to the runner's current or last session and are saved with it.
+to the runner's current or last session and are saved with it. The engineering read-outs
+(joint angles, the classifier's probabilities) show only when "Engineering read-outs" is
+ticked.
 """
 
 from __future__ import annotations
@@ -185,7 +187,12 @@ class SessionPanel:
         self.notes_message = gui.add_markdown("")
         self._notes_for: int | None = None
         """The session the notes field belongs to (the runner's current or last one)."""
-        self.probabilities = gui.add_markdown("")
+        self.engineering = gui.add_checkbox(
+            "Engineering read-outs", initial_value=False,
+            hint="The arm's joint angles and the classifier's probability of each direction",
+        )  # fmt: skip
+        self.joints = gui.add_markdown("", visible=False)
+        self.probabilities = gui.add_markdown("", visible=False)
         self.emg_plot = gui.add_uplot(
             EmgEnvelopeBuffer().uplot_data(),
             (
@@ -379,10 +386,16 @@ class SessionPanel:
             f"Session: **{status}**{why} · pass {current} of {n_plan}"
             f" · progress {100 * progress:.0f} %  \n"
             f"Cursor x = {x:+.3f} m, y = {y:+.3f} m  \n"
-            f"Intent: **{state.intent} {DIRECTION_NAMES[state.intent]}** · safety: {safety}  \n"
-            f"Joints q [rad]: {' '.join(f'{v:+.2f}' for v in state.q)}{gap_line}"
+            f"Intent: **{state.intent} {DIRECTION_NAMES[state.intent]}** · safety: {safety}"
+            f"{gap_line}"
         )
-        self.probabilities.content = probabilities_bar(state.probabilities, state.intent)
+        engineering = self.engineering.value
+        for handle in (self.joints, self.probabilities):
+            if handle.visible != engineering:
+                handle.visible = engineering
+        if engineering:
+            self.joints.content = f"Joints q [rad]: {' '.join(f'{v:+.2f}' for v in state.q)}"
+            self.probabilities.content = probabilities_bar(state.probabilities, state.intent)
         self.emg_plot.data = emg
         shown = (r.session_id, len(r.results))
         if r.results and shown != self._shown and r.plan:

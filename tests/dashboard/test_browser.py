@@ -275,6 +275,10 @@ def test_login_session_metrics_patient_screen_and_emergency_stop(
     page.get_by_role("button", name="EMERGENCY STOP", exact=True).click()
     page.get_by_text("EMERGENCY STOP", exact=True).last.wait_for()
     page.get_by_text("safety: EMERGENCY STOP").wait_for()
+    # the joint angles are an engineering read-out: shown once asked for
+    assert page.get_by_text("Joints q [rad]").count() == 0
+    field(page, "Engineering read-outs").check()
+    page.get_by_text("Joints q [rad]").wait_for()
     q_stopped, xy_stopped = joints(page), cursor(page)
     time.sleep(1.0)
     assert joints(page) == q_stopped and cursor(page) == xy_stopped, "the arm did not stop"
@@ -351,6 +355,7 @@ def test_calibration_wizard_records_trains_and_drives_the_chain(
         page = new_page()
         open_patient(page, app.url, "P-300")
         page.get_by_role("tab", name="Calibration").click()
+        page.get_by_text("Calibrating patient P-300").wait_for()  # the tab names whom
         page.get_by_role("button", name="Start protocol").click()
         page.get_by_text(re.compile(r"push 10 N — \d s")).wait_for()
         page.get_by_text(re.compile(r"EMG quality")).first.wait_for()

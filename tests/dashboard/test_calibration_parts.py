@@ -64,7 +64,8 @@ def test_flat_saturated_and_mains_channels_are_flagged() -> None:
     ratio = next(q.mains_ratio for q in report if q.channel == "pectoralis_major")
     assert ratio > 0.8
     text = quality_summary(report)
-    assert "**infraspinatus**: flat" in text and "**pectoralis_major**: mains noise" in text
+    assert "**infraspinatus**: flat (no signal: check that the electrode touches" in text
+    assert "**pectoralis major**: mains noise (mains hum: clean the skin" in text
 
 
 def test_60_hz_hum_is_not_flagged_at_a_50_hz_site() -> None:

@@ -110,3 +110,34 @@ def test_the_patient_page_dates_its_passes_and_explains_the_metric_heads() -> No
     assert "| 2026-03-02 | 7 | 1 | Wave, two periods | closed-loop | completed | 0.610 |" in page
     assert "λd: staying on the path (higher is better)" in page
     assert "λl: path length ratio (closest to 1 is best)" in page
+
+
+def test_the_patient_page_lists_sessions_with_duration_status_plan_and_notes() -> None:
+    from datetime import UTC, datetime, timedelta
+
+    from myoreach_dashboard.formatting import patient_page
+    from myoreach_dashboard.records import PatientDetail, SessionRow
+
+    t0 = datetime(2026, 3, 2, 9, 30, tzinfo=UTC)
+    estop = "emergency_stopped"
+    sessions = (
+        SessionRow(7, t0, "circle", "closed-loop", "completed", 187.4, 3, 3, 2, "Tired | sore\nok"),
+        SessionRow(8, t0 + timedelta(2), "sine1", "open-loop", estop, 42.0, 0, 2, None, ""),
+        SessionRow(9, None, "co-ptp", "open-loop", "planned", None, 0, 1, None, "x" * 80),
+    )
+    summary = PatientSummary(1, "P-1", 60, "female", "left", "stroke", 3)
+    page = patient_page(PatientDetail(summary, None, None, "", (), (), sessions))
+    rows = [line for line in page.splitlines() if line.startswith("| ") and "Session" not in line]
+    # newest first; 187.4 s is 3 min 07 s; a "|" in the notes cannot break the table
+    assert rows[0].split(" | ")[1:] == [
+        "9", "Centre out to points and back", "open-loop", "planned", "–", "0 of 1", "–",
+        f"{'x' * 60}… |",
+    ]  # fmt: skip
+    assert rows[1].split(" | ") == [
+        "| 2026-03-04 09:30", "8", "Wave, two periods", "open-loop", "emergency stopped", "42 s",
+        "0 of 2", "–", "– |",
+    ]  # fmt: skip
+    assert rows[2].split(" | ") == [
+        "| 2026-03-02 09:30", "7", "Circle", "closed-loop", "completed", "3 min 07 s", "3 of 3",
+        "plan 2", "Tired / sore ok |",
+    ]  # fmt: skip

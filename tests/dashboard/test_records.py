@@ -99,6 +99,14 @@ def test_detail_scores_sessions_and_metrics_round_trip(session_factory) -> None:
     with session_factory() as db:
         s = db.get(TrainingSession, sid)
         assert s is not None and s.status == "completed" and s.ended_at is not None
+        ran = (s.ended_at - s.started_at).total_seconds() if s.started_at else None
+    (row,) = d.sessions  # one pass of two completed; it ran from its start to its end
+    assert (row.session_id, row.status, row.passes_done, row.passes_planned) == (
+        sid, "completed", 1, 2
+    )  # fmt: skip
+    assert ran is not None and row.duration_s == pytest.approx(ran) and row.plan_id is None
+    r.set_session_notes(sid, "Tired.", "dr_ada")
+    assert r.detail(pid).sessions[0].notes == "Tired."
     assert r.list_patients()[0].n_sessions == 1
 
 
@@ -155,7 +163,7 @@ def test_actions_are_audited_like_the_api(session_factory) -> None:
         log = [(e.actor, e.action, e.target) for e in db.query(AuditEntry).order_by(AuditEntry.id)]
     assert log == [
         ("dr_ada", "patient_create", f"patient/{pid}"),
-        ("dr_ada", "consent_record", f"patient/{pid}"),  # given at registration
+        ("dr_ada", "consent_record", f"patient/{pid}/consent/1"),  # given at registration
         ("dr_ada", "session_create", f"session/{sid}"),
         ("dr_ada", "session_start", f"session/{sid}"),
         ("dr_ada", "session_emergency_stop", f"session/{sid}"),

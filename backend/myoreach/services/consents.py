@@ -56,7 +56,7 @@ def _today() -> date:
 
 
 def check_consent(f: ConsentFields, today: date | None = None) -> ConsentFields:
-    """The consent, checked whole (scopes as a sorted tuple, note stripped).
+    """The consent, checked whole (scopes in :data:`CONSENT_SCOPES` order, note stripped).
 
     Raises:
         ConsentRuleError: ``invalid``: not a date, a day after ``today``, no scope or an

@@ -219,19 +219,21 @@ def create_patient(
         ClinicalScore(instrument=s.instrument, value=s.value, date=s.date) for s in checked
     ]
     db.add(patient)
+    row = None
     try:
         db.flush()  # the id, for its first care team member and its consent
         if creator_id is not None:
             assign(db, patient.id, creator_id, actor, commit=False)
         if given is not None:
-            db.add(consents.consent_row(patient.id, given, actor))
+            row = consents.consent_row(patient.id, given, actor)
+            db.add(row)
         db.commit()
     except IntegrityError:
         db.rollback()
         raise PatientRuleError("conflict", "a patient with this code already exists") from None
     record_audit(db, actor[:64], "patient_create", f"patient/{patient.id}")
-    if given is not None:
-        record_audit(db, actor[:64], "consent_record", f"patient/{patient.id}")
+    if row is not None:
+        record_audit(db, actor[:64], "consent_record", f"patient/{patient.id}/consent/{row.id}")
     return patient
 
 
