@@ -474,16 +474,16 @@ class DashboardApp:
         with self._contexts_lock:
             contexts = list(self._contexts.values())
         banner = self.banner_html(state.safety)
-        cue_text: str | None = None
+        cue: tuple[str, int | None] | None = None
         for ctx in contexts:
             try:
-                cue = self._refresh_tab(ctx, state, trail, path, emg, banner)
+                tab_cue = self._refresh_tab(ctx, state, trail, path, emg, banner)
             except Exception as e:  # one tab's failure never stops another's refresh
                 self.loop_errors.append(f"tab {ctx.client.client_id}: {e!r}")
                 _log.exception("refresh of tab %s", ctx.client.client_id)
                 continue
-            if cue is not None:
-                cue_text = cue
+            if tab_cue is not None:
+                cue = tab_cue
         if self.patient_screen is not None:
             message = {
                 "running": "Follow the blue path",
@@ -491,16 +491,17 @@ class DashboardApp:
                 "emergency_stop": "Stopped",
                 "finished": "Well done!",
             }.get(self.runner.status, "Please wait")
-            if cue_text is not None and self.runner.status not in ("running", "paused"):
-                message = cue_text
+            target: int | None = None
+            if cue is not None and self.runner.status not in ("running", "paused"):
+                message, target = cue
             stopped = state.safety == "emergency_stop"
             if stopped:
-                message = "STOPPED - please wait for your therapist"
+                message, target = "STOPPED - please wait for your therapist", None
             self.patient_screen.set_alarm(
                 "The robot is stopped. Please let go of the handle and wait for your therapist."
                 if stopped else None
             )  # fmt: skip
-            self.patient_screen.update(path, state.handle_xy, trail, message)
+            self.patient_screen.update(path, state.handle_xy, trail, message, target)
 
     def _refresh_tab(
         self,
@@ -510,8 +511,9 @@ class DashboardApp:
         path: TaskPath | None,
         emg: tuple[NDArray[np.float64], ...],
         banner: str,
-    ) -> str | None:
-        """Refresh one tab; the calibration cue it shows, if any."""
+    ) -> tuple[str, int | None] | None:
+        """Refresh one tab; the patient screen's line and target of the calibration cue it
+        runs, if any."""
         if ctx.login.expired():
             self._logout(ctx, "Logged out after inactivity.")
             return None
@@ -541,10 +543,10 @@ class DashboardApp:
                 if ctx.arm is not None:
                     ctx.arm.update(state.q)
                 ctx.session.update(state, emg, ctx.patient_code)
-            cue: str | None = None
+            cue: tuple[str, int | None] | None = None
             if ctx.calibration is not None:
                 ctx.calibration.update()
-                cue = ctx.calibration.cue_text()
+                cue = ctx.calibration.patient_cue()
             finished = self.runner.session_id if self.runner.status != "running" else None
             plan = self.runner.plan
             if (

@@ -42,6 +42,7 @@ from myoreach_dashboard.calibration_mvc import percent_mvc, percent_mvc_line
 from myoreach_dashboard.calibration_mvc_panel import MvcPanel
 from myoreach_dashboard.calibration_relay import RelayProtocolRun
 from myoreach_dashboard.emg_quality import quality_summary
+from myoreach_dashboard.protocol_cues import patient_instruction
 from myoreach_dashboard.records import PatientRecords, RecordError
 from myoreach_dashboard.relay_emg import RelayEmgRecorder
 from myoreach_dashboard.relay_station import RelayStation, RelayStationError
@@ -292,13 +293,15 @@ class CalibrationPanel:
         listed = ", ".join(f"{r}: model {i}" for r, i in ids.items())
         return f"Registered for the live host (active): {listed}"
 
-    def cue_text(self) -> str | None:
-        """The current cue line for the patient screen, or None when nothing records."""
+    def patient_cue(self) -> tuple[str, int | None] | None:
+        """What the patient screen says now and the target to highlight
+        (:func:`~myoreach_dashboard.protocol_cues.patient_instruction`), or None when nothing
+        records."""
         mvc = self.mvc.cue_text()
         if mvc is not None:
-            return mvc
+            return mvc, None
         with self._lock:
-            return None if self.run is None else self.run.cue().text()
+            return None if self.run is None else patient_instruction(self.run.cue())
 
     def update(self) -> None:
         """Advance a running MVC trial or protocol by the wall time since the last call;

@@ -1,7 +1,9 @@
 """The patient screen: a second browser view (own port) with only path, targets and cursor.
 
 It shows no patient data: the camera looks straight down on the workspace (forward, +y, at
-the top of the screen, as the patient sees the table), with large markers and no controls.
+the top of the screen, as the patient sees the table) and stays there (a view turned by the
+keys or the mouse goes back), with large markers and no controls. During a calibration cue
+the target to push towards is green and the line says so in plain words.
 While an emergency or protective stop is latched, a red banner that cannot be dismissed
 says so on every patient-screen tab (:meth:`PatientScreen.set_alarm`).
 """
@@ -20,6 +22,8 @@ from myoreach_dashboard.patient_view import PatientViewScene
 
 #: Height of the top-down camera above the workspace [m].
 CAMERA_HEIGHT = 0.36
+#: How far a tab's camera may drift from the top view before it is put back [m].
+CAMERA_TOLERANCE = 2e-3
 
 
 class PatientScreen:
@@ -41,6 +45,8 @@ class PatientScreen:
             anchor="bottom-center",
         )
         self.message = "Please wait"
+        self.camera_resets = 0
+        """Times a tab's turned view was put back to the top view."""
         self._path_name: str | None = None
         self.alarm: str | None = None
         self._alarms: dict[int, viser.NotificationHandle] = {}
@@ -53,11 +59,27 @@ class PatientScreen:
         """The TCP port it listens on."""
         return self.server.get_port()
 
-    def _on_connect(self, client: viser.ClientHandle) -> None:
+    def _top_view(self, camera: viser.CameraHandle) -> None:
         cx, cy = (float(v) for v in WORKSPACE_CENTER)
-        client.camera.up_direction = (0.0, 1.0, 0.0)
-        client.camera.position = (cx, cy, CAMERA_HEIGHT)
-        client.camera.look_at = (cx, cy, 0.0)
+        camera.up_direction = (0.0, 1.0, 0.0)
+        camera.position = (cx, cy, CAMERA_HEIGHT)
+        camera.look_at = (cx, cy, 0.0)
+
+    def _hold_top_view(self, camera: viser.CameraHandle) -> None:
+        """The camera is locked: a view turned by the keys, the mouse or a touch goes back to
+        the top view (a view edge-on to the table hid the path until a reload)."""
+        cx, cy = (float(v) for v in WORKSPACE_CENTER)
+        off = max(
+            float(np.max(np.abs(np.asarray(camera.position) - (cx, cy, CAMERA_HEIGHT)))),
+            float(np.max(np.abs(np.asarray(camera.look_at) - (cx, cy, 0.0)))),
+        )
+        if off > CAMERA_TOLERANCE:
+            self.camera_resets += 1
+            self._top_view(camera)
+
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        self._top_view(client.camera)
+        client.camera.on_update(self._hold_top_view)
         with self._alarm_lock:
             if self.alarm is not None:
                 self._show_alarm(client, self.alarm)
@@ -90,13 +112,16 @@ class PatientScreen:
         cursor_xy: NDArray[np.float64],
         trail: Sequence[NDArray[np.float64]],
         message: str,
+        target: int | None = None,
     ) -> None:
-        """Show ``path`` (redrawn only when it changes), the cursor, its trail and a message."""
+        """Show ``path`` (redrawn only when it changes), the cursor, its trail, a message and
+        the target to push towards in green (``None``: none)."""
         name = None if path is None else path.name
         if name != self._path_name:
             self.view.show_path(path)
             self._path_name = name
         self.view.update(cursor_xy, trail)
+        self.view.highlight(target)
         if message != self.message:
             self.banner.text = message
             self.message = message

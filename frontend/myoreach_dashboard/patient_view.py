@@ -19,6 +19,8 @@ from myoreach.tasks import DEFAULT_WORKSPACE, TARGETS, TaskPath, Workspace
 WORKSPACE_COLOR = (150, 150, 150)
 PATH_COLOR = (40, 90, 200)
 TARGET_COLOR = (0, 0, 0)
+#: The target the patient is asked to push towards.
+HIGHLIGHT_COLOR = (20, 170, 60)
 CURSOR_COLOR = (220, 20, 20)
 TRAIL_COLOR = (240, 110, 110)
 
@@ -86,11 +88,24 @@ class PatientViewScene:
                 anchor="bottom-center",
             )
         self._last: tuple[float, float, int, float, float] | None = None
+        self._highlighted: int | None = None
         self.path_node: viser.LineSegmentsHandle | None = None
         self.trail_node: viser.LineSegmentsHandle | None = None
         self.cursor = scene.add_icosphere(
             f"{root}/cursor", radius=size * 1.2, color=CURSOR_COLOR, position=(0.0, -0.525, z)
         )
+
+    def highlight(self, target: int | None) -> None:
+        """Show ``target`` (0..8) in green, larger; the others black (``None``: none)."""
+        if target == self._highlighted:
+            return
+        if self._highlighted is not None:
+            old = self.targets[self._highlighted]
+            old.color, old.radius = TARGET_COLOR, self.size
+        if target is not None:
+            new = self.targets[target]
+            new.color, new.radius = HIGHLIGHT_COLOR, self.size * 1.8
+        self._highlighted = target
 
     def show_path(self, path: TaskPath | None) -> None:
         """Draw ``path`` (replacing the previous one), or remove it for None."""

@@ -43,6 +43,19 @@ class Cue:
         return f"{self.cls} {name} — push {self.force_level:g} N — {self.remaining:.0f} s"
 
 
+def patient_instruction(cue: Cue) -> tuple[str, int | None]:
+    """What the patient screen says for ``cue`` in plain words, and the target to highlight
+    (the direction to push towards; ``None`` while resting)."""
+    if cue.done:
+        return "Well done. Relax your arm.", None
+    if cue.cls == 0:
+        return f"Relax your arm - {cue.remaining:.0f} s", None
+    return (
+        f"Push towards the green dot ({cue.force_level:g} N) - {cue.remaining:.0f} s",
+        cue.cls,
+    )
+
+
 def check_protocol(force_level: float, region: str) -> None:
     """Raise ValueError unless ``force_level`` is one of 5..25 N and ``region`` L/M/R."""
     if force_level not in FORCE_LEVELS:
