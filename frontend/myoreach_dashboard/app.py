@@ -68,6 +68,14 @@ HEALTH_DT = 1.0
 
 _log = logging.getLogger("myoreach.dashboard")
 
+#: The dashboard's opening view [m, robot base frame]: from the front right, looking at the
+#: arm and the workspace, shifted to the screen's right by 0.25 m so that the arm and the
+#: table stand left of the control panel (at 1024×768 the panel covered the arm's base).
+_VIEW_SHIFT = 0.25 * np.array([0.822, 0.569, 0.0])  # the screen's right, on the floor
+CAMERA_POSITION: tuple[float, float, float] = tuple(np.array([0.45, -1.1, 0.55]) + _VIEW_SHIFT)
+CAMERA_LOOK_AT: tuple[float, float, float] = tuple(np.array([0.0, -0.45, 0.1]) + _VIEW_SHIFT)
+
+
 
 @dataclass
 class ClientContext:
@@ -337,8 +345,8 @@ class DashboardApp:
             client.scene.add_grid("/floor", width=2.0, height=2.0, cell_size=0.1)
             ctx.arm = Ur5Scene(client.scene, "/ur5")
             ctx.view = PatientViewScene(client.scene, "/patient_view", z=HANDLE_HEIGHT)
-            client.camera.position = (0.45, -1.1, 0.55)
-            client.camera.look_at = (0.0, -0.45, 0.1)
+            client.camera.position = CAMERA_POSITION
+            client.camera.look_at = CAMERA_LOOK_AT
 
     def contexts(self) -> list[ClientContext]:
         """The open tabs' states (a snapshot of the list)."""
