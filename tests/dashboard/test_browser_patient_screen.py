@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -51,7 +52,7 @@ def _green_pixels(page) -> int:  # type: ignore[no-untyped-def]
 
 
 def test_the_view_stays_on_top_and_the_cued_target_turns_green(
-    screen: PatientScreen, chromium
+    screen: PatientScreen, chromium, artifacts_dir: Path
 ) -> None:
     context = chromium.new_context(viewport={"width": 1024, "height": 768})
     context.set_default_timeout(60_000)
@@ -86,7 +87,7 @@ def test_the_view_stays_on_top_and_the_cued_target_turns_green(
         screen.update(None, np.asarray(WORKSPACE_CENTER, dtype=float), [], message, target)
         assert screen.banner.text == "Push towards the green dot (10 N) - 4 s"  # (3D text)
         _wait(lambda: _green_pixels(page) > before + 150, "the cued target is not green")
-        page.screenshot(path="test-artifacts/dashboard/patient_screen_cue.png")
+        page.screenshot(path=artifacts_dir / "patient_screen_cue.png")
         screen.update(None, np.asarray(WORKSPACE_CENTER, dtype=float), [], "Relax", None)
         _wait(lambda: _green_pixels(page) <= before + 10, "the target stayed green after the cue")
     finally:
