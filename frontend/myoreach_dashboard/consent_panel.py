@@ -11,7 +11,7 @@ import viser
 
 from myoreach.services.consents import ConsentFields
 from myoreach.storage.people import CONSENT_SCOPES
-from myoreach_dashboard.form_fields import parse_day
+from myoreach_dashboard.form_fields import act, parse_day
 from myoreach_dashboard.records import ConsentRow, PatientRecords, RecordError, Viewer
 
 #: What each scope means, in the clinic's words.
@@ -89,11 +89,7 @@ class ConsentPanel:
         self.withdraw_button.on_click(lambda _: self._interact(self._withdraw))
 
     def _interact(self, action: Callable[[], None]) -> None:
-        self._touch()
-        try:
-            action()
-        except RecordError as e:
-            self.message.content = f"**{e}**"
+        act(self._touch, self.message, action)
 
     def show(self, patient_id: int, code: str) -> None:
         """Show the consents of ``patient_id`` (code ``code``)."""

@@ -17,7 +17,7 @@ from myoreach.services.plans import (
     utc_today,
 )
 from myoreach.tasks import PATH_NAMES
-from myoreach_dashboard.form_fields import parse_day
+from myoreach_dashboard.form_fields import act, parse_day
 from myoreach_dashboard.records import PatientRecords, RecordError, Treatment, Viewer
 
 #: Default length of a new plan [days]: four weeks.
@@ -141,11 +141,7 @@ class PlanPanel:
         self.end_button.on_click(lambda _: self._interact(self._end))
 
     def _interact(self, action: Callable[[], None]) -> None:
-        self._touch()
-        try:
-            action()
-        except RecordError as e:
-            self.message.content = f"**{e}**"
+        act(self._touch, self.message, action)
 
     def show(self, patient_id: int, code: str) -> None:
         """Show the plan of ``patient_id`` (code ``code``) covering today."""

@@ -6,7 +6,8 @@ a database session. Bad input raises :class:`RecordError` and writes nothing.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, date, datetime
 from pathlib import Path
@@ -28,7 +29,7 @@ from myoreach.services.errors import RuleError
 from myoreach.services.export.csv_export import iter_session_csv
 from myoreach.services.export.edf_export import ExportError, edf_temp_file, write_session_edf
 from myoreach.services.export.json_export import iter_session_json
-from myoreach.services.patients import PatientFields, PatientRuleError, ScoreFields
+from myoreach.services.patients import PatientFields, ScoreFields
 from myoreach.services.progress import ProgressOut, patient_progress
 from myoreach.services.sessions import SessionRuleError
 from myoreach.storage.assets import RecordingRow
@@ -273,23 +274,15 @@ class PatientRecords:
     ) -> None:
         """Record a consent the patient gave (audited ``consent_record``);
         :class:`RecordError` on a bad consent or a patient ``viewer`` may not see."""
-        with self._factory() as db:
-            self._refuse_unseen(db, viewer, patient_id)
-            try:
-                consents.record_consent(db, patient_id, consent, actor=actor)
-            except RuleError as e:
-                raise RecordError(str(e)) from e
+        with self._change(viewer, patient_id) as db:
+            consents.record_consent(db, patient_id, consent, actor=actor)
 
     def withdraw_consent(
         self, patient_id: int, consent_id: int, actor: str, viewer: Viewer | None = None
     ) -> None:
         """Withdraw a consent from today (audited ``consent_withdraw``); the record stays."""
-        with self._factory() as db:
-            self._refuse_unseen(db, viewer, patient_id)
-            try:
-                consents.withdraw_consent(db, patient_id, consent_id, actor=actor)
-            except RuleError as e:
-                raise RecordError(str(e)) from e
+        with self._change(viewer, patient_id) as db:
+            consents.withdraw_consent(db, patient_id, consent_id, actor=actor)
 
     def consents(self, patient_id: int, viewer: Viewer | None = None) -> list[ConsentRow]:
         """The patient's consents, latest given first (audited ``consents_read``)."""
@@ -312,12 +305,8 @@ class PatientRecords:
     ) -> None:
         """Record a clinical score (e.g. ``FMA-UE``) of a patient, audited as ``actor``;
         :class:`RecordError` on bad input or a patient ``viewer`` may not see."""
-        with self._factory() as db:
-            self._refuse_unseen(db, viewer, patient_id)
-            try:
-                patients.add_score(db, patient_id, ScoreFields(instrument, value, on), actor=actor)
-            except PatientRuleError as e:
-                raise RecordError(str(e)) from e
+        with self._change(viewer, patient_id) as db:
+            patients.add_score(db, patient_id, ScoreFields(instrument, value, on), actor=actor)
 
     def set_archived(
         self, patient_id: int, archived: bool, actor: str, viewer: Viewer | None = None
@@ -325,13 +314,9 @@ class PatientRecords:
         """Archive (``archived``) or restore a patient by the rules of
         :mod:`myoreach.services.patients` (audited as ``actor``); :class:`RecordError` when
         refused (a session not ended, already so) or a patient ``viewer`` may not see."""
-        with self._factory() as db:
-            self._refuse_unseen(db, viewer, patient_id)
+        with self._change(viewer, patient_id) as db:
             change = patients.archive_patient if archived else patients.restore_patient
-            try:
-                change(db, patient_id, actor=actor)
-            except PatientRuleError as e:
-                raise RecordError(str(e)) from e
+            change(db, patient_id, actor=actor)
 
     def update_patient(
         self,
@@ -344,12 +329,8 @@ class PatientRecords:
         :mod:`myoreach.services.patients` (the code never changes; audited as ``actor``);
         :class:`RecordError` on an invalid field or a patient ``viewer`` may not see, with
         nothing changed."""
-        with self._factory() as db:
-            self._refuse_unseen(db, viewer, patient_id)
-            try:
-                patients.update_patient(db, patient_id, changes, actor=actor)
-            except PatientRuleError as e:
-                raise RecordError(str(e)) from e
+        with self._change(viewer, patient_id) as db:
+            patients.update_patient(db, patient_id, changes, actor=actor)
 
     def set_notes(
         self, patient_id: int, notes: str, actor: str, viewer: Viewer | None = None
@@ -357,12 +338,8 @@ class PatientRecords:
         """Replace the patient's notes (free text, at most 10,000 characters), audited as
         ``actor`` (``patient_update``); :class:`RecordError` on bad input or a patient
         ``viewer`` may not see."""
-        with self._factory() as db:
-            self._refuse_unseen(db, viewer, patient_id)
-            try:
-                patients.update_patient(db, patient_id, {"notes": notes}, actor=actor)
-            except PatientRuleError as e:
-                raise RecordError(str(e)) from e
+        with self._change(viewer, patient_id) as db:
+            patients.update_patient(db, patient_id, {"notes": notes}, actor=actor)
 
     def set_session_notes(
         self, session_id: int, notes: str, actor: str, viewer: Viewer | None = None
@@ -385,12 +362,8 @@ class PatientRecords:
         """Prescribe a treatment plan by the rules of :mod:`myoreach.services.plans`
         (audited as ``actor``); its id. :class:`RecordError` on a bad or overlapping plan or
         a patient ``viewer`` may not see, with nothing written."""
-        with self._factory() as db:
-            self._refuse_unseen(db, viewer, patient_id)
-            try:
-                return int(plans.prescribe(db, patient_id, plan, actor=actor).id)
-            except RuleError as e:
-                raise RecordError(str(e)) from e
+        with self._change(viewer, patient_id) as db:
+            return int(plans.prescribe(db, patient_id, plan, actor=actor).id)
 
     def end_plan(
         self, patient_id: int, plan_id: int, last_day: date, actor: str,
@@ -399,12 +372,8 @@ class PatientRecords:
         """End the plan early: ``last_day`` becomes its end date (audited ``plan_update``);
         :class:`RecordError` on a day before the plan's start or a plan ``viewer`` may not
         see."""
-        with self._factory() as db:
-            self._refuse_unseen(db, viewer, patient_id)
-            try:
-                plans.update_plan(db, patient_id, plan_id, {"end_date": last_day}, actor=actor)
-            except RuleError as e:
-                raise RecordError(str(e)) from e
+        with self._change(viewer, patient_id) as db:
+            plans.update_plan(db, patient_id, plan_id, {"end_date": last_day}, actor=actor)
 
     def treatment(
         self, patient_id: int, viewer: Viewer | None = None, day: date | None = None
@@ -414,15 +383,27 @@ class PatientRecords:
         day = day or plans.utc_today()
         with self._factory() as db:
             self._check(db, viewer, patient_id, "plans_read")
-            current = plans.plan_on(db, patient_id, day)
+            today = plans.day_of_plan(db, patient_id, day)
             coming = [p for p in plans.plans_of(db, patient_id) if p.start_date > day]
             return Treatment(
-                plan=None if current is None else plans.fields_of(current),
-                plan_id=None if current is None else current.id,
-                prescription=plans.prescription(db, patient_id, day),
-                adherence=None if current is None else plans.adherence(db, current, day),
+                plan=None if today is None else plans.fields_of(today.plan),
+                plan_id=None if today is None else today.plan.id,
+                prescription=None if today is None else today.prescription,
+                adherence=None if today is None else today.adherence,
                 next_plan=None if not coming else plans.fields_of(coming[-1]),
             )
+
+    @contextmanager
+    def _change(self, viewer: Viewer | None, patient_id: int) -> Iterator[Session]:
+        """A database session for a change of the patient by the services: refused first
+        unless ``viewer`` may see the patient; a broken rule (:class:`~myoreach.services.
+        errors.RuleError`, nothing written) becomes :class:`RecordError` with its message."""
+        with self._factory() as db:
+            self._refuse_unseen(db, viewer, patient_id)
+            try:
+                yield db
+            except RuleError as e:
+                raise RecordError(str(e)) from e
 
     def _refuse_unseen(self, db: Session, viewer: Viewer | None, patient_id: int) -> None:
         """RecordError unless ``viewer`` (None: the station itself) may see the patient."""

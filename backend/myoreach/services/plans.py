@@ -307,10 +307,17 @@ def week_dose(sessions_per_week: int, days: int) -> int:
     return max(1, math.floor(sessions_per_week * days / 7 + 0.5))
 
 
+def _took_place(db: Session, plan_id: int) -> list[GivenSession]:
+    return [g for g in given_sessions(db, plan_id) if g.took_place]
+
+
 def adherence(db: Session, plan: TreatmentPlan, today: date | None = None) -> Adherence:
     """The plan's adherence on ``today`` (default: today, UTC); see the module's rule."""
-    today = today or utc_today()
-    given = [g for g in given_sessions(db, plan.id) if g.took_place]
+    return _adherence(plan, _took_place(db, plan.id), today or utc_today())
+
+
+def _adherence(plan: TreatmentPlan, given: list[GivenSession], today: date) -> Adherence:
+    """:func:`adherence` from the sessions that took place under the plan."""
     weeks: list[PlanWeek] = []
     start = plan.start_date
     k = 0
@@ -369,13 +376,31 @@ def prescription(db: Session, patient_id: int, day: date | None = None) -> Presc
     """The session the patient's plan prescribes on ``day`` (default: today, UTC); ``None``
     when no plan covers the day. The path is the plan's next in turn: the paths are taken in
     their order, one session each, counting the sessions that took place under the plan."""
+    today = day_of_plan(db, patient_id, day)
+    return None if today is None else today.prescription
+
+
+@dataclass(frozen=True)
+class PlanDay:
+    """A day under a plan: the plan, the session it prescribes, its adherence on the day."""
+
+    plan: TreatmentPlan
+    prescription: Prescription
+    adherence: Adherence
+
+
+def day_of_plan(db: Session, patient_id: int, day: date | None = None) -> PlanDay | None:
+    """The plan covering ``day`` (default: today, UTC) with its prescription
+    (:func:`prescription`) and adherence (:func:`adherence`), from one read of the sessions
+    given under it; ``None`` when no plan covers the day."""
     day = day or utc_today()
     plan = plan_on(db, patient_id, day)
     if plan is None:
         return None
-    took_place = [g for g in given_sessions(db, plan.id) if g.took_place]
-    week = next(w for w in adherence(db, plan, day).weeks if w.start <= day <= w.end)
-    return Prescription(
+    took_place = _took_place(db, plan.id)
+    a = _adherence(plan, took_place, day)
+    week = next(w for w in a.weeks if w.start <= day <= w.end)
+    rx = Prescription(
         plan_id=plan.id,
         day=day,
         mode=plan.mode,
@@ -386,6 +411,7 @@ def prescription(db: Session, patient_id: int, day: date | None = None) -> Presc
         sessions_planned_this_week=week.sessions_planned,
         sessions_done_today=sum(1 for g in took_place if g.day == day),
     )
+    return PlanDay(plan, rx, a)
 
 
 def check_session_under_plan(
