@@ -6,10 +6,14 @@ Per control step:
    ``target_offset`` (30 mm) ahead of the handle in direction k (refreshed at every intent
    message) and pulls toward it with ``open_loop_force`` (4 N, isometric) or
    ``closed_loop_force`` (6.5 N, isotonic). Optionally (beyond the paper, off by default) the
-   magnitude scales with the EMG intensity the host reports.
+   magnitude scales with the EMG intensity the host reports. The pass's speed factor
+   (:mod:`myoreach.tasks.assistance`, 1 by default) multiplies it.
 2. Intent changes are blended by Eq. 15 over ``blend_time`` T = 0.4 s:
    ``F = F_last * T_remaining / T + F_next * T_passed / T``.
-3. Closed loop adds the measured, gravity-compensated interaction force of the hand (with a
+3. Path guidance (beyond the paper, 0 by default): a spring of stiffness ``guidance ·
+   GUIDANCE_STIFFNESS`` pulls the handle toward the guide point (the nearest point of the
+   pass's path, set by the robot service), its force capped at ``GUIDANCE_FORCE_MAX``.
+   Closed loop adds the measured, gravity-compensated interaction force of the hand (with a
    0.3 N dead band against sensor noise).
 4. PD (Kp 0.15, Ki 0, Kd 0.5, per-step difference as in Algorithm 1) turns the planar force
    into a planar velocity: ``v = velocity_scale * (Kp F + Ki sum F + Kd (F - F_prev))``.
@@ -32,6 +36,12 @@ from enum import StrEnum
 import numpy as np
 
 from myoreach.tasks import DIRECTIONS
+from myoreach.tasks.assistance import (
+    GUIDANCE_FORCE_MAX,
+    GUIDANCE_STIFFNESS,
+    PassAssistance,
+    check_pass_assistance,
+)
 from myoreach_sim.kinematics import orientation_error
 
 
@@ -131,6 +141,9 @@ class ForceVelocityController:
         self.intent = 0
         self.intensity: float | None = None
         self.target = np.zeros(2)
+        self.assistance = PassAssistance()
+        self.guide_point: tuple[float, float] | None = None
+        self.guidance_force = np.zeros(2)
         self.virtual_force = np.zeros(2)
         self.total_force = np.zeros(2)
         self._f_prev = np.zeros(2)
@@ -154,10 +167,28 @@ class ForceVelocityController:
         if cls != 0:
             self.target = np.asarray(xy, dtype=float) + self.config.target_offset * DIRECTIONS[cls]
 
+    def set_assistance(self, guidance: float, speed: float) -> None:
+        """The pass's path guidance (0..1) and speed factor (0.5..1.5).
+
+        Raises:
+            ValueError: a value outside its range (nothing is changed).
+        """
+        self.assistance = check_pass_assistance(guidance, speed)
+
+    def set_guide_point(self, xy: tuple[float, float] | None) -> None:
+        """The point of the path the guidance pulls toward [m] (``None``: no guidance)."""
+        if xy is None:
+            self.guide_point = None
+            return
+        x, y = float(xy[0]), float(xy[1])
+        self.guide_point = (x, y) if math.isfinite(x) and math.isfinite(y) else None
+
     def reset(self) -> None:
         """Back to rest with no force history (after a stop)."""
         self.blender.reset()
         self.intent = 0
+        self.guide_point = None
+        self.guidance_force = np.zeros(2)
         self.virtual_force = np.zeros(2)
         self.total_force = np.zeros(2)
         self._f_prev = np.zeros(2)
@@ -173,11 +204,33 @@ class ForceVelocityController:
         dist = math.hypot(float(delta[0]), float(delta[1]))
         if dist < 1e-9:
             return np.zeros(2)
-        magnitude = self.force_magnitude * min(1.0, dist / self.config.arrive_radius)
+        magnitude = (
+            self.force_magnitude
+            * self.assistance.speed
+            * min(1.0, dist / self.config.arrive_radius)
+        )
         if self.config.proportional and self.intensity is not None:
             scale = self.intensity / self.config.intensity_reference
             magnitude *= min(max(scale, 0.0), self.config.intensity_gain_max)
         return magnitude * delta / dist
+
+    def _guidance(self, x: float, y: float) -> tuple[float, float]:
+        """Guidance force (x, y) [N] at the handle ``(x, y)`` [m] (also kept in
+        ``guidance_force``)."""
+        g = self.assistance.guidance
+        if self.guide_point is None or g <= 0.0:
+            if self.guidance_force.any():
+                self.guidance_force = np.zeros(2)
+            return 0.0, 0.0
+        dx, dy = self.guide_point[0] - x, self.guide_point[1] - y
+        dist = math.hypot(dx, dy)
+        if dist < 1e-9:
+            self.guidance_force = np.zeros(2)
+            return 0.0, 0.0
+        magnitude = min(g * GUIDANCE_STIFFNESS * dist, GUIDANCE_FORCE_MAX)
+        gx, gy = magnitude * dx / dist, magnitude * dy / dist
+        self.guidance_force = np.array([gx, gy])
+        return gx, gy
 
     def step(
         self,
@@ -199,6 +252,9 @@ class ForceVelocityController:
         self.virtual_force = self.blender(t, self._intent_force(xy))
         fx = float(self.virtual_force[0])
         fy = float(self.virtual_force[1])
+        gx, gy = self._guidance(float(xy[0]), float(xy[1]))
+        fx += gx
+        fy += gy
         if self.mode is Mode.CLOSED_LOOP:
             hx, hy = float(interaction_force[0]), float(interaction_force[1])
             norm = math.hypot(hx, hy)

@@ -257,6 +257,24 @@ class RobotStation:
             self.t, int(cls), self.position[:2], None if intensity is None else float(intensity)
         )
 
+    def set_assistance(self, guidance: float, speed: float) -> None:
+        """The pass's path guidance (0..1) and speed factor (0.5..1.5), see
+        :mod:`myoreach.tasks.assistance`; the robot takes nothing outside those ranges.
+
+        Raises:
+            InvalidCommandError: not a finite number, or outside its range; nothing is
+                changed.
+        """
+        try:
+            self.controller.set_assistance(guidance, speed)
+        except ValueError as exc:
+            raise InvalidCommandError(f"assistance refused: {exc}") from None
+
+    def set_guide_point(self, xy: tuple[float, float] | None) -> None:
+        """The point of the path the guidance pulls the handle toward [m] (``None``: no
+        guidance; the controller's stops clear it)."""
+        self.controller.set_guide_point(xy)
+
     def set_patient_direction(self, direction: np.ndarray) -> None:
         """Closed loop: where the simulated hand pushes (unit (2,) or zeros)."""
         self.hand.set_direction(direction)

@@ -145,3 +145,25 @@ def test_todays_session_and_adherence_follow_the_sessions_given_under_the_plan(
         f"/api/v1/patients/{pid}/plans/today", params={"day": (TODAY + timedelta(14)).isoformat()}
     )
     assert r.status_code == 404 and "no plan covers" in r.json()["error"]["message"]
+
+
+def test_a_plans_assistance_is_prescribed_and_given_to_its_sessions(
+    clin: httpx.Client, live: LiveServer
+) -> None:
+    pid = add_patient(live.db, "PLAN-AAN")
+    aan = {"adaptive": True, "guidance": 0.7, "guidance_min": 0.1}
+    bad = plan_body(TODAY, TODAY + timedelta(6), assistance={"guidance": 7})
+    assert clin.post(f"/api/v1/patients/{pid}/plans", json=bad).status_code == 422
+    r = clin.post(f"/api/v1/patients/{pid}/plans",
+                  json=plan_body(TODAY, TODAY + timedelta(6), assistance=aan))  # fmt: skip
+    assert r.status_code == 201, r.text
+    plan = r.json()
+    assert plan["assistance"]["adaptive"] and plan["assistance"]["guidance"] == 0.7
+    today = clin.get(f"/api/v1/patients/{pid}/plans/today").json()
+    assert today["assistance"] == plan["assistance"]
+    s = clin.post("/api/v1/sessions", json={"patient_id": pid, "mode": "closed-loop",
+                                            "path": today["path"], "plan_id": plan["id"]})
+    assert s.status_code == 201, s.text
+    assert s.json()["assistance"] == plan["assistance"]
+    r = clin.patch(f"/api/v1/patients/{pid}/plans/{plan['id']}", json={"assistance": None})
+    assert r.status_code == 200 and r.json()["assistance"] is None

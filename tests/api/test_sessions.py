@@ -291,3 +291,29 @@ def test_session_notes_are_set_through_the_api_and_refused_when_too_long(
         assert clin.put(f"/api/v1/sessions/{sid}/notes", json=bad).status_code == 422
     assert clin.get(f"/api/v1/sessions/{sid}").json()["notes"] == "Tired after pass 2."
     assert clin.put("/api/v1/sessions/999999/notes", json={"notes": "x"}).status_code == 404
+
+
+def test_a_sessions_assistance_is_planned_checked_and_shown(
+    clin: httpx.Client, live: LiveServer
+) -> None:
+    pid = add_patient(live.db, "AAN-1")
+    aan = {"adaptive": True, "guidance": 0.6, "guidance_min": 0.2, "guidance_max": 0.8,
+           "speed": 1.0, "speed_min": 0.8, "speed_max": 1.3, "target_error_mm": 4.0}  # fmt: skip
+    s = _plan(clin, pid, passes=3, assistance=aan)
+    assert s["assistance"] == aan
+    assert clin.get(f"/api/v1/sessions/{s['id']}").json()["assistance"] == aan
+    assert _plan(clin, pid)["assistance"] is None  # the paper's
+    for bad, where in (
+        ({"guidance": 1.5}, "guidance"),
+        ({"speed": 0.1}, "speed"),
+        ({"target_error_mm": 0}, "target_error_mm"),
+        ({"stiffness": 3}, "stiffness"),
+        ({"guidance_min": 0.9, "guidance_max": 0.1}, "guidance_min (0.9) is above"),
+        ({"adaptive": True, "guidance": 0.9, "guidance_max": 0.5}, "outside [0, 0.5]"),
+    ):
+        r = clin.post("/api/v1/sessions", json={"patient_id": pid, "mode": "open-loop",
+                                                "path": "circle", "assistance": bad})  # fmt: skip
+        assert r.status_code == 422 and where in r.text, (bad, r.text[:300])
+    assert clin.get(f"/api/v1/patients/{pid}/sessions").json()["total"] == 2
+    trials = clin.get(f"/api/v1/sessions/{s['id']}/trials")
+    assert trials.status_code == 200 and trials.json() == []

@@ -20,10 +20,12 @@ class MemoryStore:
     def __init__(self) -> None:
         self.passes: dict[int, tuple[str, str, dict | None]] = {}
         self.begun: list[int] = []
+        self.assistance: list[tuple[float, float, str]] = []
         self.finished: list[tuple[str, str]] = []
 
-    async def begin_pass(self, session_id, index, path, t_start):
+    async def begin_pass(self, session_id, index, path, t_start, assistance, note):
         self.begun.append(index)
+        self.assistance.append((assistance.guidance, assistance.speed, note))
 
     async def end_pass(self, session_id, index, status, t_end, reason, trajectory):
         metrics = score_pass(trajectory[0], np.asarray(trajectory[1]).reshape(-1, 2),
@@ -43,10 +45,11 @@ class Clock:
         return self.t
 
 
-def make(passes=2, duration=0.0, timeout=120.0, host=True):
+def make(passes=2, duration=0.0, timeout=120.0, host=True, assistance=None):
     plan = p.SessionStart(session_id=3, patient_id=1, mode="open-loop", path="circle",
                           passes=passes, pass_duration_s=duration, pass_timeout_s=timeout,
-                          t_mono=1000.0)  # fmt: skip
+                          t_mono=1000.0,
+                          assistance=assistance or p.Assistance())  # fmt: skip
     out: list[p.Message] = []
     clock = Clock()
     store = MemoryStore()
@@ -58,13 +61,17 @@ def state(xy, trial, t, **kw) -> p.RobotState:
     return p.RobotState(x=float(xy[0]), y=float(xy[1]), trial=trial, t_state=t, **kw)
 
 
-async def walk(cond, trial, t0, fraction=1.0, step=0.004, paused=False):
-    """The robot reports pass ``trial`` along the circle (``fraction`` of it) at 60 Hz."""
+async def walk(cond, trial, t0, fraction=1.0, step=0.004, paused=False, offset=0.0):
+    """The robot reports pass ``trial`` along the circle (``fraction`` of it) at 60 Hz,
+    ``offset`` [m] outside it."""
     path = get_path("circle")
     arc = np.arange(0.0, fraction * path.length, step)
+    centre = path.points.mean(axis=0)
     t = t0
     for a in arc:
-        xy = (np.interp(a, path.arc, path.points[:, 0]), np.interp(a, path.arc, path.points[:, 1]))
+        xy = np.array([np.interp(a, path.arc, path.points[:, 0]),
+                       np.interp(a, path.arc, path.points[:, 1])])  # fmt: skip
+        xy = centre + (xy - centre) * (1.0 + offset / 0.1)
         t += 1 / 60
         await cond.on_robot_state(state(xy, trial, t, paused=paused))
     return t
@@ -118,6 +125,57 @@ def test_a_pass_that_does_not_finish_stops_at_its_timeout_pauses_excluded():
     status, reason, metrics = store.passes[0]
     assert (status, reason) == ("stopped", "timeout") and metrics is None  # never moved
     assert store.finished == [("completed", "")]  # every planned pass ran
+
+
+def test_an_adaptive_session_sets_each_pass_from_the_error_of_the_last():
+    adaptive = p.Assistance(adaptive=True, guidance=0.5, guidance_min=0.1, speed=1.0,
+                            speed_max=1.2)  # fmt: skip
+
+    async def go():
+        cond, store, out, _ = make(passes=4, timeout=2.0, assistance=adaptive)
+        await cond.on_host_status(p.HostStatus(session_id=3, state="ready", patient_id=1,
+                                               message=""))  # fmt: skip
+        t = await walk(cond, 0, 1001.0, step=0.008)  # on the path: error 0, in 1.3 s
+        states = [cond.state()]
+        t = await walk(cond, 1, t + 1.0, step=0.008, offset=0.008)  # 8 mm outside it
+        states.append(cond.state())
+        start = get_path("circle").start
+        for k in range(180):  # pass 2 does not move: it times out after 2 s
+            await cond.on_robot_state(state(start, 2, t + 1.0 + k / 60))
+        await walk(cond, 3, t + 5.0, step=0.008)
+        return cond, store, out, states
+
+    _cond, store, out, states = asyncio.run(go())
+    starts = [m for m in out if isinstance(m, p.TrialStart)]
+    # g' = 0.7 g + 0.03/mm e; speed +0.1 at e <= 5 mm, kept up to 10 mm, -0.1 after a timeout
+    expected = [(0.5, 1.0), (0.35, 1.1), (0.35 * 0.7 + 0.03 * 8.0, 1.1),
+                (0.485 * 0.7 + 0.3, 1.0)]  # fmt: skip
+    got = [(m.guidance, m.speed) for m in starts]
+    assert np.allclose(got, expected, atol=2e-3), got
+    assert [(g, s) for g, s, _ in store.assistance] == [(m.guidance, m.speed) for m in starts]
+    notes = [n for _, _, n in store.assistance]
+    assert notes[0] == "" and [m.note for m in starts] == notes
+    assert notes[1].startswith("error 0.0 mm <= 5 mm: guidance 0.50 -> 0.35, speed 1.00 -> 1.10")
+    assert notes[3].startswith("the pass was not completed: guidance 0.48 -> 0.64")
+    assert store.passes[2][:2] == ("stopped", "timeout")
+    assert states[0].adaptive and (states[0].guidance, states[0].speed) == (0.35, 1.1)
+    assert states[1].guidance == pytest.approx(0.485, abs=2e-3)
+
+
+def test_a_fixed_session_keeps_its_assistance_in_every_pass():
+    async def go():
+        fixed = p.Assistance(guidance=0.3, speed=0.8)
+        cond, store, out, _ = make(passes=2, assistance=fixed)
+        await cond.on_host_status(p.HostStatus(session_id=3, state="ready", patient_id=1,
+                                               message=""))  # fmt: skip
+        t = await walk(cond, 0, 1001.0, offset=0.009)
+        await walk(cond, 1, t + 1.0)
+        return out, store
+
+    out, store = asyncio.run(go())
+    starts = [m for m in out if isinstance(m, p.TrialStart)]
+    assert [(m.guidance, m.speed, m.note) for m in starts] == [(0.3, 0.8, "")] * 2
+    assert store.assistance == [(0.3, 0.8, "")] * 2
 
 
 def test_a_fixed_duration_pass_ends_completed_after_its_time():

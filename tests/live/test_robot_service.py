@@ -446,3 +446,52 @@ def test_the_patients_hand_stops_pushing_at_the_paths_end_and_the_arm_comes_to_r
     # at rest where the path ends: no circling round the end point
     assert max(math.hypot(m.vx, m.vy) for m in settled) < 2e-3
     assert max(math.hypot(m.x - end[0], m.y - end[1]) for m in settled) < 0.015
+
+
+def test_a_pass_runs_with_its_guidance_and_speed_and_nothing_outside_their_range(live_settings):
+    """The pass's path guidance holds the handle near the circle against a push straight off
+    it; the robot reports the settings while the pass runs and the paper's after it; a pass
+    asked with guidance 5 never reaches the robot (the relay refuses the frame)."""
+    from myoreach.tasks import get_path
+    from myoreach_sim.station import RobotStation
+
+    top = get_path("circle").start  # the circle's forward point: "forward" leaves the path
+
+    async def go():
+        async with Relay(live_settings).running() as relay, asyncio.TaskGroup() as tg:
+            st = Station(relay, RobotStation(), tg)
+            await st.ready()
+            st.start(30)
+            await asyncio.sleep(0.2)
+            st.conductor.publish(p.TrialStart(session_id=30, index=0, path="circle",
+                                              start_x=float(top[0]), start_y=float(top[1]),
+                                              guidance=1.0, speed=0.8))  # fmt: skip
+            running, _ = await state_where(st.dash, lambda m: m.trial == 0)
+            await push(st.host, cls=1, n=48)  # forward, off the path, for 1.2 s
+            guided = await latest_state(st.dash)
+            st.conductor.publish(p.TrialEnd(session_id=30, index=0, status="completed"))
+            after, _ = await state_where(st.dash, lambda m: m.trial == -1)
+            rejected = relay.counters.frames_rejected
+            bad = p.TrialStart(session_id=30, index=1, path="circle", start_x=float(top[0]),
+                               start_y=float(top[1]), guidance=5.0)  # not validated here
+            st.conductor.publish(bad)
+            await asyncio.sleep(1.0)
+            later, _seen = await state_where(st.dash, lambda m: True)
+            rejected = relay.counters.frames_rejected - rejected
+            st.conductor.publish(p.TrialStart(session_id=30, index=1, path="circle",
+                                              start_x=float(top[0]), start_y=float(top[1])))
+            free_start, _ = await state_where(st.dash, lambda m: m.trial == 1)
+            await push(st.host, cls=1, n=48)  # the same push without guidance
+            free = await latest_state(st.dash)
+            st.stop()
+            return running, guided, after, rejected, later, free_start, free
+
+    running, guided, after, rejected, later, free_start, free = asyncio.run(go())
+    assert (running.guidance, running.speed) == (1.0, 0.8)
+    assert (after.guidance, after.speed) == (0.0, 1.0)  # the paper's between passes
+    off_guided = guided.y - float(top[1])
+    off_free = free.y - free_start.y
+    # the 3.2 N intent balances the 400 N/m spring 8 mm off the path
+    assert 0.002 < off_guided < 0.0095, off_guided
+    assert off_free > 3 * off_guided and off_free > 0.04, (off_free, off_guided)
+    assert rejected == 1 and later.trial == -1  # the bad pass never started

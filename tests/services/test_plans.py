@@ -88,6 +88,9 @@ def given(db, patient: Patient, plan_id: int | None, day: date, status: str, pas
         ({"end_date": START + timedelta(days=366)}, "366 days"),
         ({"start_date": datetime(2026, 11, 2, tzinfo=UTC)}, "start_date must be a date"),
         ({"goal": "x" * 2001}, "goal"),
+        ({"assistance": {"guidance": 2.0}}, r"assistance: guidance must be in \[0, 1\]"),
+        ({"assistance": {"speed_min": 1.4, "speed_max": 0.6}}, "speed_min"),
+        ({"assistance": "adaptive"}, "assistance: assistance must be an object"),
     ],
 )
 def test_a_bad_plan_writes_nothing(db, patient, changes, message) -> None:
@@ -289,3 +292,26 @@ def test_a_session_under_a_plan_must_fit_it(db, patient) -> None:
             plan_id=plan.id,
             actor="dr_ada",
         )
+
+
+def test_a_plans_assistance_goes_to_its_sessions(db, patient) -> None:
+    aan = {"adaptive": True, "guidance": 0.6, "guidance_min": 0.2, "speed_max": 1.3}
+    today = svc.utc_today()
+    plan = svc.prescribe(db, patient.id, fields(start_date=today - timedelta(days=1),
+                                                end_date=today + timedelta(days=20),
+                                                assistance=aan), actor="dr_ada")  # fmt: skip
+    stored = dict(plan.assistance or {})
+    assert stored["adaptive"] and stored["guidance"] == 0.6 and stored["speed_max"] == 1.3
+    assert stored["target_error_mm"] == 5.0  # the defaults are stored too
+    rx = svc.prescription(db, patient.id)
+    assert rx is not None and rx.assistance == stored
+    s = plan_session(db, patient_id=patient.id, clinician_id=None, mode="closed-loop",
+                     path="circle", plan_id=plan.id, actor="dr_ada")  # fmt: skip
+    assert s.assistance == stored  # the plan's, since the session names none
+    own = plan_session(db, patient_id=patient.id, clinician_id=None, mode="closed-loop",
+                       path="circle", plan_id=plan.id, assistance={"guidance": 0.1},
+                       actor="dr_ada")  # fmt: skip
+    assert own.assistance is not None and own.assistance["guidance"] == 0.1
+    assert not own.assistance["adaptive"]
+    svc.update_plan(db, patient.id, plan.id, {"assistance": None}, actor="dr_ada")
+    assert svc.plan_or_error(db, patient.id, plan.id).assistance is None  # the paper's again

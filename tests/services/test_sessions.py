@@ -163,3 +163,35 @@ def test_session_notes_are_replaced_in_any_state_audited_and_bounded(db) -> None
     assert s.notes == "Tired after pass 2.\nShoulder pain 3/10."  # the refused ones changed nothing
     actions = db.scalars(select(AuditEntry.action).where(AuditEntry.actor == "dr_bo")).all()
     assert actions == ["session_notes"]
+
+
+def test_a_sessions_assistance_is_stored_and_each_pass_keeps_its_own(db) -> None:
+    from myoreach.tasks.assistance import PassAssistance
+
+    s = plan(db, assistance={"adaptive": True, "guidance": 0.5})
+    assert svc.session_assistance(s).adaptive and svc.session_assistance(s).guidance == 0.5
+    paper = plan(db)
+    assert paper.assistance is None and not svc.session_assistance(paper).adaptive
+    svc.mark_running(db, s.id, actor="station")
+    svc.begin_pass(db, s.id, 0, "circle", 0.0)
+    svc.begin_pass(db, s.id, 1, "circle", 9.0, assistance=PassAssistance(0.35, 1.1),
+                   note="error 0.0 mm <= 5 mm")  # fmt: skip
+    rows = db.scalars(select(Trial).where(Trial.session_id == s.id).order_by(Trial.index)).all()
+    assert [(t.guidance, t.speed, t.assistance_note) for t in rows] == [
+        (0.0, 1.0, ""), (0.35, 1.1, "error 0.0 mm <= 5 mm")]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("assistance", "message"),
+    [
+        ({"guidance": -0.5}, "assistance: guidance must be in [0, 1]"),
+        ({"adaptive": True, "speed": 1.4, "speed_max": 1.2}, "outside [0.5, 1.2]"),
+        ({"boost": 1}, "unknown assistance setting(s): boost"),
+    ],
+)
+def test_a_bad_assistance_plans_no_session(db, assistance, message) -> None:
+    with pytest.raises(SessionRuleError) as info:
+        plan(db, assistance=assistance)
+    assert info.value.kind == "invalid" and message in str(info.value)
+    assert db.scalars(select(TrainingSession)).all() == []
+    assert db.scalars(select(AuditEntry)).all() == []

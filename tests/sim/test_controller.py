@@ -118,3 +118,45 @@ def test_torque_channel_turns_back_to_upright():
     np.testing.assert_allclose(twist[3:5], 0.0, atol=1e-12)
     low = P0 - np.array([0.0, 0.0, 0.01])
     assert c.step(0.004, low, R_UP, np.zeros(3))[2] == pytest.approx(4.0 * 0.01)
+
+
+def test_path_guidance_is_a_capped_spring_toward_the_guide_point():
+    c = make()
+    c.set_assistance(0.5, 1.0)  # 0.5 * 400 N/m = 200 N/m
+    c.set_guide_point((float(P0[0]), float(P0[1]) + 0.01))  # 10 mm ahead (+y)
+    twist = c.step(0.0, P0, R_UP, np.zeros(3))
+    np.testing.assert_allclose(c.guidance_force, [0.0, 2.0], atol=1e-12)
+    # first step: Kp F + Kd (F - 0) = (0.15 + 0.5) * 2 N, times 0.125 m/s per N
+    np.testing.assert_allclose(twist[:2], [0.0, 0.125 * 0.65 * 2.0], atol=1e-12)
+    c.set_assistance(1.0, 1.0)
+    c.set_guide_point((float(P0[0]) - 0.03, float(P0[1])))  # 30 mm: 12 N, capped at 4 N
+    c.step(0.002, P0, R_UP, np.zeros(3))
+    np.testing.assert_allclose(c.guidance_force, [-4.0, 0.0], atol=1e-12)
+    c.set_guide_point(None)
+    twist = c.step(0.004, P0, R_UP, np.zeros(3))
+    np.testing.assert_allclose(c.guidance_force, [0.0, 0.0])
+    c.reset()  # a stop forgets the guide point
+    assert c.guide_point is None
+
+
+@pytest.mark.parametrize("speed", [0.5, 1.5])
+def test_speed_factor_scales_the_intent_force(speed):
+    c = make()
+    c.set_assistance(0.0, speed)
+    c.set_intent(0.0, 1, P0[:2], None)  # forward
+    for k in range(300):
+        twist = c.step(k * 0.002, P0, R_UP, np.zeros(3))
+    np.testing.assert_allclose(c.virtual_force, [0.0, 4.0 * speed], atol=1e-9)
+    assert np.linalg.norm(twist[:2]) == pytest.approx(0.075 * speed)
+
+
+@pytest.mark.parametrize(
+    ("guidance", "speed"), [(1.01, 1.0), (-0.1, 1.0), (0.5, 1.6), (0.5, 0.4),
+                            (float("nan"), 1.0), (0.5, float("inf"))]
+)
+def test_assistance_outside_its_range_is_refused_and_changes_nothing(guidance, speed):
+    c = make()
+    c.set_assistance(0.2, 1.1)
+    with pytest.raises(ValueError):
+        c.set_assistance(guidance, speed)
+    assert (c.assistance.guidance, c.assistance.speed) == (0.2, 1.1)

@@ -432,3 +432,39 @@ def test_a_skipped_stretch_of_time_ages_the_intent_and_replays_nothing() -> None
     # steps after a skip keep the clock on the control grid offset by the skip
     station.step()
     assert station.t == pytest.approx(before + 0.002)
+
+
+@pytest.mark.parametrize(
+    ("guidance", "speed"), [(5.0, 1.0), (-1.0, 1.0), (0.5, 3.0), (0.5, 0.0), (math.nan, 1.0),
+                            (0.5, math.inf), ("1", 1.0), (True, 1.0)]
+)
+def test_assistance_outside_its_range_is_refused_by_the_station(guidance, speed):
+    station = RobotStation()
+    station.set_assistance(0.4, 1.2)
+    with pytest.raises(InvalidCommandError, match="assistance refused"):
+        station.set_assistance(guidance, speed)
+    a = station.controller.assistance
+    assert (a.guidance, a.speed) == (0.4, 1.2)
+
+
+def test_path_guidance_holds_the_handle_near_the_path_against_the_intent():
+    """Pushing straight off the path (forward, from a point of a left-right path): with full
+    guidance the spring (400 N/m, at most 4 N) balances the 4 N intent 1 cm off the path."""
+    free = RobotStation()
+    guided = RobotStation()
+    guided.set_assistance(1.0, 1.0)
+    on_path = (float(free.position[0]), float(free.position[1]))
+    guided.set_guide_point(on_path)
+    drift = {}
+    for name, station in (("free", free), ("guided", guided)):
+        drive(station, 1, 1.5)
+        drift[name] = float(station.position[1]) - on_path[1]
+    assert drift["free"] > 0.08  # 0.075 m/s for 1.5 s
+    assert 0.005 < drift["guided"] < 0.0115
+
+
+def test_the_fastest_pass_still_keeps_the_tcp_speed_limit():
+    station = RobotStation(StationConfig(controller=ControllerConfig(velocity_scale=0.5)))
+    station.set_assistance(1.0, 1.5)  # 0.45 m/s wanted
+    states = drive(station, 5, 0.5)
+    assert max(s.speed for s in states) <= 0.25

@@ -15,7 +15,10 @@ From a :class:`~myoreach.live.protocol.SessionStart` on it
    the pass is stored with that true status and its metrics, scored once from the pass's
    robot states (:func:`myoreach.services.sessions.score_pass`) and published as a
    :class:`~myoreach.live.protocol.TrialResult`: the dashboard shows exactly what the
-   database holds;
+   database holds; in an adaptive session the next pass's path guidance and speed follow
+   the pass's error by the assist-as-needed rule
+   (:func:`myoreach.tasks.assistance.next_assistance`), stored with that pass and sent to
+   the robot with its ``TrialStart``;
 4. ends the session (``completed`` after the last pass, ``stopped``, ``emergency_stopped``,
    ``interrupted`` with the reason) with a :class:`~myoreach.live.protocol.SessionEnd`.
 
@@ -39,6 +42,12 @@ import msgspec
 from myoreach.live import protocol as p
 from myoreach.services.sessions import PassOutcome
 from myoreach.tasks import PathTracker, TaskPath, get_path
+from myoreach.tasks.assistance import (
+    AssistanceSettings,
+    PassAssistance,
+    assistance_from,
+    next_assistance,
+)
 
 #: Longest wait for the host to load the session's patient models [s].
 HOST_READY_S: Final[float] = 60.0
@@ -56,8 +65,17 @@ Phase = Literal["waiting_host", "starting", "running", "ended"]
 class PassStore(Protocol):
     """Where the conductor stores what it decides (the services layer, off the loop)."""
 
-    async def begin_pass(self, session_id: int, index: int, path: str, t_start: float) -> None:
-        """Store pass ``index`` as running from session time ``t_start`` [s]."""
+    async def begin_pass(
+        self,
+        session_id: int,
+        index: int,
+        path: str,
+        t_start: float,
+        assistance: PassAssistance,
+        note: str,
+    ) -> None:
+        """Store pass ``index`` as running from session time ``t_start`` [s], with its
+        ``assistance`` and why it changed (``note``)."""
         ...
 
     async def end_pass(
@@ -130,6 +148,13 @@ class SessionConductor:
         """A pending e-stop: (session time [s], reason, clock deadline [s])."""
         self._wait_until = clock() + HOST_READY_S
         self.results: list[PassOutcome] = []
+        self.settings: AssistanceSettings = assistance_from(msgspec.structs.asdict(plan.assistance))
+        self.assistance: PassAssistance = self.settings.first
+        """The settings of the current pass (of the next one once a pass has ended)."""
+        self.assistance_note = ""
+        """Why :attr:`assistance` changed from the previous pass (empty: it did not)."""
+        self.assistance_history: list[tuple[int, PassAssistance, str]] = []
+        """(pass index, its settings, why they changed) of every pass started."""
 
     # ------------------------------------------------------------ read-outs
 
@@ -165,7 +190,9 @@ class SessionConductor:
             session_id=self.session_id, status=self.status, patient_id=plan.patient_id,
             mode=plan.mode, path=plan.path, passes=plan.passes, trial=self.trial,
             trial_status=trial_status[:64], progress=self.progress, completed=self.completed,
-            reason=self.reason[:2000],
+            reason=self.reason[:2000], adaptive=self.settings.adaptive,
+            guidance=self.assistance.guidance, speed=self.assistance.speed,
+            assistance_note=self.assistance_note[:2000],
         )  # fmt: skip
 
     # ------------------------------------------------------------ inputs
@@ -312,9 +339,13 @@ class SessionConductor:
         self.trial_status = "moving to the start"
         self._wait_until = self._clock() + START_WAIT_S
         t = self.session_time(self._clock())
-        await self._store.begin_pass(self.session_id, index, self.plan.path, t)
+        level, note = self.assistance, self.assistance_note
+        self.assistance_history.append((index, level, note))
+        await self._store.begin_pass(self.session_id, index, self.plan.path, t, level, note)
         self._publish(p.TrialStart(session_id=self.session_id, index=index, path=self.plan.path,
-                                   start_x=float(start[0]), start_y=float(start[1])))  # fmt: skip
+                                   start_x=float(start[0]), start_y=float(start[1]),
+                                   guidance=level.guidance, speed=level.speed,
+                                   note=note))  # fmt: skip
 
     async def _end_pass(self, status: p.TrialStatus, reason: str, t: float) -> None:
         run = self._pass
@@ -330,10 +361,27 @@ class SessionConductor:
         self.trial_status = status
         self._publish(p.TrialResult(session_id=self.session_id, trial=run.index, status=status,
                                     metrics=dict(outcome.metrics or {})))  # fmt: skip
+        self._adapt(outcome, reason)
         if run.index + 1 < self.plan.passes:
             await self._start_pass(run.index + 1)
         else:
             await self._end_session("completed", "", t)
+
+    def _adapt(self, outcome: PassOutcome, reason: str) -> None:
+        """The next pass's assistance after a pass that ended ``completed`` or timed out
+        (unchanged after any other end, and when the session is not adaptive)."""
+        completed = outcome.status == "completed"
+        if not self.settings.adaptive or not (completed or reason == "timeout"):
+            self.assistance_note = ""
+            return
+        rms = (outcome.metrics or {}).get("rms_distance")
+        change = next_assistance(
+            self.settings,
+            self.assistance,
+            completed=completed,
+            rms_error_mm=None if rms is None else 1000.0 * float(rms),
+        )
+        self.assistance, self.assistance_note = change.level, change.note
 
     async def _end_session(
         self, status: p.SessionStatus, reason: str, t: float | None = None

@@ -34,6 +34,7 @@ from myoreach.live.peer import Peer
 from myoreach.live.recording import SessionRecording, event_payload
 from myoreach.services import sessions as services
 from myoreach.services.sessions import PassOutcome, SessionRuleError
+from myoreach.tasks.assistance import AssistanceSettings, PassAssistance
 
 SUBSCRIPTIONS: Final[tuple[str, ...]] = (
     "emg",
@@ -85,11 +86,20 @@ class _ServicesStore:
         self.recording = recording
         self._on_error = on_error
 
-    async def begin_pass(self, session_id: int, index: int, path: str, t_start: float) -> None:
+    async def begin_pass(
+        self,
+        session_id: int,
+        index: int,
+        path: str,
+        t_start: float,
+        assistance: PassAssistance,
+        note: str,
+    ) -> None:
         try:
             await asyncio.to_thread(
-                self._call, services.begin_pass, session_id, index, path, t_start
-            )
+                self._call, services.begin_pass, session_id, index, path, t_start,
+                assistance=assistance, note=note,
+            )  # fmt: skip
         except Exception:
             self._failed(f"session {session_id}: pass {index} not begun")
 
@@ -304,13 +314,14 @@ class StationRecorder:
             ))  # fmt: skip
             return
         try:
-            await asyncio.to_thread(self._mark_started, msg)
+            assistance = await asyncio.to_thread(self._mark_started, msg)
         except SessionRuleError as exc:
             self.peer.publish(p.CommandRefused(session_id=sid, command="start_session",
                                                by=msg.by, reason=str(exc)))  # fmt: skip
             return
         plan = p.SessionStart(**{f: getattr(msg, f) for f in msg.__struct_fields__
-                                 if f not in ("v", "t_mono", "seq")})  # fmt: skip
+                                 if f not in ("v", "t_mono", "seq")},
+                              assistance=p.Assistance(**assistance.as_dict()))  # fmt: skip
         self.peer.publish(plan)  # stamps plan.t_mono: the session's time 0
         rec = SessionRecording(self.factory, sid, plan.t_mono)
         rec.add_event("session_start", event_payload(plan), 0.0)
@@ -326,10 +337,12 @@ class StationRecorder:
     def _count_error(self) -> None:
         self.errors += 1
 
-    def _mark_started(self, msg: p.StartSession) -> None:
+    def _mark_started(self, msg: p.StartSession) -> AssistanceSettings:
+        """Mark the session running; its assistance settings, as stored with it."""
         with self.factory() as db:
             services.mark_running(db, msg.session_id, actor=msg.by or "station",
                                   station={"station_id": self.station_id})  # fmt: skip
+            return services.session_assistance(services.session_or_error(db, msg.session_id))
 
     def _publish_recorded(self, msg: p.Message) -> None:
         """Publish a conductor's message and store it with the session; the session's end

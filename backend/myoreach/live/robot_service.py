@@ -31,6 +31,10 @@ Every safety rule lives here, after the controller:
   hand still pushing does not move it either) until the next session start, or a move
   after the session: that session is interrupted (the recorder closes it).
 - :class:`~myoreach.live.protocol.Pause` holds the arm at rest until ``Resume``.
+- A pass's path guidance and speed factor (assist-as-needed,
+  :mod:`myoreach.tasks.assistance`) outside their ranges refuse the pass; the guidance acts
+  only while the pass runs (toward the path's nearest point, its force capped), and the
+  paper's settings (no guidance, speed 1) return when it ends.
 - :class:`~myoreach.live.protocol.MoveTo` brings the handle to a point at the station's
   homing speed (refused while a stop is latched or a pass runs).
 
@@ -287,8 +291,10 @@ class RobotService:
                     session_id=msg.session_id, command="trial_start", reason=refused
                 )
             try:
+                st.set_assistance(msg.guidance, msg.speed)
                 st.move_to((msg.start_x, msg.start_y))
             except InvalidCommandError as exc:
+                st.set_assistance(0.0, 1.0)
                 return True, p.CommandRefused(
                     session_id=msg.session_id, command="trial_start", reason=str(exc)
                 )
@@ -392,18 +398,26 @@ class RobotService:
                 self.last_intent_seq = seq
         if rest and not st.moving:
             st.submit_intent(0, st.t)
-        if following and run is not None and run.hand is not None:
-            if st.config.mode is Mode.CLOSED_LOOP:
-                xy = np.asarray(st.position[:2], dtype=float)
-                tracked = run.hand.update(xy)
+        hand = run.hand if following and run is not None else None
+        if hand is not None:
+            xy = np.asarray(st.position[:2], dtype=float)
+            guided = st.controller.assistance.guidance > 0.0
+            closed = st.config.mode is Mode.CLOSED_LOOP
+            tracked = hand.update(xy) if guided or closed else None
+            if guided:  # the path's nearest point (the tracker's progress) pulls the handle
+                near = hand.path.point_at(hand.progress)
+                st.set_guide_point((float(near[0]), float(near[1])))
+            if closed and tracked is not None:
                 target = tracked.target_xy - xy
                 norm = float(np.hypot(*target))
                 # at the path's end the patient stops pushing (pushing on toward the end
                 # point made the hand and the compliant arm circle round it)
                 moving = not tracked.done and norm > 1e-6
                 st.set_patient_direction(target / norm if moving else np.zeros(2))
-        elif not st.moving:
-            st.set_patient_direction(np.zeros(2))
+        else:
+            st.set_guide_point(None)
+            if not st.moving:
+                st.set_patient_direction(np.zeros(2))
         st.step_until(t)
         return commands, replies
 
@@ -459,6 +473,8 @@ class RobotService:
                 held=self.held,
                 session_id=self.session_id,
                 limits=list(s.limits),
+                guidance=self.station.controller.assistance.guidance,
+                speed=self.station.controller.assistance.speed,
             )
         )
         self.counters.states_published += 1
@@ -470,6 +486,8 @@ def _stop_pass(service: RobotService, st: RobotStation) -> None:
         st.cancel_move()
     service._pass = None
     st.set_patient_direction(np.zeros(2))
+    st.set_guide_point(None)
+    st.set_assistance(0.0, 1.0)  # the paper's settings outside a pass
 
 
 def _rearm(st: RobotStation) -> tuple[bool, p.Message | None]:

@@ -36,6 +36,7 @@ from myoreach.services.errors import RuleError
 from myoreach.services.patients import refuse_archived
 from myoreach.storage import SESSION_MODES, Patient, TrainingSession, TreatmentPlan, Trial
 from myoreach.tasks import PATH_NAMES
+from myoreach.tasks.assistance import assistance_from
 
 #: Most sessions a week a plan may prescribe (two a day).
 MAX_SESSIONS_PER_WEEK: Final[int] = 14
@@ -57,7 +58,9 @@ class PlanRuleError(RuleError):
 class PlanFields:
     """A plan's prescription: mode (``open-loop`` / ``closed-loop``), task paths in the order
     they are taken, sessions per week, passes per session, first and last day (UTC dates,
-    both included), the clinician's goal."""
+    both included), the clinician's goal, and the assistance of its sessions
+    (:class:`myoreach.tasks.assistance.AssistanceSettings` as a dict; ``None``: the
+    paper's)."""
 
     mode: str
     paths: tuple[str, ...]
@@ -66,6 +69,7 @@ class PlanFields:
     start_date: date
     end_date: date
     goal: str = ""
+    assistance: dict[str, Any] | None = None
 
 
 _FIELD_NAMES: Final[frozenset[str]] = frozenset(f.name for f in fields(PlanFields))
@@ -83,7 +87,8 @@ def check_plan(f: PlanFields) -> PlanFields:
     Raises:
         PlanRuleError: ``invalid``: unknown mode or path, no path or one twice, a dose
             outside 1..14 sessions a week or 1..20 passes, an end before the start, a plan
-            longer than :data:`MAX_PLAN_DAYS`, a goal longer than :data:`MAX_GOAL`.
+            longer than :data:`MAX_PLAN_DAYS`, a goal longer than :data:`MAX_GOAL`, an
+            assistance that :func:`myoreach.tasks.assistance.assistance_from` refuses.
     """
     if f.mode not in SESSION_MODES:
         raise PlanRuleError("invalid", f"mode must be one of {', '.join(SESSION_MODES)}")
@@ -110,7 +115,11 @@ def check_plan(f: PlanFields) -> PlanFields:
     goal = f.goal.strip() if isinstance(f.goal, str) else None
     if goal is None or len(goal) > MAX_GOAL:
         raise PlanRuleError("invalid", f"goal must be a text of at most {MAX_GOAL} characters")
-    return replace(f, paths=paths, goal=goal)
+    try:
+        assistance = None if f.assistance is None else assistance_from(f.assistance).as_dict()
+    except ValueError as exc:
+        raise PlanRuleError("invalid", f"assistance: {exc}") from None
+    return replace(f, paths=paths, goal=goal, assistance=assistance)
 
 
 def fields_of(plan: TreatmentPlan) -> PlanFields:
@@ -123,6 +132,7 @@ def fields_of(plan: TreatmentPlan) -> PlanFields:
         start_date=plan.start_date,
         end_date=plan.end_date,
         goal=plan.goal,
+        assistance=plan.assistance,
     )
 
 
@@ -354,7 +364,8 @@ def _adherence(plan: TreatmentPlan, given: list[GivenSession], today: date) -> A
 @dataclass(frozen=True)
 class Prescription:
     """The session a plan prescribes for a day: mode, the next path in the plan's turn,
-    passes, and how far the week is (sessions done of planned, the day's sessions)."""
+    passes, the assistance (as the plan holds it; ``None``: the paper's), and how far the
+    week is (sessions done of planned, the day's sessions)."""
 
     plan_id: int
     day: date
@@ -365,6 +376,7 @@ class Prescription:
     sessions_done_this_week: int
     sessions_planned_this_week: int
     sessions_done_today: int
+    assistance: dict[str, Any] | None = None
 
     @property
     def week_dose_met(self) -> bool:
@@ -410,6 +422,7 @@ def day_of_plan(db: Session, patient_id: int, day: date | None = None) -> PlanDa
         sessions_done_this_week=week.sessions_done,
         sessions_planned_this_week=week.sessions_planned,
         sessions_done_today=sum(1 for g in took_place if g.day == day),
+        assistance=plan.assistance,
     )
     return PlanDay(plan, rx, a)
 

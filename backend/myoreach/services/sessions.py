@@ -41,6 +41,7 @@ from myoreach.storage import (
     TrialMetrics,
 )
 from myoreach.tasks import PATH_NAMES, TaskPath, get_path
+from myoreach.tasks.assistance import AssistanceSettings, PassAssistance, assistance_from
 
 #: Statuses a session ends with.
 ENDED_STATUSES: Final[tuple[str, ...]] = (
@@ -128,11 +129,15 @@ def plan_session(
     passes: int = 1,
     station: dict[str, Any] | None = None,
     plan_id: int | None = None,
+    assistance: dict[str, Any] | None = None,
     actor: str,
 ) -> TrainingSession:
     """Plan a session (status ``planned``), audited as ``session_create`` by ``actor``;
     ``plan_id``: the treatment plan it is given under (the patient's, covering today, in its
-    mode and on one of its paths: :func:`myoreach.services.plans.check_session_under_plan`).
+    mode and on one of its paths: :func:`myoreach.services.plans.check_session_under_plan`);
+    ``assistance``: its path guidance and speed settings
+    (:class:`~myoreach.tasks.assistance.AssistanceSettings` as a dict; ``None``: the plan's
+    when given under one, else the paper's).
 
     Raises:
         SessionRuleError: ``not_found`` (patient), ``invalid`` (plan).
@@ -141,13 +146,16 @@ def plan_session(
         PlanRuleError: the session does not fit the treatment plan ``plan_id``.
     """
     check_plan(mode, path, passes)
+    settings = check_assistance(assistance)
     patient = db.get(Patient, patient_id)
     if patient is None:
         raise SessionRuleError("not_found", f"no patient {patient_id}")
     refuse_archived(patient, "a new session")
     require_consent(db, patient)
     if plan_id is not None:
-        check_session_under_plan(db, patient_id, plan_id, mode, path)
+        under = check_session_under_plan(db, patient_id, plan_id, mode, path)
+        if settings is None and under.assistance is not None:
+            settings = assistance_from(under.assistance)
     s = TrainingSession(
         patient_id=patient_id,
         clinician_id=clinician_id,
@@ -157,11 +165,34 @@ def plan_session(
         planned_passes=int(passes),
         station=dict(station or {}),
         plan_id=plan_id,
+        assistance=None if settings is None else settings.as_dict(),
     )
     db.add(s)
     db.commit()
     record_audit(db, actor[:64], "session_create", f"session/{s.id}")
     return s
+
+
+def check_assistance(data: object) -> AssistanceSettings | None:
+    """A session's submitted assistance, checked (``None`` stays ``None``).
+
+    Raises:
+        SessionRuleError: ``invalid``, with the reason.
+    """
+    if data is None:
+        return None
+    try:
+        return assistance_from(data)
+    except ValueError as exc:
+        raise SessionRuleError("invalid", f"assistance: {exc}") from None
+
+
+def session_assistance(s: TrainingSession) -> AssistanceSettings:
+    """The session's assistance settings (the paper's when it has none stored)."""
+    try:
+        return assistance_from(s.assistance)
+    except ValueError:  # a row written by hand: the paper's settings are the safe ones
+        return assistance_from(None)
 
 
 def elapsed(s: TrainingSession) -> float:
@@ -289,8 +320,19 @@ def finish_session(db: Session, session_id: int, status: str, *, reason: str = "
     return True
 
 
-def begin_pass(db: Session, session_id: int, index: int, path: str, t_start: float) -> int:
-    """Store pass ``index`` as ``running`` from session time ``t_start`` [s]; its row id.
+def begin_pass(
+    db: Session,
+    session_id: int,
+    index: int,
+    path: str,
+    t_start: float,
+    *,
+    assistance: PassAssistance | None = None,
+    note: str = "",
+) -> int:
+    """Store pass ``index`` as ``running`` from session time ``t_start`` [s], with its
+    path guidance and speed (``None``: the paper's) and why they changed (``note``); its
+    row id.
 
     Raises:
         SessionRuleError: ``not_found``; ``conflict`` when the session is not running or the
@@ -304,8 +346,10 @@ def begin_pass(db: Session, session_id: int, index: int, path: str, t_start: flo
     existing = db.scalar(select(Trial).where(Trial.session_id == s.id, Trial.index == index))
     if existing is not None:
         raise SessionRuleError("conflict", f"pass {index} of session {session_id} exists")
+    level = assistance or PassAssistance()
     trial = Trial(session_id=s.id, index=index, path=path, started_at=_now(), status="running",
-                  t_start=float(t_start))  # fmt: skip
+                  t_start=float(t_start), guidance=float(level.guidance),
+                  speed=float(level.speed), assistance_note=note[:255])  # fmt: skip
     db.add(trial)
     db.commit()
     return int(trial.id)

@@ -17,8 +17,10 @@ class TreatmentPlan(IdMixin, CreatedAtMixin, Base):
     """A prescription: ``sessions_per_week`` sessions of ``passes_per_session`` passes in
     ``mode``, over the task ``paths`` in turn, from ``start_date`` to ``end_date`` (both days
     included, UTC dates). ``goal`` is the clinician's free text; ``prescribed_by`` the account
-    name of whoever wrote the plan. A patient's plans never overlap in dates (the services
-    refuse it), so one plan at most covers any day."""
+    name of whoever wrote the plan; ``assistance`` the path guidance and speed settings its
+    sessions get (:class:`myoreach.tasks.assistance.AssistanceSettings` as a dict; ``None``:
+    the paper's). A patient's plans never overlap in dates (the services refuse it), so one
+    plan at most covers any day."""
 
     __tablename__ = "treatment_plans"
     __table_args__ = (
@@ -39,3 +41,4 @@ class TreatmentPlan(IdMixin, CreatedAtMixin, Base):
     end_date: Mapped[date] = mapped_column(Date)
     goal: Mapped[str] = mapped_column(Text, default="")
     prescribed_by: Mapped[str] = mapped_column(String(64), default="")
+    assistance: Mapped[dict[str, Any] | None] = mapped_column(JSON)

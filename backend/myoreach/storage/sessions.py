@@ -42,7 +42,9 @@ class TrainingSession(IdMixin, CreatedAtMixin, Base):
     ``end_reason`` says why it ended as it did (empty for a completed session); ``station``
     holds free station information (station id, relay, software versions); ``plan_id`` the
     treatment plan the session was given under (``None``: outside any plan); ``notes`` the
-    clinician's notes on the session (free text).
+    clinician's notes on the session (free text); ``assistance`` its path guidance and
+    speed settings (:class:`myoreach.tasks.assistance.AssistanceSettings` as a dict;
+    ``None``: the paper's, no guidance and speed 1, fixed).
     """
 
     __tablename__ = "sessions"
@@ -69,6 +71,7 @@ class TrainingSession(IdMixin, CreatedAtMixin, Base):
         ForeignKey("treatment_plans.id", ondelete="SET NULL"), index=True
     )
     notes: Mapped[str] = mapped_column(Text, default="", server_default=text("''"))
+    assistance: Mapped[dict[str, Any] | None] = mapped_column(JSON)
 
     trials: Mapped[list[Trial]] = relationship(
         back_populates="session", cascade="all, delete-orphan", order_by="Trial.index"
@@ -80,7 +83,10 @@ class Trial(IdMixin, Base):
 
     ``t_start`` and ``t_end`` are the pass's start and end in seconds since the session start
     (the time base of the session's time series; ``None`` for rows stored before they were
-    kept); ``end_reason`` says why it ended as it did (``timeout``, ``stopped by dr_ada``...).
+    kept); ``end_reason`` says why it ended as it did (``timeout``, ``stopped by dr_ada``...);
+    ``guidance`` and ``speed`` the pass's path guidance (0..1) and speed factor (``None``:
+    stored before they were kept, the paper's 0 and 1); ``assistance_note`` why they changed
+    from the previous pass (assist-as-needed), or empty.
     """
 
     __tablename__ = "trials"
@@ -98,6 +104,11 @@ class Trial(IdMixin, Base):
     t_start: Mapped[float | None] = mapped_column(Float)
     t_end: Mapped[float | None] = mapped_column(Float)
     end_reason: Mapped[str] = mapped_column(String(255), default="", server_default=text("''"))
+    guidance: Mapped[float | None] = mapped_column(Float)
+    speed: Mapped[float | None] = mapped_column(Float)
+    assistance_note: Mapped[str] = mapped_column(
+        String(255), default="", server_default=text("''")
+    )
 
     session: Mapped[TrainingSession] = relationship(back_populates="trials")
     metrics: Mapped[TrialMetrics | None] = relationship(

@@ -76,6 +76,7 @@ def create_session(body: SessionCreate, db: DbSession, who: WritePrincipal) -> S
         db, patient_id=body.patient_id, clinician_id=who.user_id, mode=body.mode,
         path=body.path, passes=body.passes, station={"options": body.options},
         plan_id=body.plan_id, actor=who.username,
+        assistance=None if body.assistance is None else body.assistance.model_dump(),
     )  # fmt: skip
     return SessionOut.model_validate(s)
 

@@ -7,6 +7,7 @@ from typing import Literal
 
 from pydantic import Field
 
+from myoreach.api.schemas.assistance import AssistanceIn, AssistanceOut
 from myoreach.api.schemas.common import InModel, OutModel, UtcDatetime
 from myoreach.services.plans import (
     MAX_GOAL,
@@ -23,7 +24,9 @@ PathName = Literal[PATH_NAMES]  # type: ignore[valid-type]
 
 class PlanIn(InModel):
     """Prescribe a plan: the dose (sessions a week, passes a session), the mode, the task
-    paths taken in turn, the first and last day (both included, UTC dates) and a goal."""
+    paths taken in turn, the first and last day (both included, UTC dates), a goal, and the
+    assistance its sessions get (path guidance and speed, fixed or adaptive; default: the
+    paper's)."""
 
     mode: Mode
     paths: list[PathName] = Field(min_length=1, max_length=len(PATH_NAMES),
@@ -33,6 +36,7 @@ class PlanIn(InModel):
     start_date: dt.date
     end_date: dt.date
     goal: str = Field(default="", max_length=MAX_GOAL)
+    assistance: AssistanceIn | None = None
 
 
 class PlanUpdate(InModel):
@@ -45,6 +49,7 @@ class PlanUpdate(InModel):
     start_date: dt.date | None = None
     end_date: dt.date | None = None
     goal: str | None = Field(default=None, max_length=MAX_GOAL)
+    assistance: AssistanceIn | None = Field(default=None, description="null: the paper's")
 
 
 class PlanOut(OutModel):
@@ -59,6 +64,7 @@ class PlanOut(OutModel):
     start_date: dt.date
     end_date: dt.date
     goal: str
+    assistance: AssistanceOut | None
     prescribed_by: str
     created_at: UtcDatetime
 
@@ -111,6 +117,7 @@ class PrescriptionOut(OutModel):
     sessions_planned_this_week: int
     sessions_done_today: int
     week_dose_met: bool
+    assistance: AssistanceOut | None
 
     @classmethod
     def of(cls, rx: Prescription) -> PrescriptionOut:

@@ -6,6 +6,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator
 
+from myoreach.api.schemas.assistance import AssistanceIn, AssistanceOut
 from myoreach.api.schemas.common import InModel, OutModel, UtcDatetime
 from myoreach.services.sessions import MAX_SESSION_NOTES
 
@@ -36,8 +37,10 @@ TIMING_OPTIONS: dict[str, tuple[float, float]] = {
 class SessionCreate(InModel):
     """Plan a session for a patient: mode, task path (circle, co-ptp, sine1, sine2) and the
     number of passes over it; ``plan_id``: the treatment plan it is given under (today within
-    the plan, its mode, one of its paths). ``options`` are kept with the session; the station
-    acts on ``pass_duration_s`` (timed passes) and ``pass_timeout_s`` (seconds)."""
+    the plan, its mode, one of its paths). ``assistance``: path guidance and speed, fixed or
+    adaptive (default: the plan's when given under one, else the paper's). ``options`` are
+    kept with the session; the station acts on ``pass_duration_s`` (timed passes) and
+    ``pass_timeout_s`` (seconds)."""
 
     patient_id: int = Field(ge=1)
     mode: Mode
@@ -46,6 +49,7 @@ class SessionCreate(InModel):
     plan_id: int | None = Field(
         default=None, ge=1, description="The patient's treatment plan the session is given under"
     )
+    assistance: AssistanceIn | None = None
     options: dict[OptionKey, OptionValue] = Field(default_factory=dict, max_length=32)
 
     @field_validator("options")
@@ -80,6 +84,9 @@ class SessionOut(OutModel):
     plan_id: int | None
     notes: str
     end_reason: str
+    assistance: AssistanceOut | None = Field(
+        description="Path guidance and speed settings (null: the paper's, none and 1, fixed)"
+    )
     started_at: UtcDatetime | None
     ended_at: UtcDatetime | None
     created_at: UtcDatetime
@@ -103,7 +110,10 @@ class TrialMetricsOut(OutModel):
 
 class TrialOut(OutModel):
     """A pass (trial) with its true status and its metrics (None while running, or when the
-    pass could not be scored). ``t_start``, ``t_end``: seconds since the session start."""
+    pass could not be scored). ``t_start``, ``t_end``: seconds since the session start;
+    ``guidance``, ``speed``: the pass's path guidance and speed factor (null: stored before
+    they were kept, the paper's 0 and 1); ``assistance_note``: why they changed from the
+    previous pass (assist-as-needed)."""
 
     id: int
     index: int
@@ -114,4 +124,7 @@ class TrialOut(OutModel):
     ended_at: UtcDatetime | None
     t_start: float | None
     t_end: float | None
+    guidance: float | None
+    speed: float | None
+    assistance_note: str
     metrics: TrialMetricsOut | None

@@ -45,6 +45,7 @@ from myoreach.live.protocol.control import (
 from myoreach.live.protocol.session import (
     ENDED,
     MAX_PASSES,
+    Assistance,
     CommandRefused,
     DataGap,
     EmgDone,
@@ -85,6 +86,7 @@ __all__ = [
     "PROTOCOL_VERSION",
     "ROLES",
     "TOPICS",
+    "Assistance",
     "CommandRefused",
     "DataGap",
     "EmgChunk",

@@ -37,6 +37,7 @@ from myoreach.live.protocol._base import (
     RowId,
     Text,
 )
+from myoreach.tasks.assistance import GUIDANCE_RANGE, SPEED_RANGE, TARGET_ERROR_RANGE_MM
 
 TOPIC = "session.event"
 
@@ -86,6 +87,27 @@ class _Plan(_SessionMessage):
     by: Name = ""
 
 
+Guidance = Annotated[float, msgspec.Meta(ge=GUIDANCE_RANGE[0], le=GUIDANCE_RANGE[1])]
+SpeedFactor = Annotated[float, msgspec.Meta(ge=SPEED_RANGE[0], le=SPEED_RANGE[1])]
+
+
+class Assistance(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """A session's assistance (:class:`myoreach.tasks.assistance.AssistanceSettings`, as
+    the session's row holds it): the first pass's path guidance and speed factor and, when
+    ``adaptive``, the limits of the assist-as-needed rule."""
+
+    adaptive: bool = False
+    guidance: Guidance = 0.0
+    speed: SpeedFactor = 1.0
+    guidance_min: Guidance = 0.0
+    guidance_max: Guidance = 1.0
+    speed_min: SpeedFactor = 0.5
+    speed_max: SpeedFactor = 1.5
+    target_error_mm: Annotated[
+        float, msgspec.Meta(ge=TARGET_ERROR_RANGE_MM[0], le=TARGET_ERROR_RANGE_MM[1])
+    ] = 5.0
+
+
 class StartSession(_Plan, tag="start_session"):
     """The API's or the dashboard's request to run a planned session. The session service
     marks it running and accepts it with a :class:`SessionStart`, or refuses it with a
@@ -96,7 +118,10 @@ class StartSession(_Plan, tag="start_session"):
 class SessionStart(_Plan, tag="session_start"):
     """The session service runs this session from now on (its ``t_mono`` is the session's
     time 0): the robot switches to ``mode`` once at rest, the host loads the patient's
-    models, the sensor and the recorder follow it."""
+    models, the sensor and the recorder follow it. ``assistance``: the session's, as
+    stored with it (each pass's settings come with its :class:`TrialStart`)."""
+
+    assistance: Assistance = msgspec.field(default_factory=Assistance)
 
 
 class SessionStop(_SessionMessage, tag="session_stop"):
@@ -137,14 +162,19 @@ class MoveTo(_SessionMessage, tag="move_to"):
 
 class TrialStart(_SessionMessage, tag="trial_start"):
     """Pass ``index`` (from 0) begins: the robot brings the handle to ``(start_x, start_y)``
-    [m], then reports ``trial == index`` in its state and follows the intents; the virtual
-    patient starts following ``path`` once the robot reports the pass."""
+    [m], then reports ``trial == index`` in its state and follows the intents with the
+    pass's path ``guidance`` and ``speed`` factor (:mod:`myoreach.tasks.assistance`); the
+    virtual patient starts following ``path`` once the robot reports the pass. ``note``:
+    why the assistance changed from the previous pass (assist-as-needed), or empty."""
 
     session_id: RowId
     index: Annotated[int, msgspec.Meta(ge=0, le=1000)]
     path: Name
     start_x: Coordinate
     start_y: Coordinate
+    guidance: Guidance = 0.0
+    speed: SpeedFactor = 1.0
+    note: Text = ""
 
 
 class TrialEnd(_SessionMessage, tag="trial_end"):
@@ -179,6 +209,10 @@ class SessionState(_SessionMessage, tag="session_state"):
         progress: fraction of the current pass's path done, in [0, 1].
         completed: passes stored so far.
         reason: why the session is paused or ended (empty otherwise).
+        adaptive: the session adapts its assistance from pass to pass (assist-as-needed).
+        guidance, speed: the current pass's path guidance and speed factor (the next
+            pass's once a pass has ended).
+        assistance_note: why they changed from the previous pass (empty: they did not).
     """
 
     session_id: RowId
@@ -192,6 +226,10 @@ class SessionState(_SessionMessage, tag="session_state"):
     progress: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
     completed: Count = 0
     reason: Text = ""
+    adaptive: bool = False
+    guidance: Guidance = 0.0
+    speed: SpeedFactor = 1.0
+    assistance_note: Text = ""
 
 
 class CommandRefused(_SessionMessage, tag="command_refused"):

@@ -181,6 +181,8 @@ class RobotState(Base, tag="robot_state"):
             next start).
         limits: safety limits that acted in the last control period (``estop``,
             ``force``, ``stale_intent``, ``workspace``, ``tcp_speed``...).
+        guidance, speed: the path guidance and speed factor the controller applies
+            (:mod:`myoreach.tasks.assistance`; 0 and 1 outside a pass).
     """
 
     TOPIC: ClassVar[str] = "robot.state"
@@ -206,6 +208,8 @@ class RobotState(Base, tag="robot_state"):
         default_factory=list
     )
     session_id: RowId = -1
+    guidance: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
+    speed: Annotated[float, msgspec.Meta(ge=0.0, le=10.0)] = 1.0
 
 
 class ManualInput(Base, tag="manual_input"):
