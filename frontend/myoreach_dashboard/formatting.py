@@ -58,6 +58,14 @@ def _duration(seconds: float | None) -> str:
     return f"{minutes} min {rest:02d} s" if minutes else f"{rest} s"
 
 
+def pass_assistance(guidance: float | None, speed: float | None) -> str:
+    """A pass's path guidance and speed as table cells: ``40 % | ×1.10`` (passes stored
+    before they were kept ran with the published 0 % and ×1.00)."""
+    g = 0.0 if guidance is None else guidance
+    v = 1.0 if speed is None else speed
+    return f"{100 * g:.0f} % | ×{v:.2f}"
+
+
 def patient_page(d: PatientDetail) -> str:
     """Demographics, clinical scores, past sessions (newest first, with their duration,
     status, passes done, plan and notes) and their passes of one patient as markdown."""
@@ -95,15 +103,16 @@ def patient_page(d: PatientDetail) -> str:
     if d.trials:
         heads = " | ".join(_SHORT[k] for k in METRIC_NAMES)
         lines += [
-            f"| Date | Session | Pass | Path | Mode | Status | {heads} |",
-            "|---|---|---|---|---|---|" + "---|" * len(METRIC_NAMES),
+            f"| Date | Session | Pass | Path | Mode | Status | Guidance | Speed | {heads} |",
+            "|---|---|---|---|---|---|---|---|" + "---|" * len(METRIC_NAMES),
         ]
         for t in d.trials:
             m = [f"{t.metrics[k]:.3f}" if k in t.metrics else "–" for k in METRIC_NAMES]
             when = "–" if t.started_at is None else t.started_at.strftime("%Y-%m-%d")
             lines.append(
                 f"| {when} | {t.session_id} | {t.index + 1} | {PATH_TITLES.get(t.path, t.path)} "
-                f"| {t.mode} | {t.status} | " + " | ".join(m) + " |"
+                f"| {t.mode} | {t.status} | {pass_assistance(t.guidance, t.speed)} | "
+                + " | ".join(m) + " |"
             )
         lines += ["", f"_{metrics_legend()}_"]
     else:

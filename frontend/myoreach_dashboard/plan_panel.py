@@ -17,6 +17,8 @@ from myoreach.services.plans import (
     utc_today,
 )
 from myoreach.tasks import PATH_NAMES
+from myoreach.tasks.assistance import assistance_from, describe
+from myoreach_dashboard.assistance_inputs import AssistanceInputs
 from myoreach_dashboard.form_fields import act, parse_day
 from myoreach_dashboard.records import PatientRecords, RecordError, Treatment, Viewer
 
@@ -30,12 +32,13 @@ def _plural(n: int, one: str, many: str) -> str:
 
 def dose_text(f: PlanFields) -> str:
     """``3 sessions a week of 2 passes; exercise: The patient moves with the robot (closed
-    loop); paths in turn: Circle → Wave, two periods``."""
+    loop); paths in turn: Circle → Wave, two periods; assistance: …``."""
     paths = " → ".join(PATH_TITLES.get(p, p) for p in f.paths)
     return (
         f"{_plural(f.sessions_per_week, 'session', 'sessions')} a week of "
         f"{_plural(f.passes_per_session, 'pass', 'passes')}; "
-        f"exercise: {MODE_NAMES.get(f.mode, f.mode)}; paths in turn: {paths}"
+        f"exercise: {MODE_NAMES.get(f.mode, f.mode)}; paths in turn: {paths}; "
+        f"assistance: {describe(assistance_from(f.assistance))}"
     )
 
 
@@ -135,6 +138,7 @@ class PlanPanel:
                 "Last day", "", hint=f"YYYY-MM-DD (empty: {DEFAULT_PLAN_DAYS} days from the first)"
             )
             self.goal = gui.add_text("Goal", "", hint="What the plan works towards (optional)")
+            self.assistance = AssistanceInputs(gui, "Plan ")
             self.prescribe_button = gui.add_button("Prescribe plan", disabled=True)
             self.message = gui.add_markdown("")
         self.prescribe_button.on_click(lambda _: self._interact(self._prescribe))
@@ -157,6 +161,10 @@ class PlanPanel:
         last = parse_day(self.end.value, "the last day") or first + timedelta(
             days=DEFAULT_PLAN_DAYS - 1
         )
+        try:
+            assistance = self.assistance.value()
+        except ValueError as e:
+            raise RecordError(f"assistance: {e}") from e
         return PlanFields(
             mode=modes[self.mode.value],
             paths=tuple(p for p, box in self.paths.items() if box.value),
@@ -165,6 +173,7 @@ class PlanPanel:
             start_date=first,
             end_date=last,
             goal=self.goal.value,
+            assistance=assistance,
         )
 
     def _prescribe(self) -> None:

@@ -11,7 +11,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, date, datetime
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +37,7 @@ from myoreach.storage.emg_chunks import EmgChunkError, make_emg_chunk
 from myoreach.storage.people import Patient
 from myoreach.storage.sessions import TrainingSession, Trial
 from myoreach.storage.timeseries import RobotSample
+from myoreach.tasks.assistance import PAPER_ASSISTANCE
 
 #: Metric columns shown at the end of a trial and across sessions, in display order.
 METRIC_NAMES: tuple[str, ...] = (
@@ -99,7 +100,9 @@ class ScoreRow:
 
 @dataclass(frozen=True)
 class TrialRow:
-    """A finished trial with its metrics (dimensionless except where stated)."""
+    """A finished trial with its metrics (dimensionless except where stated), its path
+    guidance (0..1) and speed factor (``None``: stored before they were kept, the published
+    0 and 1) and why they changed from the pass before (assist-as-needed)."""
 
     session_id: int
     index: int
@@ -108,6 +111,9 @@ class TrialRow:
     started_at: datetime | None
     status: str
     metrics: dict[str, float] = field(default_factory=dict)
+    guidance: float | None = None
+    speed: float | None = None
+    assistance_note: str = ""
 
 
 @dataclass(frozen=True)
@@ -436,6 +442,9 @@ class PatientRecords:
                         if t.metrics is not None
                         else {}
                     ),
+                    guidance=t.guidance,
+                    speed=t.speed,
+                    assistance_note=t.assistance_note,
                 )
                 for s in sessions
                 for t in s.trials
@@ -462,7 +471,8 @@ class PatientRecords:
     ) -> int:
         """Plan a session and start it at once (the in-process station takes it); its id.
         Audited as created and started (:mod:`myoreach.services.sessions`); ``plan_id``: the
-        treatment plan it is given under.
+        treatment plan it is given under. The in-process station runs the published session
+        (no path guidance, speed 1), so that is what is stored, whatever the plan says.
 
         Raises:
             RecordError: no such patient, a bad plan, or one that does not fit the treatment
@@ -473,7 +483,7 @@ class PatientRecords:
                 s = sessions.plan_session(
                     db, patient_id=patient_id, clinician_id=clinician_id, mode=mode, path=path,
                     passes=passes, station={"source": "myoreach_dashboard"}, plan_id=plan_id,
-                    actor=actor,
+                    assistance=PAPER_ASSISTANCE.as_dict(), actor=actor,
                 )  # fmt: skip
                 sessions.mark_running(db, s.id, actor=actor)
             except RuleError as e:
@@ -489,9 +499,12 @@ class PatientRecords:
         actor: str,
         passes: int = 1,
         plan_id: int | None = None,
+        assistance: dict[str, Any] | None = None,
     ) -> int:
         """Plan a session for the live station (status ``planned``: the station's session
-        service starts it); its id. ``plan_id``: the treatment plan it is given under.
+        service starts it); its id. ``plan_id``: the treatment plan it is given under;
+        ``assistance``: path guidance and speed (``None``: the plan's, else the published
+        session's).
 
         Raises:
             RecordError: no such patient, a bad plan, or one that does not fit the treatment
@@ -502,7 +515,7 @@ class PatientRecords:
                 s = sessions.plan_session(
                     db, patient_id=patient_id, clinician_id=clinician_id, mode=mode, path=path,
                     passes=passes, station={"source": "myoreach_dashboard"}, plan_id=plan_id,
-                    actor=actor,
+                    assistance=assistance, actor=actor,
                 )  # fmt: skip
             except RuleError as e:
                 raise RecordError(str(e)) from e

@@ -24,7 +24,7 @@ import threading
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -72,7 +72,9 @@ class RunnerError(RuntimeError):
 @dataclass(frozen=True)
 class SessionPlan:
     """What to run: patient, clinician (id and user name for the audit log), mode, path name,
-    number of passes, intent source; the treatment plan it is given under (``None``: none)."""
+    number of passes, intent source; the treatment plan it is given under (``None``: none);
+    the path guidance and speed (:class:`myoreach.tasks.assistance.AssistanceSettings` as a
+    dict; ``None``: the plan's, else the published session's)."""
 
     patient_id: int
     clinician_id: int | None
@@ -82,6 +84,7 @@ class SessionPlan:
     source: IntentSource = "virtual"
     actor: str = "dashboard"
     plan_id: int | None = None
+    assistance: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -169,6 +172,11 @@ class SessionRunner:
                 raise RunnerError("a session is already running; stop it first")
             if self.status == "emergency_stop" or self.station.state().safety == "emergency_stop":
                 raise RunnerError("emergency stop is latched; reset the station first")
+            if plan.assistance is not None:
+                raise RunnerError(
+                    "path guidance and adaptive assistance run on the live station "
+                    "(myoreach up); this in-process station runs the published session"
+                )
             local_chain = self.chain is not None and self.patient is not None
             if plan.source == "chain" and not local_chain:
                 raise RunnerError("the EMG chain needs trained models (Calibration tab)")

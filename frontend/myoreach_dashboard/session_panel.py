@@ -7,7 +7,9 @@ motion, confirmed in a dialog) only when the arm is free. The metrics shown afte
 are the ones the station stored for it. "Use today's plan" sets the controls to the session
 the open patient's treatment plan prescribes today; a session in the plan's exercise and on
 one of its paths is given under the plan (it counts in the adherence). "Session notes" belong
-to the runner's current or last session and are saved with it. The engineering read-outs
+to the runner's current or last session and are saved with it. "Assistance" sets the path
+guidance and speed, fixed or adapted to the patient after each pass (the live station runs
+it; the line under the status shows each pass's and why it changed). The engineering read-outs
 (joint angles, the classifier's probabilities) show only when "Engineering read-outs" is
 ticked.
 """
@@ -25,6 +27,7 @@ from myoreach.channels import CHANNEL_NAMES, EMG_FS
 from myoreach.metrics.guide import PATH_TITLES
 from myoreach.services.plans import Prescription
 from myoreach.tasks import DIRECTION_NAMES, PATH_NAMES
+from myoreach_dashboard.assistance_inputs import AssistanceInputs
 from myoreach_dashboard.formatting import metrics_comparison, probabilities_bar
 from myoreach_dashboard.plan_panel import week_text
 from myoreach_dashboard.records import PatientRecords, RecordError, Viewer
@@ -90,6 +93,19 @@ def plan_line(rx: Prescription | None) -> str:
     passes = f"{rx.passes} pass" + ("" if rx.passes == 1 else "es")
     path = PATH_TITLES.get(rx.path, rx.path)
     return f"Today's plan: **{path}**, {mode}, {passes} ({week_text(rx)})"
+
+
+def assistance_lines(adaptive: bool, passes: dict[int, tuple[float, float, str]]) -> str:
+    """The session's path guidance and speed, pass by pass, and why each changed."""
+    if not passes:
+        return ""
+    kind = "adapts to the patient" if adaptive else "fixed"
+    lines = [f"**Assistance** ({kind}):"]
+    for index in sorted(passes):
+        guidance, speed, note = passes[index]
+        why = f" ({note.split(':')[0]})" if note else ""
+        lines.append(f"pass {index + 1}: guidance {100 * guidance:.0f} %, speed ×{speed:.2f}{why}")
+    return "  \n".join(lines)
 
 
 def host_status_text(runner: Runner) -> str:
@@ -162,7 +178,11 @@ class SessionPanel:
         self.mode = gui.add_dropdown("Mode", options=tuple(MODE_LABELS))
         self.path = gui.add_dropdown("Path", options=PATH_NAMES)
         self.source = gui.add_dropdown("Intent source", options=tuple(SOURCE_LABELS))
-        self.n_trials = gui.add_number("Trials", initial_value=1, min=1, max=20, step=1)
+        self.n_trials = gui.add_number(
+            "Passes", initial_value=1, min=1, max=20, step=1,
+            hint="How many times the patient goes round the path in this session",
+        )  # fmt: skip
+        self.assistance = AssistanceInputs(gui)
         self.start_button = gui.add_button("Start session", color="green", icon=None)
         self.pause_button = gui.add_button("Pause / resume", disabled=True)
         self.stop_button = gui.add_button("Stop session", disabled=True)
@@ -177,6 +197,7 @@ class SessionPanel:
         self.message = gui.add_markdown("")
         self.host = gui.add_markdown("")
         self.status = gui.add_markdown("")
+        self.assistance_line = gui.add_markdown("")
         self.metrics = gui.add_markdown("")
         self.session_notes = gui.add_text(
             "Session notes", "", multiline=True,
@@ -220,7 +241,7 @@ class SessionPanel:
         self.steer.on_click(lambda e: self._command(lambda: self._steer(e.target.value)))
         self._plan_inputs = (
             self.mode, self.path, self.source, self.n_trials, self.start_button,
-            self.use_plan_button,
+            self.use_plan_button, *self.assistance.handles,
         )  # fmt: skip
 
     def _confirm_home(self) -> None:
@@ -282,6 +303,10 @@ class SessionPanel:
         rx = self._rx
         # a session in the plan's exercise, on one of its paths, counts towards the plan
         fits = rx is not None and mode == rx.mode and self.path.value in self._plan_paths
+        try:
+            assistance = self.assistance.value()
+        except ValueError as e:
+            raise RunnerError(f"assistance: {e}") from e
         plan = SessionPlan(
             patient_id=pid,
             clinician_id=self._clinician_id,
@@ -291,6 +316,7 @@ class SessionPanel:
             source=SOURCE_LABELS[self.source.value],  # type: ignore[arg-type]
             actor=self._actor,
             plan_id=rx.plan_id if fits and rx is not None else None,
+            assistance=assistance,
         )
         self.metrics.content = ""
         self.runner.start(plan)
@@ -303,6 +329,7 @@ class SessionPanel:
         self.mode.value = next(k for k, v in MODE_LABELS.items() if v == rx.mode)  # type: ignore[misc]
         self.path.value = rx.path  # type: ignore[misc,assignment]  # viser: a path name
         self.n_trials.value = rx.passes  # type: ignore[misc]
+        self.assistance.set(rx.assistance)
 
     def _save_notes(self) -> None:
         sid = self._notes_for
@@ -389,6 +416,10 @@ class SessionPanel:
             f"Intent: **{state.intent} {DIRECTION_NAMES[state.intent]}** · safety: {safety}"
             f"{gap_line}"
         )
+        self.assistance_line.content = (
+            assistance_lines(r.adaptive, r.assistance) if isinstance(r, StationSessionRunner)
+            else ""
+        )  # fmt: skip
         engineering = self.engineering.value
         for handle in (self.joints, self.probabilities):
             if handle.visible != engineering:

@@ -70,6 +70,10 @@ class StationSessionRunner:
         self.pause_reason = ""
         self.trial = -1
         self.trial_status = ""
+        self.adaptive = False
+        self.assistance: dict[int, tuple[float, float, str]] = {}
+        """Pass index → (path guidance, speed factor, why they changed) as the station's
+        session service set them (the passes seen running)."""
         self.chain = None
         self.relay_errors: deque[str] = deque(maxlen=20)
         self._estopped = False
@@ -120,7 +124,7 @@ class StationSessionRunner:
         try:
             sid = self.records.plan_session(
                 plan.patient_id, plan.clinician_id, plan.mode, plan.path, plan.actor,
-                passes=plan.n_trials, plan_id=plan.plan_id,
+                passes=plan.n_trials, plan_id=plan.plan_id, assistance=plan.assistance,
             )  # fmt: skip
         except RecordError as e:
             raise RunnerError(str(e)) from e
@@ -161,6 +165,8 @@ class StationSessionRunner:
         self.plan = plan
         self.path = get_path(plan.path)
         self.results = []
+        self.assistance = {}
+        self.adaptive = False
         self.trail.clear()
         self.progress = 0.0
         self.end_reason = ""
@@ -259,6 +265,10 @@ class StationSessionRunner:
                 return
         self.trial = session.trial
         self.trial_status = session.trial_status
+        self.adaptive = session.adaptive
+        if session.trial >= 0:
+            self.assistance[session.trial] = (session.guidance, session.speed,
+                                              session.assistance_note)  # fmt: skip
         self.progress = session.progress
         self.pause_reason = session.reason if session.trial_status == "paused" else ""
         self.results = [

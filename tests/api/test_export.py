@@ -81,6 +81,8 @@ def test_csv_export(clin: httpx.Client, exported) -> None:
     assert probs == [0.0, 1.0] + [0.0] * 7
     assert float(by["trial"][0]["smoothness"]) == 0.5
     assert by["trial"][1]["classifier_accuracy"] == ""
+    # passes stored before their assistance was kept: empty, not a made-up 0 and 1
+    assert (by["trial"][0]["guidance"], by["trial"][0]["speed"]) == ("", "")
 
 
 def test_json_export(clin: httpx.Client, exported) -> None:
@@ -94,6 +96,9 @@ def test_json_export(clin: httpx.Client, exported) -> None:
     assert [(i["t"], i["intent_class"]) for i in doc["intents"]] == ts.intents
     assert doc["intents"][0]["probabilities"][0] == 1.0
     assert [t["metrics"]["smoothness"] for t in doc["trials"]] == [0.5, 0.6]
+    assert doc["session"]["assistance"] is None  # the published session's
+    assert [(t["guidance"], t["speed"], t["assistance_note"]) for t in doc["trials"]] == [
+        (None, None, "")] * 2  # fmt: skip
     assert doc["events"] == [{"t": 0.25, "kind": "calibration_done", "payload": {"ok": True}}]
 
 

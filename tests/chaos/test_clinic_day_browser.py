@@ -76,8 +76,8 @@ def test_two_sessions_with_a_stop_in_pass_2_then_estop_banner_reset_and_degraded
     artifacts.mkdir(parents=True, exist_ok=True)
     page = open_session_tab(browser, st)
     choose(page, "Path", "co-ptp")  # long passes: a headless software-GL page reacts slowly
-    field(page, "Trials").fill("3")
-    field(page, "Trials").press("Tab")
+    field(page, "Passes").fill("3")
+    field(page, "Passes").press("Tab")
     page.get_by_role("button", name="Start session").click()
     page.get_by_text("Session: running").wait_for()
     # the controls follow the session: the plan is locked while it runs
@@ -103,8 +103,8 @@ def test_two_sessions_with_a_stop_in_pass_2_then_estop_banner_reset_and_degraded
     # the second session of the morning, right after: closed loop, one pass to its end
     choose(page, "Mode", "closed loop (isotonic)")
     choose(page, "Path", "circle")
-    field(page, "Trials").fill("1")
-    field(page, "Trials").press("Tab")
+    field(page, "Passes").fill("1")
+    field(page, "Passes").press("Tab")
     page.get_by_role("button", name="Start session").click()
     page.get_by_text("Session: running").wait_for()
     sid2 = until(lambda: max(st.watcher.session) if max(st.watcher.session) > sid else None,

@@ -117,7 +117,7 @@ def test_masked_password_and_arrow_keys_steer_the_station(
     assert app.runner.manual_intent == 0
 
     # the plan cannot change mid-session: its fields are disabled (a key cannot reach them)
-    assert field(page, "Trials").is_disabled()
+    assert field(page, "Passes").is_disabled()
     assert page.get_by_role("button", name="Start session").is_disabled()
 
     page.mouse.click(200, 600)  # focus on the 3D view, whose camera also listens to arrows

@@ -64,7 +64,7 @@ def test_a_prescribed_plan_gives_todays_session_and_counts_it(
     expect(field(page, "Path")).to_have_value("co-ptp", timeout=30_000)
     page.get_by_role("button", name="Use today's plan").click()
     expect(field(page, "Path")).to_have_value("circle", timeout=30_000)
-    expect(field(page, "Trials")).to_have_value("1", timeout=30_000)
+    expect(field(page, "Passes")).to_have_value("1", timeout=30_000)
     page.get_by_role("button", name="Start session").click()
     page.get_by_text("Session: running").wait_for()
     page.get_by_text("Pass metrics").wait_for(timeout=120_000)
@@ -182,3 +182,46 @@ def test_without_a_consent_the_session_is_refused_until_one_is_recorded(
     with app.session_factory() as db:
         (c,) = db.scalars(select(Consent)).all()
         assert c.withdrawn_on is not None and c.withdrawn_by == "dr_ada"
+
+
+def test_a_plans_assistance_is_prescribed_and_set_by_todays_plan(
+    app: DashboardApp,  # noqa: F811
+    new_page,  # noqa: F811
+    artifacts_dir: Path,
+) -> None:
+    """The plan form's assistance is stored with the plan and read back in words; "Use
+    today's plan" sets the Session tab's assistance to it. The in-process station runs only
+    the published session, so it refuses the start and writes nothing (the live station
+    runs it: tests/dashboard/test_relay_mode.py)."""
+    app.records.create_patient(
+        PatientInput(code="P-AAN"), consent=CONSENT, creator_id=CLINICIAN_ID
+    )
+    page = new_page()
+    open_patient(page, app.url, "P-AAN")
+    page.get_by_text("Treatment plan", exact=True).click()
+    page.get_by_text("No treatment plan covers today.").first.wait_for()
+    page.get_by_text("Plan assistance: guidance and speed", exact=True).click()
+    plan = newest_tab(app).patients.plan
+    choose(page, "Plan assistance", "Adapts to the patient")
+    expect(page.get_by_text("Plan guidance range [%]", exact=True)).to_be_visible(timeout=30_000)
+    page.get_by_role("button", name="Prescribe plan").click()
+    page.get_by_text("Prescribed for P-AAN").wait_for()
+    page.get_by_text("assistance: adapts to the patient").first.wait_for()
+    assert plan.assistance.kind.value == "Adapts to the patient"
+    with app.session_factory() as db:
+        stored = db.scalars(select(TreatmentPlan)).one()
+        assert stored.assistance is not None and stored.assistance["adaptive"]
+
+    page.get_by_role("tab", name="Session").click()
+    page.get_by_text("Today's plan: Circle").wait_for()
+    session = newest_tab(app).session
+    assert session.assistance.kind.value == "Fixed"
+    page.get_by_role("button", name="Use today's plan").click()
+    page.get_by_text("Assistance: guidance and speed", exact=True).click()
+    expect(field(page, "Assistance")).to_have_value("Adapts to the patient", timeout=30_000)
+    expect(page.get_by_text("Guidance range [%]", exact=True)).to_be_visible(timeout=30_000)
+    page.get_by_role("button", name="Start session").click()
+    page.get_by_text("run on the live station").wait_for()
+    page.screenshot(path=artifacts_dir / "plan_03_assistance.png")
+    with app.session_factory() as db:
+        assert db.scalars(select(TrainingSession)).all() == []

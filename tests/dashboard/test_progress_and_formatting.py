@@ -104,10 +104,14 @@ def test_the_patient_page_dates_its_passes_and_explains_the_metric_heads() -> No
     when = datetime(2026, 3, 2, 9, 30, tzinfo=UTC)
     detail = PatientDetail(
         PatientSummary(1, "P-1", 60, "female", "left", "stroke", 1), None, None, "", (),
-        (TrialRow(7, 0, "sine1", "closed-loop", when, "completed", m),),
+        (TrialRow(7, 0, "sine1", "closed-loop", when, "completed", m),
+         TrialRow(7, 1, "sine1", "closed-loop", when, "completed", m, 0.35, 1.1)),
     )  # fmt: skip
     page = patient_page(detail)
-    assert "| 2026-03-02 | 7 | 1 | Wave, two periods | closed-loop | completed | 0.610 |" in page
+    # a pass stored before the assistance was kept ran the published 0 % and ×1.00
+    assert ("| 2026-03-02 | 7 | 1 | Wave, two periods | closed-loop | completed | 0 % | ×1.00 "
+            "| 0.610 |") in page
+    assert "| 7 | 2 | Wave, two periods | closed-loop | completed | 35 % | ×1.10 | 0.610 |" in page
     assert "λd: staying on the path (higher is better)" in page
     assert "λl: path length ratio (closest to 1 is best)" in page
 

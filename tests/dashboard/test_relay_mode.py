@@ -111,6 +111,40 @@ def test_sessions_back_to_back_with_a_stop_in_pass_2(live) -> None:
     assert shown_second[1].metrics["normalized_path_length"] > 0.5
 
 
+def test_an_adaptive_session_from_the_dashboard_sets_and_stores_each_pass(live) -> None:
+    """The Session tab's assistance goes with the planned session; the station's session
+    service sets pass 2 from pass 1's error; the runner shows what is stored."""
+    from myoreach.tasks.assistance import PassAssistance, assistance_from, next_assistance
+
+    url, records, pid = live
+    view, runner = _runner(url, records)
+    aan = {"adaptive": True, "guidance": 0.8, "speed": 1.0, "guidance_min": 0.2,
+           "guidance_max": 1.0, "speed_min": 0.9, "speed_max": 1.1,
+           "target_error_mm": 5.0}  # fmt: skip
+    try:
+        sid = runner.start(SessionPlan(pid, None, "open-loop", "circle", n_trials=2,
+                                       assistance=aan))  # fmt: skip
+        _until(runner, lambda: runner.status == "finished", 150)
+        shown, adaptive = dict(runner.assistance), runner.adaptive
+    finally:
+        view.close()
+    with records.session_factory() as db:
+        s = db.get(TrainingSession, sid)
+        trials = db.scalars(select(Trial).where(Trial.session_id == sid)
+                            .order_by(Trial.index)).all()  # fmt: skip
+        assert s is not None and s.assistance == aan
+        assert [t.status for t in trials] == ["completed", "completed"]
+        stored = [(t.guidance, t.speed, t.assistance_note) for t in trials]
+        first = trials[0].metrics
+        assert first is not None
+        error_mm = 1000.0 * first.extra["rms_distance"]
+    assert adaptive and shown == {0: stored[0], 1: stored[1]}
+    change = next_assistance(assistance_from(aan), PassAssistance(0.8, 1.0), completed=True,
+                             rms_error_mm=error_mm)  # fmt: skip
+    assert stored[0] == (0.8, 1.0, "")
+    assert stored[1] == (change.level.guidance, change.level.speed, change.note)
+
+
 def test_the_estop_does_not_wait_for_a_start_in_progress(live) -> None:
     """A start waits (in its own thread, as a viser callback does) for the station; the
     e-stop pressed meanwhile is sent at once and the session ends emergency-stopped."""

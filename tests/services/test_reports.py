@@ -46,16 +46,21 @@ def circle_pass(t0: float, seconds: float, wobble: float) -> tuple[np.ndarray, n
     return t, xy
 
 
-def run_session(db, patient_id: int, wobbles: list[float], day: datetime) -> TrainingSession:  # type: ignore[no-untyped-def]
+def run_session(db, patient_id: int, wobbles: list[float], day: datetime,  # type: ignore[no-untyped-def]
+                assistance=None, levels=None, notes=None) -> TrainingSession:
     """A closed-loop circle session with one pass per wobble, its samples stored and each
-    pass scored by the services layer; ``day``: its start."""
+    pass scored by the services layer; ``day``: its start; ``assistance``: the session's,
+    ``levels`` and ``notes`` each pass's (default: the published session's)."""
     s = svc.plan_session(db, patient_id=patient_id, clinician_id=None, mode="closed-loop",
-                         path="circle", passes=len(wobbles), actor="dr_ada")  # fmt: skip
+                         path="circle", passes=len(wobbles), actor="dr_ada",
+                         assistance=assistance)  # fmt: skip
     svc.mark_running(db, s.id, actor="dr_ada")
     t0 = 0.5
     for i, wobble in enumerate(wobbles):
         t, xy = circle_pass(t0, 8.0, wobble)
-        svc.begin_pass(db, s.id, i, "circle", float(t[0]))
+        svc.begin_pass(db, s.id, i, "circle", float(t[0]),
+                       assistance=None if levels is None else levels[i],
+                       note="" if notes is None else notes[i])  # fmt: skip
         db.add_all(RobotSample(session_id=s.id, t=float(ti), x=float(x), y=float(y))
                    for ti, (x, y) in zip(t, xy, strict=True))  # fmt: skip
         db.commit()
@@ -97,9 +102,28 @@ def test_a_session_report_holds_every_pass_in_plain_words_with_the_paper_and_is_
     paper = paper_reference("closed-loop", "circle", "normalized_path_length")
     assert paper == 1.10 and "Paper reference subject" in text and "1.10" in text
     assert "The hand's path" in text  # the trajectory plot
+    assert "Assistance: the published session's (no path guidance, speed ×1.00)." in text
+    assert "Why it changed" not in text  # no per-pass assistance table for it
     entry = db.scalars(select(AuditEntry).where(AuditEntry.action == "report")).one()
     assert (entry.actor, entry.target, entry.detail) == ("dr_ada", f"session/{s.id}",
                                                          {"format": "pdf"})  # fmt: skip
+
+
+def test_a_session_report_gives_each_passs_assistance_and_why_it_changed(db) -> None:
+    from myoreach.tasks.assistance import PassAssistance
+
+    p = create_patient(db, "P-043", PatientFields(), actor="dr_ada", consent=CONSENT)
+    s = run_session(
+        db, p.id, [0.0, 0.0], datetime(2026, 3, 3, 9, 30, tzinfo=UTC),
+        assistance={"adaptive": True, "guidance": 0.6, "guidance_min": 0.2, "speed_max": 1.2},
+        levels=[PassAssistance(0.6, 1.0), PassAssistance(0.42, 1.1)],
+        notes=["", "error 0.0 mm <= 5 mm: guidance 0.60 -> 0.42, speed 1.00 -> 1.10"],
+    )  # fmt: skip
+    text = text_of(reports.session_report_pdf(db, s.id, actor="dr_ada"))
+    assert ("Assistance: adapts to the patient, from 60 % path guidance, speed ×1.00 "
+            "(guidance 20-100 %, speed ×0.50-1.20, target 5 mm).") in " ".join(text.split())
+    assert "Why it changed" in text and "60 % ×1.00" in text and "42 % ×1.10" in text
+    assert "guidance 0.60 -> 0.42" in text
 
 
 def test_a_patient_report_covers_its_period_only(db) -> None:

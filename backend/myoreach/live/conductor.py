@@ -150,7 +150,7 @@ class SessionConductor:
         self.results: list[PassOutcome] = []
         self.settings: AssistanceSettings = assistance_from(msgspec.structs.asdict(plan.assistance))
         self.assistance: PassAssistance = self.settings.first
-        """The settings of the current pass (of the next one once a pass has ended)."""
+        """The settings of the current (or last) pass."""
         self.assistance_note = ""
         """Why :attr:`assistance` changed from the previous pass (empty: it did not)."""
         self.assistance_history: list[tuple[int, PassAssistance, str]] = []
@@ -361,8 +361,8 @@ class SessionConductor:
         self.trial_status = status
         self._publish(p.TrialResult(session_id=self.session_id, trial=run.index, status=status,
                                     metrics=dict(outcome.metrics or {})))  # fmt: skip
-        self._adapt(outcome, reason)
         if run.index + 1 < self.plan.passes:
+            self._adapt(outcome, reason)
             await self._start_pass(run.index + 1)
         else:
             await self._end_session("completed", "", t)

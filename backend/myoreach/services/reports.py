@@ -6,8 +6,9 @@ guide`) with its paper symbol, which way is better and the paper's value for the
 path. It names the patient by code only, like the database.
 
 - **Session** (:func:`session_report_pdf`): patient code, date, duration, path, mode, status,
-  the clinician's notes; each pass with its status and metrics next to the paper's values and
-  the session mean of the completed passes; the hand's trajectories drawn over the path.
+  the clinician's notes, the assistance (path guidance and speed, each pass's and why it
+  changed); each pass with its status and metrics next to the paper's values and the session
+  mean of the completed passes; the hand's trajectories drawn over the path.
 - **Patient** (:func:`patient_report_pdf`): patient code and demographics, the treatment
   plans of the period with their adherence week by week (:mod:`myoreach.services.plans`),
   the sessions of the period with their completed-pass means and notes, the progress charts
@@ -69,8 +70,10 @@ from myoreach.services.progress import (
     metric_trend,
     patient_progress,
 )
+from myoreach.services.sessions import session_assistance
 from myoreach.storage import ClinicalScore, Patient, RobotSample, TrainingSession, Trial
 from myoreach.tasks import PATH_NAMES, get_path
+from myoreach.tasks.assistance import PAPER_ASSISTANCE, describe
 
 #: Metrics of the per-pass table, in order.
 PASS_METRICS: Final[tuple[str, ...]] = (*PAPER_METRICS, "sparc", "n_speed_peaks", "movement_time")
@@ -329,6 +332,22 @@ def _session_means(trials: Sequence[Trial], keys: Sequence[str]) -> dict[str, fl
     return out
 
 
+def _assistance_story(s: TrainingSession, trials: Sequence[Trial]) -> list[Flowable]:
+    """The session's path guidance and speed; pass by pass, with why each changed, unless
+    every pass ran the published session's (no guidance, speed 1)."""
+    settings = session_assistance(s)
+    levels = [(t.guidance or 0.0, 1.0 if t.speed is None else t.speed) for t in trials]
+    story: list[Flowable] = [_p(f"Assistance: {_esc(describe(settings))}.")]
+    if settings == PAPER_ASSISTANCE and all(lv == (0.0, 1.0) for lv in levels):
+        return story
+    rows: list[list[Any]] = [["Pass", "Path guidance", "Speed", "Why it changed"]]
+    for t, (guidance, speed) in zip(trials, levels, strict=True):
+        rows.append([str(t.index + 1), f"{100 * guidance:.0f} %", f"×{speed:.2f}",
+                     _p(_esc(t.assistance_note or "–"), "small")])  # fmt: skip
+    widths = [15 * mm, 27 * mm, 20 * mm, _WIDTH - 62 * mm]
+    return [*story, _table(rows, widths)]
+
+
 def _session_story(db: Session, s: TrainingSession, code: str) -> list[Flowable]:
     trials = list(s.trials)
     path = PATH_TITLES.get(s.path, s.path)
@@ -353,6 +372,7 @@ def _session_story(db: Session, s: TrainingSession, code: str) -> list[Flowable]
     story: list[Flowable] = [_table(facts, [22 * mm, 66 * mm, 22 * mm, _WIDTH - 110 * mm])]
     if s.notes.strip():
         story += [_p("Notes", "h2"), _p(_multiline(s.notes))]
+    story += _assistance_story(s, trials)
     story.append(_p("Passes", "h2"))
     head = ["Pass", "Status", *(GUIDES[k].label for k in PASS_METRICS)]
     rows: list[list[Any]] = [head]

@@ -229,3 +229,19 @@ def next_assistance(
         f"speed {level.speed:.2f} -> {nxt.speed:.2f}"
     )
     return AssistanceChange(nxt, note)
+
+
+def describe(settings: AssistanceSettings) -> str:
+    """The settings in words, e.g. ``adapts to the patient, from 60 % path guidance, speed
+    ×1.00 (guidance 20-100 %, speed ×0.80-1.20, target 5 mm)``."""
+    s = settings
+    first = f"{100 * s.guidance:.0f} % path guidance, speed ×{s.speed:.2f}"
+    if not s.adaptive:
+        if s == PAPER_ASSISTANCE:
+            return "the published session's (no path guidance, speed ×1.00)"
+        return f"fixed: {first}"
+    return (
+        f"adapts to the patient, from {first} (guidance {100 * s.guidance_min:.0f}-"
+        f"{100 * s.guidance_max:.0f} %, speed ×{s.speed_min:.2f}-{s.speed_max:.2f}, target "
+        f"{s.target_error_mm:g} mm)"
+    )

@@ -210,8 +210,7 @@ class SessionState(_SessionMessage, tag="session_state"):
         completed: passes stored so far.
         reason: why the session is paused or ended (empty otherwise).
         adaptive: the session adapts its assistance from pass to pass (assist-as-needed).
-        guidance, speed: the current pass's path guidance and speed factor (the next
-            pass's once a pass has ended).
+        guidance, speed: the current (or last) pass's path guidance and speed factor.
         assistance_note: why they changed from the previous pass (empty: they did not).
     """
 

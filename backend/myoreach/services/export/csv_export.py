@@ -2,7 +2,8 @@
 
 Rows come in four blocks: ``robot`` (trajectory, velocities, forces, intent, safety state),
 ``intent`` (classifier output; ``probabilities`` space-separated), ``event`` (``payload``
-as JSON), ``trial`` (one row per trial with its metrics). Units: [s], [m], [m/s], [N].
+as JSON), ``trial`` (one row per trial with its metrics, path guidance and speed factor).
+Units: [s], [m], [m/s], [N].
 """
 
 from __future__ import annotations
@@ -28,6 +29,10 @@ from myoreach.services.export.rows import (
 )
 
 
+#: The pass's path guidance (0..1) and speed factor (empty: stored before they were kept).
+TRIAL_ASSISTANCE_COLUMNS: tuple[str, ...] = ("guidance", "speed")
+
+
 def csv_header() -> list[str]:
     """Column names of the CSV export, in order."""
     cols = ["record"]
@@ -37,6 +42,7 @@ def csv_header() -> list[str]:
         EVENT_COLUMNS,
         ("trial_index", "trial_status", "trial_path"),
         METRIC_COLUMNS,
+        TRIAL_ASSISTANCE_COLUMNS,
     ):
         cols += [c for c in group if c not in cols]
     return cols
@@ -88,11 +94,13 @@ def iter_session_csv(db: Session, session_id: int, page: int = 5000) -> Iterator
     yield from block("robot", ROBOT_COLUMNS, lambda: iter_robot_samples(db, session_id, page))
     yield from block("intent", INTENT_COLUMNS, lambda: iter_intents(db, session_id, page))
     yield from block("event", EVENT_COLUMNS, lambda: iter_events(db, session_id, page))
-    trial_cols = ("trial_index", "trial_status", "trial_path", *METRIC_COLUMNS)
+    trial_cols = ("trial_index", "trial_status", "trial_path", *METRIC_COLUMNS,
+                  *TRIAL_ASSISTANCE_COLUMNS)  # fmt: skip
     yield from block(
         "trial",
         trial_cols,
         lambda: (
-            (t.index, t.status, t.path, *metric_values(t)) for t in session_trials(db, session_id)
+            (t.index, t.status, t.path, *metric_values(t), t.guidance, t.speed)
+            for t in session_trials(db, session_id)
         ),
     )

@@ -67,6 +67,7 @@ def session_summary(s: TrainingSession) -> dict[str, Any]:
         "started_at": s.started_at.isoformat() if s.started_at else None,
         "ended_at": s.ended_at.isoformat() if s.ended_at else None,
         "station": s.station,
+        "assistance": s.assistance,
     }
 
 
@@ -82,6 +83,9 @@ def iter_session_json(db: Session, session: TrainingSession, page: int = 5000) -
             "status": t.status,
             "started_at": t.started_at.isoformat() if t.started_at else None,
             "ended_at": t.ended_at.isoformat() if t.ended_at else None,
+            "guidance": t.guidance,
+            "speed": t.speed,
+            "assistance_note": t.assistance_note,
             "metrics": None
             if t.metrics is None
             else {c: _clean(v) for c, v in zip(METRIC_COLUMNS, metric_values(t), strict=True)},
