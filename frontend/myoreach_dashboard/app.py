@@ -184,7 +184,9 @@ class DashboardApp:
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
-        self.patient_screen = PatientScreen(s.dashboard_host, s.patient_screen_port)
+        self.patient_screen = PatientScreen(
+            s.dashboard_host, s.patient_screen_port, on_steer=self._patient_screen_steer
+        )
         for target, name in ((self._control_loop, "control"), (self._ui_loop, "ui")):
             t = threading.Thread(target=target, name=f"dashboard-{name}", daemon=True)
             t.start()
@@ -510,6 +512,18 @@ class DashboardApp:
                 if stopped else None
             )  # fmt: skip
             self.patient_screen.update(path, state.handle_xy, trail, message, target)
+            self.patient_screen.set_steering(self._person_steers())
+
+    def _person_steers(self) -> bool:
+        """A session runs in which a person steers ("be the patient")."""
+        plan = self.runner.plan
+        return self.runner.status == "running" and plan is not None and plan.source != "virtual"
+
+    def _patient_screen_steer(self, intent: int) -> None:
+        """A direction held on the patient screen: the runner takes it while a person steers
+        the running session (checked again here: the session may have just ended)."""
+        if self._person_steers():
+            self.runner.set_manual_intent(intent)
 
     def _refresh_tab(
         self,

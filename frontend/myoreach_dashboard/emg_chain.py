@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from myoreach.channels import N_CLASSES
 from myoreach.live.host_pipeline import Decision, HostConfig, IntentModel, IntentPipeline
 from myoreach.signal import PreprocessConfig
-from myoreach.tasks import REGIONS
+from myoreach.tasks import REGIONS, nearest_region
 
 #: Confidence below which a decision becomes rest (the models' post-processing).
 CHAIN_THRESHOLD: float = 0.5
@@ -27,7 +27,8 @@ CHAIN_VOTE: int = 5
 
 
 def fill_regions(models: Mapping[str, IntentModel]) -> dict[str, IntentModel]:
-    """Models for L, M and R: each region's own, else the nearest trained region's.
+    """Models for L, M and R: each region's own, else the nearest trained region's (the
+    registry's rule, :func:`myoreach.tasks.nearest_region`).
 
     Raises:
         ValueError: no model at all, or a key that is not a region.
@@ -38,8 +39,9 @@ def fill_regions(models: Mapping[str, IntentModel]) -> dict[str, IntentModel]:
     if unknown:
         raise ValueError(f"unknown region(s) {unknown}; expected {REGIONS}")
     out: dict[str, IntentModel] = {}
-    for i, region in enumerate(REGIONS):
-        nearest = min(models, key=lambda r: (abs(REGIONS.index(r) - i), REGIONS.index(r)))
+    for region in REGIONS:
+        nearest = nearest_region(region, models)
+        assert nearest is not None  # models holds at least one region
         out[region] = models[nearest]
     return out
 

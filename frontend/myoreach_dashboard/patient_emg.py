@@ -17,15 +17,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from myoreach.channels import EMG_FS
-from myoreach.patient import ActivationGrid, ManualInput, VirtualPatient
-
-#: Where the activation grid is cached, relative to ``data_dir``.
-GRID_CACHE = Path("cache") / "activation_grid.npz"
+from myoreach.patient import GRID_CACHE, ActivationGrid, ManualInput, VirtualPatient
 
 
 def load_grid(data_dir: Path) -> ActivationGrid:
-    """The default activation grid, cached at ``data_dir / GRID_CACHE`` (built once, ~2 s;
-    a cache whose fingerprint no longer matches is rebuilt)."""
+    """The default activation grid, cached at ``data_dir / GRID_CACHE`` (the station's own
+    cache file; built once, ~2 s; a cache whose fingerprint no longer matches is rebuilt)."""
     return ActivationGrid.load_or_build(Path(data_dir) / GRID_CACHE)
 
 

@@ -6,19 +6,31 @@ keys or the mouse goes back), with large markers and no controls. During a calib
 the target to push towards is green and the line says so in plain words.
 While an emergency or protective stop is latched, a red banner that cannot be dismissed
 says so on every patient-screen tab (:meth:`PatientScreen.set_alarm`).
+
+"Be the patient" on this screen too: while a session runs in which a person steers (the
+clinician's "Who steers" is "you, with the arrow buttons" or "you, through the EMG
+classifier"), the screen's panel opens with the steering buttons, and the arrow keys hold a
+direction as on the dashboard (:mod:`myoreach_dashboard.browser_script`: each key clicks a
+button). The dashboard decides when (:meth:`PatientScreen.set_steering`) and takes a click
+only then; at any other time the panel is closed and a click changes nothing.
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import viser
 from numpy.typing import NDArray
 
 from myoreach.tasks import WORKSPACE_CENTER, TaskPath
+from myoreach_dashboard.browser_script import install_browser_script
 from myoreach_dashboard.patient_view import PatientViewScene
+from myoreach_dashboard.session_panel import STEER_OPTIONS
+
+#: The line above the steering buttons.
+STEER_HELP = "**Be the patient**: hold the arrow keys (two for a diagonal); Space rests."
 
 #: Height of the top-down camera above the workspace [m].
 CAMERA_HEIGHT = 0.36
@@ -27,9 +39,19 @@ CAMERA_TOLERANCE = 2e-3
 
 
 class PatientScreen:
-    """Viser server of the patient screen on ``host``:``port``."""
+    """Viser server of the patient screen on ``host``:``port``; ``on_steer`` gets the
+    direction 0..8 a person holds on it (only while :meth:`set_steering` allows it)."""
 
-    def __init__(self, host: str, port: int) -> None:
+    def __init__(
+        self, host: str, port: int, on_steer: Callable[[int], None] | None = None
+    ) -> None:
+        self._on_steer = on_steer
+        self.steering = False
+        """A person may steer from this screen now (:meth:`set_steering`)."""
+        self.steer_clicks = 0
+        """Steering clicks taken (passed to ``on_steer``)."""
+        self._steer: dict[int, tuple[viser.ClientHandle, viser.GuiMarkdownHandle,
+                                     viser.GuiButtonGroupHandle]] = {}  # fmt: skip
         self.server = viser.ViserServer(host=host, port=port, label="MyoReach", verbose=False)
         self.server.gui.configure_theme(show_logo=False, show_share_button=False)
         self.server.gui.main_panel.minimize()  # no controls on the patient's monitor
@@ -83,10 +105,47 @@ class PatientScreen:
         with self._alarm_lock:
             if self.alarm is not None:
                 self._show_alarm(client, self.alarm)
+        if self._on_steer is not None:
+            self._add_steering(client)
+
+    def _add_steering(self, client: viser.ClientHandle) -> None:
+        gui = client.gui
+        on = self.steering
+        help_line = gui.add_markdown(STEER_HELP, visible=on)
+        buttons = gui.add_button_group("Steer", options=STEER_OPTIONS, visible=on)
+        install_browser_script(gui)
+        buttons.on_click(lambda e: self._steer_click(str(e.target.value)))
+        with self._alarm_lock:
+            self._steer[client.client_id] = (client, help_line, buttons)
+        if on:
+            gui.main_panel.expand()
+
+    def _steer_click(self, label: str) -> None:
+        if not self.steering or self._on_steer is None or label not in STEER_OPTIONS:
+            return  # the panel was closed meanwhile: a late click moves nothing
+        self.steer_clicks += 1
+        self._on_steer(STEER_OPTIONS.index(label))
+
+    def set_steering(self, on: bool) -> None:
+        """Open (``True``) or close the steering panel on every tab; a click counts only
+        while it is open."""
+        with self._alarm_lock:
+            if on == self.steering:
+                return
+            self.steering = on
+            tabs = list(self._steer.values())
+        for client, help_line, buttons in tabs:
+            help_line.visible = on
+            buttons.visible = on
+            if on:
+                client.gui.main_panel.expand()
+            else:
+                client.gui.main_panel.minimize()
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         with self._alarm_lock:
             self._alarms.pop(client.client_id, None)
+            self._steer.pop(client.client_id, None)
 
     def _show_alarm(self, client: viser.ClientHandle, text: str) -> None:
         self._alarms[client.client_id] = client.add_notification(

@@ -37,14 +37,16 @@ from myoreach_dashboard.station_runner import StationSessionRunner
 
 Runner = SessionRunner | StationSessionRunner
 
+#: Exercises in words → the stored mode.
 MODE_LABELS: dict[str, str] = {
-    "open loop (isometric)": "open-loop",
-    "closed loop (isotonic)": "closed-loop",
+    "robot moves, patient steers (open loop)": "open-loop",
+    "patient moves with the robot (closed loop)": "closed-loop",
 }
+#: Who steers the arm in words → the runner's intent source.
 SOURCE_LABELS: dict[str, str] = {
     "virtual patient": "virtual",
-    "manual (be the patient)": "manual",
-    "be the patient via EMG classifier": "chain",
+    "you, with the arrow buttons": "manual",
+    "you, through the EMG classifier": "chain",
 }
 ARROWS = ("rest", "↑", "↗", "→", "↘", "↓", "↙", "←", "↖")
 #: Labels of the manual steering buttons, class 0..8.
@@ -175,9 +177,18 @@ class SessionPanel:
         self._plan_paths: tuple[str, ...] = ()
         self._plan_key: tuple[int | None, int | None, str] | None = None
         """(patient, session, status) the plan line was read for."""
-        self.mode = gui.add_dropdown("Mode", options=tuple(MODE_LABELS))
+        self.mode = gui.add_dropdown(
+            "Exercise", options=tuple(MODE_LABELS),
+            hint="Open loop: the hand holds a fixed grip and the robot moves as the muscles "
+            "steer it. Closed loop: the hand moves with the handle, helped by the robot.",
+        )  # fmt: skip
         self.path = gui.add_dropdown("Path", options=PATH_NAMES)
-        self.source = gui.add_dropdown("Intent source", options=tuple(SOURCE_LABELS))
+        self.source = gui.add_dropdown(
+            "Who steers", options=tuple(SOURCE_LABELS),
+            hint="The virtual patient (a simulated patient's muscles), or you: 'be the "
+            "patient' with the arrow buttons or the keyboard, directly or through the EMG "
+            "classifier trained in the Calibration tab",
+        )  # fmt: skip
         self.n_trials = gui.add_number(
             "Passes", initial_value=1, min=1, max=20, step=1,
             hint="How many times the patient goes round the path in this session",

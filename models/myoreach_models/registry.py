@@ -3,8 +3,8 @@ artifact file each; loading checks the live stream against the stored metadata.
 
 The host asks :meth:`ModelRegistry.resolve_regions` which model serves each region L/M/R of
 a patient: the region's own active model, else the patient's all-region model, else the
-nearest region's model (:data:`NEAREST_REGIONS`); :class:`RegionModels` loads them and picks
-the L/M/R model from the cursor position.
+nearest region's model (:func:`myoreach.tasks.nearest_region`); :class:`RegionModels` loads
+them and picks the L/M/R model from the cursor position.
 """
 
 from __future__ import annotations
@@ -14,14 +14,14 @@ import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final, Literal
+from typing import Any, Literal
 
 from numpy.typing import ArrayLike
 from sqlalchemy import ColumnElement, Engine, select, update
 
 from myoreach.storage import ClassifierModel
 from myoreach.storage.db import make_session_factory
-from myoreach.tasks.workspace import REGIONS, Workspace
+from myoreach.tasks.workspace import REGIONS, Workspace, nearest_region
 from myoreach_models.classifier import ClassifierError, IntentClassifier
 from myoreach_models.factory import artifact_suffix, load_classifier
 from myoreach_models.stream_spec import StreamMismatchError, StreamSpec
@@ -31,13 +31,6 @@ class RegistryError(LookupError):
     """No such model, or its artifact is missing or disagrees with its row."""
 
 
-#: Regions whose model a region without its own (and without an all-region model) borrows,
-#: nearest first: M borders L and R; L and R are each other's far neighbours.
-NEAREST_REGIONS: Final[dict[str, tuple[str, ...]]] = {
-    "L": ("M", "R"),
-    "M": ("L", "R"),
-    "R": ("M", "L"),
-}
 
 RegionSource = Literal["region", "all-region", "nearest"]
 
@@ -213,7 +206,8 @@ class ModelRegistry:
         """The model serving each region L/M/R of the patient (one read of its active rows).
 
         Per region: its own active model, else the patient's active all-region model, else
-        the active model of the nearest region that has one (:data:`NEAREST_REGIONS`).
+        the active model of the nearest region that has one
+        (:func:`myoreach.tasks.nearest_region`).
 
         Raises:
             RegistryError: the patient has no active model at all.
@@ -239,7 +233,8 @@ class ModelRegistry:
             elif None in newest:
                 out[r] = RegionChoice(r, newest[None][0], "all-region", None, newest[None][1])
             else:
-                near = next(n for n in NEAREST_REGIONS[r] if n in newest)
+                near = nearest_region(r, (n for n in newest if n is not None))
+                assert near is not None  # newest holds a region model (no all-region one)
                 out[r] = RegionChoice(r, newest[near][0], "nearest", near, newest[near][1])
         return out
 

@@ -101,7 +101,7 @@ def test_two_sessions_with_a_stop_in_pass_2_then_estop_banner_reset_and_degraded
     assert st.session_row(sid)["status"] == "stopped"
 
     # the second session of the morning, right after: closed loop, one pass to its end
-    choose(page, "Mode", "closed loop (isotonic)")
+    choose(page, "Exercise", "patient moves with the robot (closed loop)")
     choose(page, "Path", "circle")
     field(page, "Passes").fill("1")
     field(page, "Passes").press("Tab")

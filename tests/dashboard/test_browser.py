@@ -144,7 +144,7 @@ def chain_moves_right(page) -> tuple[tuple[float, float], tuple[float, float]]:
     """Be the patient through the EMG chain: hold "3 →" for ~1.5 s after the arm starts,
     then rest; returns the cursor (x, y) [m] before and after."""
     page.get_by_role("tab", name="Session").click()
-    choose(page, "Intent source", "be the patient via EMG classifier")
+    choose(page, "Who steers", "you, through the EMG classifier")
     choose(page, "Path", "co-ptp")
     page.get_by_role("button", name="Start session").click()
     page.get_by_text("Session: running").wait_for()
@@ -299,7 +299,7 @@ def test_be_the_patient_with_on_screen_arrows(
     page.get_by_role("button", name="Open patient").click()
     page.get_by_text("Patient P-200").first.wait_for()
     page.get_by_role("tab", name="Session").click()
-    choose(page, "Intent source", "manual (be the patient)")
+    choose(page, "Who steers", "you, with the arrow buttons")
     # CO-PTP starts at the centre and goes forward first: a push to the right can never
     # finish the pass (which would hide the arrows) however late the browser clicks
     choose(page, "Path", "co-ptp")

@@ -39,9 +39,11 @@ def _wait(predicate: Callable[[], bool], what: str, timeout: float = 10.0) -> No
         time.sleep(0.05)
 
 
-def _hold(page, keys: tuple[str, ...], dash: DashboardApp, intent: int, metres: float) -> None:
-    """Hold ``keys`` until the handle has gone ``metres`` [m] from where it was when the station
-    got ``intent``; it must get ``intent`` while held and rest after they are released.
+def _hold(page, keys: tuple[str, ...], dash: DashboardApp, intent: int, metres: float,  # type: ignore[no-untyped-def]
+          readout=None) -> None:
+    """Hold ``keys`` on ``page`` until the handle has gone ``metres`` [m] from where it was
+    when the station got ``intent``; it must get ``intent`` while held and rest after they
+    are released (shown on ``readout``, the clinician's page; default ``page``).
 
     Distance, not a held time: on a busy machine a second of wall clock may be a few hundred
     milliseconds of simulation, and the first of them are spent turning the arm's momentum.
@@ -63,7 +65,7 @@ def _hold(page, keys: tuple[str, ...], dash: DashboardApp, intent: int, metres: 
         page.keyboard.up(k)
     _wait(lambda: dash.runner.manual_intent == 0, f"releasing {keys} did not rest")
     _wait(lambda: dash.station.state().intent == 0, "the station did not rest")
-    _wait_still(page, dash)
+    _wait_still(page if readout is None else readout, dash)
 
 
 def _wait_still(page, dash: DashboardApp) -> None:
@@ -110,7 +112,7 @@ def test_masked_password_and_arrow_keys_steer_the_station(
     page.get_by_text("Patient P-400").first.wait_for()
     page.keyboard.press("ArrowRight")  # Patients tab: no steering buttons on screen
     page.get_by_role("tab", name="Session").click()
-    choose(page, "Intent source", "manual (be the patient)")
+    choose(page, "Who steers", "you, with the arrow buttons")
     choose(page, "Path", "sine2")
     page.get_by_role("button", name="Start session").click()
     page.get_by_text("Session: running").wait_for()
@@ -147,3 +149,59 @@ def test_masked_password_and_arrow_keys_steer_the_station(
 
     page.get_by_role("button", name="Stop session").click()
     page.get_by_text("Session: finished").wait_for()
+
+
+def test_the_arrow_keys_steer_on_the_patient_screen_only_while_a_person_steers(
+    app: DashboardApp,  # noqa: F811
+    new_page,  # noqa: F811
+    artifacts_dir: Path,
+) -> None:
+    """The patient screen's panel opens with the steering buttons while a session runs in
+    which a person steers; its arrow keys then steer like the dashboard's. Before that
+    session, with the virtual patient steering, and after it, a key moves nothing."""
+    app.records.create_patient(PatientInput(code="P-401"), consent=CONSENT, creator_id=CLINICIAN_ID)
+    screen = app.patient_screen
+    assert screen is not None
+    patient = new_page()
+    patient.goto(app.patient_screen_url)
+    _wait(lambda: len(screen._steer) >= 1, "the patient screen did not connect", 60)
+    patient.mouse.click(500, 400)
+    patient.keyboard.press("ArrowRight")  # no session: nothing to steer, nothing taken
+    time.sleep(0.3)
+    assert screen.steer_clicks == 0 and not screen.steering
+
+    page = new_page()
+    log_in(page, app.url)
+    page.get_by_role("button", name="Log out").wait_for()
+    dismiss_notifications(page)
+    choose(page, "Patient", "P-401")
+    page.get_by_role("button", name="Open patient").click()
+    page.get_by_text("Patient P-401").first.wait_for()
+    page.get_by_role("tab", name="Session").click()
+    choose(page, "Who steers", "virtual patient")
+    page.get_by_role("button", name="Start session").click()
+    page.get_by_text("Session: running").wait_for()
+    patient.keyboard.press("ArrowRight")  # the virtual patient steers: the panel stays shut
+    time.sleep(0.3)
+    assert screen.steer_clicks == 0 and not screen.steering
+    page.get_by_role("button", name="Stop session").click()
+    page.get_by_text("Session: finished").wait_for()
+
+    choose(page, "Who steers", "you, with the arrow buttons")
+    page.get_by_role("button", name="Start session").click()
+    page.get_by_text("Session: running").wait_for()
+    patient.get_by_role("button", name="3 →").wait_for(timeout=60_000)  # the panel opened
+    patient.mouse.click(500, 400)  # focus on the patient's view
+    _wait_still(page, app)
+    start = app.station.state().handle_xy.copy()
+    _hold(patient, ("ArrowRight",), app, intent=3, metres=0.05, readout=page)
+    moved = app.station.state().handle_xy - start
+    assert moved[0] > 0.04 and abs(moved[1]) < 0.01, moved
+    patient.screenshot(path=artifacts_dir / "21_patient_screen_keys.png")
+    page.get_by_role("button", name="Stop session").click()
+    page.get_by_text("Session: finished").wait_for()
+    _wait(lambda: not screen.steering, "the panel stayed open after the session")
+    clicks = screen.steer_clicks
+    patient.keyboard.press("ArrowLeft")
+    time.sleep(0.3)
+    assert screen.steer_clicks == clicks and app.runner.manual_intent == 0

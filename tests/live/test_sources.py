@@ -39,8 +39,12 @@ def test_validate_accepts_and_converts():
         (np.ones((5, 8)), 2000.0, "8 channels, expected 11"),
         (np.ones(11), 2000.0, "must be"),
         (np.ones((5, 11)), 1000.0, "1000.0 Hz, expected 2000.0 Hz"),
-        (np.where(np.eye(5, 11) > 0, np.nan, 0.0), 2000.0, "5 NaN/inf"),
-        (np.full((2, 11), np.inf), 2000.0, "22 NaN/inf"),
+        (np.where(np.eye(5, 11) > 0, np.nan, 0.0), 2000.0,
+         r"NaN or inf \(first at sample 0, channel 0\)"),
+        (np.full((2, 11), np.inf), 2000.0, "NaN or inf"),
+        (np.zeros((0, 11)), 2000.0, "empty"),
+        (np.full((2, 11), 1e39), 2000.0, "beyond float32's range"),
+        (np.full((2, 11), "a"), 2000.0, "real numbers"),
     ],
 )
 def test_validate_refuses(samples, fs, match):

@@ -97,3 +97,15 @@ def test_targets() -> None:
     np.testing.assert_allclose(TARGETS[6], [-0.1 * np.sqrt(0.5), -0.525 - 0.1 * np.sqrt(0.5)])
     np.testing.assert_allclose(np.linalg.norm(TARGETS[1:] - TARGETS[0], axis=1), 0.1)
     assert DEFAULT_WORKSPACE.contains_points(TARGETS).all()
+
+
+def test_the_nearest_region_rule():
+    from myoreach.tasks import nearest_region
+
+    assert nearest_region("R", ["R", "M"]) == "R"  # its own first
+    assert nearest_region("R", ["L", "M"]) == "M"
+    assert nearest_region("M", ["R", "L"]) == "L"  # M borders both: L first
+    assert nearest_region("L", ["R"]) == "R"
+    assert nearest_region("L", []) is None
+    with pytest.raises(ValueError, match="unknown region"):
+        nearest_region("X", ["L"])

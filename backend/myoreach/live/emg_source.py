@@ -15,6 +15,8 @@ import numpy as np
 import numpy.typing as npt
 
 from myoreach.channels import EMG_FS, N_CHANNELS
+from myoreach.signal.errors import SignalError
+from myoreach.signal.validation import validate_chunk as signal_validate_chunk
 
 
 class ChunkError(ValueError):
@@ -53,6 +55,10 @@ def validate_chunk(
 ) -> npt.NDArray[np.float32]:
     """Check a chunk and return it as a C-contiguous float32 array ``(n_samples, n_channels)``.
 
+    The samples are checked by the signal layer's one rule
+    (:func:`myoreach.signal.validate_chunk`: 2-D, the channel count, at least one sample,
+    real and finite numbers); this adds the source's rate and the float32 range.
+
     Args:
         samples: the chunk, ``(n_samples, n_channels)`` [V].
         fs: the rate the source declares [Hz].
@@ -60,19 +66,18 @@ def validate_chunk(
         n_channels: the channel count the pipeline expects.
 
     Raises:
-        ChunkError: not 2-D, wrong channel count, wrong rate, or NaN/inf samples.
+        ChunkError: wrong rate, not 2-D, wrong channel count, empty, NaN/inf samples, or
+            samples beyond float32's range.
     """
-    arr = np.asarray(samples)
-    if arr.ndim != 2:
-        raise ChunkError(f"EMG chunk must be (n_samples, n_channels), got shape {arr.shape}")
-    if arr.shape[1] != n_channels:
-        raise ChunkError(f"EMG chunk has {arr.shape[1]} channels, expected {n_channels}")
     if not np.isclose(fs, expected_fs, rtol=1e-6, atol=0.0):
         raise ChunkError(f"EMG source runs at {fs} Hz, expected {expected_fs} Hz")
+    try:
+        arr = signal_validate_chunk(samples, n_channels)
+    except SignalError as exc:
+        raise ChunkError(f"EMG {exc}") from None
     out = np.ascontiguousarray(arr, dtype=np.float32)
-    if not np.all(np.isfinite(out)):
-        bad = int(np.count_nonzero(~np.isfinite(out)))
-        raise ChunkError(f"EMG chunk contains {bad} NaN/inf sample(s)")
+    if not np.isfinite(out).all():
+        raise ChunkError("EMG chunk has samples beyond float32's range (is the unit right?)")
     return out
 
 

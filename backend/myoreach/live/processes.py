@@ -350,8 +350,10 @@ def apply_manual_input(manual: Any, msg: p.ManualInput) -> None:
 
 
 def grid_cache(settings: LiveSettings) -> Path:
-    """Where the virtual patient's activation grid is cached."""
-    return settings.data_dir / "cache" / "activation_grid.npy"
+    """Where the virtual patient's activation grid is cached (the dashboard's file too)."""
+    from myoreach.patient import GRID_CACHE
+
+    return settings.data_dir / GRID_CACHE
 
 
 async def recorder_main(settings: LiveSettings) -> None:

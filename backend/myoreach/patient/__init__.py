@@ -7,7 +7,7 @@ driven by a person through :class:`ManualInput`. See ``docs/virtual_patient.md``
 
 from __future__ import annotations
 
-from myoreach.patient.activation_grid import ActivationGrid, GridSpec
+from myoreach.patient.activation_grid import GRID_CACHE, ActivationGrid, GridSpec
 from myoreach.patient.arm_model import (
     JOINT_NAMES,
     MUSCLE_L0,
@@ -32,6 +32,7 @@ from myoreach.patient.virtual_patient import BehaviourStyle, Intent, VirtualPati
 
 __all__ = [
     "FORCE_LEVELS",
+    "GRID_CACHE",
     "JOINT_NAMES",
     "MOVEMENTS",
     "MUSCLE_L0",

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -28,6 +29,9 @@ FloatArray = npt.NDArray[np.float64]
 #: and of the modules that fill the table (``_MODEL_MODULES``), so that any change to the
 #: model, its calibration, the IK or the static optimisation invalidates every cache.
 GRID_VERSION = 2
+#: Where a station caches the default grid, relative to its data directory (one file for
+#: every process and the dashboard).
+GRID_CACHE: Path = Path("cache") / "activation_grid.npz"
 
 
 @dataclass(frozen=True)
@@ -113,7 +117,7 @@ class ActivationGrid:
         """Write the table and its fingerprint to ``path`` (``.npz``, via a rename)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp.npz")  # processes may race
         np.savez(tmp, table=self.table, fingerprint=np.str_(self.fingerprint()))
         tmp.replace(path)
 

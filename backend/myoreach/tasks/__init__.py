@@ -23,11 +23,13 @@ from myoreach.tasks.paths import (
 from myoreach.tasks.tracker import PathTracker, TrackerState
 from myoreach.tasks.workspace import (
     DEFAULT_WORKSPACE,
+    NEAREST_REGIONS,
     REGIONS,
     WORKSPACE_CENTER,
     WORKSPACE_SIZE,
     Region,
     Workspace,
+    nearest_region,
 )
 
 __all__ = [
@@ -35,6 +37,7 @@ __all__ = [
     "DIRECTIONS",
     "DIRECTION_ANGLES",
     "DIRECTION_NAMES",
+    "NEAREST_REGIONS",
     "N_DIRECTIONS",
     "PATH_NAMES",
     "REGIONS",
@@ -51,5 +54,6 @@ __all__ = [
     "direction_class",
     "direction_classes",
     "get_path",
+    "nearest_region",
     "sine_arc_length",
 ]

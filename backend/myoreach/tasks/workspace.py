@@ -8,6 +8,7 @@ the region classifier from the cursor's region.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Final, Literal
 
@@ -18,6 +19,27 @@ Region = Literal["L", "M", "R"]
 
 #: Region names, left to right along +x.
 REGIONS: Final[tuple[Region, ...]] = ("L", "M", "R")
+
+#: The regions whose classifier a region without its own borrows, nearest first: M borders
+#: L and R (L first); L and R are each other's far neighbours.
+NEAREST_REGIONS: Final[dict[str, tuple[Region, ...]]] = {
+    "L": ("M", "R"),
+    "M": ("L", "R"),
+    "R": ("M", "L"),
+}
+
+
+def nearest_region(region: str, available: Iterable[str]) -> str | None:
+    """``region`` itself when ``available`` has it, else the nearest region that it has
+    (:data:`NEAREST_REGIONS`); ``None`` when it has none.
+
+    Raises:
+        ValueError: ``region`` is not one of :data:`REGIONS`.
+    """
+    if region not in NEAREST_REGIONS:
+        raise ValueError(f"unknown region {region!r}; expected one of {REGIONS}")
+    have = set(available)
+    return next((r for r in (region, *NEAREST_REGIONS[region]) if r in have), None)
 
 #: Workspace centre (x, y) in the robot base frame [m].
 WORKSPACE_CENTER: Final[NDArray[np.float64]] = np.array([0.0, -0.525])

@@ -28,7 +28,6 @@ from myoreach.services.export.rows import (
     session_trials,
 )
 
-
 #: The pass's path guidance (0..1) and speed factor (empty: stored before they were kept).
 TRIAL_ASSISTANCE_COLUMNS: tuple[str, ...] = ("guidance", "speed")
 
