@@ -17,8 +17,8 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
+from myoreach import protocol as p
 from myoreach.channels import N_CHANNELS
-from myoreach.live import protocol as p
 from myoreach.live.peer import Peer
 from myoreach_dashboard.peer_thread import PeerThread, PeerThreadError
 

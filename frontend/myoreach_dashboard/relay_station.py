@@ -4,7 +4,7 @@
 asyncio loop holding one :class:`myoreach.live.peer.Peer`). It keeps what the station
 reports: the latest ``robot.state`` (handle xy, joints q, mode, stops, pause, pass), the
 latest ``intent`` (host classifier probabilities), the latest ``emg`` chunk, the session
-service's :class:`~myoreach.live.protocol.SessionState` and stored pass results, the host's
+service's :class:`~myoreach.protocol.SessionState` and stored pass results, the host's
 status, refusals and data gaps, and who is connected (presence). It turns the dashboard's
 commands into messages, all on that one link (so they reach the station in the order
 they were given):
@@ -39,8 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from myoreach import protocol as p
 from myoreach.channels import CHANNEL_NAMES, N_CHANNELS, N_CLASSES
-from myoreach.live import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.live.settings import LiveSettings
 from myoreach.tasks import DEFAULT_WORKSPACE, WORKSPACE_CENTER, Workspace

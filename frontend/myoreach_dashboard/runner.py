@@ -29,7 +29,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.services.sessions import SCORED_COLUMNS, score_pass
 from myoreach.tasks import PATH_NAMES, PathTracker, TaskPath, direction_class, get_path
 from myoreach_dashboard.calibration import MAX_FORCE

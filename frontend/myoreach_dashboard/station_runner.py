@@ -4,7 +4,7 @@ On ``myoreach up`` the station's own session service (in the recorder process) r
 passes, ends them, stores them and ends the session; :class:`StationSessionRunner` plans the
 session in the database, asks the station to run it through the dashboard's
 :class:`~myoreach_dashboard.relay_station.RelayStation`, and from then on shows what the
-station says: its :class:`~myoreach.live.protocol.SessionState` (status, pass, progress,
+station says: its :class:`~myoreach.protocol.SessionState` (status, pass, progress,
 pause and why) and the stored pass results (the metrics exactly as the database holds them).
 
 It has the interface of the in-process :class:`~myoreach_dashboard.runner.SessionRunner`, so
@@ -24,7 +24,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.tasks import TaskPath, get_path
 from myoreach_dashboard.records import PatientRecords, RecordError
 from myoreach_dashboard.relay_station import RelayStation, RelayStationError

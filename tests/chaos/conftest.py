@@ -29,7 +29,7 @@ import httpx
 import psutil
 import pytest
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.live.session_runner import free_port
 from myoreach.live.station_health import read_health

@@ -16,7 +16,7 @@ import pytest
 from pydantic import SecretStr
 from websockets.asyncio.client import connect
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.live.priority import set_nice
 from myoreach.live.relay import Relay
@@ -122,7 +122,7 @@ FLOODER = """
 import asyncio, sys
 import numpy as np
 from websockets.asyncio.client import connect
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 
 async def main(url: str, token: str) -> None:
     chunk = np.zeros((50, 11), dtype=np.float32)

@@ -10,8 +10,8 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
+from myoreach import protocol as p
 from myoreach.channels import CHANNEL_NAMES, EMG_FS
-from myoreach.live import protocol as p
 from myoreach.live.session_runner import free_port
 from myoreach.patient.protocol import REGION_HAND_XY
 from myoreach_dashboard.calibration_mvc import MvcCalibration, mvc_push_direction

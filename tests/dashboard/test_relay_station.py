@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from pydantic import SecretStr
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.live.processes import apply_manual_input
 from myoreach.live.relay import Relay

@@ -8,7 +8,7 @@ import asyncio
 
 import numpy as np
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.live.recorder import SUBSCRIPTIONS
 from myoreach.live.relay import Relay

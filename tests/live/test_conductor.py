@@ -8,7 +8,7 @@ import asyncio
 import numpy as np
 import pytest
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.conductor import HOST_READY_S, START_WAIT_S, SessionConductor
 from myoreach.services.sessions import PassOutcome, score_pass
 from myoreach.tasks import get_path

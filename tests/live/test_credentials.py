@@ -8,7 +8,7 @@ import asyncio
 
 import pytest
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.credentials import (
     PROCESS_ROLES,
     CredentialError,

@@ -22,8 +22,8 @@ import pytest
 from pydantic import SecretStr
 from sqlalchemy import Engine
 
+from myoreach import protocol as p
 from myoreach.channels import CHANNEL_NAMES, EMG_FS
-from myoreach.live import protocol as p
 from myoreach.live.host_pipeline import HostConfig
 from myoreach.live.patient_models import PatientPipelines, stream_of
 from myoreach.live.peer import Peer

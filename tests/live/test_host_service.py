@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.host_pipeline import IntentPipeline
 from myoreach.live.host_service import STAGES, HostService
 from myoreach.live.peer import Peer

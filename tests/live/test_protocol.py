@@ -7,7 +7,7 @@ import msgspec
 import numpy as np
 import pytest
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 
 EXAMPLES: list[p.Message] = [
     p.Hello(role="host", token="t0k", name="host-1", subscribe=["emg", "robot.state"]),
@@ -194,3 +194,25 @@ def test_wrong_version(frame):
         p.decode(frame)
     assert ei.value.code == "version"
     assert isinstance(ei.value, ValueError)
+
+
+@pytest.mark.parametrize("msg", EXAMPLES, ids=lambda m: type(m).__name__)
+def test_a_stored_session_event_reads_back_as_its_message(msg):
+    """The recorder stores a message's own fields under its tag; the row reads back typed."""
+    import json
+
+    from myoreach.live.recording import event_payload
+
+    tag = msgspec.to_builtins(msg)["type"]
+    payload = json.loads(json.dumps(event_payload(msg)))  # through the JSON column
+    back = p.stored_message(tag, payload)
+    assert type(back) is type(msg)
+    assert msgspec.structs.asdict(back) == {**msgspec.structs.asdict(msg), "v": back.v,
+                                            "t_mono": 0.0, "seq": 0}  # fmt: skip
+
+
+def test_a_stored_row_that_is_not_a_message_reads_back_as_none():
+    assert p.stored_message("started", {"by": "dr_ada"}) is None
+    bad_class = {"session_id": 1, "cls": 12, "t_session": 1.0}  # classes are 0..8
+    assert p.stored_message("patient_intent", bad_class) is None
+    assert p.stored_message("patient_intent", ["not", "a", "dict"]) is None

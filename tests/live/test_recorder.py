@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from sqlalchemy import func, select
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.live.recorder import ABANDONED_REASON, StationRecorder
 from myoreach.live.relay import Relay

@@ -11,7 +11,7 @@ from pydantic import SecretStr
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.peer import Peer, PeerAuthError
 from myoreach.live.relay import Relay, RelayConfigError
 

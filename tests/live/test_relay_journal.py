@@ -9,7 +9,7 @@ from collections.abc import Awaitable
 import pytest
 from websockets.asyncio.client import connect
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.journal import Journal
 from myoreach.live.peer import Peer, PeerAuthError
 from myoreach.live.relay import Relay

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.live.relay import Relay
 from myoreach.live.robot_service import (

@@ -15,7 +15,7 @@ import pytest
 from sqlalchemy import create_engine, select
 from websockets.asyncio.client import connect
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.session_runner import SessionRequest, free_port, run_session
 from myoreach.storage import TrainingSession
 

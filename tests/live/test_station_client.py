@@ -9,8 +9,8 @@ from datetime import date
 import pytest
 from sqlalchemy import func, select
 
+from myoreach import protocol as p
 from myoreach.api.station import StartCommand, StationUnavailableError
-from myoreach.live import protocol as p
 from myoreach.live.recorder import StationRecorder
 from myoreach.live.relay import Relay
 from myoreach.live.station_client import LiveStationClient, timing_of

@@ -2,10 +2,10 @@
 
 A :class:`SessionConductor` lives in the station recorder's process (it needs the robot
 states the recorder receives, and it stores what it decides through the services layer).
-From a :class:`~myoreach.live.protocol.SessionStart` on it
+From a :class:`~myoreach.protocol.SessionStart` on it
 
 1. waits for the host to report the patient's models ready (:data:`HOST_READY_S`);
-2. announces each pass (:class:`~myoreach.live.protocol.TrialStart` with the path's start
+2. announces each pass (:class:`~myoreach.protocol.TrialStart` with the path's start
    point), waits for the robot to bring the handle there and report the pass
    (:data:`START_WAIT_S`), then follows the pass on the robot's states: the path tracker's
    progress, the pass's running time (pauses excluded);
@@ -14,17 +14,17 @@ From a :class:`~myoreach.live.protocol.SessionStart` on it
    clinician's Stop (``stopped``), on an e-stop or a lost station peer (``interrupted``);
    the pass is stored with that true status and its metrics, scored once from the pass's
    robot states (:func:`myoreach.services.sessions.score_pass`) and published as a
-   :class:`~myoreach.live.protocol.TrialResult`: the dashboard shows exactly what the
+   :class:`~myoreach.protocol.TrialResult`: the dashboard shows exactly what the
    database holds; in an adaptive session the next pass's path guidance and speed follow
    the pass's error by the assist-as-needed rule
    (:func:`myoreach.tasks.assistance.next_assistance`), stored with that pass and sent to
    the robot with its ``TrialStart``;
 4. ends the session (``completed`` after the last pass, ``stopped``, ``emergency_stopped``,
-   ``interrupted`` with the reason) with a :class:`~myoreach.live.protocol.SessionEnd`.
+   ``interrupted`` with the reason) with a :class:`~myoreach.protocol.SessionEnd`.
 
 A lost dashboard pauses the session (the patient's screen is gone); the clinician resumes
 or stops it from a dashboard that comes back, or from the API. :meth:`SessionConductor.
-state` is what the station publishes as :class:`~myoreach.live.protocol.SessionState`.
+state` is what the station publishes as :class:`~myoreach.protocol.SessionState`.
 
 Times are seconds since the session start (the ``t_mono`` of its ``session_start``), on the
 monotonic clock every process of the station shares.
@@ -39,7 +39,7 @@ from typing import Final, Literal, Protocol
 
 import msgspec
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.services.sessions import PassOutcome
 from myoreach.tasks import PathTracker, TaskPath, get_path
 from myoreach.tasks.assistance import (

@@ -17,7 +17,7 @@ import hmac
 from collections.abc import Iterable
 from typing import Final
 
-from myoreach.live.protocol import ROLES
+from myoreach.protocol import ROLES
 
 PREFIX: Final[str] = "mr1"
 

@@ -4,7 +4,7 @@ Subscribes to ``emg`` and ``robot.state``; the robot state gives the cursor (hen
 model). Each chunk is checked (:func:`~myoreach.live.emg_source.validate_chunk`), then run
 through the :class:`~myoreach.live.host_pipeline.IntentPipeline` in a worker thread (CPU
 work leaves the event loop); the decisions are published as
-:class:`~myoreach.live.protocol.Intent` messages whose ``stamps`` carry, per stage, the
+:class:`~myoreach.protocol.Intent` messages whose ``stamps`` carry, per stage, the
 monotonic time it finished, starting with ``emg_sent`` (the sensor's stamp of the chunk).
 
 Per-session patient models: given :class:`~myoreach.live.patient_models.PatientPipelines`,
@@ -15,7 +15,7 @@ activated is used from the next session on, without a restart). From the ``sessi
 until the models are in, and for the whole session when they cannot be loaded (no trained
 model, a model that does not fit the stream) or the event names no patient, the host emits
 no intent (the robot rests) and never the previous patient's; it says so in ``host_status``
-messages (:class:`~myoreach.live.protocol.HostStatus`), repeated when a dashboard joins.
+messages (:class:`~myoreach.protocol.HostStatus`), repeated when a dashboard joins.
 Without ``session_start`` (a station started for one patient) the pipeline given at
 construction serves every chunk.
 """
@@ -27,8 +27,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING
 
+from myoreach import protocol as p
 from myoreach.channels import EMG_FS, N_CHANNELS
-from myoreach.live import protocol as p
 from myoreach.live.emg_source import ChunkError, validate_chunk
 from myoreach.live.host_pipeline import IntentPipeline
 from myoreach.live.peer import Peer

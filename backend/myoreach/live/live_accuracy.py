@@ -31,8 +31,8 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
+from myoreach import protocol as p
 from myoreach.channels import N_CLASSES
-from myoreach.live import protocol as p
 from myoreach.live.host_pipeline import FLAT_RMS_V, REST_CLASS, HostConfig, IntentModel
 from myoreach.recording import Recording
 

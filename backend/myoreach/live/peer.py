@@ -10,7 +10,7 @@ was; sequence numbers keep increasing across reconnections.
 A ``lossless`` peer (the recorder) reads the relay's journal: each frame arrives wrapped with
 its journal number, and after a link loss the peer asks the relay to resend everything after
 the last number it received. What the relay no longer holds arrives as a
-:class:`~myoreach.live.protocol.JournalGap` in the inbox, like a message, so the consumer
+:class:`~myoreach.protocol.JournalGap` in the inbox, like a message, so the consumer
 records the loss; a relay restart (another epoch) is reported the same way.
 """
 
@@ -25,7 +25,7 @@ from typing import Final
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 
 _BACKOFF_MIN_S: Final[float] = 0.05
 _BACKOFF_MAX_S: Final[float] = 1.0

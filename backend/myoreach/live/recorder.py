@@ -28,7 +28,7 @@ from typing import Any, Final
 import numpy as np
 from sqlalchemy.orm import Session, sessionmaker
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.conductor import STATION_ROLES, SessionConductor
 from myoreach.live.peer import Peer
 from myoreach.live.recording import SessionRecording, event_payload

@@ -25,7 +25,7 @@ from typing import Any
 import msgspec
 from sqlalchemy.orm import Session, sessionmaker
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.storage import IntentRow, RobotSample, make_emg_chunk
 from myoreach.storage import SessionEvent as SessionEventRow
 

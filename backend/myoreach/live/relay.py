@@ -1,8 +1,8 @@
 """The station's relay: a WebSocket server forwarding published messages to subscribers.
 
-A peer connects, sends :class:`~myoreach.live.protocol.Hello` (role + its credential for
+A peer connects, sends :class:`~myoreach.protocol.Hello` (role + its credential for
 that role, :mod:`myoreach.live.credentials`) as its first frame and gets a
-:class:`~myoreach.live.protocol.Welcome`. Afterwards every data
+:class:`~myoreach.protocol.Welcome`. Afterwards every data
 message it sends is validated and forwarded, unchanged, to the peers subscribed to its topic.
 
 No subscriber, however slow, delays another or the publisher: forwarding never waits.
@@ -14,12 +14,12 @@ No subscriber, however slow, delays another or the publisher: forwarding never w
   :class:`~myoreach.live.journal.Journal` from its own cursor; after a link loss it resumes
   from the last frame it received. One that falls further behind than the journal holds,
   or more than ``journal_max_lag_s``, is disconnected, and what it missed is counted and
-  reported to it (:class:`~myoreach.live.protocol.JournalGap`) when it comes back.
+  reported to it (:class:`~myoreach.protocol.JournalGap`) when it comes back.
 
 The relay sends heartbeats every ``heartbeat_s`` and drops a peer silent for its timeout,
 announcing it on the ``presence`` topic. A frame that is malformed (including a NaN or an
 out-of-range number), oversized, of another protocol version or not allowed for the peer's
-role is answered with an :class:`~myoreach.live.protocol.ErrorReply` and dropped; the
+role is answered with an :class:`~myoreach.protocol.ErrorReply` and dropped; the
 connection stays open. A connection that fails to authenticate gets an error reply and is
 closed (code 1008).
 """
@@ -38,7 +38,7 @@ from typing import Final
 from websockets.asyncio.server import Server, ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.credentials import credential_roles
 from myoreach.live.journal import Journal
 from myoreach.live.queues import ROLE_POLICY, TOPIC_POLICY, OutboundQueue, QueueClosedError
@@ -136,7 +136,7 @@ class _Peer:
 
 @dataclass
 class RelayCounters:
-    """Running totals of the relay (see :class:`~myoreach.live.protocol.RelayStats`)."""
+    """Running totals of the relay (see :class:`~myoreach.protocol.RelayStats`)."""
 
     frames_in: int = 0
     frames_forwarded: int = 0
@@ -452,7 +452,7 @@ class Relay:
 
     def _next_journal_frame(self, peer: _Peer) -> bytes | None:
         """The next frame for a journal subscriber: a pending gap notice, else its next
-        subscribed journal frame wrapped in :class:`~myoreach.live.protocol.Journaled`."""
+        subscribed journal frame wrapped in :class:`~myoreach.protocol.Journaled`."""
         j = self.journal
         if peer.cursor < j.first:  # fell behind what the journal holds
             lost = (peer.cursor, j.first - 1)

@@ -21,7 +21,7 @@ from pydantic import SecretStr
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.asyncio.server import ServerConnection, serve
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.relay import Relay
 from myoreach.live.settings import LiveSettings
 

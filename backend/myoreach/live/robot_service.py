@@ -13,32 +13,32 @@ its station stamp, so the station's own deadline turns into rest an intent that 
 late, and one that a host falling behind computed from EMG older than the deadline. The
 state is published on ``robot.state`` at ``state_hz``.
 
-The arm follows intents only while a pass runs: between :class:`~myoreach.live.protocol.
+The arm follows intents only while a pass runs: between :class:`~myoreach.protocol.
 TrialStart` (once the handle has been brought to the pass's start, the state's ``trial``
-names the pass) and :class:`~myoreach.live.protocol.TrialEnd` (or the session's end or
+names the pass) and :class:`~myoreach.protocol.TrialEnd` (or the session's end or
 stop). Outside a pass it rests, whatever the classifier says.
 
 Every safety rule lives here, after the controller:
 
 - ``estop`` latches the emergency stop; a force above the limit latches the protective
-  stop. Only :class:`~myoreach.live.protocol.EstopReset` clears them, and it moves nothing
+  stop. Only :class:`~myoreach.protocol.EstopReset` clears them, and it moves nothing
   (ISO 13850: resetting is its own action, and starting is another). While a stop is
   latched, a session start, a pass start and a move are refused
-  (:class:`~myoreach.live.protocol.CommandRefused`).
+  (:class:`~myoreach.protocol.CommandRefused`).
 - A lost host (its ``presence`` notice, or the relay link itself going down) is rest at
   once. During a session, losing the host, the station recorder or the relay link *holds*
   the arm at rest (``held`` in the state, intents ignored, the joints stopped so that a
   hand still pushing does not move it either) until the next session start, or a move
   after the session: that session is interrupted (the recorder closes it).
-- :class:`~myoreach.live.protocol.Pause` holds the arm at rest until ``Resume``.
+- :class:`~myoreach.protocol.Pause` holds the arm at rest until ``Resume``.
 - A pass's path guidance and speed factor (assist-as-needed,
   :mod:`myoreach.tasks.assistance`) outside their ranges refuse the pass; the guidance acts
   only while the pass runs (toward the path's nearest point, its force capped), and the
   paper's settings (no guidance, speed 1) return when it ends.
-- :class:`~myoreach.live.protocol.MoveTo` brings the handle to a point at the station's
+- :class:`~myoreach.protocol.MoveTo` brings the handle to a point at the station's
   homing speed (refused while a stop is latched or a pass runs).
 
-A :class:`~myoreach.live.protocol.SessionStart` switches the station to the session's mode
+A :class:`~myoreach.protocol.SessionStart` switches the station to the session's mode
 once the arm is at rest (it waits up to :data:`MODE_WAIT_S` for the arm to settle, then
 refuses with ``command = "mode"``).
 """
@@ -54,7 +54,7 @@ from typing import Any, Final
 
 import numpy as np
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.peer import Peer
 from myoreach.tasks import PathTracker, get_path
 from myoreach_sim.controller import Mode

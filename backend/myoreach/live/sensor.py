@@ -6,7 +6,7 @@ import asyncio
 import time
 from collections.abc import Callable
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.emg_source import ChunkError, EmgSource
 from myoreach.live.peer import Peer
 

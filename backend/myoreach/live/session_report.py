@@ -4,7 +4,7 @@ model, through the real sensor, relay, host, robot and recorder processes.
 One station is started (as ``myoreach session`` starts it) and runs one session per row of
 the table (mode × path), back to back, each with ``passes`` passes that end when the handle
 reaches the path's end (or at the pass timeout), the way a clinic runs them. The metrics of
-every pass are the stored ones (:class:`~myoreach.live.protocol.TrialResult`, scored once by
+every pass are the stored ones (:class:`~myoreach.protocol.TrialResult`, scored once by
 the session service). Next to them: the paper's values with a real subject (Figs. 30-42)
 and the controller's ceiling with ideal intents (``myoreach simulate``).
 
@@ -15,7 +15,7 @@ new way (speed above :data:`MOVING_SPEED`, heading within 45° of the path's dir
 after the change). It includes the virtual patient's own reaction time (its physiology,
 about 0.3 s), reported beside it. The chain's own response (open loop) runs from each change
 of the class the patient pushes toward (its EMG changes from there; the sensor publishes
-each as a :class:`~myoreach.live.protocol.PatientIntent`, stored with the session) to the
+each as a :class:`~myoreach.protocol.PatientIntent`, stored with the session) to the
 handle moving that way (or slowing below :data:`MOVING_SPEED` for rest).
 """
 
@@ -32,7 +32,7 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.metrics.guide import PAPER_METRICS, PAPER_SESSION_RESULTS
 
 #: The paper's values with a real subject, seven trials each (section 5.2, Figs. 30-42):
@@ -149,7 +149,7 @@ def intent_response_times(
 
     Args:
         changes: ``[t, class]`` pairs [s, session time], in time order (the sensor's
-            :class:`~myoreach.live.protocol.PatientIntent` messages, as stored).
+            :class:`~myoreach.protocol.PatientIntent` messages, as stored).
         t: ``(n,)`` state times [s].
         v: ``(n, 2)`` handle velocities [m/s].
 
@@ -200,9 +200,8 @@ def sensor_intent_changes(database_url: str, session_id: int) -> list[list[float
             )).all()  # fmt: skip
     finally:
         engine.dispose()
-    out = [[float(q["t_session"]), float(q["cls"])] for (q,) in rows
-           if isinstance(q, dict) and "t_session" in q and "cls" in q]  # fmt: skip
-    return sorted(out)
+    changes = [p.stored_message("patient_intent", q) for (q,) in rows]
+    return sorted([m.t_session, float(m.cls)] for m in changes if isinstance(m, p.PatientIntent))
 
 
 async def run_rows(

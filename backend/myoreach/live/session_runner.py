@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from sqlalchemy import func, select
 
-from myoreach.live import protocol as p
+from myoreach import protocol as p
 from myoreach.live.conductor import HOST_READY_S, START_WAIT_S
 from myoreach.live.peer import Peer
 from myoreach.live.settings import LiveSettings

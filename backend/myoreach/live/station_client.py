@@ -21,10 +21,10 @@ from typing import Any, Final
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake
 
+from myoreach import protocol as p
 from myoreach.api.station import StartCommand, StationUnavailableError
-from myoreach.live import protocol as p
-from myoreach.live.protocol.session import MAX_PASS_S
 from myoreach.live.settings import LiveSettings
+from myoreach.protocol.session import MAX_PASS_S
 
 #: Longest wait for the robot to confirm an emergency-stop reset [s].
 ESTOP_CONFIRM_S: Final[float] = 0.5

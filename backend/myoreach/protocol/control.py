@@ -6,7 +6,7 @@ from typing import Annotated
 
 import msgspec
 
-from myoreach.live.protocol._base import (
+from myoreach.protocol._base import (
     Base,
     Count,
     ErrorCode,

@@ -3,13 +3,13 @@
 Every frame is one MessagePack map encoding a :mod:`msgspec` struct of the tagged union
 :data:`Message`; the tag is the field ``type``. Every message carries the protocol version
 ``v`` (a frame of another version is refused), the sender's monotonic clock ``t_mono`` [s]
-and its sequence number ``seq`` (:class:`~myoreach.live.protocol._base.Base`).
+and its sequence number ``seq`` (:class:`~myoreach.protocol._base.Base`).
 
-- :mod:`~myoreach.live.protocol.control`: hello, welcome, subscribe, heartbeat, error, and
+- :mod:`~myoreach.protocol.control`: hello, welcome, subscribe, heartbeat, error, and
   the journal's envelope and gap notice; only between one peer and the relay.
-- :mod:`~myoreach.live.protocol.streams`: EMG, intents, robot state, manual input, e-stop,
+- :mod:`~myoreach.protocol.streams`: EMG, intents, robot state, manual input, e-stop,
   presence and relay statistics.
-- :mod:`~myoreach.live.protocol.session`: one type per session message (start, stop, pause,
+- :mod:`~myoreach.protocol.session`: one type per session message (start, stop, pause,
   passes, state, host status, refusals...), on ``session.event``, and the pass results on
   ``trial.result``. No consumer parses a string.
 
@@ -17,7 +17,7 @@ Data messages name the topic they are published on (:func:`topic_of`). Numbers a
 per field: a NaN, an infinity or an out-of-range value makes the frame malformed.
 """
 
-from myoreach.live.protocol._base import (
+from myoreach.protocol._base import (
     PROTOCOL_VERSION,
     ROLES,
     ErrorCode,
@@ -25,15 +25,16 @@ from myoreach.live.protocol._base import (
     Role,
     now,
 )
-from myoreach.live.protocol.codec import (
+from myoreach.protocol.codec import (
     DATA_TYPES,
     TOPICS,
     Message,
     decode,
     encode,
+    stored_message,
     topic_of,
 )
-from myoreach.live.protocol.control import (
+from myoreach.protocol.control import (
     ErrorReply,
     Heartbeat,
     Hello,
@@ -42,7 +43,7 @@ from myoreach.live.protocol.control import (
     Subscribe,
     Welcome,
 )
-from myoreach.live.protocol.session import (
+from myoreach.protocol.session import (
     ENDED,
     MAX_PASSES,
     Assistance,
@@ -69,7 +70,7 @@ from myoreach.live.protocol.session import (
     TrialStart,
     TrialStatus,
 )
-from myoreach.live.protocol.streams import (
+from myoreach.protocol.streams import (
     EmgChunk,
     Estop,
     Intent,
@@ -130,5 +131,6 @@ __all__ = [
     "decode",
     "encode",
     "now",
+    "stored_message",
     "topic_of",
 ]

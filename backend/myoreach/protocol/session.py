@@ -28,7 +28,7 @@ from typing import Annotated, Any, ClassVar, Literal
 
 import msgspec
 
-from myoreach.live.protocol._base import (
+from myoreach.protocol._base import (
     Base,
     Coordinate,
     Count,

@@ -9,7 +9,7 @@ import msgspec
 import numpy as np
 import numpy.typing as npt
 
-from myoreach.live.protocol._base import (
+from myoreach.protocol._base import (
     Base,
     Coordinate,
     Count,

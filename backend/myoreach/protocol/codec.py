@@ -6,8 +6,8 @@ from typing import Final
 
 import msgspec
 
-from myoreach.live.protocol._base import PROTOCOL_VERSION, Base, ProtocolError
-from myoreach.live.protocol.control import (
+from myoreach.protocol._base import PROTOCOL_VERSION, Base, ProtocolError
+from myoreach.protocol.control import (
     ErrorReply,
     Heartbeat,
     Hello,
@@ -16,7 +16,7 @@ from myoreach.live.protocol.control import (
     Subscribe,
     Welcome,
 )
-from myoreach.live.protocol.session import (
+from myoreach.protocol.session import (
     CommandRefused,
     DataGap,
     EmgDone,
@@ -36,7 +36,7 @@ from myoreach.live.protocol.session import (
     TrialResult,
     TrialStart,
 )
-from myoreach.live.protocol.streams import (
+from myoreach.protocol.streams import (
     EmgChunk,
     Estop,
     Intent,
@@ -125,6 +125,21 @@ def decode(frame: bytes | bytearray | memoryview) -> Message:
     if msg.v != PROTOCOL_VERSION:
         raise ProtocolError("version", f"protocol version {msg.v}, expected {PROTOCOL_VERSION}")
     return msg
+
+
+def stored_message(kind: str, payload: object) -> Message | None:
+    """The message a ``session_events`` row holds: the station recorder stores a message's
+    own fields under its tag as ``kind`` (:func:`myoreach.live.recording.event_payload`), so
+    the row reads back as that message, typed and checked like a frame. ``None`` for a row
+    that is not a message (``started``, ``peer_lost``...) or does not fit its type (a row
+    written by an older version).
+    """
+    if not isinstance(payload, dict):
+        return None
+    try:
+        return msgspec.convert({**payload, "type": kind}, Message)
+    except msgspec.ValidationError:
+        return None
 
 
 def _peek_version(frame: bytes | bytearray | memoryview) -> int:
