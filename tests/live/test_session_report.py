@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from myoreach.live.session_report import (
+    SessionReportError,
     SessionReportRequest,
     beats_paper,
     intent_response_times,
@@ -127,3 +128,39 @@ def test_one_row_through_the_real_processes(tmp_path: Path):
     ]
     assert "| open-loop | sine2 | 2/2 |" in (out / "table.md").read_text()
     assert (out / "open-loop_sine2.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_several_virtual_patients_each_on_a_station_of_its_own(tmp_path: Path):
+    """Two seeds: two simulated persons, each with its own code, model and station run; the
+    row pools their passes and keeps each one's means."""
+    from sqlalchemy import create_engine, select
+
+    from myoreach.storage import Patient, TrainingSession
+
+    out = tmp_path / "report"
+    db = f"sqlite:///{tmp_path / 'station.db'}"
+    req = SessionReportRequest(tmp_path, db, out, rows=(("open-loop", "sine2"),), passes=1,
+                               seeds=(0, 2))  # fmt: skip
+    r = asyncio.run(run_session_report(req, print))
+    (row,) = r["rows"]
+    assert r["seeds"] == [0, 2] and set(row["by_seed"]) == {"0", "2"}
+    assert [q["seed"] for q in row["passes"]] == [0, 2] and row["completed"] == 2
+    first, second = row["session_ids"]
+    engine = create_engine(db)
+    with engine.connect() as c:
+        codes = dict(c.execute(
+            select(TrainingSession.id, Patient.code).join(Patient)
+            .where(TrainingSession.id.in_([first, second]))
+        ).all())  # fmt: skip
+    engine.dispose()
+    assert codes == {first: "VIRTUAL-1", second: "VIRTUAL-1-S2"}
+    a, b = (row["by_seed"][k]["smoothness"] for k in ("0", "2"))
+    assert a != b  # two persons, two movements
+    lo, hi = row["spread"]["smoothness"]
+    assert lo == min(a, b) and hi == max(a, b) and lo <= row["ours"]["smoothness"] <= hi
+    assert set(r["beats_paper_each_seed"]) == {"0", "2"}
+    assert "Virtual patients (seeds) 0, 2" in (out / "table.md").read_text()
+    with pytest.raises(SessionReportError, match="distinct"):
+        asyncio.run(run_session_report(SessionReportRequest(tmp_path, db, out, seeds=(1, 1)),
+                                       print))  # fmt: skip

@@ -80,12 +80,18 @@ def session_report_cmd(
         str | None,
         typer.Option(help="Rows as MODE/PATH,... (default: the paper's table).", metavar="ROWS"),
     ] = None,
+    seeds: Annotated[
+        str,
+        typer.Option(help="Virtual patients as SEED,... (each a simulated person with its own "
+                     "trained model; 0 is the station's VIRTUAL-1).", metavar="SEEDS"),
+    ] = "0",
     as_json: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
 ) -> None:
     """The paper's session table (λs, λd, λl per mode and path, Figs. 30-42) through the live
     chain: the virtual patient and its model through the real sensor, relay, host, robot and
-    recorder, one session per row back to back, passes ending at the path's end; next to the
-    paper's values and the ideal-intent ceiling, with response times and trajectory plots."""
+    recorder, one session per row back to back, passes ending at the path's end, for each
+    virtual patient; next to the paper's values and the ideal-intent ceiling, with response
+    times and trajectory plots."""
     from myoreach.live.session_report import (
         ROWS,
         SessionReportError,
@@ -107,9 +113,16 @@ def session_report_cmd(
                 raise typer.Exit(2)
             parsed.append((mode, path))
         chosen = tuple(parsed)
+    try:
+        seed_list = tuple(int(x) for x in seeds.split(","))
+    except ValueError:
+        seed_list = ()
+    if not seed_list or min(seed_list) < 0 or len(set(seed_list)) != len(seed_list):
+        _err.print(f"--seeds: {seeds!r} is not distinct whole numbers >= 0, e.g. 0,1,2")
+        raise typer.Exit(2)
     base = Settings()
     req = SessionReportRequest(base.ensure_data_dir(), base.database_url, out_dir,
-                               rows=chosen, passes=passes)  # fmt: skip
+                               rows=chosen, passes=passes, seeds=seed_list)  # fmt: skip
     try:
         r = asyncio.run(run_session_report(req, lambda m: _err.print(f"[dim]{m}[/dim]")))
     except SessionReportError as exc:
@@ -122,6 +135,10 @@ def session_report_cmd(
     typer.echo(f"(response times include the virtual patient's reaction time, "
                f"{r['patient_reaction_time_s']:.2f} s; better than the paper in every row: "
                + ", ".join(f"{k} {v}" for k, v in r["beats_paper"].items()) + ")")
+    if len(seed_list) > 1:
+        for seed, verdict in r["beats_paper_each_seed"].items():
+            typer.echo(f"virtual patient {seed}: better in every row: "
+                       + ", ".join(f"{k} {v}" for k, v in verdict.items()))  # fmt: skip
     typer.echo(f"written: {out_dir / 'table.md'}, {out_dir / 'metrics.json'}, plots")
 
 

@@ -157,6 +157,7 @@ async def virtual_sensor_main(
     grid = await asyncio.to_thread(load_or_build_grid, grid_cache(settings))
     manual = ManualInput(enabled=False)
     patient = VirtualPatient(
+        seed=settings.virtual_seed,
         path=None if wait_for_trial else get_path(path),
         grid=grid,
         mains_hz=settings.mains_hz,

@@ -1,7 +1,8 @@
 """The paper's session table through the live chain: the virtual patient and its trained
 model, through the real sensor, relay, host, robot and recorder processes.
 
-One station is started (as ``myoreach session`` starts it) and runs one session per row of
+For each virtual patient (seed: a simulated person with a model trained for it), one station
+is started (as ``myoreach session`` starts it) and runs one session per row of
 the table (mode × path), back to back, each with ``passes`` passes that end when the handle
 reaches the path's end (or at the pass timeout), the way a clinic runs them. The metrics of
 every pass are the stored ones (:class:`~myoreach.protocol.TrialResult`, scored once by
@@ -65,6 +66,7 @@ class RowResult:
         response_s: every response time measured in the row's passes [s].
         chain_response_s: the chain's response times (from the patient's intent changes,
             open loop only: in closed loop the simulated hand moves the arm itself) [s].
+        seed: the virtual patient's seed.
     """
 
     mode: str
@@ -73,6 +75,7 @@ class RowResult:
     passes: list[dict[str, Any]] = field(default_factory=list)
     response_s: list[float] = field(default_factory=list)
     chain_response_s: list[float] = field(default_factory=list)
+    seed: int = 0
 
     def mean(self, metric: str) -> float | None:
         """Mean of ``metric`` over the completed passes (None if none was scored)."""
@@ -212,8 +215,10 @@ async def run_rows(
     rows: Sequence[tuple[str, str]],
     passes: int,
     say: Callable[[str], None],
+    seed: int = 0,
 ) -> list[RowResult]:
-    """Run one session per row on the station at ``url``, back to back."""
+    """Run one session per row on the station at ``url``, back to back (``seed``: the
+    virtual patient's, kept with each row)."""
     from myoreach.live.peer import Peer
 
     topics = ["presence", "trial.result", "session.event"]
@@ -229,7 +234,9 @@ async def run_rows(
             for mode, path in rows:
                 sid = await asyncio.to_thread(_plan, database_url, patient_id, mode, path, passes)
                 say(f"session {sid}: {mode} {path}, {passes} pass(es)")
-                results.append(await _run_one(peer, sid, patient_id, mode, path, passes))
+                row = await _run_one(peer, sid, patient_id, mode, path, passes)
+                row.seed = seed
+                results.append(row)
         finally:
             link.cancel()
     return results
@@ -331,6 +338,8 @@ class SessionReportRequest:
         out_dir: where the table (Markdown), the JSON and the trajectory plots go.
         rows: (mode, path) rows (default: the paper's table).
         passes: passes per row (each its own repetition, back to back).
+        seeds: the virtual patients (simulated persons, each with its own trained model,
+            :attr:`~myoreach.live.settings.LiveSettings.virtual_seed`), one station run each.
     """
 
     data_dir: Path
@@ -338,27 +347,46 @@ class SessionReportRequest:
     out_dir: Path
     rows: tuple[tuple[str, str], ...] = ROWS
     passes: int = 3
+    seeds: tuple[int, ...] = (0,)
 
 
 async def run_session_report(req: SessionReportRequest, say: Callable[[str], None]
                              ) -> dict[str, Any]:  # fmt: skip
-    """Start the station, run every row, write ``metrics.json``, ``table.md`` and one
-    trajectory plot per row to ``req.out_dir``; return the report.
+    """For each seed, start the station with that virtual patient and run every row; write
+    ``metrics.json``, ``table.md`` and one trajectory plot per row to ``req.out_dir``;
+    return the report.
 
     Raises:
         SessionReportError: a process did not start, a session was refused or did not end
-            completed, or ``passes`` < 1.
+            completed, ``passes`` < 1, or no seed (or one twice).
     """
+    if req.passes < 1:
+        raise SessionReportError(f"passes must be >= 1, got {req.passes}")
+    if not req.seeds or len(set(req.seeds)) != len(req.seeds) or min(req.seeds) < 0:
+        raise SessionReportError(f"seeds must be distinct numbers >= 0, got {req.seeds}")
+    req.out_dir.mkdir(parents=True, exist_ok=True)
+    results: list[RowResult] = []
+    for seed in req.seeds:
+        say(f"virtual patient of seed {seed}")
+        results += await _run_seed(req, seed, say)
+    say("ideal-intent ceiling (the simulated station alone)")
+    ceiling = await asyncio.to_thread(ideal_ceiling, req.rows)
+    report = await asyncio.to_thread(_finish, req, results, ceiling)
+    return report
+
+
+async def _run_seed(req: SessionReportRequest, seed: int, say: Callable[[str], None]
+                    ) -> list[RowResult]:  # fmt: skip
+    """The rows with the virtual patient of ``seed`` on a station of its own."""
     from myoreach.live.processes import READY_LINE
     from myoreach.live.session_runner import prepare_station, private_station
     from myoreach.live.supervisor import ChildStartError
 
-    if req.passes < 1:
-        raise SessionReportError(f"passes must be >= 1, got {req.passes}")
-    req.out_dir.mkdir(parents=True, exist_ok=True)
-    patient_id = await asyncio.to_thread(prepare_station, req.data_dir, req.database_url, say)
+    patient_id = await asyncio.to_thread(prepare_station, req.data_dir, req.database_url, say,
+                                         seed=seed)  # fmt: skip
     sup, url, token = private_station(req.data_dir, req.database_url, "session-report",
-                                      "session_report")  # fmt: skip
+                                      f"session_report_seed{seed}",
+                                      virtual_seed=seed)  # fmt: skip
     first_mode = req.rows[0][0]
     try:
         say("starting relay, robot, host, recorder, virtual patient")
@@ -371,7 +399,7 @@ async def run_session_report(req: SessionReportRequest, say: Callable[[str], Non
         ):
             await sup.start(name, args, ready_line=READY_LINE, timeout=120.0)
         results = await run_rows(url, token, req.database_url, patient_id,
-                                 req.rows, req.passes, say)  # fmt: skip
+                                 req.rows, req.passes, say, seed=seed)  # fmt: skip
     except ChildStartError as exc:
         raise SessionReportError(str(exc)) from exc
     except BaseExceptionGroup as group:
@@ -382,60 +410,93 @@ async def run_session_report(req: SessionReportRequest, say: Callable[[str], Non
         raise SessionReportError(str(first) or type(first).__name__) from first
     finally:
         await sup.stop_all(order=("sensor", "host", "robot", "recorder", "relay"))
-    say("ideal-intent ceiling (the simulated station alone)")
-    ceiling = await asyncio.to_thread(ideal_ceiling, req.rows)
-    report = await asyncio.to_thread(_finish, req, results, ceiling)
-    return report
+    return results
 
 
 def _finish(req: SessionReportRequest, results: list[RowResult],
             ceiling: dict[tuple[str, str], dict[str, float]]) -> dict[str, Any]:  # fmt: skip
-    from myoreach.metrics import compute_metrics
-    from myoreach.metrics.plots import plot_trajectory
+    """The report: per row, every seed's passes pooled (``ours``: the mean over all the
+    completed passes), each seed's own means (``by_seed``) and their range (``spread``)."""
     from myoreach.patient.profiles import SubjectProfile
-    from myoreach.tasks import get_path
 
+    metrics = (*LAMBDAS, "n_speed_peaks", "sparc")
     rows = []
-    for r in results:
-        states = pass_states(req.database_url, r.session_id)
-        changes = sensor_intent_changes(req.database_url, r.session_id)
-        durations = {q["index"]: q["metrics"].get("duration") for q in r.passes}
-        for index, s in sorted(states.items()):
-            # the pass as scored: its last `duration` seconds (before them, the robot brought
-            # the handle to the path's start)
-            d = durations.get(index)
-            if d is not None and s["t"].size:
-                keep = s["t"] >= s["t"][-1] - d - 1e-9
-                s = {k: v[keep] for k, v in s.items()}
-            r.response_s += response_times(s["t"], s["xy"], s["v"], r.path)
-            if r.mode == "open-loop":
-                r.chain_response_s += intent_response_times(changes, s["t"], s["v"])
-            if index == 0 and s["t"].size >= 3:
-                path = get_path(r.path)
-                plot_trajectory(s["t"], s["xy"], path, compute_metrics(s["t"], s["xy"], path),
-                                req.out_dir / f"{r.mode}_{r.path}.png")  # fmt: skip
-        paper: tuple[float | None, ...] = PAPER.get((r.mode, r.path), (None, None, None))
-        resp = np.asarray(r.response_s)
-        chain = np.asarray(r.chain_response_s)
+    for mode, path_name in req.rows:
+        runs = [r for r in results if (r.mode, r.path) == (mode, path_name)]
+        response: list[float] = []
+        chain: list[float] = []
+        for r in runs:
+            _measure(req, r, plot=r is runs[0])
+            response += r.response_s
+            chain += r.chain_response_s
+        pooled = RowResult(mode, path_name, runs[0].session_id,
+                           passes=[{**q, "seed": r.seed} for r in runs for q in r.passes])
+        by_seed = {str(r.seed): {m: r.mean(m) for m in LAMBDAS} for r in runs}
+        paper: tuple[float | None, ...] = PAPER.get((mode, path_name), (None, None, None))
         rows.append({
-            "mode": r.mode, "path": r.path, "session_id": r.session_id,
-            "passes": r.passes,
-            "completed": sum(q["status"] == "completed" for q in r.passes),
-            "ours": {m: r.mean(m) for m in (*LAMBDAS, "n_speed_peaks", "sparc")},
+            "mode": mode, "path": path_name, "session_id": runs[0].session_id,
+            "session_ids": [r.session_id for r in runs],
+            "passes": pooled.passes,
+            "completed": sum(q["status"] == "completed" for q in pooled.passes),
+            "ours": {m: pooled.mean(m) for m in metrics},
+            "by_seed": by_seed,
+            "spread": {m: _range([v[m] for v in by_seed.values()]) for m in LAMBDAS},
             "paper": dict(zip(LAMBDAS, paper, strict=True)),
-            "ideal": ceiling.get((r.mode, r.path)),
-            "response_s": _percentiles(resp),
-            "chain_response_s": _percentiles(chain),
+            "ideal": ceiling.get((mode, path_name)),
+            "response_s": _percentiles(np.asarray(response)),
+            "chain_response_s": _percentiles(np.asarray(chain)),
         })  # fmt: skip
+    each_seed = {
+        str(seed): beats_paper([{"ours": r["by_seed"][str(seed)], "paper": r["paper"]}
+                                for r in rows if str(seed) in r["by_seed"]])
+        for seed in req.seeds
+    }  # fmt: skip
     report = {
         "rows": rows,
         "passes_per_row": req.passes,
-        "patient_reaction_time_s": SubjectProfile.from_seed(1, 0).onset_rt,
+        "seeds": list(req.seeds),
+        "patient_reaction_time_s": SubjectProfile.from_seed(1, req.seeds[0]).onset_rt,
+        "patient_reaction_time_s_by_seed": {
+            str(seed): SubjectProfile.from_seed(1, seed).onset_rt for seed in req.seeds
+        },
         "beats_paper": beats_paper(rows),
+        "beats_paper_each_seed": each_seed,
     }
     (req.out_dir / "metrics.json").write_text(json.dumps(report, indent=1) + "\n")
     (req.out_dir / "table.md").write_text(markdown_table(report) + "\n")
     return report
+
+
+def _measure(req: SessionReportRequest, r: RowResult, plot: bool) -> None:
+    """Response times of the row's passes from its stored robot states (and, with ``plot``,
+    the trajectory plot of its first pass)."""
+    from myoreach.metrics import compute_metrics
+    from myoreach.metrics.plots import plot_trajectory
+    from myoreach.tasks import get_path
+
+    states = pass_states(req.database_url, r.session_id)
+    changes = sensor_intent_changes(req.database_url, r.session_id)
+    durations = {q["index"]: q["metrics"].get("duration") for q in r.passes}
+    for index, st in sorted(states.items()):
+        # the pass as scored: its last `duration` seconds (before them, the robot brought
+        # the handle to the path's start)
+        d = durations.get(index)
+        if d is not None and st["t"].size:
+            keep = st["t"] >= st["t"][-1] - d - 1e-9
+            st = {k: v[keep] for k, v in st.items()}
+        r.response_s += response_times(st["t"], st["xy"], st["v"], r.path)
+        if r.mode == "open-loop":
+            r.chain_response_s += intent_response_times(changes, st["t"], st["v"])
+        if plot and index == 0 and st["t"].size >= 3:
+            path = get_path(r.path)
+            plot_trajectory(st["t"], st["xy"], path, compute_metrics(st["t"], st["xy"], path),
+                            req.out_dir / f"{r.mode}_{r.path}.png")  # fmt: skip
+
+
+def _range(values: Sequence[float | None]) -> list[float] | None:
+    """[lowest, highest] of the known values (None: none known)."""
+    known = [v for v in values if v is not None]
+    return [float(min(known)), float(max(known))] if known else None
 
 
 def _percentiles(x: npt.NDArray[np.float64]) -> dict[str, Any]:
@@ -476,17 +537,30 @@ def markdown_table(report: dict[str, Any]) -> str:
         "| chain p50 / p95 [s] |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    several = len(report.get("seeds", [0])) > 1
     for r in report["rows"]:
         o, pp, i = r["ours"], r["paper"], r["ideal"] or {}
         resp, chain = r["response_s"], r["chain_response_s"]
+
+        def ours(m: str, row: dict[str, Any] = r, o: dict[str, Any] = o) -> str:
+            spread = row.get("spread", {}).get(m)
+            if not several or spread is None:
+                return _f(o[m])
+            return f"{_f(o[m])} ({_f(spread[0])}–{_f(spread[1])})"
+
         lines.append(
             f"| {r['mode']} | {r['path']} | {r['completed']}/{len(r['passes'])} "
-            f"| {_f(o['smoothness'])} | {_f(pp['smoothness'])} | {_f(i.get('smoothness'))} "
-            f"| {_f(o['range_deviation'])} | {_f(pp['range_deviation'])} "
+            f"| {ours('smoothness')} | {_f(pp['smoothness'])} | {_f(i.get('smoothness'))} "
+            f"| {ours('range_deviation')} | {_f(pp['range_deviation'])} "
             f"| {_f(i.get('range_deviation'))} "
-            f"| {_f(o['normalized_path_length'])} | {_f(pp['normalized_path_length'])} "
+            f"| {ours('normalized_path_length')} | {_f(pp['normalized_path_length'])} "
             f"| {_f(i.get('normalized_path_length'))} | {_f(o['n_speed_peaks'], 0)} "
             f"| {_f(resp['p50'], 2)} / {_f(resp['p95'], 2)} "
             f"| {_f(chain['p50'], 2)} / {_f(chain['p95'], 2)} (n {chain['n']}) |"
         )
+    if several:
+        seeds = ", ".join(str(x) for x in report["seeds"])
+        lines.append(f"\nVirtual patients (seeds) {seeds}: ours is the mean over every "
+                     "completed pass of all of them, in brackets the lowest and highest "
+                     "patient's own mean.")  # fmt: skip
     return "\n".join(lines)

@@ -76,10 +76,12 @@ def private_station(
     log_name: str,
     relay_port: int | None = None,
     token: str | None = None,
+    virtual_seed: int = 0,
 ) -> tuple[Supervisor, str, str]:
     """A supervisor for a station of one's own (a measurement, ``myoreach session``): its
-    children get the data directory, the database, a relay port (``None``: a free one) and a
-    station token (``None``: a random one); logs in ``<data_dir>/logs/<log_name>``.
+    children get the data directory, the database, a relay port (``None``: a free one), a
+    station token (``None``: a random one) and the virtual patient's seed; logs in
+    ``<data_dir>/logs/<log_name>``.
 
     Returns:
         The supervisor (nothing started yet), the relay's URL and the station token.
@@ -92,6 +94,7 @@ def private_station(
         "MYOREACH_RELAY_PORT": str(port),
         "MYOREACH_STATION_TOKEN": secret,
         "MYOREACH_STATION_ID": station_id,
+        "MYOREACH_VIRTUAL_SEED": str(virtual_seed),
     }
     return Supervisor(data_dir / "logs" / log_name, env), f"ws://127.0.0.1:{port}", secret
 
@@ -101,9 +104,11 @@ def prepare_station(
     database_url: str,
     say: Callable[[str], None],
     close_running: bool = False,
+    seed: int | None = None,
 ) -> int:
-    """Migrate the database and make sure the virtual patient has a registered model; with
-    ``close_running``, close the sessions a crash left running (a station starting up).
+    """Migrate the database and make sure the virtual patient (of ``seed``; default the
+    settings', ``MYOREACH_VIRTUAL_SEED``) has a registered model; with ``close_running``,
+    close the sessions a crash left running (a station starting up).
 
     Returns:
         The virtual patient's id.
@@ -111,7 +116,7 @@ def prepare_station(
     from myoreach.live.host_pipeline import HostConfig
     from myoreach.live.processes import grid_cache
     from myoreach.live.recorder import ABANDONED_REASON
-    from myoreach.live.virtual_model import VIRTUAL_PATIENT_CODE, ensure_virtual_model
+    from myoreach.live.virtual_model import ensure_virtual_model, virtual_patient_code
     from myoreach.live.virtual_source import load_or_build_grid
     from myoreach.services.patients import station_patient
     from myoreach.services.sessions import close_abandoned
@@ -119,6 +124,7 @@ def prepare_station(
     from myoreach.storage import make_engine, make_session_factory, upgrade_database
 
     settings = LiveSettings(data_dir=data_dir, database_url=database_url)
+    seed = settings.virtual_seed if seed is None else seed
     upgrade_database(database_url)
     engine = make_engine(database_url)
     try:
@@ -129,12 +135,13 @@ def prepare_station(
             if closed:
                 say(f"closed {len(closed)} session(s) left running: {closed} (interrupted)")
         with factory() as db:
-            patient_id = station_patient(db, VIRTUAL_PATIENT_CODE, "the virtual patient").id
+            patient_id = station_patient(db, virtual_patient_code(seed),
+                                         "the virtual patient").id  # fmt: skip
         say("virtual patient: activation grid")
         grid = load_or_build_grid(grid_cache(settings))
         say("virtual patient: registered model (trained once if missing)")
         config = HostConfig(preprocess=PreprocessConfig(notch_hz=settings.mains_hz))
-        ensure_virtual_model(engine, data_dir / "models", patient_id, grid, config)
+        ensure_virtual_model(engine, data_dir / "models", patient_id, grid, config, seed=seed)
     finally:
         engine.dispose()
     return patient_id

@@ -33,6 +33,10 @@ class LiveSettings(Settings):
             closes the sessions of its station that a crash left running.
         realtime_nice: nice value the time-critical processes (relay, robot, host, sensor)
             ask for at start-up (:mod:`myoreach.live.priority`; 0 = the normal priority).
+        virtual_seed: which simulated person the virtual patient is (its profile, its
+            noise, its behaviour): 0 is the station's ``VIRTUAL-1``; another seed is another
+            person with a code and a trained model of its own (``VIRTUAL-1-S<seed>``), for
+            measurements over several virtual patients.
     """
 
     relay_host: str = "127.0.0.1"
@@ -50,6 +54,7 @@ class LiveSettings(Settings):
     lsl_config: str = ""
     station_id: str = Field(default="main", min_length=1, max_length=64)
     realtime_nice: int = Field(default=-10, ge=-20, le=0)
+    virtual_seed: int = Field(default=0, ge=0, le=9999)
 
     @property
     def relay_url(self) -> str:

@@ -20,6 +20,11 @@ VIRTUAL_LEVEL: Final[float] = 10.0
 VIRTUAL_PATIENT_CODE: Final[str] = "VIRTUAL-1"
 
 
+def virtual_patient_code(seed: int) -> str:
+    """Patient code of the virtual patient of ``seed`` (0: :data:`VIRTUAL_PATIENT_CODE`)."""
+    return VIRTUAL_PATIENT_CODE if seed == 0 else f"{VIRTUAL_PATIENT_CODE}-S{seed}"
+
+
 def preprocessing_of(config: HostConfig) -> dict[str, object]:
     """The preprocessing record a model must have been trained with to serve ``config``."""
     from myoreach_models.datasets.window_set import preprocessing_dict
