@@ -176,6 +176,8 @@ def test_a_sessions_assistance_is_stored_and_each_pass_keeps_its_own(db) -> None
     svc.begin_pass(db, s.id, 0, "circle", 0.0)
     svc.begin_pass(db, s.id, 1, "circle", 9.0, assistance=PassAssistance(0.35, 1.1),
                    note="error 0.0 mm <= 5 mm")  # fmt: skip
+    with pytest.raises(SessionRuleError, match="guidance must be in"):
+        svc.begin_pass(db, s.id, 2, "circle", 19.0, assistance=PassAssistance(1.5, 1.0))
     rows = db.scalars(select(Trial).where(Trial.session_id == s.id).order_by(Trial.index)).all()
     assert [(t.guidance, t.speed, t.assistance_note) for t in rows] == [
         (0.0, 1.0, ""), (0.35, 1.1, "error 0.0 mm <= 5 mm")]  # fmt: skip

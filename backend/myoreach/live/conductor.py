@@ -153,8 +153,6 @@ class SessionConductor:
         """The settings of the current (or last) pass."""
         self.assistance_note = ""
         """Why :attr:`assistance` changed from the previous pass (empty: it did not)."""
-        self.assistance_history: list[tuple[int, PassAssistance, str]] = []
-        """(pass index, its settings, why they changed) of every pass started."""
 
     # ------------------------------------------------------------ read-outs
 
@@ -340,7 +338,6 @@ class SessionConductor:
         self._wait_until = self._clock() + START_WAIT_S
         t = self.session_time(self._clock())
         level, note = self.assistance, self.assistance_note
-        self.assistance_history.append((index, level, note))
         await self._store.begin_pass(self.session_id, index, self.plan.path, t, level, note)
         self._publish(p.TrialStart(session_id=self.session_id, index=index, path=self.plan.path,
                                    start_x=float(start[0]), start_y=float(start[1]),

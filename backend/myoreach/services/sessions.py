@@ -41,7 +41,12 @@ from myoreach.storage import (
     TrialMetrics,
 )
 from myoreach.tasks import PATH_NAMES, TaskPath, get_path
-from myoreach.tasks.assistance import AssistanceSettings, PassAssistance, assistance_from
+from myoreach.tasks.assistance import (
+    AssistanceSettings,
+    PassAssistance,
+    assistance_from,
+    check_pass_assistance,
+)
 
 #: Statuses a session ends with.
 ENDED_STATUSES: Final[tuple[str, ...]] = (
@@ -336,7 +341,7 @@ def begin_pass(
 
     Raises:
         SessionRuleError: ``not_found``; ``conflict`` when the session is not running or the
-            pass exists; ``invalid`` path or index.
+            pass exists; ``invalid`` path, index, guidance or speed.
     """
     s = session_or_error(db, session_id)
     if s.status != "running":
@@ -347,6 +352,10 @@ def begin_pass(
     if existing is not None:
         raise SessionRuleError("conflict", f"pass {index} of session {session_id} exists")
     level = assistance or PassAssistance()
+    try:
+        check_pass_assistance(level.guidance, level.speed)
+    except ValueError as exc:
+        raise SessionRuleError("invalid", f"pass {index}: {exc}") from None
     trial = Trial(session_id=s.id, index=index, path=path, started_at=_now(), status="running",
                   t_start=float(t_start), guidance=float(level.guidance),
                   speed=float(level.speed), assistance_note=note[:255])  # fmt: skip
