@@ -145,3 +145,18 @@ def test_the_patient_page_lists_sessions_with_duration_status_plan_and_notes() -
         "| 2026-03-02 09:30", "7", "Circle", "closed-loop", "completed", "3 min 07 s", "3 of 3",
         "plan 2", "Tired / sore ok |",
     ]  # fmt: skip
+
+
+def test_the_assistance_line_gives_each_pass_and_why_it_changed():
+    from myoreach_dashboard.session_panel import assistance_lines
+
+    assert assistance_lines(False, {}) == ""
+    text = assistance_lines(True, {
+        0: (1.0, 1.0, ""),
+        1: (0.835, 1.1, "error 4.5 mm <= 5 mm: guidance 1.00 -> 0.83, speed 1.00 -> 1.10"),
+    })  # fmt: skip
+    assert text.splitlines() == [
+        "**Assistance** (adapts to the patient):  ",
+        "pass 1: guidance 100 %, speed ×1.00  ",
+        "pass 2: guidance 84 %, speed ×1.10 (error 4.5 mm <= 5 mm)",
+    ]
