@@ -27,6 +27,7 @@ from myoreach.channels import CHANNEL_NAMES, EMG_FS
 from myoreach.metrics.guide import PATH_TITLES
 from myoreach.services.plans import Prescription
 from myoreach.tasks import DIRECTION_NAMES, PATH_NAMES
+from myoreach.tasks.assistance import assistance_from, describe
 from myoreach_dashboard.assistance_inputs import AssistanceInputs
 from myoreach_dashboard.formatting import metrics_comparison, probabilities_bar
 from myoreach_dashboard.plan_panel import week_text
@@ -94,7 +95,10 @@ def plan_line(rx: Prescription | None) -> str:
     mode = next(k for k, v in MODE_LABELS.items() if v == rx.mode)
     passes = f"{rx.passes} pass" + ("" if rx.passes == 1 else "es")
     path = PATH_TITLES.get(rx.path, rx.path)
-    return f"Today's plan: **{path}**, {mode}, {passes} ({week_text(rx)})"
+    line = f"Today's plan: **{path}**, {mode}, {passes} ({week_text(rx)})"
+    if rx.assistance is not None:
+        line += f"; assistance: {describe(assistance_from(rx.assistance))}"
+    return line
 
 
 def assistance_lines(adaptive: bool, passes: dict[int, tuple[float, float, str]]) -> str:

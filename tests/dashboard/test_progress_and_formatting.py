@@ -160,3 +160,21 @@ def test_the_assistance_line_gives_each_pass_and_why_it_changed():
         "pass 1: guidance 100 %, speed ×1.00  ",
         "pass 2: guidance 84 %, speed ×1.10 (error 4.5 mm <= 5 mm)",
     ]
+
+
+def test_todays_plan_line_names_the_plans_assistance():
+    from datetime import date
+
+    from myoreach.services.plans import Prescription
+    from myoreach_dashboard.session_panel import plan_line
+
+    rx = Prescription(plan_id=1, day=date(2026, 12, 23), mode="closed-loop", path="circle",
+                      passes=3, week_index=0, sessions_done_this_week=0,
+                      sessions_planned_this_week=3, sessions_done_today=0)  # fmt: skip
+    assert plan_line(rx) == ("Today's plan: **Circle**, patient moves with the robot (closed "
+                             "loop), 3 passes (session 1 of 3 this week)")  # fmt: skip
+    adaptive = Prescription(**{**rx.__dict__, "assistance": {"adaptive": True, "guidance": 0.6}})
+    assert plan_line(adaptive).endswith(
+        "; assistance: adapts to the patient, from 60 % path guidance, speed ×1.00 "
+        "(guidance 0-100 %, speed ×0.50-1.50, target 5 mm)"
+    )
