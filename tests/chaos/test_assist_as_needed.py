@@ -8,7 +8,7 @@ import pytest
 
 from myoreach.tasks.assistance import AssistanceSettings, PassAssistance, next_assistance
 
-from .conftest import UpStation
+from .conftest import UpStation, until
 
 pytestmark = pytest.mark.slow
 
@@ -53,3 +53,37 @@ def test_assistance_falls_as_the_virtual_patient_keeps_to_the_path(
                    if m.session_id == sid and m.trial == k}  # fmt: skip
         assert len(applied) == 1, (k, applied)
         assert next(iter(applied)) == pytest.approx((g, s), abs=1e-9), (k, applied)
+
+
+def test_a_stop_in_pass_2_of_an_adaptive_session_leaves_the_robot_at_the_papers_settings(
+    fresh_login: UpStation,
+) -> None:
+    """Stopped in its second pass: the first is stored completed, the second stopped with the
+    settings it ran with; the robot is back at no guidance and speed 1, and the next
+    (fixed) session runs with the paper's settings."""
+    st = fresh_login
+    aan = {"adaptive": True, "guidance": 0.8, "speed": 1.0, **LIMITS}
+    body = {"patient_id": st.patient_id, "mode": "open-loop", "path": "circle", "passes": 3,
+            "assistance": aan}  # fmt: skip
+    r = st.api.post("/api/v1/sessions", json=body)
+    assert r.status_code == 201, r.text
+    sid = int(r.json()["id"])
+    assert st.api.post(f"/api/v1/sessions/{sid}/start").status_code == 200
+    until(lambda: (s := st.watcher.session.get(sid)) is not None and s.trial == 1
+          and s.trial_status == "running" and s.progress > 0.1, 180,
+          "pass 2 of the adaptive session does not run")  # fmt: skip
+    assert st.api.post(f"/api/v1/sessions/{sid}/stop").status_code == 200
+    row = st.wait_ended(sid)
+    assert row["status"] == "stopped", row
+    first, second = st.trials(sid)
+    assert (first["status"], second["status"]) == ("completed", "stopped")
+    assert first["guidance"] == 0.8 and second["assistance_note"].startswith("error ")
+    after = until(lambda: (m := st.watcher.latest()) is not None and m.trial == -1
+                  and m.session_id in (-1, sid) and m, 10, "the robot did not end the pass")
+    assert (after.guidance, after.speed) == (0.0, 1.0)
+    sid2 = st.start(passes=1, mode="open-loop")
+    st.wait_running(sid2, progress=0.05)
+    running = st.watcher.latest()
+    assert running is not None and (running.guidance, running.speed) == (0.0, 1.0)
+    assert st.api.post(f"/api/v1/sessions/{sid2}/stop").status_code == 200
+    assert st.wait_ended(sid2)["status"] == "stopped"
