@@ -114,7 +114,8 @@ class AssistanceInputs:
             "guidance_max": round(g_hi, 6) if adaptive else 1.0,
             "speed_min": round(s_lo, 6) if adaptive else SPEED_RANGE[0],
             "speed_max": round(s_hi, 6) if adaptive else SPEED_RANGE[1],
-            "target_error_mm": float(self.target.value),
+            "target_error_mm": (float(self.target.value) if adaptive
+                                else PAPER_ASSISTANCE.target_error_mm),
         })  # fmt: skip
 
     def value(self) -> dict[str, Any] | None:
