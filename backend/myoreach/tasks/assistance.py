@@ -4,8 +4,9 @@ Two settings of a pass, both applied by the robot's controller (``myoreach_sim.c
 
 - **Path guidance** ``g`` in [0, 1]: a virtual spring pulls the handle toward the nearest
   point of the path, with stiffness ``g ·`` :data:`GUIDANCE_STIFFNESS` (400 N/m at g = 1:
-  4 N at 1 cm off the path), its force capped at :data:`GUIDANCE_FORCE_MAX` (4 N). It acts
-  across the path, never along it: the patient's intent still moves the handle on.
+  4 N at 1 cm off the path), its force capped at :data:`GUIDANCE_FORCE_MAX` (4 N). The
+  point is the projection of the handle on the path (the robot's tracker of the pass), so
+  the spring corrects straying; the patient's intent still moves the handle on.
 - **Speed** ``s`` in [0.5, 1.5] (:data:`SPEED_RANGE`): the intent's virtual force (the
   paper's 4 N open loop, 6.5 N closed loop) is multiplied by ``s``, and with it the handle's
   speed (0.075 m/s open loop at s = 1). Faster is harder to keep on the path.
