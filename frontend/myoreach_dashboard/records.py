@@ -26,6 +26,7 @@ from myoreach.services.audit import record_audit
 from myoreach.services.care_teams import may_see, visible_patients
 from myoreach.services.consents import ConsentFields
 from myoreach.services.errors import RuleError
+from myoreach.services.export.access import authorize_export
 from myoreach.services.export.csv_export import iter_session_csv
 from myoreach.services.export.edf_export import ExportError, edf_temp_file, write_session_edf
 from myoreach.services.export.json_export import iter_session_json
@@ -657,11 +658,13 @@ class PatientRecords:
         """The session in one of the API's export formats, with the API's writers: CSV or
         JSON of the trajectory, intents, events and metrics, or EDF+ of the raw EMG.
 
-        Logged like the API's export: an ``export`` audit entry (target ``session/{id}``,
-        the format) is written for every attempt on an existing session, before the file.
+        The API's rule (:func:`~myoreach.services.export.authorize_export`): the patient's
+        data-export consent must be in force, and every attempt on an existing session is
+        audited (``export`` before the file, or ``export_refused``).
 
         Raises:
-            RecordError: unknown format or session, or (EDF) no EMG recorded for it.
+            RecordError: unknown format or session, no data-export consent in force, or
+                (EDF) no EMG recorded for it.
         """
         if fmt not in EXPORT_FORMATS:
             raise RecordError(f"format must be one of {', '.join(EXPORT_FORMATS)}")
@@ -672,7 +675,10 @@ class PatientRecords:
                 and not may_see(db, viewer.user_id, viewer.role, session.patient_id)
             ):
                 raise RecordError(f"no session with id {session_id}")
-            record_audit(db, actor[:64], "export", f"session/{session_id}", {"format": fmt})
+            try:
+                authorize_export(db, session, actor=actor, fmt=fmt)
+            except RuleError as e:
+                raise RecordError(str(e)) from e
             if fmt == "csv":
                 return "".join(iter_session_csv(db, session_id)).encode()
             if fmt == "json":

@@ -24,14 +24,20 @@ from myoreach.storage import (
 )
 
 
-def add_patient(db: sessionmaker[Session], code: str, team: tuple[str, ...] = ("clin",)) -> int:
-    """A patient with a treatment consent, on the care team of the accounts named ``team``
-    (the test server's clinician by default)."""
+def add_patient(
+    db: sessionmaker[Session],
+    code: str,
+    team: tuple[str, ...] = ("clin",),
+    scopes: tuple[str, ...] = ("treatment", "data_export"),
+) -> int:
+    """A patient with a consent to ``scopes`` (treatment and the export of their data by
+    default), on the care team of the accounts named ``team`` (the test server's clinician
+    by default)."""
     with db() as s:
         p = Patient(code=code, age=40, sex="female")
         s.add(p)
         s.commit()
-        record_consent(s, p.id, ConsentFields(date(2026, 1, 5), ("treatment",)), actor="test")
+        record_consent(s, p.id, ConsentFields(date(2026, 1, 5), scopes), actor="test")
         for name in team:
             user = s.scalar(select(User).where(User.username == name))
             assert user is not None, name

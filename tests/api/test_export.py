@@ -173,6 +173,30 @@ def _peak(factory, make) -> tuple[int, int]:
     return peak, total
 
 
+def test_an_export_needs_the_patients_data_export_consent(
+    clin: httpx.Client, admin: httpx.Client, live: LiveServer
+) -> None:
+    """A treatment consent lets the station record the sessions, not hand them out: every
+    format is refused (409, the reason), nothing is sent, the attempt is audited; once the
+    patient's data-export consent is recorded, the same export goes out."""
+    pid = add_patient(live.db, "EXP-NOCONSENT", scopes=("treatment",))
+    sid = add_session(live.db, pid, trial_metrics=[metrics_row(0.5, 0.9, 1.1, -2.0, None)])
+    for fmt in ("csv", "json", "edf"):
+        r = clin.get(f"/api/v1/sessions/{sid}/export", params={"format": fmt})
+        assert r.status_code == 409, (fmt, r.text[:200])
+        assert "no data export consent" in r.json()["error"]["message"]
+        assert "content-disposition" not in r.headers
+    items = admin.get("/api/v1/audit", params={"limit": 200}).json()["items"]
+    refused = [e for e in items if e["target"] == f"session/{sid}"]
+    assert sorted(e["detail"]["format"] for e in refused) == ["csv", "edf", "json"]
+    assert {e["action"] for e in refused} == {"export_refused"}
+    r = clin.post(f"/api/v1/patients/{pid}/consents",
+                  json={"given_on": "2026-02-01", "scopes": ["data_export"]})  # fmt: skip
+    assert r.status_code == 201, r.text
+    r = clin.get(f"/api/v1/sessions/{sid}/export", params={"format": "csv"})
+    assert r.status_code == 200 and r.text.startswith("record,")
+
+
 def test_exports_stream_in_bounded_memory(tmp_path: Path) -> None:
     """Peak memory depends on the page size, not on the session length."""
     url = f"sqlite:///{tmp_path / 'big.db'}"

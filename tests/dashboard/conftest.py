@@ -28,7 +28,7 @@ CHROMIUM_ARGS = [
 ]
 CLINICIAN = ("dr_ada", "correct horse battery")
 #: The treatment consent the tests' patients gave (a session needs one).
-CONSENT = ConsentFields(date(2026, 1, 5))
+CONSENT = ConsentFields(date(2026, 1, 5), ("treatment", "data_export"))
 CLINICIAN_ID = 1
 """The account id of :data:`CLINICIAN` (the first account): pass it as a patient's creator
 to put the patient on the clinician's care team."""

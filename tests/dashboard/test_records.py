@@ -155,6 +155,22 @@ def test_samples_are_stored_and_exported_in_the_api_formats(session_factory) -> 
         r.export_session(sid + 1, "csv", "dr_ada")
 
 
+def test_an_export_needs_the_patients_data_export_consent(session_factory) -> None:
+    from myoreach.services.consents import ConsentFields
+
+    r = PatientRecords(session_factory)
+    pid = r.create_patient(PatientInput(code="P-NOEXP"), consent=ConsentFields(date(2026, 1, 5)),
+                           actor="dr_ada").id  # fmt: skip
+    sid = r.start_session(pid, None, "open-loop", "circle", actor="dr_ada")
+    r.finish_session(sid, "stopped", actor="dr_ada")
+    for fmt in ("csv", "json", "edf"):
+        with pytest.raises(RecordError, match="no data export consent"):
+            r.export_session(sid, fmt, "dr_ada")  # type: ignore[arg-type]
+    with session_factory() as db:
+        actions = [e.action for e in db.query(AuditEntry).filter_by(target=f"session/{sid}")]
+    assert actions.count("export_refused") == 3 and "export" not in actions
+
+
 def test_actions_are_audited_like_the_api(session_factory) -> None:
     r = PatientRecords(session_factory)
     pid, sid = _session_with_samples(r)

@@ -111,5 +111,13 @@ def test_the_stations_virtual_patient_has_its_consent_recorded_once(db) -> None:
     again = station_patient(db, "VIRTUAL-1", "the virtual patient")
     assert again.id == vp.id
     (c,) = svc.consents_of(db, vp.id)
-    assert c.recorded_by == "station" and "simulated" in c.note and c.scopes == ["treatment"]
+    assert c.recorded_by == "station" and "simulated" in c.note
+    assert c.scopes == ["treatment", "data_export", "research"]  # its exports follow the rule
     assert session_for(db, vp.id).patient_id == vp.id
+    # a station of an earlier version recorded the treatment scope only: the rest is added
+    old = station_patient(db, "VIRTUAL-1-S4", "the virtual patient")
+    for c in svc.consents_of(db, old.id):
+        svc.withdraw_consent(db, old.id, c.id, actor="test")
+    svc.record_consent(db, old.id, svc.ConsentFields(TODAY, ("treatment",)), actor="station")
+    station_patient(db, "VIRTUAL-1-S4", "the virtual patient")
+    assert svc.in_force(db, old.id, "data_export") is not None

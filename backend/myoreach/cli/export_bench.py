@@ -35,6 +35,8 @@ def _seed(url: str, seconds: float, progress: Progress) -> tuple[int, int, int]:
 
     from myoreach.channels import N_CHANNELS
     from myoreach.storage import (
+        CONSENT_SCOPES,
+        Consent,
         EmgChunk,
         IntentRow,
         Patient,
@@ -59,6 +61,9 @@ def _seed(url: str, seconds: float, progress: Progress) -> tuple[int, int, int]:
         p = Patient(code="BENCH")
         db.add(p)
         db.flush()
+        # a synthetic patient: consent to every scope, so that the API exports it too
+        db.add(Consent(patient_id=p.id, given_on=start.date(), scopes=list(CONSENT_SCOPES),
+                       recorded_by="bench", note="synthetic benchmark data"))  # fmt: skip
         s = TrainingSession(
             patient_id=p.id,
             mode="closed-loop",
@@ -220,9 +225,8 @@ def _serve(url: str, data_dir: Path) -> Iterator[tuple[str, str]]:
         time.sleep(0.02)
     engine = make_engine(url)
     with make_session_factory(engine)() as db:
-        user = User(
-            username="bench", password_hash=Passwords(1, 1024, 1).hash("x"), role="clinician"
-        )
+        # an admin sees every patient (a clinician only its care teams'; BENCH is on none)
+        user = User(username="bench", password_hash=Passwords(1, 1024, 1).hash("x"), role="admin")
         db.add(user)
         db.commit()
         user_id = user.id

@@ -36,6 +36,8 @@ from myoreach.storage.people import CONSENT_SCOPES, Consent, Patient
 MAX_NOTE: Final[int] = 1000
 #: The scope a session needs.
 TREATMENT: Final[str] = "treatment"
+#: The scope an export of the patient's session data (CSV, JSON, EDF+) needs.
+DATA_EXPORT: Final[str] = "data_export"
 
 
 class ConsentRuleError(RuleError):

@@ -30,7 +30,7 @@ from myoreach.services import consents
 from myoreach.services.audit import record_audit
 from myoreach.services.care_teams import assign
 from myoreach.services.errors import RuleError
-from myoreach.storage.people import SEXES, SIDES, ClinicalScore, Patient
+from myoreach.storage.people import CONSENT_SCOPES, SEXES, SIDES, ClinicalScore, Patient
 from myoreach.storage.sessions import TrainingSession
 
 #: A patient code: 1 to 64 letters, digits, ``-`` or ``_`` (pseudonymous, never a name).
@@ -344,8 +344,8 @@ def restore_patient(db: Session, patient_id: int, *, actor: str) -> Patient:
 def station_patient(db: Session, code: str, notes: str) -> Patient:
     """The station's own patient of ``code`` (the virtual patient), registered the first time
     (audited as ``station``, on no care team: admins see it). It is a simulation, not a
-    person: the station records its treatment consent itself (once), so that its sessions
-    follow the same rule as a real patient's.
+    person: the station records its consent to every scope itself (once), so that its
+    sessions and their exports follow the same rules as a real patient's.
 
     Raises:
         PatientRuleError: ``invalid`` code.
@@ -360,9 +360,9 @@ def station_patient(db: Session, code: str, notes: str) -> Patient:
                 raise
             # Another process registered it between the look-up and the insert.
             found = db.scalars(select(Patient).filter_by(code=code)).one()
-    if consents.in_force(db, found.id, consents.TREATMENT) is None:
+    if any(consents.in_force(db, found.id, scope) is None for scope in CONSENT_SCOPES):
         consents.record_consent(
-            db, found.id, consents.ConsentFields(date(2000, 1, 1), (consents.TREATMENT,),
+            db, found.id, consents.ConsentFields(date(2000, 1, 1), tuple(CONSENT_SCOPES),
             "the station's simulated patient, not a person"), actor="station",
         )  # fmt: skip
     return found

@@ -45,6 +45,7 @@ from myoreach.services import sessions as services
 from myoreach.services.audit import record_audit
 from myoreach.services.export import (
     ExportError,
+    authorize_export,
     edf_temp_file,
     iter_session_csv,
     iter_session_json,
@@ -276,9 +277,11 @@ def export_session(
 ) -> StreamingResponse | FileResponse:
     """Export a session: CSV or JSON of robot trajectory, forces, intents, events and trial
     metrics, or EDF+ of the raw EMG (muscle labels; intents and trials as annotations).
-    Streamed from the database in bounded memory; every export is written to the audit log."""
+    Streamed from the database in bounded memory. The patient's data-export consent must be
+    in force (409 otherwise); every attempt, allowed or refused, is written to the audit
+    log."""
     s = session_or_404(db, session_id, who)
-    record_audit(db, who.username, "export", f"session/{s.id}", {"format": format})
+    authorize_export(db, s, actor=who.username, fmt=format)
     filename = f"session-{s.id}.{format}"
     headers = {"Content-Disposition": f'attachment; filename="{filename}"'}
     factory = get_session_factory(request)

@@ -1,5 +1,7 @@
-"""Session exports (CSV, JSON, EDF+) streamed from the database in bounded memory."""
+"""Session exports (CSV, JSON, EDF+) streamed from the database in bounded memory, each
+allowed (or refused) and audited by :func:`~myoreach.services.export.access.authorize_export`."""
 
+from myoreach.services.export.access import authorize_export
 from myoreach.services.export.csv_export import csv_header, iter_session_csv
 from myoreach.services.export.edf_export import (
     ExportError,
@@ -12,6 +14,7 @@ from myoreach.services.export.json_export import iter_session_json
 
 __all__ = [
     "ExportError",
+    "authorize_export",
     "csv_header",
     "edf_label",
     "edf_temp_file",
