@@ -20,8 +20,8 @@ S_LO, S_HI = SPEED_RANGE
 class AssistanceIn(InModel):
     """Path guidance (0: none, 1: a 400 N/m spring toward the path, at most 4 N) and speed
     factor (1: the paper's 4 N / 6.5 N) of the first pass; ``adaptive``: assist-as-needed
-    changes them after every pass from the pass's error, within the limits (the rule is
-    documented in the API guide). The default is the paper's: no guidance, speed 1, fixed."""
+    changes them after every pass from the pass's error, within the limits (the rule:
+    docs/tasks_metrics.md). The default is the paper's: no guidance, speed 1, fixed."""
 
     adaptive: bool = False
     guidance: float = Field(default=0.0, ge=G_LO, le=G_HI, allow_inf_nan=False, examples=[0.5])
