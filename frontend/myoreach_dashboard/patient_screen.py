@@ -73,6 +73,7 @@ class PatientScreen:
         self.alarm: str | None = None
         self._alarms: dict[int, viser.NotificationHandle] = {}
         self._alarm_lock = threading.Lock()
+        """Guards the per-tab handles (alarms and steering) and their state."""
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
 
@@ -110,15 +111,16 @@ class PatientScreen:
 
     def _add_steering(self, client: viser.ClientHandle) -> None:
         gui = client.gui
-        on = self.steering
-        help_line = gui.add_markdown(STEER_HELP, visible=on)
-        buttons = gui.add_button_group("Steer", options=STEER_OPTIONS, visible=on)
+        help_line = gui.add_markdown(STEER_HELP, visible=False)
+        buttons = gui.add_button_group("Steer", options=STEER_OPTIONS, visible=False)
         install_browser_script(gui)
         buttons.on_click(lambda e: self._steer_click(str(e.target.value)))
-        with self._alarm_lock:
+        with self._alarm_lock:  # registered and shown as the state is now, in one step
             self._steer[client.client_id] = (client, help_line, buttons)
-        if on:
-            gui.main_panel.expand()
+            on = self.steering
+            if on:
+                help_line.visible = buttons.visible = True
+                gui.main_panel.expand()
 
     def _steer_click(self, label: str) -> None:
         if not self.steering or self._on_steer is None or label not in STEER_OPTIONS:
@@ -133,14 +135,13 @@ class PatientScreen:
             if on == self.steering:
                 return
             self.steering = on
-            tabs = list(self._steer.values())
-        for client, help_line, buttons in tabs:
-            help_line.visible = on
-            buttons.visible = on
-            if on:
-                client.gui.main_panel.expand()
-            else:
-                client.gui.main_panel.minimize()
+            for client, help_line, buttons in self._steer.values():
+                help_line.visible = on
+                buttons.visible = on
+                if on:
+                    client.gui.main_panel.expand()
+                else:
+                    client.gui.main_panel.minimize()
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         with self._alarm_lock:
