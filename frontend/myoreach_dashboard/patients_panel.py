@@ -82,6 +82,11 @@ class PatientsPanel:
                 "Treatment consent given on", "",
                 hint="YYYY-MM-DD, as on the signed form (empty: none yet; sessions need one)",
             )  # fmt: skip
+            self.consent_export = gui.add_checkbox(
+                "Consent covers exporting their data", initial_value=False,
+                hint="Tick when the signed form also agrees to the export of the patient's "
+                "session data (CSV, JSON, EDF+); without it exports are refused",
+            )  # fmt: skip
             self.create_button = gui.add_button("Create patient")
         self.message = gui.add_markdown("")
         self.detail = gui.add_markdown("_Open a patient to see demographics and sessions._")
@@ -254,8 +259,9 @@ class PatientsPanel:
                 diagnosis=self.diagnosis.value,
             )
             given = parse_day(self.consent_on.value, "the consent's day")
+            scopes = ("treatment", "data_export") if self.consent_export.value else ("treatment",)
             consent = None if given is None else ConsentFields(
-                given, ("treatment",), "recorded at registration"
+                given, scopes, "recorded at registration"
             )  # fmt: skip
             created = self.records.create_patient(new, self.actor, self.viewer.user_id, consent)
         except RecordError as e:
@@ -266,6 +272,7 @@ class PatientsPanel:
                       self.consent_on):  # fmt: skip
             field.value = ""  # type: ignore[misc]  # viser's setter follows another def
         # the next patient starts from the defaults, not from this one's sex and side
+        self.consent_export.value = False  # type: ignore[misc]  # viser's setter
         self.sex.value = "unknown"  # type: ignore[misc]  # viser's setter follows another def
         self.side.value = "none"  # type: ignore[misc]  # viser's setter follows another def
         self.search.value = ""  # type: ignore[misc]  # viser's setter follows another def

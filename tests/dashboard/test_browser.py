@@ -81,6 +81,14 @@ def fill_synced(
         time.sleep(0.02)
 
 
+def _until(cond: Callable[[], object], what: str, timeout_s: float = 60.0) -> None:
+    """Wait until ``cond()`` holds (a value the page sent has reached the server)."""
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.02)
+
+
 def newest_tab(app: DashboardApp):  # type: ignore[no-untyped-def]
     """The state of the most recently opened logged-in tab."""
     tabs = [c for c in app.contexts() if c.own_password]
@@ -208,6 +216,8 @@ def test_login_session_metrics_patient_screen_and_emergency_stop(
     field(page, "Age [years]").fill("57")
     field(page, "Diagnosis").fill("stroke")
     field(page, "Treatment consent given on").fill("2026-12-01")  # sessions need a consent
+    field(page, "Consent covers exporting their data").check()  # the export below needs it
+    _until(lambda: newest_tab(app).patients.consent_export.value, "the tick did not arrive")
     choose(page, "Sex", "female")
     page.get_by_role("button", name="Create patient").click()
     page.get_by_text("Created patient").wait_for()
