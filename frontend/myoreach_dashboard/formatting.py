@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 from myoreach.metrics.guide import GUIDES, PATH_TITLES
 from myoreach.tasks import DIRECTION_NAMES
+from myoreach.tasks.assistance import stored_pass
 from myoreach_dashboard.records import METRIC_NAMES, PatientDetail, PatientSummary, TrialRow
 
 #: Each shown metric's plain-language name with its paper symbol (:mod:`myoreach.metrics.guide`).
@@ -61,9 +62,8 @@ def _duration(seconds: float | None) -> str:
 def pass_assistance(guidance: float | None, speed: float | None) -> str:
     """A pass's path guidance and speed as table cells: ``40 % | ×1.10`` (passes stored
     before they were kept ran with the published 0 % and ×1.00)."""
-    g = 0.0 if guidance is None else guidance
-    v = 1.0 if speed is None else speed
-    return f"{100 * g:.0f} % | ×{v:.2f}"
+    lv = stored_pass(guidance, speed)
+    return f"{100 * lv.guidance:.0f} % | ×{lv.speed:.2f}"
 
 
 def patient_page(d: PatientDetail) -> str:

@@ -37,7 +37,12 @@ from myoreach.protocol._base import (
     RowId,
     Text,
 )
-from myoreach.tasks.assistance import GUIDANCE_RANGE, SPEED_RANGE, TARGET_ERROR_RANGE_MM
+from myoreach.tasks.assistance import (
+    GUIDANCE_RANGE,
+    PAPER_ASSISTANCE,
+    SPEED_RANGE,
+    TARGET_ERROR_RANGE_MM,
+)
 
 TOPIC = "session.event"
 
@@ -96,16 +101,16 @@ class Assistance(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     the session's row holds it): the first pass's path guidance and speed factor and, when
     ``adaptive``, the limits of the assist-as-needed rule."""
 
-    adaptive: bool = False
-    guidance: Guidance = 0.0
-    speed: SpeedFactor = 1.0
-    guidance_min: Guidance = 0.0
-    guidance_max: Guidance = 1.0
-    speed_min: SpeedFactor = 0.5
-    speed_max: SpeedFactor = 1.5
+    adaptive: bool = PAPER_ASSISTANCE.adaptive
+    guidance: Guidance = PAPER_ASSISTANCE.guidance
+    speed: SpeedFactor = PAPER_ASSISTANCE.speed
+    guidance_min: Guidance = PAPER_ASSISTANCE.guidance_min
+    guidance_max: Guidance = PAPER_ASSISTANCE.guidance_max
+    speed_min: SpeedFactor = PAPER_ASSISTANCE.speed_min
+    speed_max: SpeedFactor = PAPER_ASSISTANCE.speed_max
     target_error_mm: Annotated[
         float, msgspec.Meta(ge=TARGET_ERROR_RANGE_MM[0], le=TARGET_ERROR_RANGE_MM[1])
-    ] = 5.0
+    ] = PAPER_ASSISTANCE.target_error_mm
 
 
 class StartSession(_Plan, tag="start_session"):

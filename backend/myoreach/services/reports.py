@@ -73,7 +73,7 @@ from myoreach.services.progress import (
 from myoreach.services.sessions import session_assistance
 from myoreach.storage import ClinicalScore, Patient, RobotSample, TrainingSession, Trial
 from myoreach.tasks import PATH_NAMES, get_path
-from myoreach.tasks.assistance import PAPER_ASSISTANCE, describe
+from myoreach.tasks.assistance import PAPER_ASSISTANCE, describe, stored_pass
 
 #: Metrics of the per-pass table, in order.
 PASS_METRICS: Final[tuple[str, ...]] = (*PAPER_METRICS, "sparc", "n_speed_peaks", "movement_time")
@@ -336,13 +336,13 @@ def _assistance_story(s: TrainingSession, trials: Sequence[Trial]) -> list[Flowa
     """The session's path guidance and speed; pass by pass, with why each changed, unless
     every pass ran the published session's (no guidance, speed 1)."""
     settings = session_assistance(s)
-    levels = [(t.guidance or 0.0, 1.0 if t.speed is None else t.speed) for t in trials]
+    levels = [stored_pass(t.guidance, t.speed) for t in trials]
     story: list[Flowable] = [_p(f"Assistance: {_esc(describe(settings))}.")]
-    if settings == PAPER_ASSISTANCE and all(lv == (0.0, 1.0) for lv in levels):
+    if settings == PAPER_ASSISTANCE and all(lv == PAPER_ASSISTANCE.first for lv in levels):
         return story
     rows: list[list[Any]] = [["Pass", "Path guidance", "Speed", "Why it changed"]]
-    for t, (guidance, speed) in zip(trials, levels, strict=True):
-        rows.append([str(t.index + 1), f"{100 * guidance:.0f} %", f"×{speed:.2f}",
+    for t, lv in zip(trials, levels, strict=True):
+        rows.append([str(t.index + 1), f"{100 * lv.guidance:.0f} %", f"×{lv.speed:.2f}",
                      _p(_esc(t.assistance_note or "–"), "small")])  # fmt: skip
     widths = [15 * mm, 27 * mm, 20 * mm, _WIDTH - 62 * mm]
     return [*story, _table(rows, widths)]

@@ -68,6 +68,16 @@ class PassAssistance:
     speed: float = 1.0
 
 
+def stored_pass(guidance: float | None, speed: float | None) -> PassAssistance:
+    """A stored pass's settings; ``None`` (a pass stored before they were kept) is the
+    paper's: no guidance, speed 1."""
+    paper = PassAssistance()
+    return PassAssistance(
+        paper.guidance if guidance is None else float(guidance),
+        paper.speed if speed is None else float(speed),
+    )
+
+
 @dataclass(frozen=True)
 class AssistanceSettings:
     """A session's (or a treatment plan's) assistance: the first pass's settings and, when

@@ -3,18 +3,31 @@ or adapted from pass to pass (assist-as-needed, :mod:`myoreach.tasks.assistance`
 
 from __future__ import annotations
 
+from typing import Any
+
 from pydantic import Field, model_validator
 
 from myoreach.api.schemas.common import InModel, OutModel
 from myoreach.tasks.assistance import (
     GUIDANCE_RANGE,
+    PAPER_ASSISTANCE,
     SPEED_RANGE,
     TARGET_ERROR_RANGE_MM,
     assistance_from,
 )
 
-G_LO, G_HI = GUIDANCE_RANGE
-S_LO, S_HI = SPEED_RANGE
+#: The defaults are the paper's session (one place: :data:`PAPER_ASSISTANCE`).
+PAPER = PAPER_ASSISTANCE
+
+
+def _guidance(default: float, **kw: Any) -> Any:
+    return Field(default=default, ge=GUIDANCE_RANGE[0], le=GUIDANCE_RANGE[1],
+                 allow_inf_nan=False, **kw)  # fmt: skip
+
+
+def _speed(default: float, **kw: Any) -> Any:
+    return Field(default=default, ge=SPEED_RANGE[0], le=SPEED_RANGE[1], allow_inf_nan=False,
+                 **kw)  # fmt: skip
 
 
 class AssistanceIn(InModel):
@@ -23,15 +36,15 @@ class AssistanceIn(InModel):
     changes them after every pass from the pass's error, within the limits (the rule:
     docs/tasks_metrics.md). The default is the paper's: no guidance, speed 1, fixed."""
 
-    adaptive: bool = False
-    guidance: float = Field(default=0.0, ge=G_LO, le=G_HI, allow_inf_nan=False, examples=[0.5])
-    speed: float = Field(default=1.0, ge=S_LO, le=S_HI, allow_inf_nan=False, examples=[1.0])
-    guidance_min: float = Field(default=0.0, ge=G_LO, le=G_HI, allow_inf_nan=False)
-    guidance_max: float = Field(default=1.0, ge=G_LO, le=G_HI, allow_inf_nan=False)
-    speed_min: float = Field(default=0.5, ge=S_LO, le=S_HI, allow_inf_nan=False)
-    speed_max: float = Field(default=1.5, ge=S_LO, le=S_HI, allow_inf_nan=False)
+    adaptive: bool = PAPER.adaptive
+    guidance: float = _guidance(PAPER.guidance, examples=[0.5])
+    speed: float = _speed(PAPER.speed, examples=[1.0])
+    guidance_min: float = _guidance(PAPER.guidance_min)
+    guidance_max: float = _guidance(PAPER.guidance_max)
+    speed_min: float = _speed(PAPER.speed_min)
+    speed_max: float = _speed(PAPER.speed_max)
     target_error_mm: float = Field(
-        default=5.0,
+        default=PAPER.target_error_mm,
         ge=TARGET_ERROR_RANGE_MM[0],
         le=TARGET_ERROR_RANGE_MM[1],
         allow_inf_nan=False,
